@@ -1,5 +1,5 @@
-"""The dashboard's pure drawing, model and panel code (the browser tests are in
-``tests/browser/``, not yet part of ``make test``)."""
+"""The dashboard's pure drawing, model and panel code (the page itself in headless
+Chromium is tested in ``tests/browser/``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import ROOT, TOPOLOGIES
+from conftest import TOPOLOGIES
 from corral.config import Config, EdgeWeight, OffsetTransition, initial_config
 from corral.messages import State, Status
 from corral.offsets import offset_at
@@ -17,12 +17,6 @@ from dashboard import panels, scene
 from dashboard.state import DashboardModel
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-ARTIFACTS = ROOT / "artifacts"
-PAGE_TIMEOUT_MS = 30_000
-RING = {(1, 2), (2, 3), (3, 4), (4, 1)}
 
 
 # ---------------------------------------------------------------------------------------

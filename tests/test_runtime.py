@@ -18,6 +18,7 @@ import pytest
 import zenoh
 
 from conftest import TOPOLOGIES
+from procs import TIMEOUT_S, pid_alive, wait_for
 from corral import keys
 from corral.config import AddEdge, RemoveEdge, SetOffset
 from corral.edit import send
@@ -27,31 +28,6 @@ from corral.scenario import ConstantOffset, load
 from corral.zenoh_config import client_config
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
-TIMEOUT_S = 30.0
-
-
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie of ours counts as gone
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
-
-
-def wait_for(predicate, timeout_s: float = TIMEOUT_S, what: str = "condition") -> None:
-    event = threading.Event()
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        event.wait(0.05)  # polling a file or a set filled by callbacks
-
-
 class Up:
     """A ``corral up`` child process with its run directory."""
 

@@ -1,10 +1,9 @@
 """The dashboard page in headless Chromium against a real ``corral up`` (realtime paper
 scenario), watched by this test's own Zenoh client.
 
-NOT in ``make test`` yet: in the session that wrote them three of these failed when the
-machine was loaded by a second test run (the 2 s wiring window and the two-page check), so
-they are kept out of CI until they are shown stable (issue 4 stays open). Run them with
-``.venv/bin/python -m pytest tests/browser -q``.
+Part of ``make test``. Every wait is on an event with a timeout; the only fixed window
+is the 2 s the issue allows for the page's edge toggle to rewire the agents. Run alone
+with ``.venv/bin/python -m pytest tests/browser -q``.
 """
 
 from __future__ import annotations
@@ -13,7 +12,6 @@ import io
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +24,7 @@ import pytest
 import zenoh
 
 from conftest import ROOT, TOPOLOGIES
+from procs import CHROMIUM, CHROMIUM_ARGS, free_port, pid_alive, wait_for
 from corral import keys
 from corral.config import Config, EdgeWeight, SetEdges
 from corral.edit import send
@@ -34,14 +33,8 @@ from corral.metrics import spread
 from corral.offsets import offset_at
 from corral.scenario import CircleOffset, load
 from corral.zenoh_config import client_config
-import sys as _sys
-_sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from test_runtime import pid_alive, wait_for  # noqa: E402
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 ARTIFACTS = ROOT / "artifacts"
 PAGE_TIMEOUT_MS = 30_000
 RING = {(1, 2), (2, 3), (3, 4), (4, 1)}
@@ -50,12 +43,6 @@ RING = {(1, 2), (2, 3), (3, 4), (4, 1)}
 # ---------------------------------------------------------------------------------------
 # the page, in headless Chromium, against a running swarm
 # ---------------------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class SwarmWatcher:
     """This test's own Zenoh client: liveliness of the swarm, every UAV's newest state and
     the supervisor's newest config version."""

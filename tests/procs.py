@@ -1,0 +1,46 @@
+"""Helpers for the tests that run real processes: is a PID alive, wait for a condition
+with a timeout (never a bare sleep), a free loopback port, how to launch Debian's
+Chromium headless (the flags measured in REFERENCES.md)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+
+TIMEOUT_S = 30.0
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def pid_alive(pid: int) -> bool:
+    """True while ``pid`` runs; a zombie of ours counts as gone."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def wait_for(predicate, timeout_s: float = TIMEOUT_S, what: str = "condition") -> None:
+    """Poll ``predicate`` (a file, or a set filled by callbacks) until true; fail after
+    ``timeout_s`` naming ``what``."""
+    event = threading.Event()
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        event.wait(0.05)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
