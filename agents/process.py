@@ -33,7 +33,7 @@ from corral import keys
 from corral.config import Config, initial_config, neighbours_of, offset_for_time
 from corral.messages import Codec, Share, State, Status
 from corral.scenario import load
-from corral.zenoh_config import node_config
+from corral.zenoh_config import node_config, use_loop_runtime
 
 SHARE_WAIT_S = 10.0  # lockstep: longest wait for a neighbour's share of the same tick
 KEEP_TICKS = 64  # lockstep: shares kept per neighbour
@@ -89,6 +89,7 @@ class Agent:
         self.current: Optional[State] = None  # the state whose command waits for shares
         self.current_since = 0.0
         self.answered: dict[int, tuple[bytes, bytes]] = {}  # tick -> (share, cmd) bytes
+        use_loop_runtime()
         self.session = zenoh.open(node_config(router, peer=peer))
         self.subs: dict[int, tuple[zenoh.Subscriber, zenoh.LivelinessToken]] = {}
 

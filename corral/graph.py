@@ -4,14 +4,19 @@ Conventions (the paper's): an edge j -> i means UAV i hears UAV j, a_ij > 0; the
 Laplacian is l_ii = sum_j a_ij, l_ij = -a_ij. 0 is a simple eigenvalue of L iff the digraph
 has a directed spanning tree (Ren & Beard 2005); then omega^T L = 0, sum omega = 1,
 omega >= 0 with omega_i > 0 exactly on the root strongly connected component, and
-p-bar_d(t) -> 1 omega^T p-bar_d(0) for L-bar = diag(k1) L. Pure numpy, no I/O.
+p-bar_d(t) -> 1 omega^T p-bar_d(0) for L-bar = diag(k1) L. No I/O.
+
+The structure (reachability, roots, spanning tree) is plain Python; numpy is imported by
+the three functions that build matrices, so that an agent process, which checks structure
+only, does not load it (13 MB of resident memory per agent).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Optional, Sequence
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class Graph(NamedTuple):
@@ -25,6 +30,8 @@ class Graph(NamedTuple):
 
 def laplacian(graph: Graph) -> np.ndarray:
     """L, shape (n, n), rows and columns in ``graph.ids`` order."""
+    import numpy as np
+
     index = {uid: k for k, uid in enumerate(graph.ids)}
     lap = np.zeros((len(graph.ids), len(graph.ids)))
     for j, i, w in graph.edges:
@@ -60,6 +67,8 @@ def has_spanning_tree(graph: Graph) -> bool:
 def omega(graph: Graph, k1: Sequence[float]) -> Optional[np.ndarray]:
     """Left eigenvector of L-bar = diag(k1) L for eigenvalue 0 with sum 1, or None if the
     graph has no spanning tree (then 0 is not simple and there is no single omega)."""
+    import numpy as np
+
     root_ids = roots(graph)
     if not root_ids:
         return None
@@ -80,6 +89,8 @@ def omega(graph: Graph, k1: Sequence[float]) -> Optional[np.ndarray]:
 def rate_bound(graph: Graph, k1: Sequence[float]) -> Optional[float]:
     """min Re(lambda) over the nonzero eigenvalues of L-bar, 1/s: the slowest consensus
     mode. None for one node or no spanning tree (then a second zero eigenvalue exists)."""
+    import numpy as np
+
     if len(graph.ids) < 2 or not has_spanning_tree(graph):
         return None
     lbar = np.diag(np.asarray(k1, dtype=float)) @ laplacian(graph)

@@ -16,13 +16,14 @@ from typing import Optional
 import zenoh
 
 from corral import keys
-from corral.zenoh_config import session_config
+from corral.zenoh_config import session_config, use_loop_runtime
 
 
 def main(*, listen: str, swarm: Optional[str] = None, ready_stream=sys.stdout) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    use_loop_runtime()
     with zenoh.open(session_config(mode="router", listen=[listen])) as session:
         token = session.liveliness().declare_token(keys.alive(swarm, "router", 0)) if swarm else None
         print(f"corral router listening on {listen}", file=ready_stream, flush=True)

@@ -10,17 +10,29 @@ connect to the router, learn about each other through its gossip, and then talk 
 direct links, which saves the router's hop (ping-pong on loopback measured here: 215 us
 p50 peer-to-peer against 353 us through the Python router). Tools off the loop
 (supervisor, recorder, dashboard, ``corral edit``) are clients of the router.
+
+The router, the plant and the agents run Zenoh's Rust runtime on two threads
+(:data:`LOOP_RUNTIME`, set by :func:`use_loop_runtime` unless ``ZENOH_RUNTIME`` is set):
+reception and callbacks on one, transmission on the other. On two cores with a process
+per UAV, Zenoh's default pools cost thread hand-offs on every message; this runtime made
+lockstep ``corral up`` 1.14x faster at 4 UAVs and 1.12x at 16 (median of 4 interleaved
+runs each against ``ZENOH_RUNTIME=()``, the defaults).
+Everything on a single thread was faster still at 4 UAVs but deadlocked a routed swarm of
+16 (a blocking put waits for the thread that would drain it), so transmission keeps its own.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from typing import Literal, Optional, Sequence
 
 import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
+LOOP_RUNTIME = ("(rx: (handover: app), acc: (handover: app), net: (handover: app), "
+                "app: (worker_threads: 1), tx: (worker_threads: 1))")
 
 
 def session_config(
@@ -61,3 +73,9 @@ def node_config(router: str, listen: Optional[str] = None, *, peer: bool = True)
         host = router.split("/", 1)[-1].rsplit(":", 1)[0]
         listen = f"tcp/{host}:0"
     return session_config(mode="peer", connect=[router], listen=[listen])
+
+
+def use_loop_runtime() -> None:
+    """Give this process's Zenoh runtime :data:`LOOP_RUNTIME` (a ``ZENOH_RUNTIME`` already in
+    the environment wins). Call it before the process opens its first session."""
+    os.environ.setdefault("ZENOH_RUNTIME", LOOP_RUNTIME)

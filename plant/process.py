@@ -37,7 +37,7 @@ from corral.metrics import SwarmMetrics
 from corral.offsets import offset_at
 from corral.rotation import euler_from_quat
 from corral.scenario import load
-from corral.zenoh_config import node_config
+from corral.zenoh_config import node_config, use_loop_runtime
 from plant.mujoco_plant import MujocoPlant
 
 RESEND_S = 0.5
@@ -59,11 +59,13 @@ class PlantNode:
         self.ids = self.scenario.ids
         self.index = {uid: k for k, uid in enumerate(self.ids)}
         self.swarm, self.clock = swarm, clock
+        self.lockstep = clock == "lockstep"
         self.plant = MujocoPlant(self.scenario)
         self.codec = Codec()
         self.config_decoder = msgspec.msgpack.Decoder(Config)
         self.cond = threading.Condition()
         self.commands: dict[int, dict[int, Any]] = {uid: {} for uid in self.ids}  # id -> tick -> command
+        self.answered: dict[int, int] = {}  # tick -> how many UAVs' commands for it have come
         self.latest: dict[int, Any] = {}
         self.configs: dict[int, Config] = {0: initial_config(self.scenario)}
         self.version = 0
@@ -75,6 +77,7 @@ class PlantNode:
         self.stop = threading.Event()
         self.running = threading.Event()  # cleared while paused (lockstep)
         self.running.set()
+        use_loop_runtime()
         self.session = zenoh.open(node_config(router, peer=peer))
 
     def _cmd_callback(self, uid: int):
@@ -87,13 +90,19 @@ class PlantNode:
                 self.counts["malformed"] += 1
                 return
             with self.cond:
-                sent = self.published_ns.get(command.tick)
-                if sent is not None and command.tick not in self.commands[uid]:
-                    self.latency_us.append((now - sent) / 1e3)
-                self.commands[uid][command.tick] = command
+                if uid not in self.latest or command.tick > self.latest[uid].tick:
+                    sent = self.published_ns.get(command.tick)
+                    if sent is not None:
+                        self.latency_us.append((now - sent) / 1e3)
                 if uid not in self.latest or command.tick >= self.latest[uid].tick:
                     self.latest[uid] = command
-                self.cond.notify_all()
+                if not self.lockstep:
+                    return
+                if command.tick not in self.commands[uid]:
+                    answered = self.answered[command.tick] = self.answered.get(command.tick, 0) + 1
+                    if answered == len(self.ids):  # wake the stepping thread once a tick, not per command
+                        self.cond.notify_all()
+                self.commands[uid][command.tick] = command
 
         return on_cmd
 
@@ -166,8 +175,8 @@ class PlantNode:
         for tick in range(n_ticks + 1):
             self._adopt_newest_config(self.plant.t_s)
             states = [msgspec.structs.replace(x, config_version=self.version) for x in self.plant.states()]
-            metrics.observe(states[0].t_s, [self._beta(u, x) for u, x in zip(self.ids, states)], [euler_from_quat(x.quat_wxyz)[2] for x in states])
             if tick == n_ticks or self.stop.is_set():
+                self._observe(metrics, states)
                 break
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + 1.0
@@ -177,6 +186,7 @@ class PlantNode:
             while self.clock == "lockstep" and not self.running.is_set() and not self.stop.is_set():
                 self.running.wait(0.1)  # paused: hold the clock
             self._publish(pubs, states)
+            self._observe(metrics, states)  # while the agents work on this tick
             if self.clock == "lockstep":
                 self._lockstep_commands(pubs, states)
             else:
@@ -190,6 +200,10 @@ class PlantNode:
         self.final_states = self.plant.states()
         alive.undeclare()
         return metrics
+
+    def _observe(self, metrics: SwarmMetrics, states: list[State]) -> None:
+        metrics.observe(states[0].t_s, [self._beta(u, x) for u, x in zip(self.ids, states)],
+                        [euler_from_quat(x.quat_wxyz)[2] for x in states])
 
     def _beta(self, uid: int, state: State) -> tuple[float, float, float]:
         """beta = p - Delta(t) of UAV ``uid`` under the adopted offsets, m."""
@@ -218,6 +232,8 @@ class PlantNode:
             for uid in self.ids:
                 for old in [t for t in self.commands[uid] if t < tick]:
                     del self.commands[uid][old]
+            for old in [t for t in self.answered if t <= tick]:
+                del self.answered[old]
         for k, (state, command) in enumerate(zip(states, answers)):
             self.plant.apply(k, command if command is not None else self._failsafe(state))
 

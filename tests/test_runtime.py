@@ -297,3 +297,12 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
         watch.close()
     code, err = up.interrupt()
     assert code == 0, err
+
+
+def test_agent_process_does_not_load_numpy():
+    """An agent's imports stay small (numpy is 13 MB of resident memory per process)."""
+    code = "import sys, agents.process; print('numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT_S,
+                         cwd=Path(__file__).resolve().parent.parent)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
