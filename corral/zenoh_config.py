@@ -3,7 +3,8 @@
 Every corral process opens its session through :func:`session_config`: multicast
 scouting is off (unreliable in containers and CI; peers are found through the router),
 a router listens on its endpoint, everything else connects to it. The link lease is short
-(1 s) so a frozen process's liveliness tokens vanish within about a second.
+(1 s) so a frozen process's liveliness tokens vanish within about a second. Zenoh's
+shared-memory transport is off (it put a 16 MB pool into every agent of 32 and more UAVs).
 
 The processes in the control loop (plant, agents) are *peers* (:func:`node_config`): they
 connect to the router, learn about each other through its gossip, and then talk over
@@ -52,6 +53,9 @@ def session_config(
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if lease_ms is not None:
         conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
+    # No shared-memory transport: corral's messages are a few hundred bytes; Zenoh would copy
+    # any above 3 KB (a 32-UAV config) into a 16 MB pool that every receiver then maps.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     return conf
 
 
