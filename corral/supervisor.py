@@ -43,6 +43,7 @@ from corral.zenoh_config import DEFAULT_ENDPOINT, client_config
 GRACE_S = 5.0
 PEER_MAX_UAVS = 8  # larger swarms route through the router instead of a peer mesh
 START_TIMEOUT_S = 30.0
+ROUTER_ATTEMPTS = 3
 
 
 def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
@@ -114,17 +115,33 @@ class Supervisor:
         self.children.append(child)
         return child
 
+    def _start_router(self, attempts: int = ROUTER_ATTEMPTS) -> None:
+        """Start our router on ``self.router``. Another ``corral up`` starting at the same
+        moment may take the port between our check and the router's bind: then the router
+        exits without its ready line, and we try again on a free port."""
+        for attempt in range(attempts):
+            router = self._start("router", 0, "router", "--listen", self.router, "--swarm", self.swarm)
+            line: list[bytes] = []
+            ready = threading.Event()
+            threading.Thread(target=lambda: (line.append(router.proc.stdout.readline()), ready.set()), daemon=True).start()
+            if not ready.wait(START_TIMEOUT_S):
+                raise RuntimeError(f"the router did not start on {self.router}")
+            if line[0].startswith(b"corral router listening"):
+                return
+            router.proc.wait(START_TIMEOUT_S)
+            self.children.remove(router)
+            print(f"corral up: the router could not listen on {self.router}; trying another port", file=sys.stderr,
+                  flush=True)
+            self.router = free_endpoint("tcp/127.0.0.1:0")
+        raise RuntimeError(f"the router did not start after {attempts} attempts (last: {self.router})")
+
     def start_all(self) -> None:
         scen = str(self.scenario_path)
+        if self.own_router:
+            self._start_router()
         common = ["--router", self.router, "--swarm", self.swarm, "--clock", self.clock]
         if len(self.scenario.uav) > PEER_MAX_UAVS:  # see corral.zenoh_config.node_config
             common.append("--client")
-        if self.own_router:
-            router = self._start("router", 0, "router", "--listen", self.router, "--swarm", self.swarm)
-            ready = threading.Event()
-            threading.Thread(target=lambda: (router.proc.stdout.readline(), ready.set()), daemon=True).start()
-            if not ready.wait(START_TIMEOUT_S):
-                raise RuntimeError(f"the router did not start on {self.router}")
         self.session = zenoh.open(client_config(self.router))
         self._declare()
         if not self.headless:

@@ -306,3 +306,28 @@ def test_agent_process_does_not_load_numpy():
                          cwd=Path(__file__).resolve().parent.parent)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
+
+
+def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
+    """Two ``corral up`` starting together can both see 7447 free; the one whose router
+    then fails to bind starts it again on another port instead of joining the other swarm."""
+    import socket
+
+    from corral.supervisor import Supervisor
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        sup = Supervisor(PAPER, clock="lockstep", duration_s=1.0, run_dir=tmp_path, router=None, record=None, swarm=None)
+        sup.router = f"tcp/127.0.0.1:{port}"  # as if it had been free a moment ago
+        try:
+            sup._start_router()
+            assert sup.router != f"tcp/127.0.0.1:{port}"
+            routers = [c for c in sup.children if c.role == "router"]
+            assert len(routers) == 1 and routers[0].proc.poll() is None
+            with zenoh.open(client_config(sup.router)):
+                pass  # it answers on its new port
+        finally:
+            sup.shutdown()
+    assert all(not pid_alive(c.proc.pid) for c in sup.children)
