@@ -38,6 +38,12 @@ def edit(swarm: str) -> str:
     return f"{ROOT}/{swarm}/config/edit"
 
 
+def plant_states(swarm: str) -> str:
+    """Supervisor -> plant (a queryable): the newest state of every UAV,
+    :class:`corral.messages.StateSnapshot`; asked for only when an edit needs positions."""
+    return f"{ROOT}/{swarm}/plant/states"
+
+
 def run_control(swarm: str) -> str:
     """Supervisor -> plant: :class:`corral.messages.RunControl` (pause / resume)."""
     return f"{ROOT}/{swarm}/run"

@@ -8,6 +8,7 @@ Keys (see :mod:`corral.keys`):
 - ``uav/<i>/state``  ``State``   written by the plant
 - ``uav/<i>/share``  ``Share``   written by agent i, read by its out-neighbours
 - ``uav/<i>/cmd``    ``Command`` written by agent i, read by the plant
+- ``plant/states``   ``StateSnapshot`` the plant's reply when the supervisor asks
 
 Frames and conventions: world frame is ENU-like with z up (gravity along -z); the body
 frame is x forward, y left, z up (thrust along +z body). Euler angles are Z-Y-X
@@ -78,6 +79,12 @@ class Status(msgspec.Struct, frozen=True):
     malformed: int
     t_s: float = 0.0  # the simulation time the process last saw, s
     config_version: int = 0
+
+
+class StateSnapshot(msgspec.Struct, frozen=True):
+    """The plant's answer to a ``plant/states`` query: every UAV's state of one tick."""
+
+    states: list[State]
 
 
 class RunControl(msgspec.Struct, frozen=True):

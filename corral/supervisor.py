@@ -13,14 +13,18 @@ the end).
 It is the single writer of ``config``: it answers edit requests on ``config/edit`` (a
 queryable; JSON in, JSON out), publishes every accepted version, and answers ``config``
 queries with the version in force (for agents that start late).
-Reads ``uav/*/state`` (current positions, for the box check of offset edits) and
-liveliness ``alive/**`` (who is up).
+Asks the plant's ``plant/states`` for the current positions when an offset edit needs
+them for its box check (it does not subscribe to the states: that would put one more
+receiver on every state of the loop, measured 12-25 % of lockstep speed at 4 UAVs), and
+reads liveliness ``alive/**`` (who is up). Edits are handled one at a time on a thread of
+their own, not in Zenoh's callback, because an offset edit itself queries the plant.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import queue
 import secrets
 import signal
 import socket
@@ -35,14 +39,16 @@ import msgspec
 import zenoh
 
 from corral import keys
-from corral.config import Config, Edit, EditReply, Pause, Refused, Reset, apply_edit, apply_reset, initial_config
-from corral.messages import Codec, RunControl, Status
+from corral.config import (Config, Edit, EditReply, Pause, Refused, Reset, SetOffset, apply_edit, apply_reset,
+                           initial_config)
+from corral.messages import Codec, RunControl, StateSnapshot, Status
 from corral.scenario import Scenario, load
 from corral.zenoh_config import DEFAULT_ENDPOINT, client_config
 
 GRACE_S = 5.0
 PEER_MAX_UAVS = 8  # larger swarms route through the router instead of a peer mesh
 START_TIMEOUT_S = 30.0
+STATES_QUERY_S = 2.0  # longest wait for the plant's states when an offset edit needs them
 ROUTER_ATTEMPTS = 3
 
 
@@ -99,6 +105,8 @@ class Supervisor:
         self.t_s = 0.0
         self.codec = Codec()
         self.edit_decoder = msgspec.json.Decoder(Edit)
+        self.snapshot_decoder = msgspec.msgpack.Decoder(StateSnapshot)
+        self.edit_queue: "queue.Queue[Optional[zenoh.Query]]" = queue.Queue()
         self.malformed = 0
         self.alive: set[str] = set()
         self._next_status = 0.0
@@ -189,26 +197,12 @@ class Supervisor:
         s = self.session
         self.config_pub = s.declare_publisher(keys.config(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK)
         self.run_pub = s.declare_publisher(keys.run_control(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK)
+        threading.Thread(target=self._edit_worker, name="edits", daemon=True).start()
         s.declare_queryable(keys.edit(self.swarm), self._on_edit)
         s.declare_queryable(keys.config(self.swarm), self._on_config_query)
-        for u in self.scenario.uav:
-            s.declare_subscriber(keys.state(self.swarm, u.id), self._state_callback(u.id))
         s.liveliness().declare_subscriber(f"{keys.prefix(self.swarm)}/alive/**", self._on_alive, history=True)
         self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
         self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
-
-    def _state_callback(self, uid: int):
-        def on_state(sample: zenoh.Sample) -> None:
-            try:
-                state = self.codec.state.decode(sample.payload.to_bytes())
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                self.malformed += 1
-                return
-            with self.lock:
-                self.positions[uid] = state.pos_world_m
-                self.t_s = max(self.t_s, state.t_s)
-
-        return on_state
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).split("/alive/", 1)[1]
@@ -224,8 +218,36 @@ class Supervisor:
         query.reply(keys.config(self.swarm), payload)
 
     def _on_edit(self, query: zenoh.Query) -> None:
-        reply = self.handle_edit(query.payload.to_bytes() if query.payload is not None else b"")
-        query.reply(keys.edit(self.swarm), msgspec.json.encode(reply))
+        self.edit_queue.put(query)  # answered by _edit_worker (a callback must not block on a query)
+
+    def _edit_worker(self) -> None:
+        while True:
+            query = self.edit_queue.get()
+            if query is None:
+                return
+            try:
+                reply = self.handle_edit(query.payload.to_bytes() if query.payload is not None else b"")
+                query.reply(keys.edit(self.swarm), msgspec.json.encode(reply))
+            except Exception as exc:  # a broken link must not end the worker
+                print(f"corral up: could not answer an edit: {exc}", file=sys.stderr, flush=True)
+            finally:
+                query.drop()
+
+    def _refresh_positions(self) -> None:
+        """The plant's newest state of every UAV into ``positions`` and ``t_s`` (kept as they
+        were if the plant does not answer within ``STATES_QUERY_S``)."""
+        for reply in self.session.get(keys.plant_states(self.swarm), timeout=STATES_QUERY_S):
+            if reply.ok is None:
+                continue
+            try:
+                snapshot = self.snapshot_decoder.decode(reply.ok.payload.to_bytes())
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                self.malformed += 1
+                continue
+            with self.lock:
+                for uid, st in zip(self.scenario.ids, snapshot.states):
+                    self.positions[uid] = st.pos_world_m
+                    self.t_s = max(self.t_s, st.t_s)
 
     def handle_edit(self, data: bytes) -> EditReply:
         try:
@@ -238,6 +260,8 @@ class Supervisor:
                 return EditReply(False, "pause works in lockstep only (a realtime plant follows the wall clock)", self.config.version)
             self.run_pub.put(msgspec.msgpack.encode(RunControl(edit.paused)))
             return EditReply(True, "paused" if edit.paused else "resumed", self.config.version)
+        if isinstance(edit, SetOffset):
+            self._refresh_positions()
         with self.lock:
             try:
                 if isinstance(edit, Reset):

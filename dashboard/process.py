@@ -1,21 +1,25 @@
 """``corral dashboard``: the browser dashboard as its own process, a Zenoh client off the loop.
 
-Reads   ``uav/<i>/state`` (one subscriber per UAV), ``config`` (and one ``config`` query at
-        start, for the version in force), ``status/*/*``; liveliness ``alive/*/*`` and
-        ``wire/*/*`` (with history). Never ``share`` or ``cmd``: it stays light.
+Reads   the states by asking the plant's ``plant/states`` once a frame (30 Hz of wall time),
+        ``config`` (and one ``config`` query at start, for the version in force),
+        ``status/*/*``; liveliness ``alive/*/*`` and ``wire/*/*`` (with history). It does not
+        subscribe to ``uav/<i>/state``: a subscriber adds a receiver to every state the plant
+        sends however little of it is drawn (measured: 14 % of lockstep speed at 4 UAVs with
+        Zenoh downsampling the states to 60 Hz at the dashboard; a query a frame costs the
+        plant one reply). Never ``share`` or ``cmd``.
 Writes  ``status/dashboard/0`` (1 Hz); liveliness ``alive/dashboard/0``; edit requests on
         ``config/edit`` through :func:`corral.edit.send` when a user edits in the page.
 
 Zenoh callbacks only decode and hand the message to :class:`dashboard.state.DashboardModel`;
-the main thread draws at ``draw_hz`` (30 Hz) of wall time whatever the plant's rate, and
-skips drawing while no browser is connected. The first line on stdout is
+the main thread polls the states and draws at ``draw_hz`` (30 Hz) of wall time whatever the
+plant's rate (it keeps polling while no browser is connected, so that a late one gets the
+plots from the start, and skips only the drawing). The first line on stdout is
 ``dashboard: http://HOST:PORT`` once the server listens (viser takes the next free port if
 PORT is busy); everything printed later goes to stderr. SIGINT / SIGTERM stop it cleanly.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -31,14 +35,14 @@ import zenoh
 from corral import keys
 from corral.config import Config, EdgeWeight
 from corral.edit import send
-from corral.messages import Codec, Status
+from corral.messages import StateSnapshot, Status
 from corral.scenario import Scenario, ScenarioError, load
 from corral.zenoh_config import client_config
 from dashboard.app import DashboardApp
 from dashboard.state import DashboardModel
 
 DRAW_HZ = 30.0
-STATE_HZ = 60.0  # states per UAV per wall second let through to Python (trails, plots, poses)
+STATES_QUERY_S = 0.2  # longest wait for the plant's answer in one frame
 CONFIG_QUERY_TIMEOUT_S = 2.0
 STATUS_S = 1.0
 SERVER_STOP_WAIT_S = 0.5
@@ -57,38 +61,12 @@ def load_presets(folder: Path, ids: list[int]) -> dict[str, tuple[EdgeWeight, ..
     return presets
 
 
-def session_config(router: str, swarm: str, ids: list[int], state_hz: float) -> zenoh.Config:
-    """A client of ``router`` whose incoming states are rate-limited per UAV to ``state_hz``
-    inside Zenoh (ingress downsampling), so Python never sees more than that, however fast
-    a lockstep plant runs."""
-    conf = client_config(router)
-    rules = [{"key_expr": keys.state(swarm, uid), "freq": float(state_hz)} for uid in ids]
-    conf.insert_json5("downsampling", json.dumps([{"id": "dashboard-states", "flows": ["ingress"], "messages": ["put"],
-                                                   "rules": rules}]))
-    return conf
-
-
 def subscribe(session: zenoh.Session, swarm: str, scenario: Scenario, model: DashboardModel) -> list:
     """Declare every subscription that feeds ``model``; returns the handles (keep them)."""
-    codec = Codec()
     config_decoder = msgspec.msgpack.Decoder(Config)
     status_decoder = msgspec.msgpack.Decoder(Status)
     prefix = keys.prefix(swarm) + "/"
     monotonic = time.monotonic
-
-    def state_callback(uav_id: int):
-        decode = codec.state.decode
-
-        def on_state(sample: zenoh.Sample) -> None:
-            try:
-                state = decode(sample.payload.to_bytes())
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                model.on_malformed()
-                return
-            model.on_state(uav_id, state, monotonic())
-
-        return on_state
-
     def on_config(sample: zenoh.Sample) -> None:
         try:
             model.on_config(config_decoder.decode(sample.payload.to_bytes()))
@@ -104,8 +82,7 @@ def subscribe(session: zenoh.Session, swarm: str, scenario: Scenario, model: Das
     def on_token(sample: zenoh.Sample) -> None:
         model.on_token(str(sample.key_expr).removeprefix(prefix), sample.kind == zenoh.SampleKind.PUT)
 
-    handles = [session.declare_subscriber(keys.state(swarm, u.id), state_callback(u.id)) for u in scenario.uav]
-    handles.append(session.declare_subscriber(keys.config(swarm), on_config))
+    handles = [session.declare_subscriber(keys.config(swarm), on_config)]
     handles.append(session.declare_subscriber(keys.status(swarm, "*", "*"), on_status))
     live = session.liveliness()
     handles.append(live.declare_subscriber(keys.alive(swarm, "*", "*"), on_token, history=True))
@@ -126,7 +103,7 @@ def main(scenario_path: str, *, router: str, swarm: str, host: str = "127.0.0.1"
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(session_config(router, swarm, scenario.ids, STATE_HZ)) as session:
+    with zenoh.open(client_config(router)) as session:
         subscriptions = subscribe(session, swarm, scenario, model)
         server = viser.ViserServer(host=host, port=port, label=f"corral · {scenario.name}", verbose=False)
         try:
@@ -135,7 +112,8 @@ def main(scenario_path: str, *, router: str, swarm: str, host: str = "127.0.0.1"
             token = session.liveliness().declare_token(keys.alive(swarm, "dashboard", 0))
             status_pub = session.declare_publisher(keys.status(swarm, "dashboard", 0))
             print(f"dashboard: http://{host}:{server.get_port()}", file=url_out, flush=True)
-            _draw_loop(server, app, model, stop, draw_hz, lambda: status_pub.put(msgspec.msgpack.encode(
+            poll = StatePoller(session, swarm, scenario.ids, model)
+            _draw_loop(server, app, model, stop, draw_hz, poll, lambda: status_pub.put(msgspec.msgpack.encode(
                 Status("dashboard", 0, 0, model.received, model.malformed, model.latest_t_s(), model.latest_version()))))
             token.undeclare()
         finally:
@@ -149,13 +127,41 @@ def main(scenario_path: str, *, router: str, swarm: str, host: str = "127.0.0.1"
     return 0
 
 
+class StatePoller:
+    """One ``plant/states`` query: every UAV's newest state into the model (nothing if the
+    plant is not up or does not answer within ``STATES_QUERY_S``)."""
+
+    def __init__(self, session: zenoh.Session, swarm: str, ids: list[int], model: DashboardModel) -> None:
+        self.session, self.key, self.ids, self.model = session, keys.plant_states(swarm), list(ids), model
+        self.decoder = msgspec.msgpack.Decoder(StateSnapshot)
+        self.last_tick = -1
+
+    def __call__(self) -> None:
+        for reply in self.session.get(self.key, timeout=STATES_QUERY_S):
+            if reply.ok is None:
+                continue
+            try:
+                snapshot = self.decoder.decode(reply.ok.payload.to_bytes())
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                self.model.on_malformed()
+                continue
+            if not snapshot.states or snapshot.states[0].tick == self.last_tick:
+                continue  # a paused run: the same tick again adds nothing
+            self.last_tick = snapshot.states[0].tick
+            now = time.monotonic()
+            for uid, state in zip(self.ids, snapshot.states):
+                self.model.on_state(uid, state, now)
+
+
 def _draw_loop(server: viser.ViserServer, app: DashboardApp, model: DashboardModel, stop: threading.Event,
-               draw_hz: float, publish_status: Callable[[], None]) -> None:
-    """Draw at ``draw_hz`` of wall time (no catching up after a slow frame) until ``stop``."""
+               draw_hz: float, poll: Callable[[], None], publish_status: Callable[[], None]) -> None:
+    """Poll the states and draw at ``draw_hz`` of wall time (no catching up after a slow
+    frame) until ``stop``."""
     period_s = 1.0 / draw_hz
     next_s = time.monotonic()
     next_status_s = next_s
     while not stop.is_set():
+        poll()
         now = time.monotonic()
         if server.get_clients():
             with_trails, with_text = app.wants_detail()

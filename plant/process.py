@@ -2,6 +2,7 @@
 
 Reads   ``uav/<i>/cmd`` for every UAV, ``config``; liveliness ``alive/agent/*``.
 Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``.
+Answers ``plant/states`` (a queryable): the newest published state of every UAV.
 
 lockstep: publish every state of tick k, wait for every command answering tick k
   (re-sending the states every ``RESEND_S`` while some are missing, so a message lost at
@@ -32,7 +33,7 @@ import zenoh
 from agents.controller import bounds_of
 from corral import keys
 from corral.config import Config, initial_config, offset_for_time
-from corral.messages import AttitudeCommand, Codec, RunControl, State, Status
+from corral.messages import AttitudeCommand, Codec, RunControl, State, StateSnapshot, Status
 from corral.metrics import SwarmMetrics
 from corral.offsets import offset_at
 from corral.rotation import euler_from_quat
@@ -71,6 +72,7 @@ class PlantNode:
         self.version = 0
         self.offsets = {u.id: u.offset for u in self.scenario.uav}
         self.alive_agents: set[int] = set()
+        self.newest_states: list[State] = []  # of the tick last published, for plant/states queries
         self.published_ns: dict[int, int] = {}  # tick -> time its states went out
         self.latency_us: list[float] = []
         self.counts = {"sent": 0, "received": 0, "malformed": 0, "late_ticks": 0, "failsafe_ticks": 0}
@@ -114,6 +116,9 @@ class PlantNode:
             return
         with self.cond:
             self.configs[config.version] = config
+
+    def _on_states_query(self, query: zenoh.Query) -> None:
+        query.reply(keys.plant_states(self.swarm), self.codec.encode(StateSnapshot(self.newest_states)))
 
     def _on_run_control(self, sample: zenoh.Sample) -> None:
         try:
@@ -162,6 +167,7 @@ class PlantNode:
             s.declare_subscriber(keys.cmd(self.swarm, uid), self._cmd_callback(uid))
         s.declare_subscriber(keys.config(self.swarm), self._on_config)
         s.declare_subscriber(keys.run_control(self.swarm), self._on_run_control)
+        s.declare_queryable(keys.plant_states(self.swarm), self._on_states_query)
         s.liveliness().declare_subscriber(keys.alive(self.swarm, "agent", "*"), self._on_alive, history=True)
         alive = s.liveliness().declare_token(keys.alive(self.swarm, "plant", 0))
         with self.cond:  # every agent must be listening before tick 0
@@ -175,6 +181,7 @@ class PlantNode:
         for tick in range(n_ticks + 1):
             self._adopt_newest_config(self.plant.t_s)
             states = [msgspec.structs.replace(x, config_version=self.version) for x in self.plant.states()]
+            self.newest_states = states
             if tick == n_ticks or self.stop.is_set():
                 self._observe(metrics, states)
                 break

@@ -22,7 +22,7 @@ from procs import TIMEOUT_S, pid_alive, wait_for
 from corral import keys
 from corral.config import AddEdge, RemoveEdge, SetOffset
 from corral.edit import send
-from corral.messages import Codec
+from corral.messages import Codec, StateSnapshot
 from corral.runner import run
 from corral.scenario import ConstantOffset, load
 from corral.zenoh_config import client_config
@@ -277,13 +277,24 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
                               capture_output=True, text=True, timeout=TIMEOUT_S)
 
     try:
-        wait_for(lambda: watch.tick > 20, what="ticks")
+        wait_for(lambda: watch.tick > 800, what="8 s of flight (at the consensus height)")
         out = edit("pause")
         assert out.returncode == 0 and "paused" in out.stdout
         seen = watch.tick
         held = threading.Event()
         held.wait(1.0)  # a paused clock: nothing may arrive in this second (bounded observation)
         assert watch.tick <= seen + 2
+        # the plant answers plant/states with the paused tick's states; the supervisor checks
+        # an offset edit against them: 0.6 m down at 3.6 m puts beta above the 4 m ceiling
+        # (against the start positions, 0.1-0.25 m up, it would pass)
+        replies = [r.ok for r in watch.session.get(keys.plant_states(up.info["swarm"]), timeout=5.0) if r.ok is not None]
+        assert len(replies) == 1
+        snapshot = msgspec.msgpack.decode(replies[0].payload.to_bytes(), type=StateSnapshot)
+        assert [st.tick for st in snapshot.states] == [snapshot.states[0].tick] * 4
+        assert abs(snapshot.states[0].tick - seen) <= 2
+        assert all(st.pos_world_m[2] > 3.0 for st in snapshot.states), snapshot.states
+        refused = edit("offset", "1", "--constant", "0", "0", "-0.6")
+        assert refused.returncode == 1 and "box" in refused.stdout, refused.stdout + refused.stderr
         assert edit("resume").returncode == 0
         wait_for(lambda: watch.tick > seen + 50, what="ticks after resume")
         out = edit("remove-edge", "1", "2")
