@@ -135,7 +135,7 @@ def _up(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     return up_main(args.scenario, clock=args.clock, duration_s=args.duration, run_dir=args.run_dir, router=args.router,
                    record=args.record, summary=args.summary, swarm=args.swarm, headless=args.headless,
-                   dashboard_host=args.dashboard_host, dashboard_port=args.dashboard_port)
+                   dashboard_host=args.dashboard_host, dashboard_port=args.dashboard_port, links=args.links)
 
 
 def _dashboard(args: argparse.Namespace) -> int:
@@ -224,6 +224,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--swarm", default=None, help="swarm id (default: scenario name + random suffix)")
     p.add_argument("--dashboard-host", default="127.0.0.1", metavar="HOST", help="address the dashboard binds (default 127.0.0.1)")
     p.add_argument("--dashboard-port", type=int, default=8080, metavar="PORT", help="dashboard port (default 8080; the next free one if busy)")
+    p.add_argument("--links", choices=("auto", "peer", "routed"), default="auto",
+                   help="plant and agents link directly as Zenoh peers, or all through the router "
+                        "(auto: peers up to 16 UAVs)")
     p.set_defaults(func=_up)
 
     p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")

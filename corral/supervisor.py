@@ -46,7 +46,9 @@ from corral.scenario import Scenario, load
 from corral.zenoh_config import DEFAULT_ENDPOINT, client_config
 
 GRACE_S = 5.0
-PEER_MAX_UAVS = 8  # larger swarms route through the router instead of a peer mesh
+# --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
+# against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
+PEER_MAX_UAVS = 16
 START_TIMEOUT_S = 30.0
 STATES_QUERY_S = 2.0  # longest wait for the plant's states when an offset edit needs them
 ROUTER_ATTEMPTS = 3
@@ -85,7 +87,7 @@ class Child:
 class Supervisor:
     def __init__(self, scenario_path: Path, *, clock: str, duration_s: Optional[float], run_dir: Path,
                  router: Optional[str], record: Optional[Path], swarm: Optional[str], headless: bool = True,
-                 dashboard_host: str = "127.0.0.1", dashboard_port: int = 8080) -> None:
+                 dashboard_host: str = "127.0.0.1", dashboard_port: int = 8080, links: str = "auto") -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path)
         self.clock = clock
@@ -111,6 +113,7 @@ class Supervisor:
         self.alive: set[str] = set()
         self._next_status = 0.0
         self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
+        self.routed = links == "routed" or (links == "auto" and len(self.scenario.uav) > PEER_MAX_UAVS)
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
 
@@ -148,7 +151,7 @@ class Supervisor:
         if self.own_router:
             self._start_router()
         common = ["--router", self.router, "--swarm", self.swarm, "--clock", self.clock]
-        if len(self.scenario.uav) > PEER_MAX_UAVS:  # see corral.zenoh_config.node_config
+        if self.routed:  # see corral.zenoh_config.node_config
             common.append("--client")
         self.session = zenoh.open(client_config(self.router))
         self._declare()
@@ -184,7 +187,7 @@ class Supervisor:
     def write_run_json(self) -> None:
         info = {
             "swarm": self.swarm, "scenario": str(self.scenario_path), "router": self.router, "clock": self.clock,
-            "supervisor_pid": os.getpid(), "processes": [c.as_json() for c in self.children],
+            "links": "routed" if self.routed else "peer", "supervisor_pid": os.getpid(), "processes": [c.as_json() for c in self.children],
             "recording": str(self.record) if self.record else None, "failures": self.failures,
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
         }
@@ -352,10 +355,10 @@ class Supervisor:
 def main(scenario_path: Path, *, clock: str = "lockstep", duration_s: Optional[float] = None, run_dir: Optional[Path] = None,
          router: Optional[str] = None, record: Optional[Path] = None, summary: Optional[Path] = None,
          swarm: Optional[str] = None, headless: bool = True, dashboard_host: str = "127.0.0.1",
-         dashboard_port: int = 8080) -> int:
+         dashboard_port: int = 8080, links: str = "auto") -> int:
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
     sup = Supervisor(scenario_path, clock=clock, duration_s=duration_s, run_dir=run_dir, router=router, record=record, swarm=swarm,
-                     headless=headless, dashboard_host=dashboard_host, dashboard_port=dashboard_port)
+                     headless=headless, dashboard_host=dashboard_host, dashboard_port=dashboard_port, links=links)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())
     wall0 = time.perf_counter()

@@ -129,6 +129,19 @@ def test_lockstep_up_reproduces_sim(up_factory):
     assert not any(pid_alive(p) for p in up.pids())
 
 
+def test_lockstep_up_through_the_router_reproduces_sim(up_factory):
+    """--links routed (the default above 16 UAVs): every message through the router."""
+    up = up_factory("--clock", "lockstep", "--duration", "5", "--links", "routed")
+    code, err = up.finish()
+    assert code == 0, err
+    assert json.loads((up.run_dir / "run.json").read_text())["links"] == "routed"
+    distributed = json.loads(up.summary.read_text())
+    local = run(load(PAPER), plant="mujoco", duration_s=5.0)
+    for uid, uav in local["uav"].items():
+        got = distributed["uav"][uid]["final_position_m"]
+        assert max(abs(a - b) for a, b in zip(got, uav["final_position_m"])) <= 1e-9
+
+
 def test_realtime_reaches_consensus(up_factory):
     up = up_factory("--clock", "realtime", "--duration", "20")
     code, err = up.finish()
