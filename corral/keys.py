@@ -14,7 +14,8 @@ def prefix(swarm: str) -> str:
 
 
 def state(swarm: str, uav_id: int) -> str:
-    """Plant -> agent i, dashboard, recorder: :class:`corral.messages.State`."""
+    """Plant -> agent i, recorder: :class:`corral.messages.State` (the supervisor and the
+    dashboard ask :func:`plant_states` instead of subscribing)."""
     return f"{ROOT}/{swarm}/uav/{uav_id}/state"
 
 
