@@ -60,8 +60,9 @@ def alive(swarm: str, role: str, ident: str | int) -> str:
     return f"{ROOT}/{swarm}/alive/{role}/{ident}"
 
 
-def wire(swarm: str, from_id: int, to_id: int) -> str:
-    """Liveliness token held by agent ``to_id`` while it is subscribed to ``from_id``'s share."""
+def wire(swarm: str, from_id: int | str, to_id: int | str) -> str:
+    """Liveliness token held by agent ``to_id`` while it is subscribed to ``from_id``'s share
+    (``"*"`` for either id: the expression that matches them all)."""
     return f"{ROOT}/{swarm}/wire/{from_id}/{to_id}"
 
 

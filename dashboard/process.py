@@ -86,7 +86,7 @@ def subscribe(session: zenoh.Session, swarm: str, scenario: Scenario, model: Das
     handles.append(session.declare_subscriber(keys.status(swarm, "*", "*"), on_status))
     live = session.liveliness()
     handles.append(live.declare_subscriber(keys.alive(swarm, "*", "*"), on_token, history=True))
-    handles.append(live.declare_subscriber(keys.wire(swarm, "*", "*"), on_token, history=True))  # type: ignore[arg-type]
+    handles.append(live.declare_subscriber(keys.wire(swarm, "*", "*"), on_token, history=True))
     for reply in session.get(keys.config(swarm), timeout=CONFIG_QUERY_TIMEOUT_S):
         if reply.ok is not None:
             on_config(reply.ok)
