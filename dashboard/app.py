@@ -171,6 +171,13 @@ class DashboardApp:
                 self.edge_weights[(j, i)] = g.add_number(f"a {j} → {i}", weight0.get((j, i), 1.0), min=0.01, step=0.1)
                 box.on_update(lambda ev, pair=(j, i): self._on_edge_toggle(ev, pair))
             g.add_button("Apply weights").on_click(lambda ev: self._apply_weights())
+        with g.add_folder("Any edge j → i"):  # every pair, also those without a toggle above
+            names = [str(i) for i in self.ids]
+            self.pick_from = g.add_dropdown("from j", names, initial_value=names[0])
+            self.pick_to = g.add_dropdown("to i", names, initial_value=names[-1])
+            self.pick_weight = g.add_number("weight a", 1.0, min=0.01, step=0.1)
+            g.add_button("Add edge").on_click(lambda ev: self._pick_edge(add=True))
+            g.add_button("Remove edge").on_click(lambda ev: self._pick_edge(add=False))
 
     def _build_formation(self) -> None:
         g = self.server.gui
@@ -235,6 +242,13 @@ class DashboardApp:
         if not self._submit(edit, f"{'add' if on else 'remove'} edge {j} → {i}") and self.config is not None:
             configured = {(e.from_id, e.to_id) for e in self.config.edges}
             self.edge_boxes[pair].value = pair in configured  # spring back
+
+    def _pick_edge(self, *, add: bool) -> None:
+        j, i = int(self.pick_from.value), int(self.pick_to.value)
+        if add:
+            self._submit(AddEdge(j, i, float(self.pick_weight.value)), f"add edge {j} → {i}")
+        else:
+            self._submit(RemoveEdge(j, i), f"remove edge {j} → {i}")
 
     def _apply_weights(self) -> None:
         if self.config is not None:

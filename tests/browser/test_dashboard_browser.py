@@ -421,3 +421,31 @@ def test_an_offset_edit_from_the_page_moves_the_formation_and_keeps_consensus(sw
         expect(page.get_by_text("Accepted: reset to scenario").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
     finally:
         page.close()
+
+
+def test_any_edge_from_the_dropdowns_and_a_self_loop_refused(swarm, browser):
+    from playwright.sync_api import expect
+
+    def pick(label: str, value: str) -> None:
+        page.get_by_label(label, exact=True).click()
+        page.get_by_role("option", name=value, exact=True).click()
+
+    ring_wired(swarm)
+    page = open_page(browser, swarm.url)
+    try:
+        tab(page, "Topology")
+        pick("from j", "1")
+        pick("to i", "3")
+        page.get_by_role("button", name="Add edge").click()
+        wait_for(lambda: swarm.watch.wires() == RING | {(1, 3)}, timeout_s=10.0, what="1 -> 3 wired")
+        expect(page.get_by_text("Accepted: add edge 1 → 3").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        page.get_by_role("button", name="Remove edge").click()
+        wait_for(lambda: swarm.watch.wires() == RING, timeout_s=10.0, what="1 -> 3 unwired")
+        pick("to i", "1")
+        version = swarm.watch.version
+        page.get_by_role("button", name="Add edge").click()
+        expect(page.get_by_text("Refused: self loop on UAV 1").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        assert swarm.watch.wires() == RING and swarm.watch.version == version
+    finally:
+        page.close()
+        restore_scenario_graph(swarm)
