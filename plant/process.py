@@ -24,8 +24,9 @@ import json
 import signal
 import threading
 import time
+from array import array
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import msgspec
 import zenoh
@@ -47,7 +48,7 @@ STALE_S = 0.1
 START_TIMEOUT_S = 60.0
 
 
-def percentile(values: list[float], q: float) -> Optional[float]:
+def percentile(values: Sequence[float], q: float) -> Optional[float]:
     if not values:
         return None
     s = sorted(values)
@@ -74,7 +75,7 @@ class PlantNode:
         self.alive_agents: set[int] = set()
         self.newest_states: list[State] = []  # of the tick last published, for plant/states queries
         self.published_ns: dict[int, int] = {}  # tick -> time its states went out
-        self.latency_us: list[float] = []
+        self.latency_us = array("d")  # every tick's, 8 bytes each (a list of floats takes 4x that)
         self.counts = {"sent": 0, "received": 0, "malformed": 0, "late_ticks": 0, "failsafe_ticks": 0}
         self.stop = threading.Event()
         self.running = threading.Event()  # cleared while paused (lockstep)
