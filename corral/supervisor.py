@@ -41,7 +41,8 @@ import zenoh
 from corral import keys
 from corral.config import (Config, Edit, EditReply, Pause, Refused, Reset, SetOffset, apply_edit, apply_reset,
                            initial_config)
-from corral.messages import Codec, RunControl, StateSnapshot, Status
+from corral.messages import RunControl, Status
+from corral.plant_states import ask_states
 from corral.scenario import Scenario, load
 from corral.zenoh_config import DEFAULT_ENDPOINT, client_config
 
@@ -105,10 +106,8 @@ class Supervisor:
         self.config: Config = initial_config(self.scenario)
         self.positions: dict[int, tuple[float, float, float]] = {u.id: tuple(u.position) for u in self.scenario.uav}
         self.t_s = 0.0
-        self.codec = Codec()
         self.edit_decoder = msgspec.json.Decoder(Edit)
-        self.snapshot_decoder = msgspec.msgpack.Decoder(StateSnapshot)
-        self.edit_queue: "queue.Queue[Optional[zenoh.Query]]" = queue.Queue()
+        self.edit_queue: "queue.Queue[zenoh.Query]" = queue.Queue()
         self.malformed = 0
         self.alive: set[str] = set()
         self._next_status = 0.0
@@ -187,7 +186,8 @@ class Supervisor:
     def write_run_json(self) -> None:
         info = {
             "swarm": self.swarm, "scenario": str(self.scenario_path), "router": self.router, "clock": self.clock,
-            "links": "routed" if self.routed else "peer", "supervisor_pid": os.getpid(), "processes": [c.as_json() for c in self.children],
+            "links": "routed" if self.routed else "peer", "supervisor_pid": os.getpid(),
+            "processes": [c.as_json() for c in self.children],
             "recording": str(self.record) if self.record else None, "failures": self.failures,
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
         }
@@ -226,8 +226,6 @@ class Supervisor:
     def _edit_worker(self) -> None:
         while True:
             query = self.edit_queue.get()
-            if query is None:
-                return
             try:
                 reply = self.handle_edit(query.payload.to_bytes() if query.payload is not None else b"")
                 query.reply(keys.edit(self.swarm), msgspec.json.encode(reply))
@@ -237,20 +235,16 @@ class Supervisor:
                 query.drop()
 
     def _refresh_positions(self) -> None:
-        """The plant's newest state of every UAV into ``positions`` and ``t_s`` (kept as they
+        """The plant's current state of every UAV into ``positions`` and ``t_s`` (kept as they
         were if the plant does not answer within ``STATES_QUERY_S``)."""
-        for reply in self.session.get(keys.plant_states(self.swarm), timeout=STATES_QUERY_S):
-            if reply.ok is None:
-                continue
-            try:
-                snapshot = self.snapshot_decoder.decode(reply.ok.payload.to_bytes())
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                self.malformed += 1
-                continue
-            with self.lock:
-                for uid, st in zip(self.scenario.ids, snapshot.states):
-                    self.positions[uid] = st.pos_world_m
-                    self.t_s = max(self.t_s, st.t_s)
+        states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, on_malformed=self._count_malformed)
+        with self.lock:
+            for uid, st in zip(self.scenario.ids, states or ()):
+                self.positions[uid] = st.pos_world_m
+                self.t_s = max(self.t_s, st.t_s)
+
+    def _count_malformed(self) -> None:
+        self.malformed += 1
 
     def handle_edit(self, data: bytes) -> EditReply:
         try:

@@ -35,8 +35,9 @@ import zenoh
 from corral import keys
 from corral.config import Config, EdgeWeight
 from corral.edit import send
-from corral.messages import StateSnapshot, Status
-from corral.scenario import Scenario, ScenarioError, load
+from corral.messages import Status
+from corral.plant_states import ask_states
+from corral.scenario import ScenarioError, load
 from corral.zenoh_config import client_config
 from dashboard.app import DashboardApp
 from dashboard.state import DashboardModel
@@ -61,7 +62,7 @@ def load_presets(folder: Path, ids: list[int]) -> dict[str, tuple[EdgeWeight, ..
     return presets
 
 
-def subscribe(session: zenoh.Session, swarm: str, scenario: Scenario, model: DashboardModel) -> list:
+def subscribe(session: zenoh.Session, swarm: str, model: DashboardModel) -> list:
     """Declare every subscription that feeds ``model``; returns the handles (keep them)."""
     config_decoder = msgspec.msgpack.Decoder(Config)
     status_decoder = msgspec.msgpack.Decoder(Status)
@@ -104,7 +105,7 @@ def main(scenario_path: str, *, router: str, swarm: str, host: str = "127.0.0.1"
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     with zenoh.open(client_config(router)) as session:
-        subscriptions = subscribe(session, swarm, scenario, model)
+        subscriptions = subscribe(session, swarm, model)
         server = viser.ViserServer(host=host, port=port, label=f"corral · {scenario.name}", verbose=False)
         try:
             app = DashboardApp(server, scenario, send_edit=lambda edit: send(router, swarm, edit),
@@ -128,29 +129,22 @@ def main(scenario_path: str, *, router: str, swarm: str, host: str = "127.0.0.1"
 
 
 class StatePoller:
-    """One ``plant/states`` query: every UAV's newest state into the model (nothing if the
-    plant is not up or does not answer within ``STATES_QUERY_S``)."""
+    """One ``plant/states`` query a call: every UAV's current state into the model (nothing
+    if the plant is not up, does not answer within ``STATES_QUERY_S``, or is paused on a
+    tick already taken)."""
 
     def __init__(self, session: zenoh.Session, swarm: str, ids: list[int], model: DashboardModel) -> None:
-        self.session, self.key, self.ids, self.model = session, keys.plant_states(swarm), list(ids), model
-        self.decoder = msgspec.msgpack.Decoder(StateSnapshot)
+        self.session, self.swarm, self.ids, self.model = session, swarm, list(ids), model
         self.last_tick = -1
 
     def __call__(self) -> None:
-        for reply in self.session.get(self.key, timeout=STATES_QUERY_S):
-            if reply.ok is None:
-                continue
-            try:
-                snapshot = self.decoder.decode(reply.ok.payload.to_bytes())
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                self.model.on_malformed()
-                continue
-            if not snapshot.states or snapshot.states[0].tick == self.last_tick:
-                continue  # a paused run: the same tick again adds nothing
-            self.last_tick = snapshot.states[0].tick
-            now = time.monotonic()
-            for uid, state in zip(self.ids, snapshot.states):
-                self.model.on_state(uid, state, now)
+        states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, on_malformed=self.model.on_malformed)
+        if not states or states[0].tick == self.last_tick:
+            return
+        self.last_tick = states[0].tick
+        now = time.monotonic()
+        for uid, state in zip(self.ids, states):
+            self.model.on_state(uid, state, now)
 
 
 def _draw_loop(server: viser.ViserServer, app: DashboardApp, model: DashboardModel, stop: threading.Event,

@@ -2,7 +2,7 @@
 
 Reads   ``uav/<i>/cmd`` for every UAV, ``config``; liveliness ``alive/agent/*``.
 Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``.
-Answers ``plant/states`` (a queryable): the newest published state of every UAV.
+Answers ``plant/states`` (a queryable): the current state of every UAV (its tick's, paused or not).
 
 lockstep: publish every state of tick k, wait for every command answering tick k
   (re-sending the states every ``RESEND_S`` while some are missing, so a message lost at
@@ -73,7 +73,7 @@ class PlantNode:
         self.version = 0
         self.offsets = {u.id: u.offset for u in self.scenario.uav}
         self.alive_agents: set[int] = set()
-        self.newest_states: list[State] = []  # of the tick last published, for plant/states queries
+        self.newest_states: list[State] = []  # of the current tick, for plant/states queries
         self.published_ns: dict[int, int] = {}  # tick -> time its states went out
         self.latency_us = array("d")  # every tick's, 8 bytes each (a list of floats takes 4x that)
         self.counts = {"sent": 0, "received": 0, "malformed": 0, "late_ticks": 0, "failsafe_ticks": 0}
@@ -93,11 +93,12 @@ class PlantNode:
                 self.counts["malformed"] += 1
                 return
             with self.cond:
-                if uid not in self.latest or command.tick > self.latest[uid].tick:
+                latest = self.latest.get(uid)
+                if latest is None or command.tick > latest.tick:  # the first answer to its tick
                     sent = self.published_ns.get(command.tick)
                     if sent is not None:
                         self.latency_us.append((now - sent) / 1e3)
-                if uid not in self.latest or command.tick >= self.latest[uid].tick:
+                if latest is None or command.tick >= latest.tick:
                     self.latest[uid] = command
                 if not self.lockstep:
                     return
