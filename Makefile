@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 CHROMIUM := /usr/bin/chromium
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo lint test bench clean
 
 setup: $(STAMP) $(CHROMIUM)
 
@@ -29,7 +29,13 @@ demo: setup
 	mkdir -p runs
 	$(VENV)/bin/corral up topologies/paper-sim.toml --clock realtime --duration 3600 --run-dir runs/demo
 
-test: setup
+# ruff (lint and format) and the layers (import-linter's contracts in pyproject.toml)
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports
+
+test: lint
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 bench: setup

@@ -1,7 +1,7 @@
 """One UAV's controller: its reference state (3) and the loops (6)-(10), tick by tick.
 
 Shared by the in-process runner and the agent process, so both compute the same floats.
-Per tick k the caller does, in this order (the lockstep rule of DESIGN.md):
+Per tick k the caller does, in this order (the lockstep rule, docs/design.md#the-lockstep-rule):
 
     share_k = controller.share(state_k)               # depends on the own state only
     command_k = controller.command(state_k, shares)   # shares: in-neighbours' shares
@@ -13,7 +13,7 @@ With every agent using the same tick's shares, omega^T p-bar_d is conserved exac
 This is the hot path of every run (bench/law_speed.py measures it), so it is written
 for CPython: per-axis code unrolled, constants prepared at construction, the offset
 prepared when it is set (corral.offsets.sampler). agents.law and axis_kinematics stay
-the readable spec; :meth:`Controller.command` and :func:`agents.transform.kinematics_xyz`
+the readable spec; :meth:`Controller.command` and :func:`corral.transform.kinematics_xyz`
 say where their arithmetic differs from it (by rounding only).
 
 Pure: no I/O, no clocks.
@@ -22,16 +22,17 @@ Pure: no I/O, no clocks.
 from __future__ import annotations
 
 import math
-from typing import Mapping, Optional
+from collections.abc import Mapping
+from typing import Optional
 
 from agents import law
-from agents.law import GRAVITY_M_S2 as LAW_GRAVITY_M_S2
-from agents.transform import Box, Bounds, box_of, kinematics_xyz, pbar_of
 from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
-from corral.offsets import AnyOffset, Parts, offset_at, sampler
+from corral.offsets import AnyOffset, Parts, sampler
+from corral.prediction import initial_reference
 from corral.rotation import euler_and_rates, wrap_angle
-from corral.scenario import Control, Gains
-from plant.vehicle import GRAVITY_M_S2, VehicleParams
+from corral.scenario import Control, Gains, Scenario
+from corral.transform import Bounds, Span, kinematics_xyz, span_of
+from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
 
 Vec3 = tuple[float, float, float]
 PI, NEG_PI = math.pi, -math.pi
@@ -44,13 +45,13 @@ class Observation:
 
     __slots__ = ("tick", "t_s", "beta", "pbar", "pbar_dot", "c", "eta", "euler", "euler_rate")
 
-    def __init__(self, state: State, delta: Parts, boxes: tuple[Box, Box, Box]) -> None:
-        """``delta``: (Delta, Delta-dot, Delta-ddot) at the state's time; ``boxes``: the
-        bounds of each axis as :func:`agents.transform.box_of` gives them."""
+    def __init__(self, state: State, delta: Parts, spans: tuple[Span, Span, Span]) -> None:
+        """``delta``: (Delta, Delta-dot, Delta-ddot) at the state's time; ``spans``: the
+        bounds of each axis as :func:`corral.transform.span_of` gives them."""
         self.tick, self.t_s = state.tick, state.t_s
         # (2), (4) for x, y, z: axis_kinematics, unrolled
         self.beta, self.pbar, self.pbar_dot, self.c, self.eta = kinematics_xyz(
-            state.pos_world_m, state.vel_world_m_s, delta, boxes
+            state.pos_world_m, state.vel_world_m_s, delta, spans
         )
         # euler_from_quat, euler_rates_from_body
         self.euler, self.euler_rate = euler_and_rates(state.quat_wxyz, state.rate_body_rad_s)
@@ -92,7 +93,7 @@ class Controller:
         self._obs: Optional[Observation] = None
         self.missing_shares = 0  # neighbour shares that were not there when needed
         # Constants of the hot path, as plain floats and flags (same values as the spec's).
-        self._boxes = tuple(box_of(b) for b in bounds)
+        self._spans = tuple(span_of(b) for b in bounds)
         self._frozen = tuple(f is not None for f in self.fixed)  # axes with a fixed reference
         # (3a) freezes an axis while sum_j a_ij |..| <= dead band; -inf: never
         self._dead_band_m = control.dead_band_m if control.dead_band_m > 0.0 else -math.inf
@@ -127,14 +128,14 @@ class Controller:
     def observe(self, state: State) -> Observation:
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:
-            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._boxes)
+            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
         return obs
 
     def share(self, state: State) -> Share:
         """This UAV's share for the state's tick: p-bar, p-bar-dot, psi, psi-dot."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
-            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._boxes)
+            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
         return Share(obs.tick, obs.t_s, obs.pbar, obs.pbar_dot, obs.euler[2], obs.euler_rate[2])
 
     def command(self, state: State, shares: Mapping[int, Share]) -> Command:
@@ -148,7 +149,7 @@ class Controller:
         """
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
-            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._boxes)
+            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
         g, veh = self.gains, self.vehicle
         t_s = obs.t_s
         dt = 0.0 if self.t_last_s is None else t_s - self.t_last_s
@@ -211,7 +212,7 @@ class Controller:
         ex, ey, ez = obs.eta
         alx = (ax - ex - lpq * (px - pdx) - lq * (vx - rx)) / cx
         aly = (ay - ey - lpq * (py - pdy) - lq * (vy - ry)) / cy
-        alz = LAW_GRAVITY_M_S2 + (az - ez - lpq * (pz - pdz) - lq * (vz - rz)) / cz
+        alz = GRAVITY_M_S2 + (az - ez - lpq * (pz - pdz) - lq * (vz - rz)) / cz
         if alz < self._alpha_z_min_m_s2:
             alz = self._alpha_z_min_m_s2
         h2 = alx * alx + aly * aly
@@ -284,39 +285,19 @@ class Controller:
         return TorqueCommand(obs.tick, thrust, (tx, ty, tz))
 
 
-def initial_reference(position_m: Vec3, delta_m: Vec3, bounds: tuple[Bounds, Bounds, Bounds]) -> Vec3:
-    """The default p-bar_d(0): the transformed initial position."""
-    return tuple(pbar_of(position_m[k] - delta_m[k], bounds[k]) for k in range(3))  # type: ignore[return-value]
-
-
-def bounds_of(scenario) -> tuple[Bounds, Bounds, Bounds]:
-    """The box per axis, (lower, upper) or None."""
-    return tuple(scenario.box.axis(k) for k in range(3))  # type: ignore[return-value]
-
-
-def in_neighbours(scenario, uav_id: int) -> dict[int, float]:
-    """{j: a_ij} for every edge j -> uav_id."""
-    return {e.from_: e.weight for e in scenario.edge if e.to == uav_id}
-
-
-def from_scenario(scenario, index: int) -> Controller:
-    """The controller of ``scenario.uav[index]`` as the scenario file sets it up."""
-    from plant.vehicle import vehicle_params
-
+def from_scenario(scenario: Scenario, index: int) -> Controller:
+    """The controller of ``scenario.uav[index]`` as the scenario file sets it up
+    (configuration version 0: the file's in-neighbours and offset)."""
     uav = scenario.uav[index]
-    bounds = bounds_of(scenario)
-    pbar_d0 = uav.reference
-    if pbar_d0 is None:
-        pbar_d0 = initial_reference(uav.position, offset_at(uav.offset, 0.0).value, bounds)
     return Controller(
         uav.id,
         gains=scenario.gains_of(uav),
         control=scenario.control,
         vehicle=vehicle_params(scenario.vehicle),
-        bounds=bounds,
+        bounds=scenario.box.bounds,
         control_period_s=scenario.control_period_s,
-        pbar_d0=tuple(pbar_d0),
+        pbar_d0=initial_reference(scenario, uav),
         yaw_d0_rad=uav.yaw_reference,
         offset=uav.offset,
-        neighbours=in_neighbours(scenario, uav.id),
+        neighbours={e.from_: e.weight for e in scenario.edge if e.to == uav.id},
     )

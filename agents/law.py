@@ -20,18 +20,19 @@ Deviations from the paper, each needed on a real vehicle sampled at a finite rat
 - T is bounded by the motors' total thrust (the direction of alpha is kept).
 - K is bounded so that (K + lambda_gamma) * h <= ``attitude_gain_period_max`` at control
   period h: K grows with T^2 c-bar^2 and explodes near a wall, and a sampled loop with
-  K h > ~2 diverges (DESIGN.md). The paper's K is used whenever it is below the bound.
+  K h > ~2 diverges (docs/theory.md#attitude-gain-bound). The paper's K is used whenever it is below the bound.
 - gamma-dot_d and gamma-ddot_d of phi_d, theta_d come from :class:`CommandFilter`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 from corral.rotation import wrap_angle
+from corral.vehicle import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 Vec3 = tuple[float, float, float]
 
 
@@ -68,7 +69,9 @@ def reference_rates(
     return [k1 * rx, k1 * ry, k1 * rz], [k1 * ax, k1 * ay, k1 * az], [sx, sy, sz]
 
 
-def yaw_reference_rates(k2: float, yaw_rad: float, yaw_rate_rad_s: float, neighbours: Sequence[tuple[float, Neighbour]]) -> tuple[float, float]:
+def yaw_reference_rates(
+    k2: float, yaw_rad: float, yaw_rate_rad_s: float, neighbours: Sequence[tuple[float, Neighbour]]
+) -> tuple[float, float]:
     """(3b): (psi-dot_d, psi-ddot_d); yaw differences wrapped to [-pi, pi)."""
     rate = accel = 0.0
     for a, n in neighbours:
@@ -78,9 +81,18 @@ def yaw_reference_rates(k2: float, yaw_rad: float, yaw_rate_rad_s: float, neighb
 
 
 def virtual_control(
-    pbar: Vec3, pbar_dot: Vec3, c: Vec3, eta: Vec3,
-    pbar_d: Sequence[float], pbar_d_dot: Sequence[float], pbar_d_ddot: Sequence[float],
-    lambda_p: float, q_p: float, *, alpha_z_min_m_s2: float, tan_max_tilt: float = math.inf,
+    pbar: Vec3,
+    pbar_dot: Vec3,
+    c: Vec3,
+    eta: Vec3,
+    pbar_d: Sequence[float],
+    pbar_d_dot: Sequence[float],
+    pbar_d_ddot: Sequence[float],
+    lambda_p: float,
+    q_p: float,
+    *,
+    alpha_z_min_m_s2: float,
+    tan_max_tilt: float = math.inf,
 ) -> Vec3:
     """(6): alpha, m/s^2, with alpha_z bounded below by ``alpha_z_min_m_s2`` and the
     horizontal part scaled down so that alpha tilts at most atan(``tan_max_tilt``) from
@@ -119,15 +131,23 @@ def thrust_and_tilt(alpha: Vec3, yaw_d_rad: float, mass_kg: float, max_thrust_n:
     return (thrust if thrust < max_thrust_n else max_thrust_n), roll_d, pitch_d
 
 
-def attitude_gain(thrust_n: float, c_bar: float, mass_kg: float, lambda_gamma: float, q_p: float, q_gamma: float) -> float:
+def attitude_gain(
+    thrust_n: float, c_bar: float, mass_kg: float, lambda_gamma: float, q_p: float, q_gamma: float
+) -> float:
     """The paper's K = 9 T^2 c-bar^2 / (2 lambda_gamma^2 q_p m^2) + q_gamma, 1/s."""
     r = thrust_n * c_bar / (lambda_gamma * mass_kg)
     return 4.5 * r * r / q_p + q_gamma
 
 
 def torque(
-    euler: Vec3, euler_rate: Vec3, euler_d: Vec3, euler_d_rate: Vec3, euler_d_accel: Vec3,
-    gain: float, lambda_gamma: float, inertia_kg_m2: Vec3,
+    euler: Vec3,
+    euler_rate: Vec3,
+    euler_d: Vec3,
+    euler_d_rate: Vec3,
+    euler_d_accel: Vec3,
+    gain: float,
+    lambda_gamma: float,
+    inertia_kg_m2: Vec3,
 ) -> Vec3:
     """(10): tau = J (gamma-ddot_d - K s - lambda_gamma e-dot - f), N*m, with
     s = lambda_gamma e + e-dot and e = gamma - gamma_d (angles wrapped)."""

@@ -25,7 +25,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -38,23 +37,16 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 import zenoh  # noqa: E402
 
+from bench.swarm import start_up  # noqa: E402
+from commands.edit import send  # noqa: E402
 from corral import keys  # noqa: E402
-from corral.config import Pause  # noqa: E402
-from corral.edit import send  # noqa: E402
-from corral.messages import Codec  # noqa: E402
-from corral.zenoh_config import client_config  # noqa: E402
+from corral.codec import decoder  # noqa: E402
+from corral.messages import Pause, State  # noqa: E402
+from net.session import client_config, free_port  # noqa: E402
+from tests.procs import CHROMIUM, CHROMIUM_ARGS  # noqa: E402  (the flags the browser tests use)
 
 SCENARIO = ROOT / "topologies" / "paper-sim.toml"
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 TIMEOUT_S = 60.0
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def descendants(pid: int) -> list[int]:
@@ -66,7 +58,7 @@ def descendants(pid: int) -> list[int]:
                 stat = (entry / "stat").read_text()
             except OSError:
                 continue
-            ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+            ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
             children.setdefault(ppid, []).append(int(entry.name))
     out, todo = [], [pid]
     while todo:
@@ -106,14 +98,16 @@ class Listener:
 
     def __init__(self, router: str, swarm: str) -> None:
         self.session = zenoh.open(client_config(router))
-        self.codec = Codec()
+        self.decode_state = decoder(State)
         self.samples: list[tuple[float, float]] = []
         self.tokens: set[str] = set()
         self.session.declare_subscriber(keys.state(swarm, 1), self._on_state)
         self.session.liveliness().declare_subscriber(keys.alive(swarm, "*", "*"), self._on_token, history=True)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        self.samples.append((time.perf_counter(), self.codec.state.decode(sample.payload.to_bytes()).t_s))
+        state = self.decode_state(sample.payload.to_bytes())
+        if isinstance(state, State):  # else a Rejected: not a state, skipped
+            self.samples.append((time.perf_counter(), state.t_s))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr)
@@ -162,7 +156,7 @@ class BareClient:
                     try:
                         await asyncio.wait_for(ws.recv(), 0.2)
                         self.received += 1
-                    except asyncio.TimeoutError:
+                    except TimeoutError:
                         pass
 
         self.thread = threading.Thread(target=lambda: asyncio.run(run()), daemon=True)
@@ -173,14 +167,13 @@ class BareClient:
         self.thread.join(5)
 
 
-def one_run(with_dashboard: bool, duration_s: float, tmp: Path, browser, *, client: str = "chromium",
-            browser_niceness: int = 0) -> dict:
+def one_run(
+    with_dashboard: bool, duration_s: float, tmp: Path, browser, *, client: str = "chromium", browser_niceness: int = 0
+) -> dict:
     run_dir = tmp / f"run-{'dash' if with_dashboard else 'headless'}-{time.monotonic_ns()}"
     summary = run_dir / "summary.json"
     flags = ["--dashboard-port", str(free_port())] if with_dashboard else ["--headless"]
-    proc = subprocess.Popen([sys.executable, "-m", "corral", "up", str(SCENARIO), "--clock", "lockstep", "--duration",
-                             str(duration_s), "--run-dir", str(run_dir), "--summary", str(summary), *flags],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = start_up(SCENARIO, clock="lockstep", duration_s=duration_s, run_dir=run_dir, summary=summary, flags=flags)
     page = listener = None
     try:
         wait_until(lambda: (run_dir / "run.json").exists(), "run.json")
@@ -191,6 +184,7 @@ def one_run(with_dashboard: bool, duration_s: float, tmp: Path, browser, *, clie
         reply = send(router, swarm, Pause(True))
         assert reply is not None and reply.accepted, reply
         if with_dashboard:
+
             def url() -> str | None:
                 return json.loads((run_dir / "run.json").read_text()).get("dashboard_url")
 
@@ -215,7 +209,12 @@ def one_run(with_dashboard: bool, duration_s: float, tmp: Path, browser, *, clie
         samples = listener.samples[n_before:]
         (w0, t0), (w1, t1) = samples[0], samples[-1]
         plant = json.loads(summary.read_text())
-        return {"rtf": (t1 - t0) / (w1 - w0), "sim_s": t1 - t0, "wall_s": w1 - w0, "plant_rtf": plant["real_time_factor"]}
+        return {
+            "rtf": (t1 - t0) / (w1 - w0),
+            "sim_s": t1 - t0,
+            "wall_s": w1 - w0,
+            "plant_rtf": plant["real_time_factor"],
+        }
     finally:
         if page is not None:
             page.close()  # a Chromium page or the bare client
@@ -229,14 +228,23 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--json-only", action="store_true")
-    ap.add_argument("--client", choices=("chromium", "bare", "none"), default="chromium",
-                    help="who opens the dashboard: headless Chromium (default), a bare websocket client that "
-                         "draws nothing, or nobody (diagnosis)")
+    ap.add_argument(
+        "--client",
+        choices=("chromium", "bare", "none"),
+        default="chromium",
+        help="who opens the dashboard: headless Chromium (default), a bare websocket client that "
+        "draws nothing, or nobody (diagnosis)",
+    )
     ap.add_argument("--viewport", default="1280x800", metavar="WxH", help="browser window, CSS px (default 1280x800)")
     ap.add_argument("--scale", type=float, default=1.0, help="device scale factor of the page (default 1)")
-    ap.add_argument("--browser-nice", type=int, default=0, metavar="N",
-                    help="diagnosis: run Chromium's threads at this niceness, 20 meaning SCHED_IDLE (its WebGL is "
-                         "software-rendered on the same CPUs as the swarm)")
+    ap.add_argument(
+        "--browser-nice",
+        type=int,
+        default=0,
+        metavar="N",
+        help="diagnosis: run Chromium's threads at this niceness, 20 meaning SCHED_IDLE (its WebGL is "
+        "software-rendered on the same CPUs as the swarm)",
+    )
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -245,25 +253,48 @@ def main() -> int:
     runs: dict[str, list[dict]] = {"headless": [], "dashboard": []}
     with tempfile.TemporaryDirectory() as tmp_name, sync_playwright() as pw:
         tmp = Path(tmp_name)
-        browser = pw.chromium.launch_persistent_context(str(tmp / "chromium"), executable_path=CHROMIUM, headless=True,
-                                                        args=CHROMIUM_ARGS, viewport={"width": width, "height": height},
-                                                        device_scale_factor=args.scale)
+        browser = pw.chromium.launch_persistent_context(
+            str(tmp / "chromium"),
+            executable_path=CHROMIUM,
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": width, "height": height},
+            device_scale_factor=args.scale,
+        )
         try:
             for _ in range(args.repeats):
                 runs["headless"].append(one_run(False, args.duration, tmp, browser))
-                runs["dashboard"].append(one_run(True, args.duration, tmp, browser, client=args.client,
-                                                   browser_niceness=args.browser_nice))
+                runs["dashboard"].append(
+                    one_run(True, args.duration, tmp, browser, client=args.client, browser_niceness=args.browser_nice)
+                )
         finally:
             browser.close()
     med = {k: statistics.median(r["rtf"] for r in v) for k, v in runs.items()}
     ratio = med["dashboard"] / med["headless"]
-    print(json.dumps({"bench": "dashboard_speed", "scenario": SCENARIO.stem, "clock": "lockstep", "sim_s": args.duration,
-                      "client": args.client, "browser_nice": args.browser_nice, "viewport": args.viewport,
-                      "repeats": args.repeats, "rtf_headless": med["headless"], "rtf_dashboard": med["dashboard"],
-                      "ratio_dashboard_over_headless": ratio, "slowdown_pct": (1.0 - ratio) * 100.0, "runs": runs}))
+    print(
+        json.dumps(
+            {
+                "bench": "dashboard_speed",
+                "scenario": SCENARIO.stem,
+                "clock": "lockstep",
+                "sim_s": args.duration,
+                "client": args.client,
+                "browser_nice": args.browser_nice,
+                "viewport": args.viewport,
+                "repeats": args.repeats,
+                "rtf_headless": med["headless"],
+                "rtf_dashboard": med["dashboard"],
+                "ratio_dashboard_over_headless": ratio,
+                "slowdown_pct": (1.0 - ratio) * 100.0,
+                "runs": runs,
+            }
+        )
+    )
     if not args.json_only:
-        print(f"\nlockstep {SCENARIO.stem}, {args.duration:g} s simulated, median of {args.repeats}, dashboard opened by "
-              f"{args.client} (RTF from the resume after the page connected to the end)")
+        print(
+            f"\nlockstep {SCENARIO.stem}, {args.duration:g} s simulated, median of {args.repeats}, dashboard opened by "
+            f"{args.client} (RTF from the resume after the page connected to the end)"
+        )
         print(f"{'mode':>10} {'RTF runs':>26} {'median':>8} {'plant RTF (incl. start, pause)':>32}")
         for k, v in runs.items():
             each = " ".join(f"{r['rtf']:.2f}" for r in v)

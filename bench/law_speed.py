@@ -27,15 +27,18 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import msgspec
 
-from agents.controller import from_scenario
-from corral.messages import State
-from corral.scenario import load
-from plant.ideal import IdealPlant
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from agents.controller import from_scenario  # noqa: E402
+from bench.table import print_table  # noqa: E402
+from corral.messages import State  # noqa: E402
+from corral.scenario import load  # noqa: E402
+from plant.ideal import IdealPlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIOS = ["topologies/paper-sim.toml", "topologies/paper-experiment.toml"]
@@ -122,9 +125,7 @@ def main(scenarios: list[str], warmup: int, ticks: int, repeats: int) -> list[di
         print(json.dumps(row), flush=True)
         rows.append(row)
     columns = ("scenario", "mode", "n_uav", "us_per_uav_tick", "us_min", "us_max", "share_us", "command_us")
-    print("\n" + " ".join(f"{c:>16}" for c in columns))
-    for r in rows:
-        print(" ".join(f"{r[c]!s:>16}" for c in columns))
+    print_table("the law per UAV tick", rows, " | ".join(columns))
     return rows
 
 

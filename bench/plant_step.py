@@ -15,20 +15,23 @@ import json
 import math
 import os
 import platform
+import sys
 import time
+from pathlib import Path
 
 import mujoco
 
-from corral.messages import AttitudeCommand, TorqueCommand
-from corral.scenario import decode
-from plant.mujoco_plant import MujocoPlant
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from bench.table import print_table  # noqa: E402
+from corral.messages import AttitudeCommand, TorqueCommand  # noqa: E402
+from corral.scenario import decode  # noqa: E402
+from plant.mujoco_plant import MujocoPlant  # noqa: E402
 
 
 def scenario_text(n_uav: int, mode: str) -> str:
     side = math.ceil(math.sqrt(n_uav))
     uavs = "".join(
-        f"[[uav]]\nid = {k + 1}\nposition = [{0.5 * (k % side)}, {0.5 * (k // side)}, 1.0]\n"
-        for k in range(n_uav)
+        f"[[uav]]\nid = {k + 1}\nposition = [{0.5 * (k % side)}, {0.5 * (k // side)}, 1.0]\n" for k in range(n_uav)
     )
     clock = "[clock]\nphysics_dt_s = 0.001\ncontrol_rate_hz = 250.0\n"
     return f'name = "bench"\n{clock}[control]\nmode = "{mode}"\n{uavs}'
@@ -74,8 +77,10 @@ def measure(n_uav: int, mode: str, integrator: str, ticks: int) -> dict:
 
 
 def main(n_values: list[int], ticks: int, integrators: list[str]) -> list[dict]:
-    print(json.dumps({"python": platform.python_version(), "mujoco": mujoco.__version__,
-                      "cpus": os.cpu_count()}), flush=True)
+    print(
+        json.dumps({"python": platform.python_version(), "mujoco": mujoco.__version__, "cpus": os.cpu_count()}),
+        flush=True,
+    )
     rows = []
     for integrator in integrators:
         for mode in ("torque", "attitude"):
@@ -84,9 +89,7 @@ def main(n_values: list[int], ticks: int, integrators: list[str]) -> list[dict]:
                 print(json.dumps(row), flush=True)
                 rows.append(row)
     columns = ("integrator", "mode", "n_uav", "tick_us_p50", "tick_us_p90", "step_us_p50")
-    print("\n" + " ".join(f"{c:>12}" for c in columns))
-    for r in rows:
-        print(" ".join(f"{r[c]!s:>12}" for c in columns))
+    print_table("the MuJoCo plant per tick", rows, " | ".join(columns))
     return rows
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
@@ -28,7 +27,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from bench.swarm import swarm_toml  # noqa: E402
+from bench.swarm import run_sim, start_up, swarm_toml  # noqa: E402
+from bench.table import print_table  # noqa: E402
 from corral.scenario import load  # noqa: E402
 
 LOCKSTEP_S = {4: 10.0, 8: 5.0, 16: 4.0, 32: 2.0, 64: 2.0}
@@ -57,11 +57,7 @@ def rss_kb(pid: int) -> int | None:
 def run_up(path: Path, clock: str, duration_s: float, tmp: Path) -> tuple[dict, list[int]]:
     run_dir = tmp / f"run-{path.stem}-{clock}-{time.monotonic_ns()}"
     summary = run_dir / "summary.json"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "corral", "up", str(path), "--headless", "--clock", clock, "--duration", str(duration_s),
-         "--run-dir", str(run_dir), "--summary", str(summary)],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
+    proc = start_up(path, clock=clock, duration_s=duration_s, run_dir=run_dir, summary=summary, flags=["--headless"])
     peaks: dict[int, int] = {}
     done = threading.Event()
 
@@ -89,11 +85,8 @@ def run_up(path: Path, clock: str, duration_s: float, tmp: Path) -> tuple[dict, 
     return json.loads(summary.read_text()), list(peaks.values())
 
 
-def run_sim(path: Path, duration_s: float, tmp: Path) -> dict:
-    summary = tmp / f"sim-{path.stem}.json"
-    subprocess.run([sys.executable, "-m", "corral", "sim", str(path), "--duration", str(duration_s), "--summary", str(summary),
-                    "--quiet"], cwd=ROOT, check=True, capture_output=True)
-    return json.loads(summary.read_text())
+def sim_summary(path: Path, duration_s: float, tmp: Path) -> dict:
+    return run_sim(path, duration_s=duration_s, summary=tmp / f"sim-{path.stem}.json")
 
 
 def main() -> int:
@@ -111,30 +104,50 @@ def main() -> int:
             path = scenario_path(n, tmp)
             duration = LOCKSTEP_S.get(n, 2.0)
             up, rss = run_up(path, "lockstep", duration, tmp)
-            sim = run_sim(path, duration, tmp)
-            rows.append({
-                "n_uav": n, "sim_s": duration, "up_rtf": up["real_time_factor"], "sim_rtf": sim["real_time_factor"],
-                "wall_ratio_up_over_sim": up["wall_time_s"] / sim["wall_time_s"],
-                "agent_rss_mb_median": statistics.median(rss) / 1024 if rss else None,
-                "up_final_spread_m": up["final_spread_m"], "sim_final_spread_m": sim["final_spread_m"],
-            })
+            sim = sim_summary(path, duration, tmp)
+            rows.append(
+                {
+                    "n_uav": n,
+                    "sim_s": duration,
+                    "up_rtf": up["real_time_factor"],
+                    "sim_rtf": sim["real_time_factor"],
+                    "wall_ratio_up_over_sim": up["wall_time_s"] / sim["wall_time_s"],
+                    "agent_rss_mb_median": statistics.median(rss) / 1024 if rss else None,
+                    "up_final_spread_m": up["final_spread_m"],
+                    "sim_final_spread_m": sim["final_spread_m"],
+                }
+            )
         for n in [int(x) for x in args.latency_sizes.split(",")]:
             up, _ = run_up(scenario_path(n, tmp), "realtime", REALTIME_S, tmp)
             lat = up["control_latency_us"]
-            latency.append({"n_uav": n, "p50_us": lat["p50"], "p99_us": lat["p99"], "samples": lat["n"],
-                            "real_time_factor": up["real_time_factor"], "failsafe_ticks": up["processes"]["plant"]["failsafe_ticks"]})
-    print(json.dumps({"bench": "runtime", "control_rate_hz": paper.clock.control_rate_hz,
-                      "physics_dt_s": paper.clock.physics_dt_s, "lockstep": rows, "realtime": latency}))
+            latency.append(
+                {
+                    "n_uav": n,
+                    "p50_us": lat["p50"],
+                    "p99_us": lat["p99"],
+                    "samples": lat["n"],
+                    "real_time_factor": up["real_time_factor"],
+                    "failsafe_ticks": up["processes"]["plant"]["failsafe_ticks"],
+                }
+            )
+    print(
+        json.dumps(
+            {
+                "bench": "runtime",
+                "control_rate_hz": paper.clock.control_rate_hz,
+                "physics_dt_s": paper.clock.physics_dt_s,
+                "lockstep": rows,
+                "realtime": latency,
+            }
+        )
+    )
     if not args.json_only:
-        print(f"\nlockstep, MuJoCo, {paper.clock.control_rate_hz:g} Hz control, {paper.clock.physics_dt_s * 1e3:g} ms physics")
-        print(f"{'N':>4} {'sim s':>6} {'up RTF':>8} {'sim RTF':>8} {'up/sim wall':>12} {'agent RSS MB':>13}")
-        for r in rows:
-            rss = f"{r['agent_rss_mb_median']:.1f}" if r["agent_rss_mb_median"] else "-"
-            print(f"{r['n_uav']:>4} {r['sim_s']:>6g} {r['up_rtf']:>7.2f}x {r['sim_rtf']:>7.2f}x {r['wall_ratio_up_over_sim']:>12.2f} {rss:>13}")
-        print(f"\nrealtime control latency ({REALTIME_S:g} s runs)")
-        print(f"{'N':>4} {'p50 us':>9} {'p99 us':>9} {'samples':>8} {'failsafe ticks':>15}")
-        for r in latency:
-            print(f"{r['n_uav']:>4} {r['p50_us']:>9.0f} {r['p99_us']:>9.0f} {r['samples']:>8} {r['failsafe_ticks']:>15}")
+        rates = f"{paper.clock.control_rate_hz:g} Hz control, {paper.clock.physics_dt_s * 1e3:g} ms physics"
+        columns = "N=n_uav:d | sim s=sim_s:g | up RTF=up_rtf:.2f | sim RTF=sim_rtf:.2f"
+        columns += " | up/sim wall=wall_ratio_up_over_sim:.2f | agent RSS MB=agent_rss_mb_median:.1f"
+        print_table(f"lockstep, MuJoCo, {rates}", rows, columns)
+        columns = "N=n_uav:d | p50 us=p50_us:.0f | p99 us=p99_us:.0f | samples:d | failsafe ticks=failsafe_ticks:d"
+        print_table(f"realtime control latency ({REALTIME_S:g} s runs)", latency, columns)
     return 0
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -22,7 +21,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from bench.swarm import swarm_toml  # noqa: E402
+from bench.swarm import run_sim, swarm_toml  # noqa: E402
+from bench.table import print_table  # noqa: E402
 from corral.scenario import load  # noqa: E402
 
 CASES = [(4, "paper-sim", 10.0), (16, "bench", 5.0), (64, "bench", 2.0)]  # (N, source, simulated s)
@@ -32,13 +32,8 @@ def one_run(path: Path, plant: str, duration_s: float) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         summary = Path(tmp) / "s.json"
         t0 = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "corral", "sim", str(path), "--plant", plant, "--duration", str(duration_s),
-             "--summary", str(summary), "--quiet"],
-            check=True, cwd=ROOT, capture_output=True,
-        )
-        wall = time.perf_counter() - t0
-        return json.loads(summary.read_text())["real_time_factor"], wall
+        rtf = run_sim(path, plant=plant, duration_s=duration_s, summary=summary)["real_time_factor"]
+        return rtf, time.perf_counter() - t0
 
 
 def main() -> int:
@@ -54,22 +49,29 @@ def main() -> int:
                 path = ROOT / "topologies" / "paper-sim.toml"
             else:
                 path = Path(tmp) / f"bench-{n}.toml"
-                path.write_text(swarm_toml(n, physics_dt_s=paper.clock.physics_dt_s, control_rate_hz=paper.clock.control_rate_hz))
+                path.write_text(
+                    swarm_toml(n, physics_dt_s=paper.clock.physics_dt_s, control_rate_hz=paper.clock.control_rate_hz)
+                )
             for plant in ("mujoco", "ideal"):
                 runs = [one_run(path, plant, duration) for _ in range(args.repeats)]
-                rows.append({
-                    "n_uav": n, "plant": plant, "scenario": path.stem, "sim_s": duration,
-                    "control_rate_hz": paper.clock.control_rate_hz, "physics_dt_s": paper.clock.physics_dt_s,
-                    "real_time_factor_median": statistics.median(r for r, _ in runs),
-                    "real_time_factors": [r for r, _ in runs],
-                    "command_wall_s_median": statistics.median(w for _, w in runs),
-                })
+                rows.append(
+                    {
+                        "n_uav": n,
+                        "plant": plant,
+                        "scenario": path.stem,
+                        "sim_s": duration,
+                        "control_rate_hz": paper.clock.control_rate_hz,
+                        "physics_dt_s": paper.clock.physics_dt_s,
+                        "real_time_factor_median": statistics.median(r for r, _ in runs),
+                        "real_time_factors": [r for r, _ in runs],
+                        "command_wall_s_median": statistics.median(w for _, w in runs),
+                    }
+                )
     print(json.dumps({"bench": "sim_speed", "repeats": args.repeats, "rows": rows}))
     if not args.json_only:
-        print(f"\ncorral sim, lockstep, {paper.clock.control_rate_hz:g} Hz control, {paper.clock.physics_dt_s * 1e3:g} ms physics")
-        print(f"{'N':>4} {'plant':>7} {'scenario':>10} {'sim s':>6} {'RTF (median)':>13} {'command wall s':>15}")
-        for r in rows:
-            print(f"{r['n_uav']:>4} {r['plant']:>7} {r['scenario']:>10} {r['sim_s']:>6g} {r['real_time_factor_median']:>12.1f}x {r['command_wall_s_median']:>15.2f}")
+        rates = f"{paper.clock.control_rate_hz:g} Hz control, {paper.clock.physics_dt_s * 1e3:g} ms physics"
+        columns = "N=n_uav:d | plant | scenario | sim s=sim_s:g | RTF (median)=real_time_factor_median:.1f"
+        print_table(f"corral sim, lockstep, {rates}", rows, columns + " | command wall s=command_wall_s_median:.2f")
     return 0
 
 

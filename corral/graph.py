@@ -13,7 +13,8 @@ only, does not load it (13 MB of resident memory per agent).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple, Optional, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple, Optional
 
 if TYPE_CHECKING:
     import numpy as np
@@ -24,7 +25,7 @@ class Graph(NamedTuple):
     edges: tuple[tuple[int, int, float], ...]  # (from j, to i, weight a_ij)
 
     @classmethod
-    def of(cls, ids: Sequence[int], edges: Sequence[tuple[int, int, float]]) -> "Graph":
+    def of(cls, ids: Sequence[int], edges: Sequence[tuple[int, int, float]]) -> Graph:
         return cls(tuple(ids), tuple((int(j), int(i), float(w)) for j, i, w in edges))
 
 

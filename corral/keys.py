@@ -66,6 +66,42 @@ def wire(swarm: str, from_id: int | str, to_id: int | str) -> str:
     return f"{ROOT}/{swarm}/wire/{from_id}/{to_id}"
 
 
+def everything(swarm: str) -> str:
+    """Every key of the swarm (the recorder's subscription)."""
+    return f"{ROOT}/{swarm}/**"
+
+
+def relative(swarm: str, key: str) -> str:
+    """``key`` without its ``corral/<swarm>/`` prefix (liveliness token names)."""
+    return key.removeprefix(f"{ROOT}/{swarm}/")
+
+
+def split(key: str) -> tuple[str, str] | None:
+    """(swarm, the rest) of a ``corral/<swarm>/...`` key, else None."""
+    root, _, rest = key.partition("/")
+    swarm, _, rest = rest.partition("/")
+    return (swarm, rest) if root == ROOT and swarm and rest else None
+
+
+def parse_alive(name: str) -> tuple[str, str] | None:
+    """(role, id) of an ``alive/<role>/<id>`` token (full key or relative name), else None."""
+    parts = name.split("/")
+    if len(parts) >= 3 and parts[-3] == "alive":
+        return parts[-2], parts[-1]
+    return None
+
+
+def parse_wire(name: str) -> tuple[int, int] | None:
+    """(from j, to i) of a ``wire/<j>/<i>`` token (full key or relative name), else None."""
+    parts = name.split("/")
+    if len(parts) >= 3 and parts[-3] == "wire":
+        try:
+            return int(parts[-2]), int(parts[-1])
+        except ValueError:
+            return None
+    return None
+
+
 def parse_uav_key(key: str) -> tuple[str, int, str] | None:
     """(swarm, uav id, kind) of a ``corral/<swarm>/uav/<i>/<kind>`` key, else None."""
     parts = key.split("/")

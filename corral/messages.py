@@ -17,9 +17,11 @@ frame is x forward, y left, z up (thrust along +z body). Euler angles are Z-Y-X
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Optional, Union
 
 import msgspec
+
+from corral.offsets import CircleOffset, ConstantOffset, Offset
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -92,24 +94,100 @@ class RunControl(msgspec.Struct, frozen=True):
 
     paused: bool
 
+
+# -- the live configuration (key ``config``) and its edits (queryable ``config/edit``) ------
+
+DEFAULT_TRANSITION_S = 2.0  # s, how long an offset edit blends from the old offset to the new
+
+
+class EdgeWeight(msgspec.Struct, frozen=True, array_like=True):
+    from_id: int
+    to_id: int
+    weight: float
+
+
+class OffsetTransition(msgspec.Struct, frozen=True, tag="transition", tag_field="kind"):
+    """From ``old`` to ``new`` over ``duration_s``, starting when the version is adopted."""
+
+    old: Optional[Offset]
+    new: Optional[Offset]
+    duration_s: float
+
+
+ConfigOffset = Union[CircleOffset, ConstantOffset, OffsetTransition, None]
+
+
+class Config(msgspec.Struct, frozen=True):
+    """One version of the swarm's live configuration (key ``config``)."""
+
+    version: int
+    edges: tuple[EdgeWeight, ...]
+    offsets: dict[int, ConfigOffset]  # UAV id -> offset (None: no offset)
+    forced: bool = False  # accepted with force: may lack a spanning tree
+
+
+class AddEdge(msgspec.Struct, frozen=True, tag="add_edge"):
+    from_id: int
+    to_id: int
+    weight: float = 1.0
+    force: bool = False
+
+
+class RemoveEdge(msgspec.Struct, frozen=True, tag="remove_edge"):
+    from_id: int
+    to_id: int
+    force: bool = False
+
+
+class SetWeight(msgspec.Struct, frozen=True, tag="set_weight"):
+    from_id: int
+    to_id: int
+    weight: float
+    force: bool = False
+
+
+class SetOffset(msgspec.Struct, frozen=True, tag="set_offset"):
+    """New offsets for some UAVs (id -> offset, None removes it)."""
+
+    offsets: dict[int, Optional[Offset]]
+    transition_s: float = DEFAULT_TRANSITION_S
+    force: bool = False
+
+
+class SetEdges(msgspec.Struct, frozen=True, tag="set_edges"):
+    """Replace the whole graph (a preset topology)."""
+
+    edges: tuple[EdgeWeight, ...]
+    force: bool = False
+
+
+class Reset(msgspec.Struct, frozen=True, tag="reset"):
+    """Back to the scenario file's graph and offsets (offsets through a transition)."""
+
+    transition_s: float = DEFAULT_TRANSITION_S
+    force: bool = False
+
+
+class Pause(msgspec.Struct, frozen=True, tag="pause"):
+    """Hold (paused=True) or release the lockstep clock; not a configuration change."""
+
+    paused: bool = True
+
+
+Edit = Union[AddEdge, RemoveEdge, SetWeight, SetOffset, SetEdges, Reset, Pause]
+
+
+class EditReply(msgspec.Struct, frozen=True):
+    accepted: bool
+    reason: str  # why not, or what was done
+    version: int  # the version in force after the edit
+
+
 MESSAGE_TYPES: dict[str, type] = {
     "state": State,
     "share": Share,
     "cmd": Command,  # type: ignore[dict-item]
 }
-
-
-class Codec:
-    """Encoder and decoders built once per process (msgspec's recommended use)."""
-
-    def __init__(self) -> None:
-        self.encoder = msgspec.msgpack.Encoder()
-        self.state = msgspec.msgpack.Decoder(State)
-        self.share = msgspec.msgpack.Decoder(Share)
-        self.command = msgspec.msgpack.Decoder(Command)
-
-    def encode(self, message: msgspec.Struct) -> bytes:
-        return self.encoder.encode(message)
 
 
 def json_schema(kind: str) -> bytes:

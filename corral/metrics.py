@@ -5,13 +5,14 @@
   (None if the last tick is not below it).
 - margin = min over UAVs and bounded axes of the distance of beta to the box (m);
   a violation is a tick whose margin is <= 0.
-Pure: no I/O.
+The summary takes them as :class:`corral.summary.Outcome`. Pure: no I/O.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Optional
 
 from corral.rotation import wrap_angle
 
@@ -63,7 +64,9 @@ class SwarmMetrics:
         self.final_yaw_spread_rad = math.inf
         self.final_mean_beta_m: Vec3 = (math.nan, math.nan, math.nan)
 
-    def observe(self, t_s: float, betas: Sequence[Sequence[float]], yaws: Sequence[float]) -> tuple[float, Optional[float]]:
+    def observe(
+        self, t_s: float, betas: Sequence[Sequence[float]], yaws: Sequence[float]
+    ) -> tuple[float, Optional[float]]:
         """Take one tick; return (spread, margin) of it."""
         s = spread(betas)
         m = margin(betas, self.bounds)
@@ -87,13 +90,3 @@ class SwarmMetrics:
     @property
     def time_to_consensus_s(self) -> Optional[float]:
         return self.settled_since_s
-
-    def summary(self) -> dict[str, Any]:
-        return {
-            "final_spread_m": self.final_spread_m,
-            "final_yaw_spread_rad": self.final_yaw_spread_rad,
-            "final_consensus_beta_m": list(self.final_mean_beta_m),
-            "time_to_consensus_s": self.time_to_consensus_s,
-            "min_margin_m": self.min_margin_m,
-            "violations": self.violations,
-        }

@@ -1,7 +1,8 @@
 """Formation offsets Delta_i(t) with their first and second time derivatives.
 
 The law needs Delta, Delta-dot and Delta-ddot (eta in (4) uses Delta-ddot). Offsets are
-the scenario's ``CircleOffset`` / ``ConstantOffset`` Structs, or a :class:`Transition`
+the Structs ``CircleOffset`` / ``ConstantOffset`` (defined here: the ``offset`` of a
+scenario's ``[[uav]]``, and of offset edits), or a :class:`Transition`
 between two of them (a live offset edit), which blends with a quintic smoothstep so that
 Delta-dot and Delta-ddot stay continuous. :func:`offset_at` gives one sample;
 :func:`sampler` prepares an offset once and gives the same numbers as a function of t
@@ -11,12 +12,35 @@ Delta-dot and Delta-ddot stay continuous. :func:`offset_at` gives one sample;
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple, Optional, Union
+from collections.abc import Callable
+from typing import NamedTuple, Optional, Union
 
-from corral.scenario import CircleOffset, ConstantOffset, Offset
+import msgspec
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+class CircleOffset(
+    msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True, tag="circle", tag_field="kind"
+):
+    """Delta = radius * [cos th, sin th, 0] + center, th = phase + rate * t."""
+
+    radius: float  # m
+    rate: float = 0.0  # rad/s (negative turns clockwise seen from above)
+    phase: float = 0.0  # rad
+    center: Vec3 = (0.0, 0.0, 0.0)  # m
+
+
+class ConstantOffset(
+    msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True, tag="constant", tag_field="kind"
+):
+    """Delta = value, constant."""
+
+    value: Vec3  # m
+
+
+Offset = Union[CircleOffset, ConstantOffset]
 
 
 class OffsetSample(NamedTuple):
@@ -28,8 +52,8 @@ class OffsetSample(NamedTuple):
 class Transition(NamedTuple):
     """From ``old`` to ``new`` over [start_s, start_s + duration_s] (quintic smoothstep)."""
 
-    old: "AnyOffset"
-    new: "AnyOffset"
+    old: AnyOffset
+    new: AnyOffset
     start_s: float
     duration_s: float
 
@@ -58,9 +82,7 @@ def offset_at(offset: AnyOffset, t_s: float) -> OffsetSample:
         c, s = math.cos(th), math.sin(th)
         cx, cy, cz = offset.center
         return OffsetSample(
-            (cx + r * c, cy + r * s, cz),
-            (-r * w * s, r * w * c, 0.0),
-            (-r * w * w * c, -r * w * w * s, 0.0),
+            (cx + r * c, cy + r * s, cz), (-r * w * s, r * w * c, 0.0), (-r * w * w * c, -r * w * w * s, 0.0)
         )
     if isinstance(offset, ConstantOffset):
         return OffsetSample(tuple(offset.value), ZERO, ZERO)  # type: ignore[arg-type]
@@ -78,7 +100,10 @@ def offset_at(offset: AnyOffset, t_s: float) -> OffsetSample:
         value = tuple(a.value[k] + s * (b.value[k] - a.value[k]) for k in range(3))
         rate = tuple(a.rate[k] + s * (b.rate[k] - a.rate[k]) + ds * (b.value[k] - a.value[k]) for k in range(3))
         accel = tuple(
-            a.accel[k] + s * (b.accel[k] - a.accel[k]) + 2.0 * ds * (b.rate[k] - a.rate[k]) + dds * (b.value[k] - a.value[k])
+            a.accel[k]
+            + s * (b.accel[k] - a.accel[k])
+            + 2.0 * ds * (b.rate[k] - a.rate[k])
+            + dds * (b.value[k] - a.value[k])
             for k in range(3)
         )
         return OffsetSample(value, rate, accel)  # type: ignore[arg-type]
@@ -117,4 +142,13 @@ def settled(offset: AnyOffset, t_s: float) -> Optional[Offset]:
     return offset  # type: ignore[return-value]
 
 
-__all__ = ["OffsetSample", "Transition", "AnyOffset", "offset_at", "sampler", "settled", "CircleOffset", "ConstantOffset"]
+__all__ = [
+    "OffsetSample",
+    "Transition",
+    "AnyOffset",
+    "offset_at",
+    "sampler",
+    "settled",
+    "CircleOffset",
+    "ConstantOffset",
+]

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal, Optional, Union
+from typing import Literal, Optional
 
 import msgspec
+
+from corral.offsets import CircleOffset, Offset, offset_at
 
 Vec3 = tuple[float, float, float]
 Interval = tuple[float, float]
@@ -38,8 +40,8 @@ class Clock(_Strict):
     """Rates. The control period must be a whole number of physics steps.
 
     100 Hz is the rate of an offboard Crazyflie position loop; with the attitude gain
-    bounded by (K + lambda_gamma) h <= 0.5 the law is stable there (DESIGN.md warns that the
-    paper's unbounded K diverges even at 250 Hz). 2 ms is MuJoCo's default step."""
+    bounded by (K + lambda_gamma) h <= 0.5 the law is stable there (the paper's unbounded K
+    diverges even at 250 Hz: docs/theory.md#attitude-gain-bound). 2 ms is MuJoCo's default step."""
 
     physics_dt_s: float = 0.002  # MuJoCo / ideal-model integration step, s
     control_rate_hz: float = 100.0  # rate of states, shares and commands, Hz
@@ -54,6 +56,11 @@ class Box(_Strict):
 
     def axis(self, index: int) -> Optional[Interval]:
         return (self.x, self.y, self.z)[index]
+
+    @property
+    def bounds(self) -> tuple[Optional[Interval], Optional[Interval], Optional[Interval]]:
+        """(x, y, z): each axis' (lower, upper) in m, or None where unbounded."""
+        return self.x, self.y, self.z
 
 
 class Gains(_Strict):
@@ -116,24 +123,6 @@ class Vehicle(_Strict):
     arm_m: Optional[float] = None  # centre to motor, per axis of the X (motor at (+-a, +-a))
     max_thrust_per_motor_n: Optional[float] = None
     yaw_torque_per_thrust_m: Optional[float] = None
-
-
-class CircleOffset(_Strict, tag="circle", tag_field="kind"):
-    """Delta = radius * [cos th, sin th, 0] + center, th = phase + rate * t."""
-
-    radius: float  # m
-    rate: float = 0.0  # rad/s (negative turns clockwise seen from above)
-    phase: float = 0.0  # rad
-    center: Vec3 = (0.0, 0.0, 0.0)  # m
-
-
-class ConstantOffset(_Strict, tag="constant", tag_field="kind"):
-    """Delta = value, constant."""
-
-    value: Vec3  # m
-
-
-Offset = Union[CircleOffset, ConstantOffset]
 
 
 class Uav(_Strict):
@@ -235,8 +224,6 @@ def _positive(value: float, field: str, source: str) -> None:
 
 def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
     """Check what the types cannot; raise :class:`ScenarioError` at the first problem."""
-    from corral.offsets import offset_at  # pure; imported here to keep load order simple
-
     _finite(scenario, "$", source)
     s = scenario
     _positive(s.duration_s, "$.duration_s", source)
@@ -245,12 +232,15 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
     ratio = 1.0 / (s.clock.control_rate_hz * s.clock.physics_dt_s)
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
         raise ScenarioError(
-            source, "$.clock.control_rate_hz",
+            source,
+            "$.clock.control_rate_hz",
             f"the control period must be a whole number of physics steps (got {ratio:.4g})",
         )
     for name in s.gains.__struct_fields__:
         _positive(getattr(s.gains, name), f"$.gains.{name}", source)
-    for name, value in ((n, getattr(s.control, n)) for n in ("command_filter_hz", "attitude_gain_period_max", "alpha_z_min_g")):
+    for name, value in (
+        (n, getattr(s.control, n)) for n in ("command_filter_hz", "attitude_gain_period_max", "alpha_z_min_g")
+    ):
         _positive(value, f"$.control.{name}", source)
     if s.control.dead_band_m < 0.0:
         raise ScenarioError(source, "$.control.dead_band_m", f"must be >= 0, got {s.control.dead_band_m}")
@@ -281,7 +271,7 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
             for name in u.gains.__struct_fields__:
                 if (value := getattr(u.gains, name)) is not None:
                     _positive(value, f"{field}.gains.{name}", source)
-        if isinstance(u.offset, _OffsetTypes[0]):
+        if isinstance(u.offset, CircleOffset):
             _positive(u.offset.radius, f"{field}.offset.radius", source)
         delta = offset_at(u.offset, 0.0).value
         for a, axis in enumerate(AXES):
@@ -289,7 +279,8 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
             beta = u.position[a] - delta[a]
             if interval is not None and not interval[0] < beta < interval[1]:
                 raise ScenarioError(
-                    source, f"{field}.position",
+                    source,
+                    f"{field}.position",
                     f"initial beta_{axis} = position - offset = {beta:.6g} m is outside the box "
                     f"({interval[0]}, {interval[1]}) (Assumption 1)",
                 )
@@ -304,8 +295,7 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
     pairs: dict[tuple[int, int], int] = {}
     for k, e in enumerate(s.edge):
         if (e.from_, e.to) in pairs:
-            raise ScenarioError(source, f"$.edge[{k}]", f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])")
+            raise ScenarioError(
+                source, f"$.edge[{k}]", f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])"
+            )
         pairs[e.from_, e.to] = k
-
-
-_OffsetTypes = (CircleOffset, ConstantOffset)

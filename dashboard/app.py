@@ -8,11 +8,11 @@ scene and GUI state are shared by every browser, and a browser that connects lat
 all of it.
 
 Edits: every control sends one edit through ``send_edit`` (the process passes
-:func:`corral.edit.send`, the supervisor's ``config/edit`` request); the reply shows in the
-feedback line at the top ("Accepted: ..." or "Refused: <reason>"), and a refused toggle
-springs back. The controls follow the configuration the supervisor publishes, so every
-browser sees the same. Every edit and its answer is logged on stderr. Reads and writes no
-Zenoh key itself.
+:func:`net.edits.request_edit` on its own session: the supervisor's ``config/edit``
+request); the reply shows in the feedback line at the top ("Accepted: ..." or
+"Refused: <reason>"), and a refused toggle springs back. The controls follow the
+configuration the supervisor publishes, so every browser sees the same. Every edit and
+its answer is logged on stderr. Reads and writes no Zenoh key itself.
 """
 
 from __future__ import annotations
@@ -21,13 +21,14 @@ import math
 import sys
 import threading
 import time
-from typing import Callable, Mapping, Optional
+from collections.abc import Callable, Mapping
+from typing import Optional
 
 import numpy as np
 import viser
 
-from corral.config import (AddEdge, Config, Edit, EditReply, EdgeWeight, Pause, RemoveEdge, Reset, SetEdges, SetOffset,
-                           initial_config)
+from corral.config import initial_config
+from corral.messages import AddEdge, Config, EdgeWeight, Edit, EditReply, Pause, RemoveEdge, Reset, SetEdges, SetOffset
 from corral.scenario import Scenario
 from dashboard import panels, scene
 from dashboard.panels import Formation
@@ -41,8 +42,16 @@ SLOW_EVERY, TEXT_EVERY = 3, 15  # frames between trail/arrow updates, text/plot 
 
 
 class DashboardApp:
-    def __init__(self, server: viser.ViserServer, scenario: Scenario, *, send_edit: SendEdit,
-                 presets: Mapping[str, tuple[EdgeWeight, ...]], clock: str, swarm: str) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        scenario: Scenario,
+        *,
+        send_edit: SendEdit,
+        presets: Mapping[str, tuple[EdgeWeight, ...]],
+        clock: str,
+        swarm: str,
+    ) -> None:
         self.server, self.scenario, self.send_edit = server, scenario, send_edit
         self.ids = list(scenario.ids)
         self.clock, self.swarm = clock, swarm
@@ -66,12 +75,19 @@ class DashboardApp:
     # -- scene -------------------------------------------------------------------------
     def _build_scene(self) -> None:
         s = self.server.scene
-        bounds = [self.scenario.box.axis(k) for k in range(3)]
+        bounds = self.scenario.box.bounds
         lo, hi = scene.box_extent(bounds, [u.position for u in self.scenario.uav], margin_m=1.5)
         centre, dims = (lo + hi) / 2.0, hi - lo
         ground_z = lo[2] if bounds[2] is not None else 0.0
-        s.add_grid("/ground", width=float(dims[0]) + 4.0, height=float(dims[1]) + 4.0, plane="xy", cell_size=0.5,
-                   section_size=1.0, position=(float(centre[0]), float(centre[1]), float(ground_z)))
+        s.add_grid(
+            "/ground",
+            width=float(dims[0]) + 4.0,
+            height=float(dims[1]) + 4.0,
+            plane="xy",
+            cell_size=0.5,
+            section_size=1.0,
+            position=(float(centre[0]), float(centre[1]), float(ground_z)),
+        )
         if any(b is not None for b in bounds):  # its 12 edges (a wireframe add_box also draws face diagonals)
             s.add_line_segments("/box", scene.box_edges(lo, hi), scene.BOX_COLOUR, thickness=0.015)
         cam = self.server.initial_camera
@@ -85,12 +101,14 @@ class DashboardApp:
             self.uav_frames[i] = s.add_frame(f"/uav/{i}", show_axes=False, position=tuple(u.position))
             self.uav_bodies[i] = s.add_line_segments(f"/uav/{i}/body", body, self.colours[i], thickness=0.012)
             s.add_label(f"/uav/{i}/label", f"UAV {i}", position=(0.0, 0.0, 0.12), anchor="bottom-center")
-            self.beta_markers[i] = s.add_icosphere(f"/beta/uav{i}", radius=BETA_RADIUS_M, color=self.colours[i],
-                                                   visible=False)
+            self.beta_markers[i] = s.add_icosphere(
+                f"/beta/uav{i}", radius=BETA_RADIUS_M, color=self.colours[i], visible=False
+            )
         self.mean_marker = s.add_icosphere("/beta/mean", radius=0.07, color=(40, 40, 40), visible=False)
         s.add_label("/beta/mean/label", "mean β", position=(0.0, 0.0, -0.1), anchor="top-center")
-        self.predicted_marker = s.add_icosphere("/beta/predicted", radius=0.13, color=(230, 170, 0), wireframe=True,
-                                                visible=False)
+        self.predicted_marker = s.add_icosphere(
+            "/beta/predicted", radius=0.13, color=(230, 170, 0), wireframe=True, visible=False
+        )
         s.add_label("/beta/predicted/label", "predicted β", position=(0.0, 0.0, 0.16), anchor="bottom-center")
         self.arrows: Optional[viser.ArrowsHandle] = None
         self.trails: Optional[viser.LineSegmentsHandle] = None
@@ -104,14 +122,17 @@ class DashboardApp:
         if self.arrows is None or self.arrows.points.shape != points.shape:
             if self.arrows is not None:
                 self.arrows.remove()
-            self.arrows = self.server.scene.add_arrows("/edges", points, colours, shaft_radius=0.012,
-                                                       head_radius=0.04, head_length=0.1)
+            self.arrows = self.server.scene.add_arrows(
+                "/edges", points, colours, shaft_radius=0.012, head_radius=0.04, head_length=0.1
+            )
         else:
             self.arrows.points, self.arrows.colors = points, colours
             self.arrows.visible = True
 
     def _draw_trails(self, snap: Snapshot) -> None:
-        segments, colours = scene.trail_segments([snap.trails[i] for i in self.ids], [self.colours[i] for i in self.ids])
+        segments, colours = scene.trail_segments(
+            [snap.trails[i] for i in self.ids], [self.colours[i] for i in self.ids]
+        )
         if len(segments) == 0:
             return
         if self.trails is None or self.trails.points.shape != segments.shape:
@@ -130,9 +151,11 @@ class DashboardApp:
             self.status_md = g.add_markdown("waiting for the swarm…")
             self.uav_md = g.add_markdown("")
             self.process_md = g.add_markdown("")
-            g.add_markdown("Markers: small spheres are each UAV's β = p − Δ (inside the box); dark sphere: mean β; "
-                           "gold wire sphere: predicted consensus β. Arrows j → i: green wired, red down, "
-                           "orange being unwired.")
+            g.add_markdown(
+                "Markers: small spheres are each UAV's β = p − Δ (inside the box); dark sphere: mean β; "
+                "gold wire sphere: predicted consensus β. Arrows j → i: green wired, red down, "
+                "orange being unwired."
+            )
         with tabs.add_tab("Topology", viser.Icon.TOPOLOGY_STAR_3):
             self._build_topology()
         with tabs.add_tab("Formation", viser.Icon.CIRCLE_DOTTED):
@@ -140,8 +163,10 @@ class DashboardApp:
         with tabs.add_tab("Run", viser.Icon.PLAYER_PLAY):
             for label, edit in (("Pause", Pause(True)), ("Resume", Pause(False)), ("Reset to scenario", Reset())):
                 g.add_button(label).on_click(lambda ev, e=edit, name=label: self._submit(e, name.lower()))
-            g.add_markdown("Pause and resume hold the lockstep clock (a realtime plant follows the wall clock). "
-                           "Reset goes back to the scenario file's graph and offsets.")
+            g.add_markdown(
+                "Pause and resume hold the lockstep clock (a realtime plant follows the wall clock). "
+                "Reset goes back to the scenario file's graph and offsets."
+            )
         plots = g.add_panel()
         with plots.add_tab("Plots", viser.Icon.CHART_LINE):
             self._build_plots()
@@ -158,8 +183,9 @@ class DashboardApp:
         if names:
             first = self.scenario.name if self.scenario.name in names else names[0]
             self.preset = g.add_dropdown("preset", names, initial_value=first)
-            g.add_button("Apply preset").on_click(lambda ev: self._submit(SetEdges(self.presets[self.preset.value]),
-                                                                          f"preset {self.preset.value}"))
+            g.add_button("Apply preset").on_click(
+                lambda ev: self._submit(SetEdges(self.presets[self.preset.value]), f"preset {self.preset.value}")
+            )
         edges0 = [(e.from_, e.to) for e in self.scenario.edge]
         preset_edges = [[(e.from_id, e.to_id) for e in p] for p in self.presets.values()]
         candidates = panels.candidate_edges(self.ids, edges0, *preset_edges)
@@ -187,8 +213,9 @@ class DashboardApp:
         self.form_rate = g.add_number("rate (rad/s)", round(f.rate_rad_s, 6), step=0.05)
         self.form_phase = g.add_number("phase of the first UAV (rad)", round(f.phase_rad, 6), step=0.1)
         self.form_step = g.add_number("phase step between UAVs (rad)", round(f.phase_step_rad, 6), step=0.1)
-        self.form_constants = {i: g.add_vector3(f"UAV {i} constant offset (m)", f.constants_m[i], step=0.05)
-                               for i in self.ids}
+        self.form_constants = {
+            i: g.add_vector3(f"UAV {i} constant offset (m)", f.constants_m[i], step=0.05) for i in self.ids
+        }
         self.form_transition = g.add_number("transition (s)", 2.0, min=0.1, step=0.5)
         g.add_button("Apply formation").on_click(lambda ev: self._apply_formation())
 
@@ -200,13 +227,17 @@ class DashboardApp:
         t_series = {"label": "t (s)"}
         axes = (x_axis, {"label": ""})
         one = (np.zeros(1), np.zeros(1))
-        self.plot_spread = g.add_uplot(one, (t_series, {"label": "log10 spread", "stroke": "#333", "width": 1.5}),
-                                       title="spread maxᵢ‖βᵢ − mean β‖: log10 of metres", scales=lin, height=170,
-                                       axes=axes)
-        self.plot_margin = g.add_uplot(one, (t_series, {"label": "margin (m)", "stroke": "#2a6", "width": 1.5}),
-                                       title="minimum margin of β to the box (m)", scales=lin, height=170, axes=axes)
-        series = (t_series, *({"label": f"UAV {i}", "stroke": scene.hex_colour(self.colours[i]), "width": 1.5}
-                              for i in self.ids))
+
+        def plot(title: str, label: str, stroke: str):
+            series = (t_series, {"label": label, "stroke": stroke, "width": 1.5})
+            return g.add_uplot(one, series, title=title, scales=lin, height=170, axes=axes)
+
+        self.plot_spread = plot("spread maxᵢ‖βᵢ − mean β‖: log10 of metres", "log10 spread", "#333")
+        self.plot_margin = plot("minimum margin of β to the box (m)", "margin (m)", "#2a6")
+        series = (
+            t_series,
+            *({"label": f"UAV {i}", "stroke": scene.hex_colour(self.colours[i]), "width": 1.5} for i in self.ids),
+        )
         self.plot_bx = g.add_uplot(empty, series, title="β_x per UAV (m)", scales=lin, height=190, axes=axes)
         self.plot_by = g.add_uplot(empty, series, title="β_y per UAV (m)", scales=lin, height=190, axes=axes)
 
@@ -221,9 +252,14 @@ class DashboardApp:
                 reply, error = None, str(exc)
             else:
                 error = "no answer from the supervisor"
-            answer = "no answer" if reply is None else ("accepted" if reply.accepted else "refused") + f": {reply.reason}"
-            print(f"dashboard: edit {what}: {answer} ({(time.monotonic() - t0) * 1e3:.0f} ms, sent at unix {t_wall:.3f})",
-                  file=sys.stderr, flush=True)
+            answer = (
+                "no answer" if reply is None else ("accepted" if reply.accepted else "refused") + f": {reply.reason}"
+            )
+            print(
+                f"dashboard: edit {what}: {answer} ({(time.monotonic() - t0) * 1e3:.0f} ms, sent at unix {t_wall:.3f})",
+                file=sys.stderr,
+                flush=True,
+            )
             if reply is None:
                 self.feedback.content = f"Refused: {error} ({what})"
                 return False
@@ -256,9 +292,14 @@ class DashboardApp:
             self._submit(SetEdges(panels.edges_with_weights(self.config, weights)), "new weights")
 
     def _apply_formation(self) -> None:
-        form = Formation(self.form_kind.value, float(self.form_radius.value), float(self.form_rate.value),
-                         float(self.form_phase.value), float(self.form_step.value),
-                         constants_m={i: tuple(v.value) for i, v in self.form_constants.items()})
+        form = Formation(
+            self.form_kind.value,
+            float(self.form_radius.value),
+            float(self.form_rate.value),
+            float(self.form_phase.value),
+            float(self.form_step.value),
+            constants_m={i: tuple(v.value) for i, v in self.form_constants.items()},
+        )
         if self.config is not None and form.kind == "circle":
             form.center_m = panels.formation_of(self.config, self.ids).center_m
         offsets = panels.offsets_of(form, self.ids)

@@ -4,18 +4,19 @@
   not with its message counts), of the per-UAV table and of the "who hears whom" table;
 - the topology editor's candidate edges;
 - the formation editor: :class:`Formation` read from a configuration, and the offsets of
-  a :class:`corral.config.SetOffset` built from one.
+  a :class:`corral.messages.SetOffset` built from one.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Mapping, Optional, Sequence
+from typing import Literal, Optional
 
-from corral.config import Config, EdgeWeight, offset_for_time
-from corral.offsets import offset_at, settled
-from corral.scenario import CircleOffset, ConstantOffset, Offset
+from corral.config import offset_for_time
+from corral.messages import Config, EdgeWeight
+from corral.offsets import CircleOffset, ConstantOffset, Offset, offset_at, settled
 from dashboard.scene import EdgeState
 from dashboard.state import ProcessRow, Snapshot
 
@@ -141,8 +142,15 @@ def formation_of(config: Config, ids: Sequence[int], t_s: float = 0.0) -> Format
 def offsets_of(form: Formation, ids: Sequence[int]) -> dict[int, Optional[Offset]]:
     """The offsets of a SetOffset edit for every UAV from the editor's fields."""
     if form.kind == "circle":
-        return {i: CircleOffset(radius=form.radius_m, rate=form.rate_rad_s, phase=form.phase_rad + k * form.phase_step_rad,
-                                center=tuple(form.center_m)) for k, i in enumerate(ids)}
+        return {
+            i: CircleOffset(
+                radius=form.radius_m,
+                rate=form.rate_rad_s,
+                phase=form.phase_rad + k * form.phase_step_rad,
+                center=tuple(form.center_m),
+            )
+            for k, i in enumerate(ids)
+        }
     if form.kind == "constant":
         return {i: ConstantOffset(value=tuple(form.constants_m.get(i, (0.0, 0.0, 0.0)))) for i in ids}
     return {i: None for i in ids}
@@ -150,4 +158,6 @@ def offsets_of(form: Formation, ids: Sequence[int]) -> dict[int, Optional[Offset
 
 def edges_with_weights(config: Config, weights: Mapping[tuple[int, int], float]) -> tuple[EdgeWeight, ...]:
     """The configured edges with the weights from the editor (for a SetEdges edit)."""
-    return tuple(EdgeWeight(e.from_id, e.to_id, float(weights.get((e.from_id, e.to_id), e.weight))) for e in config.edges)
+    return tuple(
+        EdgeWeight(e.from_id, e.to_id, float(weights.get((e.from_id, e.to_id), e.weight))) for e in config.edges
+    )

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Iterable, Literal, Mapping, Optional, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Literal, Optional
 
 import numpy as np
 
@@ -29,8 +30,16 @@ EdgeState = Literal["wired", "down", "unconfigured"]
 
 # Tableau 10: distinguishable on white, and the same colour per UAV in scene and plots.
 UAV_COLOURS: tuple[Rgb, ...] = (
-    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-    (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 )
 EDGE_COLOURS: dict[str, Rgb] = {
     "wired": (30, 160, 60),  # the agent holds its subscription and both ends are alive
@@ -49,8 +58,9 @@ def hex_colour(rgb: Rgb) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
-def box_extent(bounds: Sequence[Interval], positions_m: Iterable[Sequence[float]] = (), *,
-               margin_m: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def box_extent(
+    bounds: Sequence[Interval], positions_m: Iterable[Sequence[float]] = (), *, margin_m: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) corners of the box to draw, m, shape (3,) each.
 
     A bounded axis uses its bounds; an unbounded one spans the given positions plus
@@ -79,11 +89,13 @@ def box_edges(lower_m: Sequence[float], upper_m: Sequence[float]) -> np.ndarray:
 def quat_matrix(quat_wxyz: Sequence[float]) -> np.ndarray:
     """Rotation matrix (3, 3), body to world, of a unit quaternion wxyz (normalised here)."""
     w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def quad_body_segments(arm_m: float = 0.15, *, rotor_radius_m: float = 0.06, rotor_sides: int = 10) -> np.ndarray:
@@ -109,8 +121,9 @@ def quad_segments(pos_world_m: Sequence[float], quat_wxyz: Sequence[float], arm_
     return body @ quat_matrix(quat_wxyz).T + np.asarray(pos_world_m, dtype=float)
 
 
-def edge_state(from_id: int, to_id: int, *, configured: bool, wires: set[tuple[int, int]],
-               alive_agents: set[int]) -> Optional[EdgeState]:
+def edge_state(
+    from_id: int, to_id: int, *, configured: bool, wires: set[tuple[int, int]], alive_agents: set[int]
+) -> Optional[EdgeState]:
     """What the liveliness tokens say of edge ``from_id -> to_id`` (None: nothing to draw).
 
     wired: agent ``to_id`` holds ``wire/<from>/<to>`` and both agents are alive; down: the
@@ -123,8 +136,9 @@ def edge_state(from_id: int, to_id: int, *, configured: bool, wires: set[tuple[i
     return "down" if configured else None
 
 
-def arrow_points(p_from_m: Sequence[float], p_to_m: Sequence[float], *, clearance_m: float,
-                 lateral_m: float = 0.0) -> Optional[np.ndarray]:
+def arrow_points(
+    p_from_m: Sequence[float], p_to_m: Sequence[float], *, clearance_m: float, lateral_m: float = 0.0
+) -> Optional[np.ndarray]:
     """Start and end (2, 3) of an arrow from one UAV to another, m, or None if they are
     closer than twice the clearance.
 
@@ -144,8 +158,13 @@ def arrow_points(p_from_m: Sequence[float], p_to_m: Sequence[float], *, clearanc
     return np.stack([a + u * clearance_m + shift, b - u * clearance_m + shift])
 
 
-def edge_arrows(positions_m: Mapping[int, Sequence[float]], edges: Mapping[tuple[int, int], EdgeState], *,
-                clearance_m: float = 0.25, lateral_m: float = 0.06) -> tuple[np.ndarray, np.ndarray]:
+def edge_arrows(
+    positions_m: Mapping[int, Sequence[float]],
+    edges: Mapping[tuple[int, int], EdgeState],
+    *,
+    clearance_m: float = 0.25,
+    lateral_m: float = 0.06,
+) -> tuple[np.ndarray, np.ndarray]:
     """Arrows (N, 2, 3) and their colours (N, 3) uint8 for ``{(from, to): state}``.
 
     Edges whose endpoints have no position yet, or are too close, are left out; an edge

@@ -1,38 +1,43 @@
 """What the dashboard knows about a running swarm: a pure, thread-safe model fed by callbacks.
 
-The process (:mod:`dashboard.process`) calls the ``on_*`` methods from Zenoh's callback
-threads with decoded messages; the draw thread takes a :class:`Snapshot` at its own rate.
-No zenoh, no viser: the tests drive it with hand-made messages.
+The process (:mod:`dashboard.process`) calls the ``on_*`` methods with decoded messages
+(from Zenoh's callback threads, and from its main thread for the states); the draw thread
+takes a :class:`Snapshot` at its own rate. No zenoh, no viser: the tests drive it with
+hand-made messages. Decoding, and counting what arrives and what is malformed, is the
+process's business (:mod:`net.receive`), not the model's.
 
-Fed with (see :mod:`corral.keys`): ``uav/<i>/state`` (:class:`corral.messages.State`),
-``config`` (:class:`corral.config.Config`), ``status/<role>/<id>``
-(:class:`corral.messages.Status`), liveliness ``alive/<role>/<id>`` and ``wire/<j>/<i>``
+Fed with (see :mod:`corral.keys`): the states of every UAV (:class:`corral.messages.State`),
+which the process takes from the plant's ``plant/states`` queryable once a frame (it does
+not subscribe to ``uav/<i>/state``) and hands to :meth:`DashboardModel.on_state` one by
+one; ``config`` (:class:`corral.messages.Config`); ``status/<role>/<id>``
+(:class:`corral.messages.Status`); liveliness ``alive/<role>/<id>`` and ``wire/<j>/<i>``
 (token names relative to ``corral/<swarm>/``).
 
-beta_i = p_i - Delta_i(t) uses the offsets of the configuration version the state carries
-(``State.config_version``), started at the simulation time the dashboard first saw that
-version in a state, as the plant does (:func:`corral.config.offset_for_time`). Plots and
-trails are sampled in simulation time, at most every ``sample_dt_s``, once every UAV's newest
-state has reached the sample time (states of one tick when all arrive; the process lets
-only a bounded rate of states through, so they may be a few ticks apart), so they do not
-depend on how fast the plant runs.
+beta_i = p_i - Delta_i(t) is :meth:`corral.swarm.SwarmView.beta`: the offsets of the
+configuration version the state carries (``State.config_version``), started at the
+simulation time the dashboard first saw that version in a state, as the plant does. Plots
+and trails are sampled in simulation time, at most every ``sample_dt_s``, once every UAV's
+newest state has reached the sample time (states of one tick when all arrive; the states
+the process polls may be a few ticks apart), so they do not depend on how fast the plant
+runs.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
-from corral.check import predicted_consensus_beta
-from corral.config import Config, initial_config, offset_for_time
-from corral.messages import State, Status
+from corral import keys
+from corral.config import initial_config
+from corral.messages import Config, State, Status
 from corral.metrics import margin, spread
-from corral.offsets import offset_at
+from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
+from corral.swarm import SwarmView
 from dashboard.scene import EdgeState, Trail, edge_state
 
 Vec3 = tuple[float, float, float]
@@ -72,24 +77,22 @@ class Snapshot:
     trails: Optional[dict[int, np.ndarray]] = None  # id -> (M, 3), oldest first, m (if asked)
     processes: Optional[tuple[ProcessRow, ...]] = None  # (if asked: with_text)
     history: Optional[np.ndarray] = None  # (M, 3 + 2N): t, spread, margin, beta_x.., beta_y.. (with_text)
-    received: int = 0
-    malformed: int = 0
-
-
-@dataclass
-class _Versions:
-    configs: dict[int, Config] = field(default_factory=dict)
-    adopted_at_s: dict[int, float] = field(default_factory=dict)
-    offsets: dict[int, dict] = field(default_factory=dict)  # version -> id -> offsets form
 
 
 class DashboardModel:
     """Latest states, tokens, statuses and configuration of one swarm, plus plot history."""
 
-    def __init__(self, scenario: Scenario, *, trail_s: float = 4.0, history_s: float = 60.0,
-                 sample_dt_s: float = 0.05, rtf_window_s: float = 2.0) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        trail_s: float = 4.0,
+        history_s: float = 60.0,
+        sample_dt_s: float = 0.05,
+        rtf_window_s: float = 2.0,
+    ) -> None:
         self.ids = list(scenario.ids)
-        self.bounds = tuple(scenario.box.axis(k) for k in range(3))
+        self.bounds = scenario.box.bounds
         self.scenario_edges = {(e.from_, e.to): e.weight for e in scenario.edge}
         self.predicted_beta_m = predicted_consensus_beta(scenario)
         self.sample_dt_s = sample_dt_s
@@ -97,10 +100,11 @@ class DashboardModel:
         self._lock = threading.Lock()
         self._latest: dict[int, State] = {}
         self._last_state_wall_s: Optional[float] = None
-        self._v = _Versions()
         self._graph_changed = False
-        self._add_config(initial_config(scenario))
-        self._tokens: set[str] = set()
+        self._view = SwarmView(self.ids, initial_config(scenario))
+        self._add_config(self._view.newest)
+        self._alive: set[tuple[str, str]] = set()  # (role, id) of the alive/<role>/<id> tokens present
+        self._wires: set[tuple[int, int]] = set()  # (j, i) of the wire/<j>/<i> tokens present
         self._seen: set[tuple[str, str]] = {("supervisor", "0"), ("plant", "0")} | {("agent", str(i)) for i in self.ids}
         self._statuses: dict[tuple[str, str], tuple[Status, float]] = {}
         self._trails = {i: Trail(trail_s) for i in self.ids}
@@ -108,20 +112,17 @@ class DashboardModel:
         self._history_revision = 0
         self._next_sample_t_s = -np.inf
         self._rtf: deque[tuple[float, float]] = deque()
-        self.received = 0
-        self.malformed = 0
 
-    # -- feeding (Zenoh callback threads) ----------------------------------------------
+    # -- feeding (Zenoh callback threads, the poller) ----------------------------------
     def on_state(self, uav_id: int, state: State, wall_s: float) -> None:
         with self._lock:
-            self.received += 1
             if uav_id not in self._trails:
                 return
             if self._latest and state.t_s < max(s.t_s for s in self._latest.values()) - 1.0:
                 self._restart()  # a new run on the same key (time went back)
             self._latest[uav_id] = state
             self._last_state_wall_s = wall_s
-            self._v.adopted_at_s.setdefault(state.config_version, state.t_s)
+            self._view.adopt(state.config_version, state.t_s)  # the first state carrying it
             if state.t_s >= self._next_sample_t_s and len(self._latest) == len(self.ids):
                 oldest_s = min(s.t_s for s in self._latest.values())
                 if oldest_s >= self._next_sample_t_s:  # every UAV has reached the sample time
@@ -129,69 +130,45 @@ class DashboardModel:
 
     def on_config(self, config: Config) -> None:
         with self._lock:
-            self.received += 1
             self._add_config(config)
 
     def on_token(self, name: str, present: bool) -> None:
-        """``name`` relative to the swarm prefix: ``alive/<role>/<id>`` or ``wire/<j>/<i>``."""
+        """``name`` relative to the swarm prefix: ``alive/<role>/<id>`` or ``wire/<j>/<i>``
+        (any other name is ignored)."""
         with self._lock:
-            if present:
-                self._tokens.add(name)
-                parts = name.split("/")
-                if parts[0] == "alive" and len(parts) == 3:
-                    self._seen.add((parts[1], parts[2]))
-            else:
-                self._tokens.discard(name)
+            if (process := keys.parse_alive(name)) is not None:
+                if present:
+                    self._alive.add(process)
+                    self._seen.add(process)
+                else:
+                    self._alive.discard(process)
+            elif (wire := keys.parse_wire(name)) is not None:
+                (self._wires.add if present else self._wires.discard)(wire)
 
     def on_status(self, status: Status, wall_s: float) -> None:
         with self._lock:
-            self.received += 1
             key = (status.role, str(status.ident))
             self._seen.add(key)
             self._statuses[key] = (status, wall_s)
 
-    def on_malformed(self) -> None:
-        with self._lock:
-            self.malformed += 1
-
     # -- inside the lock -----------------------------------------------------------------
     def _add_config(self, config: Config) -> None:
-        self._v.configs[config.version] = config
+        self._view.add_config(config)
         edges = {(e.from_id, e.to_id): e.weight for e in config.edges}
         if edges != self.scenario_edges:
             self._graph_changed = True
 
     def _restart(self) -> None:
         self._latest.clear()
-        self._v.adopted_at_s.clear()
-        self._v.offsets.clear()
+        self._view.forget_adoptions()
         self._trails = {i: Trail(t.length_s) for i, t in self._trails.items()}
         self._history.clear()
         self._history_revision += 1
         self._next_sample_t_s = -np.inf
         self._rtf.clear()
 
-    def _offsets(self, version: int) -> dict:
-        """id -> offset (corral.offsets form) under ``version`` (the newest known config at
-        or below it, if that version's config has not arrived yet)."""
-        cached = self._v.offsets.get(version)
-        if cached is not None:
-            return cached
-        known = [v for v in self._v.configs if v <= version]
-        config = self._v.configs[max(known)] if known else self._v.configs[min(self._v.configs)]
-        start_s = self._v.adopted_at_s.get(version, 0.0)
-        offsets = {i: offset_for_time(config.offsets.get(i), start_s) for i in self.ids}
-        if config.version == version:  # final: cache it
-            self._v.offsets[version] = offsets
-        return offsets
-
-    def _beta(self, uav_id: int, state: State) -> Vec3:
-        delta = offset_at(self._offsets(state.config_version).get(uav_id), state.t_s).value
-        p = state.pos_world_m
-        return (p[0] - delta[0], p[1] - delta[1], p[2] - delta[2])
-
     def _sample(self, t_s: float, wall_s: float) -> None:
-        betas = [self._beta(i, self._latest[i]) for i in self.ids]
+        betas = [self._view.beta(i, self._latest[i]) for i in self.ids]
         m = margin(betas, self.bounds)  # type: ignore[arg-type]
         row = (t_s, spread(betas), np.nan if m is None else m, *(b[0] for b in betas), *(b[1] for b in betas))
         self._history.append(row)
@@ -221,15 +198,22 @@ class DashboardModel:
         rows = []
         for role, ident in sorted(self._seen, key=key):
             status = self._statuses.get((role, ident))
-            rows.append(ProcessRow(role, ident, f"alive/{role}/{ident}" in self._tokens,
-                                   status[0] if status else None, wall_s - status[1] if status else None))
+            rows.append(
+                ProcessRow(
+                    role,
+                    ident,
+                    (role, ident) in self._alive,
+                    status[0] if status else None,
+                    wall_s - status[1] if status else None,
+                )
+            )
         return tuple(rows)
 
     # -- reading (draw thread) -----------------------------------------------------------
     def latest_version(self) -> int:
         """The newest configuration version received."""
         with self._lock:
-            return max(self._v.configs)
+            return self._view.newest.version
 
     def latest_t_s(self) -> float:
         """Simulation time of the newest state, s (0 before any)."""
@@ -242,45 +226,44 @@ class DashboardModel:
         with self._lock:
             latest = dict(self._latest)
             positions = {i: s.pos_world_m for i, s in latest.items()}
-            betas = {i: self._beta(i, s) for i, s in latest.items()}
+            betas = {i: self._view.beta(i, s) for i, s in latest.items()}
             t_s = max((s.t_s for s in latest.values()), default=None)
             adopted = max((s.config_version for s in latest.values()), default=None)
-            config = self._v.configs[max(self._v.configs)]
+            config = self._view.newest
             configured = {(e.from_id, e.to_id) for e in config.edges}
-            wires = set()
-            alive = set()
-            for name in self._tokens:
-                kind, _, rest = name.partition("/")
-                if kind == "alive":
-                    alive.add(rest)
-                elif kind == "wire":
-                    try:
-                        j, i = (int(x) for x in rest.split("/"))
-                    except ValueError:
-                        continue
-                    wires.add((j, i))
-            alive_agents = {int(r.split("/")[1]) for r in alive if r.startswith("agent/") and r.split("/")[1].isdigit()}
+            wires = set(self._wires)
+            alive = {f"{role}/{ident}" for role, ident in self._alive}
+            alive_agents = {int(ident) for role, ident in self._alive if role == "agent" and ident.isdigit()}
             edges = {}
             for j, i in configured | wires:
                 st = edge_state(j, i, configured=(j, i) in configured, wires=wires, alive_agents=alive_agents)
                 if st is not None:
                     edges[(j, i)] = st
-            versions = sorted(self._v.configs)
+            versions = sorted(self._view.configs)
             contiguous = versions == list(range(versions[-1] + 1))
             complete = len(betas) == len(self.ids)
             beta_list = list(betas.values())
             mean = tuple(float(np.mean([b[k] for b in beta_list])) for k in range(3)) if complete else None
             m = margin(beta_list, self.bounds) if complete else None  # type: ignore[arg-type]
             return Snapshot(
-                wall_s=wall_s, t_s=t_s, real_time_factor=self._real_time_factor(wall_s), adopted_version=adopted,
-                positions_m=positions, quats_wxyz={i: s.quat_wxyz for i, s in latest.items()}, betas_m=betas,
-                mean_beta_m=mean, spread_m=spread(beta_list) if complete else None, margin_m=m, config=config,
-                edges=edges, wires=frozenset(wires), alive=frozenset(alive),
+                wall_s=wall_s,
+                t_s=t_s,
+                real_time_factor=self._real_time_factor(wall_s),
+                adopted_version=adopted,
+                positions_m=positions,
+                quats_wxyz={i: s.quat_wxyz for i, s in latest.items()},
+                betas_m=betas,
+                mean_beta_m=mean,
+                spread_m=spread(beta_list) if complete else None,
+                margin_m=m,
+                config=config,
+                edges=edges,
+                wires=frozenset(wires),
+                alive=frozenset(alive),
                 predicted_beta_m=self.predicted_beta_m,
                 predicted_valid=self.predicted_beta_m is not None and not self._graph_changed and contiguous,
                 history_revision=self._history_revision,
                 trails={i: t.points() for i, t in self._trails.items()} if with_trails else None,
                 processes=self._processes(wall_s) if with_text else None,
                 history=np.array(self._history, dtype=float) if with_text and self._history else None,
-                received=self.received, malformed=self.malformed,
             )

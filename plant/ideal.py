@@ -18,8 +18,8 @@ import math
 from corral.messages import AttitudeCommand, Command, State, TorqueCommand
 from corral.rotation import body_rates_from_euler, quat_from_euler
 from corral.scenario import Scenario
+from corral.vehicle import GRAVITY_M_S2, vehicle_params
 from plant import onboard
-from plant.vehicle import GRAVITY_M_S2, vehicle_params
 
 Vec = tuple[float, ...]
 
@@ -33,11 +33,15 @@ def derivative(s: Vec, thrust_n: float, tau: Vec, mass_kg: float, inertia: Vec) 
     cps, sps = math.cos(ps), math.sin(ps)
     a = thrust_n / mass_kg
     return (
-        vx, vy, vz,
+        vx,
+        vy,
+        vz,
         a * (cph * sth * cps + sph * sps),
         a * (cph * sth * sps - sph * cps),
         a * cph * cth - GRAVITY_M_S2,
-        dph, dth, dps,
+        dph,
+        dth,
+        dps,
         (iy - iz) / ix * dth * dps + tau[0] / ix,
         (iz - ix) / iy * dph * dps + tau[1] / iy,
         (ix - iy) / iz * dth * dph + tau[2] / iz,
@@ -54,7 +58,7 @@ def rk4_step(s: Vec, dt: float, thrust_n: float, tau: Vec, mass_kg: float, inert
 
 
 class IdealPlant:
-    """All UAVs of a scenario under model (1). Implements :class:`plant.base.Plant`."""
+    """All UAVs of a scenario under model (1). The same interface as :class:`plant.mujoco_plant.MujocoPlant`."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.params = vehicle_params(scenario.vehicle)
@@ -64,14 +68,20 @@ class IdealPlant:
         self.control_period_s = scenario.control_period_s
         self.tick = 0
         self.t_s = 0.0
-        self.x: list[Vec] = [tuple(u.position) + (0.0, 0.0, 0.0) + tuple(u.attitude) + (0.0, 0.0, 0.0) for u in scenario.uav]
+        self.x: list[Vec] = [
+            tuple(u.position) + (0.0, 0.0, 0.0) + tuple(u.attitude) + (0.0, 0.0, 0.0) for u in scenario.uav
+        ]
         self.commands: list[Command | None] = [None] * self.n_uav
 
     def states(self) -> list[State]:
         out = []
         for s in self.x:
             euler = (s[6], s[7], s[8])
-            out.append(State(self.tick, self.t_s, s[0:3], s[3:6], quat_from_euler(*euler), body_rates_from_euler(euler, s[9:12])))
+            out.append(
+                State(
+                    self.tick, self.t_s, s[0:3], s[3:6], quat_from_euler(*euler), body_rates_from_euler(euler, s[9:12])
+                )
+            )
         return out
 
     def apply(self, index: int, command: Command) -> None:

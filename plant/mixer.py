@@ -29,15 +29,15 @@ firmware's ``powerDistributionCap``, when a motor would exceed ``max_thrust_per_
 all four are lowered by the excess (the moment is kept, the collective gives way: at full
 thrust a plain clip would leave no moment at all and the attitude loop would go blind),
 and finally each motor is clipped to [0, max]. When a motor clips at 0 the moment differs
-from the one asked for; :func:`wrench` of the thrusts gives what the vehicle really gets. A NaN demand on a motor gives 0
-(motor off), +inf gives the maximum.
+from the one asked for; :func:`wrench` of the thrusts gives what the vehicle really gets.
+A NaN demand on a motor gives 0 (motor off), +inf gives the maximum.
 """
 
 from __future__ import annotations
 
 import math
 
-from plant.vehicle import VehicleParams
+from corral.vehicle import VehicleParams
 
 Vec3 = tuple[float, float, float]
 MotorThrusts = tuple[float, float, float, float]
@@ -81,15 +81,10 @@ def wrench(motor_thrusts_n: MotorThrusts, params: VehicleParams) -> tuple[float,
     f1, f2, f3, f4 = motor_thrusts_n
     a = params.arm_m
     k = params.yaw_torque_per_thrust_m
-    return (
-        f1 + f2 + f3 + f4,
-        (a * (-f1 - f2 + f3 + f4), a * (-f1 + f2 + f3 - f4), k * (-f1 + f2 - f3 + f4)),
-    )
+    return (f1 + f2 + f3 + f4, (a * (-f1 - f2 + f3 + f4), a * (-f1 + f2 + f3 - f4), k * (-f1 + f2 - f3 + f4)))
 
 
-def clipped_wrench(
-    thrust_n: float, torque_body_n_m: Vec3, params: VehicleParams
-) -> tuple[MotorThrusts, float, Vec3]:
+def clipped_wrench(thrust_n: float, torque_body_n_m: Vec3, params: VehicleParams) -> tuple[MotorThrusts, float, Vec3]:
     """(motor thrusts, thrust N, body torque N*m) the vehicle really produces for a demand."""
     f = motor_thrusts(thrust_n, torque_body_n_m, params)
     thrust, torque = wrench(f, params)

@@ -28,12 +28,12 @@ Integrator: RK4 by default (``INTEGRATOR``); see ``plant/README.md`` for the mea
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import mujoco
 
+from corral.vehicle import GRAVITY_M_S2, VehicleParams
 from plant.mixer import MOTOR_POSITIONS_ARM
-from plant.vehicle import GRAVITY_M_S2, VehicleParams
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]

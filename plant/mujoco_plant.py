@@ -1,5 +1,8 @@
 """MuJoCo plant: every UAV of a scenario in one MuJoCo model, stepped one control period at a
-time (implements :class:`plant.base.Plant`).
+time. Its interface, shared with :class:`plant.ideal.IdealPlant`: ``states()`` (every UAV's
+state at the current tick, scenario order), ``apply(index, command)`` (hold it until
+replaced), ``step()`` (one control period; ``tick`` += 1, ``t_s = tick * control_period_s``
+computed as a product, never accumulated).
 
 Commands are held (zero-order hold) until replaced. At every physics step, for every UAV:
 
@@ -30,10 +33,10 @@ import mujoco
 from corral.messages import AttitudeCommand, Command, State, TorqueCommand
 from corral.rotation import quat_from_euler
 from corral.scenario import Scenario
+from corral.vehicle import VehicleParams, vehicle_params
 from plant.mixer import MotorThrusts, motor_thrusts, wrench
 from plant.model import INTEGRATOR, build_model
 from plant.onboard import torque_body_n_m
-from plant.vehicle import VehicleParams, vehicle_params
 
 _ZERO_MOTORS: MotorThrusts = (0.0, 0.0, 0.0, 0.0)
 _ZERO_WRENCH = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -50,9 +53,7 @@ class MujocoPlant:
     ``integrator`` is for measurements only (``bench/plant_step.py``).
     """
 
-    def __init__(
-        self, scenario: Scenario, *, integrator: mujoco.mjtIntegrator = INTEGRATOR
-    ) -> None:
+    def __init__(self, scenario: Scenario, *, integrator: mujoco.mjtIntegrator = INTEGRATOR) -> None:
         self.scenario = scenario
         self.params: VehicleParams = vehicle_params(scenario.vehicle)
         self.n_uav = len(scenario.uav)
@@ -74,7 +75,6 @@ class MujocoPlant:
         # Per UAV: None (no command yet), or (thrust_n, tau_x, tau_y, tau_z) for a torque
         # command (already mixed and clipped), or an AttitudeCommand.
         self._held: list[object] = [None] * self.n_uav
-        self._commands: list[Command | None] = [None] * self.n_uav
         self.motor_thrusts_n: list[MotorThrusts] = [_ZERO_MOTORS] * self.n_uav
         # Views into MjData's buffers (they never move), so the hot loop skips the
         # attribute lookups; rows 1..n of xfrc_applied (row 0 is the world body), flat.
@@ -119,11 +119,6 @@ class MujocoPlant:
             self._held[index] = command
         else:
             raise TypeError(f"not a command: {type(command).__name__}")
-        self._commands[index] = command
-
-    def command(self, index: int) -> Command | None:
-        """The command held for UAV ``index`` (None before the first)."""
-        return self._commands[index]
 
     def step(self) -> None:
         """Advance one control period (``ticks_per_control`` physics steps); tick += 1."""
@@ -137,11 +132,7 @@ class MujocoPlant:
     # -- diagnostics ------------------------------------------------------------------
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far (name -> count), empty when all is well."""
-        return {
-            mujoco.mjtWarning(k).name: int(w.number)
-            for k, w in enumerate(self.data.warning)
-            if w.number
-        }
+        return {mujoco.mjtWarning(k).name: int(w.number) for k, w in enumerate(self.data.warning) if w.number}
 
     # -- hot loop ---------------------------------------------------------------------
     def _apply_wrenches(self) -> None:
@@ -177,8 +168,7 @@ class MujocoPlant:
                 thrust_n, tx, ty, tz = hold
             else:  # AttitudeCommand: the on-board controller, every physics step
                 tau = torque_body_n_m(
-                    (w, x, y, z), (p, q, r),
-                    hold.roll_d_rad, hold.pitch_d_rad, hold.yaw_d_rad, inertia,
+                    (w, x, y, z), (p, q, r), hold.roll_d_rad, hold.pitch_d_rad, hold.yaw_d_rad, inertia
                 )
                 f = motor_thrusts(hold.thrust_n, tau, params)
                 self.motor_thrusts_n[k] = f
@@ -190,12 +180,14 @@ class MujocoPlant:
             # to the world frame: R(q) v = v + w u + q_v x u with u = 2 q_v x v
             ux, uy, uz = 2.0 * (y * fz - z * fy), 2.0 * (z * fx - x * fz), 2.0 * (x * fy - y * fx)
             sx, sy, sz = 2.0 * (y * tz - z * ty), 2.0 * (z * tx - x * tz), 2.0 * (x * ty - y * tx)
-            put((
-                fx + w * ux + y * uz - z * uy,
-                fy + w * uy + z * ux - x * uz,
-                fz + w * uz + x * uy - y * ux,
-                tx + w * sx + y * sz - z * sy,
-                ty + w * sy + z * sx - x * sz,
-                tz + w * sz + x * sy - y * sx,
-            ))
+            put(
+                (
+                    fx + w * ux + y * uz - z * uy,
+                    fy + w * uy + z * ux - x * uz,
+                    fz + w * uz + x * uy - y * ux,
+                    tx + w * sx + y * sz - z * sy,
+                    ty + w * sy + z * sx - x * sz,
+                    tz + w * sz + x * sy - y * sx,
+                )
+            )
         self._xfrc_flat[:] = out

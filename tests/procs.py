@@ -1,18 +1,27 @@
 """Helpers for the tests that run real processes: is a PID alive, wait for a condition
 with a timeout (never a bare sleep), a free loopback port, how to launch Debian's
-Chromium headless (the flags measured in REFERENCES.md)."""
+Chromium headless (the flags of docs/design.md#browser-tests-in-headless-chromium)."""
 
 from __future__ import annotations
 
 import os
-import socket
 import threading
 import time
 
+from net.session import free_port  # noqa: F401  (the tests take it from here)
+
 TIMEOUT_S = 30.0
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def pid_alive(pid: int) -> bool:
@@ -37,10 +46,3 @@ def wait_for(predicate, timeout_s: float = TIMEOUT_S, what: str = "condition") -
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}")
         event.wait(0.05)
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]

@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from conftest import TOPOLOGIES
-from corral.config import Config, EdgeWeight, OffsetTransition, initial_config
-from corral.messages import State, Status
-from corral.offsets import offset_at
-from corral.scenario import ConstantOffset, load
+from corral.config import initial_config
+from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
+from corral.offsets import ConstantOffset, offset_at
+from corral.scenario import load
 from dashboard import panels, scene
 from dashboard.state import DashboardModel
+
+from conftest import TOPOLOGIES
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
 
@@ -59,7 +60,9 @@ def test_quadrotor_frame_is_posed_by_position_and_quaternion():
     assert np.allclose(scene.quad_segments(p, (1.0, 0.0, 0.0, 0.0), arm), body + p)
     yawed = scene.quad_segments(p, (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)), arm)
     assert np.allclose(yawed[-1][1] - p, [0.0, 0.8 * arm, 0.0])  # the nose now points along +y
-    assert np.allclose(np.linalg.norm(yawed.reshape(-1, 3) - p, axis=1), np.linalg.norm(body.reshape(-1, 3), axis=1))  # rigid
+    assert np.allclose(
+        np.linalg.norm(yawed.reshape(-1, 3) - p, axis=1), np.linalg.norm(body.reshape(-1, 3), axis=1)
+    )  # rigid
 
 
 def test_arrows_stop_short_of_the_markers_and_pairs_sit_side_by_side():
@@ -83,13 +86,16 @@ def test_arrows_stop_short_of_the_markers_and_pairs_sit_side_by_side():
     assert empty_points.shape == (0, 2, 3) and empty_colours.shape == (0, 3)
 
 
-@pytest.mark.parametrize("configured, wired, alive, expected", [
-    (True, True, {1, 2}, "wired"),
-    (True, False, {1, 2}, "down"),
-    (True, True, {2}, "down"),  # the sender is gone: nothing arrives on the wire
-    (False, True, {1, 2}, "unconfigured"),
-    (False, False, {1, 2}, None),
-])
+@pytest.mark.parametrize(
+    "configured, wired, alive, expected",
+    [
+        (True, True, {1, 2}, "wired"),
+        (True, False, {1, 2}, "down"),
+        (True, True, {2}, "down"),  # the sender is gone: nothing arrives on the wire
+        (False, True, {1, 2}, "unconfigured"),
+        (False, False, {1, 2}, None),
+    ],
+)
 def test_edge_state_comes_from_the_tokens(configured, wired, alive, expected):
     wires = {(1, 2)} if wired else set()
     assert scene.edge_state(1, 2, configured=configured, wires=wires, alive_agents=alive) == expected
@@ -116,12 +122,16 @@ def state(tick: int, t_s: float, pos, version: int = 0) -> State:
     return State(tick, t_s, tuple(pos), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), version)
 
 
-def feed(model: DashboardModel, sc, t_s: float, *, version: int = 0, wall_s: float | None = None, shift=(0.0, 0.0, 0.0)):
+def feed(
+    model: DashboardModel, sc, t_s: float, *, version: int = 0, wall_s: float | None = None, shift=(0.0, 0.0, 0.0)
+):
     """Every UAV at its offset plus ``shift`` (so all betas equal ``shift``)."""
     tick = round(t_s * 100)
     for u in sc.uav:
         d = offset_at(u.offset, t_s).value
-        model.on_state(u.id, state(tick, t_s, [d[k] + shift[k] for k in range(3)], version), t_s if wall_s is None else wall_s)
+        model.on_state(
+            u.id, state(tick, t_s, [d[k] + shift[k] for k in range(3)], version), t_s if wall_s is None else wall_s
+        )
 
 
 def test_model_betas_use_the_adopted_offsets_from_when_the_version_was_first_seen():
@@ -136,7 +146,9 @@ def test_model_betas_use_the_adopted_offsets_from_when_the_version_was_first_see
     v1 = Config(1, base.edges, {**base.offsets, 1: OffsetTransition(sc.uav[0].offset, new, 2.0)})
     model.on_config(v1)
     model.on_state(1, state(500, 5.0, (0.5, 0.0, 2.0), version=1), 5.0)  # adopted at t = 5 s
-    assert model.snapshot(5.0).betas_m[1] == pytest.approx(tuple(np.subtract((0.5, 0.0, 2.0), offset_at(sc.uav[0].offset, 5.0).value)))
+    assert model.snapshot(5.0).betas_m[1] == pytest.approx(
+        tuple(np.subtract((0.5, 0.0, 2.0), offset_at(sc.uav[0].offset, 5.0).value))
+    )
     model.on_state(1, state(800, 8.0, (0.5, 0.0, 2.0), version=1), 8.0)  # transition over: the new offset
     assert model.snapshot(8.0).betas_m[1] == pytest.approx((0.0, 0.0, 2.0))
     assert model.snapshot(8.0).adopted_version == 1 and model.snapshot(8.0).config.version == 1
@@ -167,7 +179,9 @@ def test_model_edges_processes_and_prediction_follow_tokens_and_configs():
     model.on_config(Config(2, base.edges, base.offsets))  # back to the scenario's graph: still not the prediction
     assert not model.snapshot(1.0).predicted_valid
     table = panels.hears_markdown(model.snapshot(1.0).config, model.snapshot(1.0).edges, sc.ids)
-    assert "| 2 | 1 (1) | 1 → 2 **down** |" in table and "| 1 | 4 (1) | 4 → 1 **down** |" in table  # 2 -> 1: its sender is gone
+    assert (
+        "| 2 | 1 (1) | 1 → 2 **down** |" in table and "| 1 | 4 (1) | 4 → 1 **down** |" in table
+    )  # 2 -> 1: its sender is gone
 
 
 def test_model_history_real_time_factor_and_stall():

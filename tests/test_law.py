@@ -11,15 +11,16 @@ from hypothesis import strategies as st
 
 from agents import law
 from agents.controller import from_scenario
-from agents.transform import axis_kinematics, beta_of, c_of, dc_of, pbar_of
-from conftest import TOPOLOGIES
 from corral import graph as g
-from corral.check import scenario_graph
 from corral.messages import TorqueCommand
-from corral.offsets import Transition, offset_at
+from corral.offsets import CircleOffset, ConstantOffset, Transition, offset_at
+from corral.prediction import scenario_graph
 from corral.rotation import body_rates_from_euler, body_z, euler_from_quat, euler_rates_from_body, quat_from_euler
-from corral.scenario import CircleOffset, ConstantOffset, load
+from corral.scenario import load
+from corral.transform import axis_kinematics, beta_of, c_of, dc_of, pbar_of
 from plant.ideal import IdealPlant
+
+from conftest import TOPOLOGIES
 
 bounds_st = st.tuples(st.floats(-10, 5), st.floats(0.5, 10)).map(lambda lw: (lw[0], lw[0] + lw[1]))
 
@@ -42,8 +43,14 @@ def test_inverse_transform_does_not_overflow():
 
 @settings(max_examples=200)
 @given(
-    bounds_st, st.floats(0.2, 0.8), st.floats(-1, 1), st.floats(-2, 2),
-    st.floats(0.0, 0.5), st.floats(-1, 1), st.floats(0, 6.3), st.floats(0, 10),
+    bounds_st,
+    st.floats(0.2, 0.8),
+    st.floats(-1, 1),
+    st.floats(-2, 2),
+    st.floats(0.0, 0.5),
+    st.floats(-1, 1),
+    st.floats(0, 6.3),
+    st.floats(0, 10),
 )
 def test_eta_is_the_second_derivative_of_pbar(bounds, frac, v0, a0, radius, rate, phase, t0):
     """Along nu(t) = nu0 + v0 t + a0 t^2 / 2 with a circle offset: p-bar-ddot = c nu-ddot + eta (4)."""
@@ -88,8 +95,18 @@ def test_tilt_from_8_points_thrust_along_alpha(ax, ay, az, yaw_d):
 
 
 def test_thrust_is_bounded_and_alpha_z_floored():
-    alpha = law.virtual_control((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0),
-                                [0.0, 0.0, -5.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 3.0, 2.0, alpha_z_min_m_s2=2.0)
+    alpha = law.virtual_control(
+        (0.0, 0.0, 5.0),
+        (0.0, 0.0, 0.0),
+        (1.0, 1.0, 1.0),
+        (0.0, 0.0, 0.0),
+        [0.0, 0.0, -5.0],
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+        3.0,
+        2.0,
+        alpha_z_min_m_s2=2.0,
+    )
     assert alpha[2] == 2.0  # the law asks for -g - 45 m/s^2 down; a quadrotor cannot
     thrust, _, _ = law.thrust_and_tilt((0.0, 0.0, 100.0), 0.0, 0.027, 0.6)
     assert thrust == 0.6
@@ -182,11 +199,10 @@ def test_omega_weighted_reference_is_conserved_without_delay(name):
 
 def _spec_commands(s, index, ticks):
     """The commands of UAV ``index`` composed from agents.law's functions (the spec)."""
-    from agents.controller import bounds_of
-    from plant.vehicle import vehicle_params
+    from corral.vehicle import vehicle_params
 
     uav, g, ctl = s.uav[index], s.gains_of(s.uav[index]), s.control
-    veh, bounds = vehicle_params(s.vehicle), bounds_of(s)
+    veh, bounds = vehicle_params(s.vehicle), s.box.bounds
     neighbours = {e.from_: e.weight for e in s.edge if e.to == uav.id}
     pbar_d, yaw_d = list(uav.reference), uav.yaw_reference
     rate, yaw_rate, t_last = [0.0, 0.0, 0.0], 0.0, None
@@ -199,22 +215,43 @@ def _spec_commands(s, index, ticks):
         pbar_d = [p + dt * r for p, r in zip(pbar_d, rate)]
         yaw_d += dt * yaw_rate
         d = offset_at(uav.offset, state.t_s)
-        kin = [axis_kinematics(state.pos_world_m[k], state.vel_world_m_s[k], d.value[k], d.rate[k], d.accel[k], bounds[k]) for k in range(3)]
+        kin = [
+            axis_kinematics(state.pos_world_m[k], state.vel_world_m_s[k], d.value[k], d.rate[k], d.accel[k], bounds[k])
+            for k in range(3)
+        ]
         _, pbar, pbar_dot, c, eta = (tuple(col) for col in zip(*kin))
         euler = euler_from_quat(state.quat_wxyz)
         euler_rate = euler_rates_from_body(euler, state.rate_body_rad_s)
         nb = [(w, shares[j]) for j, w in neighbours.items()]
         rate, accel, _ = law.reference_rates(g.k1, pbar, pbar_dot, nb)
         yaw_rate, yaw_accel = law.yaw_reference_rates(g.k2, euler[2], euler_rate[2], nb)
-        alpha = law.virtual_control(pbar, pbar_dot, c, eta, pbar_d, rate, accel, g.lambda_p, g.q_p,
-                                    alpha_z_min_m_s2=ctl.alpha_z_min_g * law.GRAVITY_M_S2,
-                                    tan_max_tilt=math.tan(math.radians(ctl.max_tilt_deg)))
+        alpha = law.virtual_control(
+            pbar,
+            pbar_dot,
+            c,
+            eta,
+            pbar_d,
+            rate,
+            accel,
+            g.lambda_p,
+            g.q_p,
+            alpha_z_min_m_s2=ctl.alpha_z_min_g * law.GRAVITY_M_S2,
+            tan_max_tilt=math.tan(math.radians(ctl.max_tilt_deg)),
+        )
         thrust, roll_d, pitch_d = law.thrust_and_tilt(alpha, yaw_d, veh.mass_kg, veh.max_thrust_n)
         droll, ddroll = filters[0].update(roll_d, dt)
         dpitch, ddpitch = filters[1].update(pitch_d, dt)
         gain = min(law.attitude_gain(thrust, max(c), veh.mass_kg, g.lambda_gamma, g.q_p, g.q_gamma), gain_max)
-        tau = law.torque(euler, euler_rate, (roll_d, pitch_d, yaw_d), (droll, dpitch, yaw_rate), (ddroll, ddpitch, yaw_accel),
-                         gain, g.lambda_gamma, veh.inertia_kg_m2)
+        tau = law.torque(
+            euler,
+            euler_rate,
+            (roll_d, pitch_d, yaw_d),
+            (droll, dpitch, yaw_rate),
+            (ddroll, ddpitch, yaw_accel),
+            gain,
+            g.lambda_gamma,
+            veh.inertia_kg_m2,
+        )
         yield thrust, tau
 
 

@@ -8,14 +8,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from plant.mixer import (
-    MOTOR_POSITIONS_ARM,
-    MOTOR_SPIN_SIGN,
-    clipped_wrench,
-    motor_thrusts,
-    wrench,
-)
-from plant.vehicle import CRAZYFLIE2
+from corral.vehicle import CRAZYFLIE2
+from plant.mixer import MOTOR_POSITIONS_ARM, MOTOR_SPIN_SIGN, clipped_wrench, motor_thrusts, wrench
 
 P = CRAZYFLIE2
 F_MAX = P.max_thrust_per_motor_n
@@ -105,8 +99,12 @@ def test_motor_thrusts_inverts_wrench(f: tuple[float, float, float, float]) -> N
 def test_wrench_recovers_demand_within_limits(thrust: float, tx: float, ty: float, tz: float) -> None:
     a, k = P.arm_m, P.yaw_torque_per_thrust_m
     x, y, z = 0.25 * tx / a, 0.25 * ty / a, 0.25 * tz / k
-    unclipped = (0.25 * thrust - x - y - z, 0.25 * thrust - x + y + z,
-                 0.25 * thrust + x + y - z, 0.25 * thrust + x - y + z)
+    unclipped = (
+        0.25 * thrust - x - y - z,
+        0.25 * thrust - x + y + z,
+        0.25 * thrust + x + y - z,
+        0.25 * thrust + x - y + z,
+    )
     assume(all(0.0 <= u <= F_MAX for u in unclipped))
     got_thrust, (gx, gy, gz) = wrench(motor_thrusts(thrust, (tx, ty, tz), P), P)
     assert abs(got_thrust - thrust) <= 1e-15

@@ -14,9 +14,9 @@ import pytest
 from corral.messages import AttitudeCommand, TorqueCommand
 from corral.rotation import euler_from_quat, quat_from_euler, rotate
 from corral.scenario import Scenario, decode
+from corral.vehicle import CRAZYFLIE2, GRAVITY_M_S2, vehicle_params
 from plant.model import FRAME_HALF_SIZE_M, build_model
 from plant.mujoco_plant import MujocoPlant
-from plant.vehicle import CRAZYFLIE2, GRAVITY_M_S2, vehicle_params
 
 G = GRAVITY_M_S2
 ZERO3 = (0.0, 0.0, 0.0)
@@ -63,8 +63,7 @@ def test_compiles_and_steps_without_warnings(n_uav: int) -> None:
     side = math.ceil(math.sqrt(n_uav))
     # every third UAV starts on the ground (frame resting on z = 0), the rest at 1 m
     positions = [
-        (0.3 * (k % side), 0.3 * (k // side), FRAME_HALF_SIZE_M[2] if k % 3 == 2 else 1.0)
-        for k in range(n_uav)
+        (0.3 * (k % side), 0.3 * (k // side), FRAME_HALF_SIZE_M[2] if k % 3 == 2 else 1.0) for k in range(n_uav)
     ]
     plant = MujocoPlant(scenario(positions))
     m = plant.model
@@ -98,8 +97,11 @@ def test_uav_uav_collisions_are_off_and_ground_is_on() -> None:
 # (b) ---------------------------------------------------------------------------------
 def test_compiled_mass_and_inertia_equal_params() -> None:
     model = build_model(
-        3, CRAZYFLIE2, physics_dt_s=0.001,
-        initial_positions=[(0.0, 0.0, 1.0)] * 3, initial_quats_wxyz=[(1.0, 0.0, 0.0, 0.0)] * 3,
+        3,
+        CRAZYFLIE2,
+        physics_dt_s=0.001,
+        initial_positions=[(0.0, 0.0, 1.0)] * 3,
+        initial_quats_wxyz=[(1.0, 0.0, 0.0, 0.0)] * 3,
     )
     assert model.body_mass[0] == 0.0
     assert model.body_mass[1:].tolist() == [CRAZYFLIE2.mass_kg] * 3
@@ -193,9 +195,7 @@ def test_free_joint_angular_velocity_is_body_frame() -> None:
 
 
 # (f) ---------------------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "setpoint", [(0.2, 0.0, 0.0), (0.0, -0.2, 0.0), (0.1, 0.15, 0.5), (0.0, 0.0, -3.0)]
-)
+@pytest.mark.parametrize("setpoint", [(0.2, 0.0, 0.0), (0.0, -0.2, 0.0), (0.1, 0.15, 0.5), (0.0, 0.0, -3.0)])
 def test_attitude_mode_reaches_setpoint(setpoint: tuple[float, float, float]) -> None:
     roll_d, pitch_d, yaw_d = setpoint
     plant = one(1.0, mode="attitude", attitudes=[(0.0, 0.0, 3.0)] if yaw_d == -3.0 else None)
@@ -297,10 +297,8 @@ def test_pure_modules_do_not_import_mujoco() -> None:
     import subprocess
     import sys
 
-    code = "import sys, plant.mixer, plant.onboard, plant.vehicle; print('mujoco' in sys.modules)"
+    code = "import sys, plant.mixer, plant.onboard, corral.vehicle; print('mujoco' in sys.modules)"
     root = Path(__file__).resolve().parent.parent
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=root
-    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=root)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"

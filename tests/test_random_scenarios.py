@@ -21,10 +21,10 @@ import math
 import numpy as np
 import pytest
 
-from agents.transform import pbar_of
+from commands.runner import run
 from corral import graph as g
 from corral.scenario import Scenario, decode
-from corral.runner import run
+from corral.transform import pbar_of
 
 N_SCENARIOS = 200
 MAX_DURATION_S = 14.0
@@ -49,8 +49,17 @@ def random_scenario(seed: int) -> Scenario:
         if axis == "z" or rng.random() < 0.7:
             lower = 0.0 if axis == "z" else float(rng.uniform(-5.0, -1.0))
             box[axis] = (lower, lower + float(rng.uniform(2.0, 7.0)))
-    lines = [f'name = "random-{seed}"', "[clock]", "physics_dt_s = 0.004", "control_rate_hz = 250.0",
-             "[vehicle]", "max_thrust_per_motor_n = 3.0", "[control]", "max_tilt_deg = 80.0", "[box]"]
+    lines = [
+        f'name = "random-{seed}"',
+        "[clock]",
+        "physics_dt_s = 0.004",
+        "control_rate_hz = 250.0",
+        "[vehicle]",
+        "max_thrust_per_motor_n = 3.0",
+        "[control]",
+        "max_tilt_deg = 80.0",
+        "[box]",
+    ]
     lines += [f"{axis} = [{lo!r}, {hi!r}]" for axis, (lo, hi) in box.items()]
 
     def inside(axis: str) -> float:
@@ -70,12 +79,22 @@ def random_scenario(seed: int) -> Scenario:
             delta0 = [float(x) for x in rng.uniform(-1.0, 1.0, 3)]
             offset = f'offset = {{ kind = "constant", value = {delta0!r} }}'
         elif kind == "circle":
-            radius, rate, phase = float(rng.uniform(0.1, 1.0)), float(rng.uniform(-0.3, 0.3)), float(rng.uniform(0, 2 * math.pi))
+            radius, rate, phase = (
+                float(rng.uniform(0.1, 1.0)),
+                float(rng.uniform(-0.3, 0.3)),
+                float(rng.uniform(0, 2 * math.pi)),
+            )
             delta0 = [radius * math.cos(phase), radius * math.sin(phase), 0.0]
             offset = f'offset = {{ kind = "circle", radius = {radius!r}, rate = {rate!r}, phase = {phase!r} }}'
         position = [b + d for b, d in zip(beta, delta0)]
-        lines += ["[[uav]]", f"id = {uid}", f"position = {position!r}", f"attitude = [0.0, 0.0, {float(rng.uniform(-0.5, 0.5))!r}]",
-                  f"reference = {ref!r}", f"gains = {{ k1 = {float(rng.uniform(0.5, 1.5))!r} }}"]
+        lines += [
+            "[[uav]]",
+            f"id = {uid}",
+            f"position = {position!r}",
+            f"attitude = [0.0, 0.0, {float(rng.uniform(-0.5, 0.5))!r}]",
+            f"reference = {ref!r}",
+            f"gains = {{ k1 = {float(rng.uniform(0.5, 1.5))!r} }}",
+        ]
         if offset:
             lines.append(offset)
     for (j, i), w in edges.items():
@@ -100,6 +119,6 @@ def test_random_scenario_stays_in_the_box_and_reaches_consensus(seed):
     assert g.has_spanning_tree(graph)
     needed = needed_duration_s(rate_of(s))
     summary = run(s, plant="ideal", duration_s=min(needed, MAX_DURATION_S))
-    assert summary["violations"] == 0, summary["min_margin_m"]
+    assert summary.violations == 0, summary.min_margin_m
     if needed <= MAX_DURATION_S:
-        assert summary["final_spread_m"] < 0.05, (needed, summary["final_spread_m"])
+        assert summary.final_spread_m < 0.05, (needed, summary.final_spread_m)

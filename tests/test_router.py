@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -12,22 +11,19 @@ import pytest
 import zenoh
 
 from corral import keys
-from corral.zenoh_config import client_config
+from net.session import client_config, free_port
 
 TIMEOUT_S = 10.0
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
 def router():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = subprocess.Popen([sys.executable, "-m", "corral", "router", "--listen", endpoint, "--swarm", "t"],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "corral", "router", "--listen", endpoint, "--swarm", "t"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     ready = threading.Event()
     threading.Thread(target=lambda: (proc.stdout.readline(), ready.set()), daemon=True).start()
     assert ready.wait(TIMEOUT_S), "router did not say it was listening"

@@ -17,17 +17,21 @@ import msgspec
 import pytest
 import zenoh
 
+from commands.edit import send
+from commands.runner import run
+from corral import keys
+from corral.codec import decoder
+from corral.messages import AddEdge, RemoveEdge, SetOffset, State, StateSnapshot
+from corral.offsets import ConstantOffset
+from corral.scenario import load
+from net.session import client_config
+
 from conftest import TOPOLOGIES
 from procs import TIMEOUT_S, pid_alive, wait_for
-from corral import keys
-from corral.config import AddEdge, RemoveEdge, SetOffset
-from corral.edit import send
-from corral.messages import Codec, StateSnapshot
-from corral.runner import run
-from corral.scenario import ConstantOffset, load
-from corral.zenoh_config import client_config
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
+
+
 class Up:
     """A ``corral up`` child process with its run directory."""
 
@@ -35,9 +39,22 @@ class Up:
         self.run_dir = tmp / "run"
         self.summary = tmp / "summary.json"
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "corral", "up", str(scenario), "--headless", "--run-dir", str(self.run_dir),
-             "--summary", str(self.summary), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            [
+                sys.executable,
+                "-m",
+                "corral",
+                "up",
+                str(scenario),
+                "--headless",
+                "--run-dir",
+                str(self.run_dir),
+                "--summary",
+                str(self.summary),
+                *args,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
         )
         wait_for(lambda: (self.run_dir / "run.json").exists(), what="run.json")
         self.info = json.loads((self.run_dir / "run.json").read_text())
@@ -87,22 +104,22 @@ class Watcher:
         self.lock = threading.Lock()
         self.tokens: set[str] = set()
         self.tick = -1
-        self.codec = Codec()
+        self.decode_state = decoder(State)
         self.session.liveliness().declare_subscriber(f"{keys.prefix(swarm)}/**", self._on_token, history=True)
         self.session.declare_subscriber(keys.state(swarm, 1), self._on_state)
 
     def _on_token(self, sample) -> None:
-        name = str(sample.key_expr).removeprefix(keys.prefix(self.swarm) + "/")
+        name = keys.relative(self.swarm, str(sample.key_expr))
         with self.lock:
             (self.tokens.add if sample.kind == zenoh.SampleKind.PUT else self.tokens.discard)(name)
 
     def _on_state(self, sample) -> None:
         with self.lock:
-            self.tick = max(self.tick, self.codec.state.decode(sample.payload.to_bytes()).tick)
+            self.tick = max(self.tick, self.decode_state(sample.payload.to_bytes()).tick)
 
     def wires(self) -> set[tuple[int, int]]:
         with self.lock:
-            return {tuple(int(x) for x in t.split("/")[1:]) for t in self.tokens if t.startswith("wire/")}
+            return {w for t in self.tokens if (w := keys.parse_wire(t)) is not None}
 
     def has(self, token: str) -> bool:
         with self.lock:
@@ -119,9 +136,9 @@ def test_lockstep_up_reproduces_sim(up_factory):
     distributed = json.loads(up.summary.read_text())
     local = run(load(PAPER), plant="mujoco", duration_s=20.0)
     assert distributed["runner"] == "up" and distributed["clock"] == "lockstep"
-    for uid, uav in local["uav"].items():
+    for uid, uav in local.uav.items():
         got = distributed["uav"][uid]["final_position_m"]
-        assert max(abs(a - b) for a, b in zip(got, uav["final_position_m"])) <= 1e-9
+        assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9
     assert distributed["violations"] == 0 and distributed["final_spread_m"] < 0.02
     for name, counts in distributed["processes"].items():
         if name.startswith("agent"):
@@ -137,9 +154,9 @@ def test_lockstep_up_through_the_router_reproduces_sim(up_factory):
     assert json.loads((up.run_dir / "run.json").read_text())["links"] == "routed"
     distributed = json.loads(up.summary.read_text())
     local = run(load(PAPER), plant="mujoco", duration_s=5.0)
-    for uid, uav in local["uav"].items():
+    for uid, uav in local.uav.items():
         got = distributed["uav"][uid]["final_position_m"]
-        assert max(abs(a - b) for a, b in zip(got, uav["final_position_m"])) <= 1e-9
+        assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9
 
 
 def test_realtime_reaches_consensus(up_factory):
@@ -163,7 +180,9 @@ def test_wiring_follows_edits_and_refusals_change_nothing(up_factory):
         wait_for(lambda: watch.tick > 10, what="states")
         # exactly one token per edge: a second declaration would not show in a set, so count
         replies = list(watch.session.liveliness().get(f"{keys.prefix(up.info['swarm'])}/wire/**", timeout=2.0))
-        assert sorted(str(r.ok.key_expr) for r in replies if r.ok) == sorted(keys.wire(up.info["swarm"], j, i) for j, i in ring)
+        assert sorted(str(r.ok.key_expr) for r in replies if r.ok) == sorted(
+            keys.wire(up.info["swarm"], j, i) for j, i in ring
+        )
 
         # add 1 -> 3, remove 1 -> 2: edges 2->3, 3->4, 4->1, 1->3, rooted at 2 (accepted)
         reply = send(up.info["router"], up.info["swarm"], AddEdge(1, 3))
@@ -219,8 +238,11 @@ def test_killed_agent_is_reported(up_factory):
         pid = next(p["pid"] for p in up.info["processes"] if p["role"] == "agent" and p["id"] == 3)
         os.kill(pid, signal.SIGKILL)
         wait_for(lambda: not watch.has("alive/agent/3"), timeout_s=5.0, what="agent 3's token to vanish")
-        wait_for(lambda: any("agent 3" in f for f in json.loads((up.run_dir / "run.json").read_text())["failures"]),
-                 timeout_s=5.0, what="the supervisor to report agent 3")
+        wait_for(
+            lambda: any("agent 3" in f for f in json.loads((up.run_dir / "run.json").read_text())["failures"]),
+            timeout_s=5.0,
+            what="the supervisor to report agent 3",
+        )
         assert watch.has("alive/agent/2")
     finally:
         watch.close()
@@ -271,7 +293,7 @@ def test_killed_recorder_loses_at_most_a_second(up_factory, tmp_path):
     finally:
         watch.close()
     up.interrupt()
-    from corral import recording
+    from commands import recording
 
     records = list(recording.read(out))
     states = [r for r in records if r.kind == "state"]
@@ -286,8 +308,12 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
     watch = Watcher(up.info["router"], up.info["swarm"])
 
     def edit(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "corral", "edit", "--run-dir", str(up.run_dir), *args],
-                              capture_output=True, text=True, timeout=TIMEOUT_S)
+        return subprocess.run(
+            [sys.executable, "-m", "corral", "edit", "--run-dir", str(up.run_dir), *args],
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+        )
 
     try:
         wait_for(lambda: watch.tick > 800, what="8 s of flight (at the consensus height)")
@@ -300,7 +326,9 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
         # the plant answers plant/states with the paused tick's states; the supervisor checks
         # an offset edit against them: 0.6 m down at 3.6 m puts beta above the 4 m ceiling
         # (against the start positions, 0.1-0.25 m up, it would pass)
-        replies = [r.ok for r in watch.session.get(keys.plant_states(up.info["swarm"]), timeout=5.0) if r.ok is not None]
+        replies = [
+            r.ok for r in watch.session.get(keys.plant_states(up.info["swarm"]), timeout=5.0) if r.ok is not None
+        ]
         assert len(replies) == 1
         snapshot = msgspec.msgpack.decode(replies[0].payload.to_bytes(), type=StateSnapshot)
         assert [st.tick for st in snapshot.states] == [snapshot.states[0].tick] * 4
@@ -326,8 +354,13 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
 def test_agent_process_does_not_load_numpy():
     """An agent's imports stay small (numpy is 13 MB of resident memory per process)."""
     code = "import sys, agents.process; print('numpy' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=TIMEOUT_S,
-                         cwd=Path(__file__).resolve().parent.parent)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
 
@@ -337,16 +370,18 @@ def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
     then fails to bind starts it again on another port instead of joining the other swarm."""
     import socket
 
-    from corral.supervisor import Supervisor
+    from commands.supervisor import Supervisor
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        sup = Supervisor(PAPER, clock="lockstep", duration_s=1.0, run_dir=tmp_path, router=None, record=None, swarm=None)
+        sup = Supervisor(
+            PAPER, clock="lockstep", duration_s=1.0, run_dir=tmp_path, router=None, record=None, swarm=None
+        )
         sup.router = f"tcp/127.0.0.1:{port}"  # as if it had been free a moment ago
         try:
-            sup._start_router()
+            sup.start_router()
             assert sup.router != f"tcp/127.0.0.1:{port}"
             routers = [c for c in sup.children if c.role == "router"]
             assert len(routers) == 1 and routers[0].proc.poll() is None

@@ -8,8 +8,9 @@ import sys
 
 import pytest
 
-from conftest import SCENARIO_FILES, TOPOLOGIES
 from corral.scenario import ScenarioError, decode, load
+
+from conftest import SCENARIO_FILES, TOPOLOGIES
 
 MINIMAL = """
 name = "t"
@@ -36,7 +37,9 @@ def test_shipped_scenarios_exist():
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
 def test_every_shipped_scenario_loads_and_checks(path):
     scenario = load(path)
-    out = subprocess.run([sys.executable, "-m", "corral", "check", str(path), "--json"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "corral", "check", str(path), "--json"], capture_output=True, text=True, check=True
+    )
     report = json.loads(out.stdout)
     assert report["errors"] == []
     assert report["spanning_tree"] is True, f"{path.name} ships without a spanning tree"
@@ -57,15 +60,25 @@ def test_defaults_of_a_minimal_file():
 
 def test_paper_sim_matches_the_paper():
     s = load(TOPOLOGIES / "paper-sim.toml")
-    assert [u.position for u in s.uav] == [(0.175, -1.475, 0.2), (0.125, 0.85, 0.25), (-1.225, 0.35, 0.2), (1.625, -0.35, 0.1)]
+    assert [u.position for u in s.uav] == [
+        (0.175, -1.475, 0.2),
+        (0.125, 0.85, 0.25),
+        (-1.225, 0.35, 0.2),
+        (1.625, -0.35, 0.1),
+    ]
     assert s.box.x == (-3.5, 3.5) and s.box.y == (-3.5, 3.5) and s.box.z == (0.0, 4.0)
-    from corral.offsets import offset_at
     import math
+
+    from corral.offsets import offset_at
 
     for t in (0.0, 1.3, 7.0):
         w = t / 3.0
-        expect = [(1.2 * math.cos(w), -1.2 * math.sin(w)), (-1.2 * math.sin(w), -1.2 * math.cos(w)),
-                  (-1.2 * math.cos(w), 1.2 * math.sin(w)), (1.2 * math.sin(w), 1.2 * math.cos(w))]
+        expect = [
+            (1.2 * math.cos(w), -1.2 * math.sin(w)),
+            (-1.2 * math.sin(w), -1.2 * math.cos(w)),
+            (-1.2 * math.cos(w), 1.2 * math.sin(w)),
+            (1.2 * math.sin(w), 1.2 * math.cos(w)),
+        ]
         for u, (ex, ey) in zip(s.uav, expect):
             d = offset_at(u.offset, t).value
             assert d[0] == pytest.approx(ex, abs=1e-12) and d[1] == pytest.approx(ey, abs=1e-12) and d[2] == 0.0
@@ -79,7 +92,12 @@ def _edit(text: str, old: str, new: str) -> str:
 BAD = [
     ("unknown field", _edit(MINIMAL, 'name = "t"', 'name = "t"\nspeling = 1'), "$", "unknown field `speling`"),
     ("unknown nested field", _edit(MINIMAL, "[box]", "[box]\nw = [0.0, 1.0]"), "$.box", "unknown field `w`"),
-    ("mistyped field", _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", 'position = [0.0, "a", 1.0]'), "$.uav[0].position[1]", "Expected `float`"),
+    (
+        "mistyped field",
+        _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", 'position = [0.0, "a", 1.0]'),
+        "$.uav[0].position[1]",
+        "Expected `float`",
+    ),
     ("missing id", _edit(MINIMAL, "id = 1\n", ""), "$.uav[0]", "missing required field `id`"),
     ("duplicate id", _edit(MINIMAL, "id = 2", "id = 1"), "$.uav[1].id", "duplicate id 1"),
     ("edge to unknown id", _edit(MINIMAL, "to = 2", "to = 7"), "$.edge[0].to", "unknown UAV id 7"),
@@ -88,15 +106,54 @@ BAD = [
     ("zero weight", _edit(MINIMAL, "to = 2", "to = 2\nweight = 0.0"), "$.edge[0].weight", "must be > 0"),
     ("negative weight", _edit(MINIMAL, "to = 2", "to = 2\nweight = -1.0"), "$.edge[0].weight", "must be > 0"),
     ("non-positive gain", _edit(MINIMAL, "[box]", "[gains]\nk1 = 0.0\n[box]"), "$.gains.k1", "must be > 0"),
-    ("negative uav gain", _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 1.0]\ngains = { q_p = -2.0 }"), "$.uav[1].gains.q_p", "must be > 0"),
+    (
+        "negative uav gain",
+        _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 1.0]\ngains = { q_p = -2.0 }"),
+        "$.uav[1].gains.q_p",
+        "must be > 0",
+    ),
     ("lower >= upper", _edit(MINIMAL, "z = [0.0, 4.0]", "z = [4.0, 4.0]"), "$.box.z", "lower must be < upper"),
-    ("nan", _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", "position = [0.0, nan, 1.0]"), "$.uav[0].position[1]", "finite"),
+    (
+        "nan",
+        _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", "position = [0.0, nan, 1.0]"),
+        "$.uav[0].position[1]",
+        "finite",
+    ),
     ("inf", _edit(MINIMAL, "z = [0.0, 4.0]", "z = [0.0, inf]"), "$.box.z[1]", "finite"),
-    ("beta outside the box", _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 4.5]"), "$.uav[1].position", "outside the box"),
-    ("offset puts beta outside", _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", 'position = [1.0, 0.0, 1.0]\noffset = { kind = "constant", value = [0.0, 0.0, 1.5] }'), "$.uav[1].position", "beta_z"),
-    ("unknown offset kind", _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", 'position = [1.0, 0.0, 1.0]\noffset = { kind = "spiral" }'), "$.uav[1].offset.kind", "Invalid value 'spiral'"),
-    ("bad mode", _edit(MINIMAL, "[box]", '[control]\nmode = "thrust"\n[box]'), "$.control.mode", "Invalid enum value 'thrust'"),
-    ("rate not a multiple", _edit(MINIMAL, "[box]", "[clock]\ncontrol_rate_hz = 300.0\n[box]"), "$.clock.control_rate_hz", "whole number"),
+    (
+        "beta outside the box",
+        _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 4.5]"),
+        "$.uav[1].position",
+        "outside the box",
+    ),
+    (
+        "offset puts beta outside",
+        _edit(
+            MINIMAL,
+            "position = [1.0, 0.0, 1.0]",
+            'position = [1.0, 0.0, 1.0]\noffset = { kind = "constant", value = [0.0, 0.0, 1.5] }',
+        ),
+        "$.uav[1].position",
+        "beta_z",
+    ),
+    (
+        "unknown offset kind",
+        _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", 'position = [1.0, 0.0, 1.0]\noffset = { kind = "spiral" }'),
+        "$.uav[1].offset.kind",
+        "Invalid value 'spiral'",
+    ),
+    (
+        "bad mode",
+        _edit(MINIMAL, "[box]", '[control]\nmode = "thrust"\n[box]'),
+        "$.control.mode",
+        "Invalid enum value 'thrust'",
+    ),
+    (
+        "rate not a multiple",
+        _edit(MINIMAL, "[box]", "[clock]\ncontrol_rate_hz = 300.0\n[box]"),
+        "$.clock.control_rate_hz",
+        "whole number",
+    ),
     ("duplicate edge", MINIMAL + "[[edge]]\nfrom = 1\nto = 2\n", "$.edge[1]", "duplicate edge"),
     ("no uav", 'name = "t"\nuav = []\n', "$.uav", "at least one"),
     ("toml syntax", MINIMAL + "[[uav]\n", "(TOML syntax)", ""),

@@ -9,11 +9,12 @@ import sys
 
 import pytest
 
-from conftest import TOPOLOGIES
-from corral import recording
+from commands import recording
+from commands.runner import run
 from corral.messages import Share, State, TorqueCommand
-from corral.runner import run
 from corral.scenario import load
+
+from conftest import TOPOLOGIES
 
 
 @pytest.fixture(scope="module")
@@ -28,24 +29,26 @@ def _close(a, b):
 @pytest.mark.parametrize("plant, spread_m, prediction_m", [("ideal", 0.01, 0.001), ("mujoco", 0.02, 0.01)])
 def test_paper_sim_reaches_the_predicted_consensus(paper_sim, plant, spread_m, prediction_m):
     s = run(paper_sim, plant=plant, duration_s=20.0)
-    assert s["sim_time_s"] == pytest.approx(20.0)
-    assert s["final_spread_m"] < spread_m
-    assert _close(s["final_consensus_beta_m"], s["predicted_consensus_beta_m"]) < prediction_m
-    assert s["predicted_consensus_beta_m"] == pytest.approx([-0.262, -0.262, 3.619], abs=1e-3)
-    assert s["violations"] == 0 and s["min_margin_m"] > 0.0
-    assert s["time_to_consensus_s"] is not None and s["time_to_consensus_s"] < 15.0
-    assert s["final_yaw_spread_rad"] < 0.01
-    for uav in s["uav"].values():
-        assert abs(uav["final_yaw_rad"]) < 0.01  # yaw consensus at omega^T psi_d(0) = 0
-        assert uav["missing_shares"] == 0
+    assert s.sim_time_s == pytest.approx(20.0)
+    assert s.final_spread_m < spread_m
+    assert _close(s.final_consensus_beta_m, s.predicted_consensus_beta_m) < prediction_m
+    assert s.predicted_consensus_beta_m == pytest.approx([-0.262, -0.262, 3.619], abs=1e-3)
+    assert s.violations == 0 and s.min_margin_m > 0.0
+    assert s.time_to_consensus_s is not None and s.time_to_consensus_s < 15.0
+    assert s.final_yaw_spread_rad < 0.01
+    for uav in s.uav.values():
+        assert abs(uav.final_yaw_rad) < 0.01  # yaw consensus at omega^T psi_d(0) = 0
+        assert uav.missing_shares == 0
 
 
 def test_leader_graph_gathers_at_the_leaders_reference():
     sc = load(TOPOLOGIES / "paper-sim-leader.toml")
     s = run(sc, plant="ideal", duration_s=20.0)
-    assert s["predicted_consensus_beta_m"] == pytest.approx([3.5 * math.tanh(-0.2), 3.5 * math.tanh(-0.05), 4 / (1 + math.exp(-2.1))])
-    assert s["final_spread_m"] < 0.01 and s["violations"] == 0
-    assert _close(s["final_consensus_beta_m"], s["predicted_consensus_beta_m"]) < 0.001
+    assert s.predicted_consensus_beta_m == pytest.approx(
+        [3.5 * math.tanh(-0.2), 3.5 * math.tanh(-0.05), 4 / (1 + math.exp(-2.1))]
+    )
+    assert s.final_spread_m < 0.01 and s.violations == 0
+    assert _close(s.final_consensus_beta_m, s.predicted_consensus_beta_m) < 0.001
 
 
 @pytest.mark.parametrize("plant", ["ideal", "mujoco"])
@@ -53,13 +56,13 @@ def test_paper_experiment_holds_the_formation_within_the_dead_band(plant):
     sc = load(TOPOLOGIES / "paper-experiment.toml")
     s = run(sc, plant=plant)
     band = sc.control.dead_band_m
-    betas = {int(i): u["final_beta_m"] for i, u in s["uav"].items()}
+    betas = {int(i): u.final_beta_m for i, u in s.uav.items()}
     for e in sc.edge:  # every UAV has one in-neighbour here: |beta_j - beta_i| per axis
         for axis in (0, 1):
             assert abs(betas[e.from_][axis] - betas[e.to][axis]) * e.weight <= band + 0.005, (e, axis, betas)
-    for uav in s["uav"].values():
-        assert uav["final_position_m"][2] == pytest.approx(0.4, abs=0.01)  # z-bar_d fixed at 0.4
-    assert s["final_spread_m"] < 2 * band
+    for uav in s.uav.values():
+        assert uav.final_position_m[2] == pytest.approx(0.4, abs=0.01)  # z-bar_d fixed at 0.4
+    assert s.final_spread_m < 2 * band
 
 
 def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
@@ -67,7 +70,7 @@ def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
     s = run(paper_sim, plant="ideal", duration_s=1.0, record=path, scenario_text="text of the scenario")
     ticks = round(1.0 * paper_sim.clock.control_rate_hz)
     records = list(recording.read(path))
-    assert s["recorded_messages"] == len(records) == 3 * 4 * ticks
+    assert s.recorded_messages == len(records) == 3 * 4 * ticks
     by_kind = {}
     for r in records:
         by_kind.setdefault(r.kind, []).append(r)
@@ -85,17 +88,49 @@ def test_cli_sim_writes_the_summary(tmp_path):
     out = tmp_path / "s.json"
     rec = tmp_path / "r.mcap"
     proc = subprocess.run(
-        [sys.executable, "-m", "corral", "sim", str(TOPOLOGIES / "paper-sim.toml"), "--plant", "ideal",
-         "--duration", "2", "--summary", str(out), "--record", str(rec), "--quiet"],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "corral",
+            "sim",
+            str(TOPOLOGIES / "paper-sim.toml"),
+            "--plant",
+            "ideal",
+            "--duration",
+            "2",
+            "--summary",
+            str(out),
+            "--record",
+            str(rec),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
     )
     assert proc.returncode == 0, proc.stderr
     s = json.loads(out.read_text())
-    for key in ("scenario", "runner", "plant", "clock", "n_uav", "sim_time_s", "wall_time_s", "real_time_factor",
-                "final_spread_m", "final_yaw_spread_rad", "predicted_consensus_beta_m", "final_consensus_beta_m",
-                "time_to_consensus_s", "min_margin_m", "violations", "uav"):
+    for key in (
+        "scenario",
+        "runner",
+        "plant",
+        "clock",
+        "n_uav",
+        "sim_time_s",
+        "wall_time_s",
+        "real_time_factor",
+        "final_spread_m",
+        "final_yaw_spread_rad",
+        "predicted_consensus_beta_m",
+        "final_consensus_beta_m",
+        "time_to_consensus_s",
+        "min_margin_m",
+        "violations",
+        "uav",
+    ):
         assert key in s, key
-    assert s["runner"] == "sim" and s["clock"] == "lockstep" and s["n_uav"] == 4 and s["sim_time_s"] == pytest.approx(2.0)
+    assert (
+        s["runner"] == "sim" and s["clock"] == "lockstep" and s["n_uav"] == 4 and s["sim_time_s"] == pytest.approx(2.0)
+    )
     assert set(s["uav"]) == {"1", "2", "3", "4"} and len(s["uav"]["1"]["final_position_m"]) == 3
     assert rec.stat().st_size > 0 and "2.0 s simulated" in proc.stderr
 
@@ -103,14 +138,15 @@ def test_cli_sim_writes_the_summary(tmp_path):
 def test_sim_is_deterministic(paper_sim):
     a = run(paper_sim, plant="mujoco", duration_s=1.0)
     b = run(paper_sim, plant="mujoco", duration_s=1.0)
-    assert [u["final_position_m"] for u in a["uav"].values()] == [u["final_position_m"] for u in b["uav"].values()]
+    assert [u.final_position_m for u in a.uav.values()] == [u.final_position_m for u in b.uav.values()]
 
 
 @pytest.mark.parametrize("path", sorted(TOPOLOGIES.glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_scenario_flies_on_mujoco_at_its_shipped_rates(path):
-    """DESIGN.md: the attitude loop's stability depends on the rate; fly each file as shipped."""
+    """The attitude loop's stability depends on the rate (docs/theory.md#attitude-gain-bound):
+    fly each file as shipped."""
     sc = load(path)
     s = run(sc, plant="mujoco")
-    assert s["violations"] == 0
+    assert s.violations == 0
     limit = 2 * sc.control.dead_band_m if sc.control.dead_band_m > 0 else 0.05
-    assert s["final_spread_m"] < limit, s["final_spread_m"]
+    assert s.final_spread_m < limit, s.final_spread_m

@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import SCENARIO_FILES
-from corral.runner import run
+from commands.runner import run
 from corral.scenario import load
+
+from conftest import SCENARIO_FILES
 
 STORED = json.loads((Path(__file__).parent / "data" / "final_positions.json").read_text())
 
@@ -25,5 +26,5 @@ def test_every_shipped_scenario_is_stored():
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
 def test_final_positions_are_bit_for_bit_those_before_the_refactor(path, plant):
     summary = run(load(path), plant=plant)
-    final = {uid: u["final_position_m"] for uid, u in summary["uav"].items()}
+    final = {uid: list(u.final_position_m) for uid, u in summary.uav.items()}
     assert final == STORED[f"{path.name}:{plant}"]

@@ -18,21 +18,21 @@ import threading
 import time
 from pathlib import Path
 
-import msgspec
 import numpy as np
 import pytest
 import zenoh
 
+from commands.edit import send
+from corral import keys
+from corral.codec import decoder
+from corral.messages import Config, EdgeWeight, SetEdges, State
+from corral.metrics import spread
+from corral.offsets import CircleOffset, offset_at
+from corral.scenario import load
+from net.session import client_config
+
 from conftest import ROOT, TOPOLOGIES
 from procs import CHROMIUM, CHROMIUM_ARGS, free_port, pid_alive, wait_for
-from corral import keys
-from corral.config import Config, EdgeWeight, SetEdges
-from corral.edit import send
-from corral.messages import Codec, State
-from corral.metrics import spread
-from corral.offsets import offset_at
-from corral.scenario import CircleOffset, load
-from corral.zenoh_config import client_config
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
 ARTIFACTS = ROOT / "artifacts"
@@ -54,8 +54,8 @@ class SwarmWatcher:
         self.tokens: set[str] = set()
         self.states: dict[int, State] = {}
         self.version = 0
-        self.codec = Codec()
-        self.config_decoder = msgspec.msgpack.Decoder(Config)
+        self.decode_state = decoder(State)
+        self.decode_config = decoder(Config)
         live = self.session.liveliness()
         live.declare_subscriber(keys.alive(swarm, "*", "*"), self._on_token, history=True)
         live.declare_subscriber(keys.wire(swarm, "*", "*"), self._on_token, history=True)
@@ -64,25 +64,28 @@ class SwarmWatcher:
         self.session.declare_subscriber(keys.config(swarm), self._on_config)
 
     def _on_token(self, sample) -> None:
-        name = str(sample.key_expr).removeprefix(keys.prefix(self.swarm) + "/")
+        name = keys.relative(self.swarm, str(sample.key_expr))
         with self.lock:
             (self.tokens.add if sample.kind == zenoh.SampleKind.PUT else self.tokens.discard)(name)
 
     def _state_cb(self, uid: int):
         def on_state(sample) -> None:
-            st = self.codec.state.decode(sample.payload.to_bytes())
-            with self.lock:
-                self.states[uid] = st
+            st = self.decode_state(sample.payload.to_bytes())
+            if isinstance(st, State):  # else a Rejected: skipped
+                with self.lock:
+                    self.states[uid] = st
 
         return on_state
 
     def _on_config(self, sample) -> None:
-        with self.lock:
-            self.version = max(self.version, self.config_decoder.decode(sample.payload.to_bytes()).version)
+        config = self.decode_config(sample.payload.to_bytes())
+        if isinstance(config, Config):
+            with self.lock:
+                self.version = max(self.version, config.version)
 
     def wires(self) -> set[tuple[int, int]]:
         with self.lock:
-            return {tuple(int(x) for x in t.split("/")[1:]) for t in self.tokens if t.startswith("wire/")}
+            return {w for t in self.tokens if (w := keys.parse_wire(t)) is not None}
 
     def latest(self) -> dict[int, State]:
         with self.lock:
@@ -96,11 +99,27 @@ class Swarm:
     def __init__(self, tmp: Path) -> None:
         self.run_dir = tmp / "run"
         self.err_path = tmp / "up.err"
-        self.err = open(self.err_path, "w")
+        self.err = open(self.err_path, "w")  # noqa: SIM115  (the child's stderr, closed by the fixture)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "corral", "up", str(PAPER), "--clock", "realtime", "--duration", "600",
-             "--dashboard-port", str(free_port()), "--run-dir", str(self.run_dir)],
-            stdout=subprocess.DEVNULL, stderr=self.err, cwd=ROOT)
+            [
+                sys.executable,
+                "-m",
+                "corral",
+                "up",
+                str(PAPER),
+                "--clock",
+                "realtime",
+                "--duration",
+                "600",
+                "--dashboard-port",
+                str(free_port()),
+                "--run-dir",
+                str(self.run_dir),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=self.err,
+            cwd=ROOT,
+        )
         self.info: dict = {}
         self.watch: SwarmWatcher | None = None
 
@@ -135,7 +154,9 @@ class Swarm:
                 self.proc.kill()
                 self.proc.wait()
         for pid in self.pids():  # only a process of this run (a PID may have been reused)
-            if pid_alive(pid) and self.info.get("swarm", "?") in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+            if pid_alive(pid) and self.info.get("swarm", "?") in Path(f"/proc/{pid}/cmdline").read_bytes().decode(
+                errors="replace"
+            ):
                 os.kill(pid, signal.SIGKILL)
         self.err.close()
         return self.proc.returncode
@@ -158,8 +179,13 @@ def browser(tmp_path_factory):
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(str(tmp_path_factory.mktemp("chromium")), executable_path=CHROMIUM,
-                                                    headless=True, args=CHROMIUM_ARGS, viewport={"width": 1400, "height": 900})
+        ctx = pw.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium")),
+            executable_path=CHROMIUM,
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": 1400, "height": 900},
+        )
         try:
             yield ctx
         finally:
@@ -250,8 +276,11 @@ def test_screenshot_of_the_running_paper_scenario(swarm, browser):
 
     sc = swarm.scenario
     offsets = {u.id: u.offset for u in sc.uav}
-    wait_for(lambda: len(swarm.watch.latest()) == 4 and spread(betas(sc, swarm.watch.latest(), offsets)) < 0.05,
-             timeout_s=90.0, what="consensus")  # the picture worth keeping: the square at one beta
+    wait_for(
+        lambda: len(swarm.watch.latest()) == 4 and spread(betas(sc, swarm.watch.latest(), offsets)) < 0.05,
+        timeout_s=90.0,
+        what="consensus",
+    )  # the picture worth keeping: the square at one beta
     page = open_page(browser, swarm.url)
     try:
         close = page.locator(".mantine-Notification-closeButton")  # "software WebGL" notice
@@ -391,8 +420,11 @@ def test_an_offset_edit_from_the_page_moves_the_formation_and_keeps_consensus(sw
         pts = np.array([s.pos_world_m for s in swarm.watch.latest().values()])
         return float(np.mean(np.linalg.norm(pts[:, :2] - pts[:, :2].mean(axis=0), axis=1)))
 
-    wait_for(lambda: len(swarm.watch.latest()) == 4 and spread(betas(sc, swarm.watch.latest(), old)) < 0.05,
-             timeout_s=90.0, what="consensus in the scenario's formation")
+    wait_for(
+        lambda: len(swarm.watch.latest()) == 4 and spread(betas(sc, swarm.watch.latest(), old)) < 0.05,
+        timeout_s=90.0,
+        what="consensus in the scenario's formation",
+    )
     assert radius_m() == pytest.approx(1.2, abs=0.1)
     before = {i: s.pos_world_m for i, s in swarm.watch.latest().items()}
     page = open_page(browser, swarm.url)
@@ -408,11 +440,19 @@ def test_an_offset_edit_from_the_page_moves_the_formation_and_keeps_consensus(sw
         moved = {i: np.linalg.norm(np.subtract(s.pos_world_m, before[i])) for i, s in swarm.watch.latest().items()}
         assert min(moved.values()) > 0.3, moved
         # after the 2 s transition beta uses the new offsets; consensus holds there
-        wait_for(lambda: min(s.t_s for s in swarm.watch.latest().values()) > t_edit + 2.5
-                 and spread(betas(sc, swarm.watch.latest(), new)) < 0.05, timeout_s=60.0, what="consensus after the edit")
+        wait_for(
+            lambda: (
+                min(s.t_s for s in swarm.watch.latest().values()) > t_edit + 2.5
+                and spread(betas(sc, swarm.watch.latest(), new)) < 0.05
+            ),
+            timeout_s=60.0,
+            what="consensus after the edit",
+        )
         worst, t_start = 0.0, max(s.t_s for s in swarm.watch.latest().values())
         seen = threading.Event()
-        while max(s.t_s for s in swarm.watch.latest().values()) < t_start + 2.0:  # two simulated seconds, every state we get
+        while (
+            max(s.t_s for s in swarm.watch.latest().values()) < t_start + 2.0
+        ):  # two simulated seconds, every state we get
             worst = max(worst, spread(betas(sc, swarm.watch.latest(), new)))
             seen.wait(0.02)
         assert worst < 0.05, worst

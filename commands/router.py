@@ -16,7 +16,7 @@ from typing import Optional
 import zenoh
 
 from corral import keys
-from corral.zenoh_config import session_config, use_loop_runtime
+from net.session import session_config, use_loop_runtime
 
 
 def main(*, listen: str, swarm: Optional[str] = None, ready_stream=sys.stdout) -> int:

@@ -1,20 +1,25 @@
 """MCAP recordings of corral messages: one channel per key, msgpack payloads.
 
-Each channel's topic is the message's Zenoh key (``corral/<swarm>/uav/<i>/state`` ...);
-its schema is the message Struct's JSON schema (encoding ``jsonschema``) and its message
-encoding ``msgpack``, so any MCAP tool can list and decode it. Times are nanoseconds: the
-in-process runner uses simulation time for both log and publish time; a live recorder
-uses the wall clock for log time and the plant's stamp for publish time.
-A metadata record ``corral`` holds the scenario text and the run's parameters.
+Each channel's topic is the message's Zenoh key (``corral/<swarm>/uav/<i>/state`` ...,
+``corral/<swarm>/config``); its message encoding is ``msgpack``, and a ``uav/<i>/<kind>``
+channel carries the message Struct's JSON schema (encoding ``jsonschema``), so any MCAP
+tool can list and decode it. Times are nanoseconds; log time is the simulation time of
+the message for ``corral sim`` (the in-process runner), and the wall-clock time of its
+arrival at the recorder for a live recording (``corral record``, ``corral up``). Publish
+time equals log time. A metadata record ``corral`` holds the scenario text and the run's
+parameters (``swarm`` among them).
+
+:func:`read` decodes the states, shares and commands, and the swarm's configuration
+versions (``config``: every accepted edit of a live run), so that a recording can be
+replayed with the edits in force (see :mod:`commands.plot`).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any, Iterator, NamedTuple
-
-import msgspec
 import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NamedTuple
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
@@ -23,7 +28,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from corral import keys
-from corral.messages import MESSAGE_TYPES, json_schema
+from corral.codec import Decode, Rejected, decoder
+from corral.messages import MESSAGE_TYPES, Config, json_schema
 
 ENCODING = "msgpack"
 SCHEMA_NAMES = {"state": "corral.State", "share": "corral.Share", "cmd": "corral.Command"}
@@ -34,7 +40,7 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, *, metadata: dict[str, str] | None = None, chunk_size: int = 1 << 20) -> None:
         self.path = Path(path)
-        self._file = open(self.path, "wb")
+        self._file = open(self.path, "wb")  # noqa: SIM115  (closed by close(), or the context manager)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="corral")
         self._schemas = {
@@ -53,8 +59,16 @@ class McapRecorder:
             parsed = keys.parse_uav_key(topic)
             kind = parsed[2] if parsed else None
             schema = self._schemas.get(kind, 0) if kind else 0
-            channel = self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding=ENCODING, schema_id=schema)
-        self._writer.add_message(channel, log_time=log_time_ns, data=data, publish_time=log_time_ns if publish_time_ns is None else publish_time_ns, sequence=self.count)
+            channel = self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding=ENCODING, schema_id=schema
+            )
+        self._writer.add_message(
+            channel,
+            log_time=log_time_ns,
+            data=data,
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=self.count,
+        )
         self.count += 1
 
     def flush(self) -> None:
@@ -66,7 +80,7 @@ class McapRecorder:
             self._writer.finish()
             self._file.close()
 
-    def __enter__(self) -> "McapRecorder":
+    def __enter__(self) -> McapRecorder:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -75,10 +89,10 @@ class McapRecorder:
 
 class Record(NamedTuple):
     topic: str
-    kind: str  # "state", "share", "cmd" (or "" for a key corral does not decode)
-    uav_id: int
+    kind: str  # "state", "share", "cmd", "config" (or "": a key corral does not decode, or malformed)
+    uav_id: int  # -1 for a key that is not a UAV's
     log_time_ns: int
-    message: Any  # the decoded Struct, or the raw bytes for an unknown kind
+    message: Any  # the decoded Struct, or the raw bytes (unknown kind, malformed)
 
 
 def _raw_messages(f) -> Iterator[tuple[str, Any]]:
@@ -102,20 +116,26 @@ def _raw_messages(f) -> Iterator[tuple[str, Any]]:
 
 
 def read(path: str | Path) -> Iterator[Record]:
-    """Every message of a recording, decoded into its Struct (log-time order)."""
-    decoders = {kind: msgspec.msgpack.Decoder(cls) for kind, cls in MESSAGE_TYPES.items()}
+    """Every message of a recording, decoded into its Struct (log-time order); a message
+    that does not decode comes as raw bytes with kind ``""``."""
+    decoders: dict[str, Decode] = {kind: decoder(cls) for kind, cls in MESSAGE_TYPES.items()}
+    decode_config = decoder(Config)
     with open(path, "rb") as f:
         for topic, message in _raw_messages(f):
             parsed = keys.parse_uav_key(topic)
             if parsed and parsed[2] in decoders:
-                try:
-                    decoded = decoders[parsed[2]].decode(message.data)
-                except (msgspec.DecodeError, msgspec.ValidationError):
-                    yield Record(topic, "", parsed[1], message.log_time, message.data)
-                    continue
-                yield Record(topic, parsed[2], parsed[1], message.log_time, decoded)
+                yield _record(topic, parsed[2], parsed[1], message, decoders[parsed[2]])
+            elif (split := keys.split(topic)) is not None and topic == keys.config(split[0]):
+                yield _record(topic, "config", -1, message, decode_config)
             else:
                 yield Record(topic, "", -1, message.log_time, message.data)
+
+
+def _record(topic: str, kind: str, uav_id: int, message: Message, decode: Decode) -> Record:
+    decoded = decode(message.data)
+    if type(decoded) is Rejected:
+        return Record(topic, "", uav_id, message.log_time, message.data)
+    return Record(topic, kind, uav_id, message.log_time, decoded)
 
 
 def metadata(path: str | Path) -> dict[str, str]:

@@ -1,11 +1,16 @@
 """``corral plot RECORDING.mcap --out DIR``: the paper's figures from a recording.
 
-Reads the states of a recording (and the scenario kept in its metadata, for the offsets
-and the box) and writes PNG figures with matplotlib (Agg backend, no screen needed):
+Reads the states of a recording, its configuration versions (``config``: the edits of a
+live run) and the scenario kept in its metadata (the box and the offsets of version 0),
+and writes PNG figures with matplotlib (Agg backend, no screen needed):
 
 - ``positions_3d.png``   3D paths of the UAVs and the box (the paper's Figs. 4 and 8)
 - ``beta_x.png``, ``beta_y.png``  beta = p - Delta per UAV over time (Figs. 5-6, 9-10)
 - ``spread_margin.png``  spread of beta and the minimum margin to the box over time
+
+beta is computed as the plant and the dashboard compute it (:class:`corral.swarm.SwarmView`):
+each state under the offsets of the configuration version it carries, a version's offset
+transitions starting at the first state that carries it (the tick the plant adopted it).
 """
 
 from __future__ import annotations
@@ -14,29 +19,40 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.controller import bounds_of
-from corral import recording
+from commands import recording
+from corral.config import initial_config
 from corral.metrics import margin, spread
 from corral.offsets import offset_at
 from corral.scenario import ScenarioError, decode
+from corral.swarm import SwarmView
 
 
 def load_tracks(path: str | Path):
-    """(scenario, {uav id: (t_s (K,), pos_world_m (K, 3), beta_m (K, 3))}) of a recording."""
+    """(scenario, {uav id: (t_s (K,), pos_world_m (K, 3), beta_m (K, 3))}) of a recording,
+    beta under the configuration version each state carries (see the module docstring)."""
     meta = recording.metadata(path)
     if not meta.get("scenario"):
         raise ScenarioError(str(path), "metadata.scenario", "the recording carries no scenario")
     scenario = decode(meta["scenario"], source=f"{path} (metadata)")
-    offsets = {u.id: u.offset for u in scenario.uav}
-    raw: dict[int, list] = {u.id: [] for u in scenario.uav}
+    view = SwarmView(scenario.ids, initial_config(scenario))
+    raw: dict[int, set] = {u.id: set() for u in scenario.uav}  # a set: a re-sent state counts once
+    adopted_at_s: dict[int, float] = {}  # version -> time of the first state carrying it
     for r in recording.read(path):
         if r.kind == "state" and r.uav_id in raw:
-            raw[r.uav_id].append((r.message.t_s, *r.message.pos_world_m))
+            s = r.message
+            raw[r.uav_id].add((s.t_s, *s.pos_world_m, s.config_version))
+            if s.t_s < adopted_at_s.get(s.config_version, np.inf):
+                adopted_at_s[s.config_version] = s.t_s
+        elif r.kind == "config":
+            view.add_config(r.message)
+    for version, t_s in adopted_at_s.items():
+        view.adopt(version, t_s)
     tracks = {}
     for uid, rows in raw.items():
-        a = np.asarray(sorted(set(rows)), dtype=float).reshape(-1, 4)
+        ordered = sorted(rows)
+        a = np.asarray([row[:4] for row in ordered], dtype=float).reshape(-1, 4)
         t, pos = a[:, 0], a[:, 1:]
-        delta = np.asarray([offset_at(offsets[uid], ti).value for ti in t]).reshape(-1, 3)
+        delta = np.asarray([offset_at(view.offset(uid, row[4]), row[0]).value for row in ordered]).reshape(-1, 3)
         tracks[uid] = (t, pos, pos - delta)
     return scenario, tracks
 
@@ -51,12 +67,12 @@ def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
     scenario, tracks = load_tracks(path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    bounds = bounds_of(scenario)
+    bounds = scenario.box.bounds
     written = []
 
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    for uid, (t, pos, _) in tracks.items():
+    for uid, (_t, pos, _) in tracks.items():
         (line,) = ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=f"UAV {uid}")
         ax.scatter(*pos[0], marker="o", s=12, color=line.get_color())
         ax.scatter(*pos[-1], marker="x", s=24, color=line.get_color())

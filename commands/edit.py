@@ -10,18 +10,15 @@ import argparse
 import json
 import sys
 
-import msgspec
 import zenoh
 
-from corral import keys
-from corral.config import AddEdge, EditReply, Pause, RemoveEdge, Reset, SetOffset, SetWeight
-from corral.scenario import CircleOffset, ConstantOffset
-from corral.zenoh_config import client_config
-
-TIMEOUT_S = 5.0
+from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetOffset, SetWeight
+from corral.offsets import CircleOffset, ConstantOffset
+from net.edits import TIMEOUT_S, request_edit
+from net.session import client_config
 
 
-def edit_of(args: argparse.Namespace):
+def edit_of(args: argparse.Namespace) -> Edit:
     if args.edit == "add-edge":
         return AddEdge(args.from_id, args.to_id, args.weight, force=args.force)
     if args.edit == "remove-edge":
@@ -41,13 +38,11 @@ def edit_of(args: argparse.Namespace):
     return SetOffset({args.uav_id: offset}, transition_s=args.transition, force=args.force)
 
 
-def send(router: str, swarm: str, edit, *, timeout_s: float = TIMEOUT_S) -> EditReply | None:
-    """Send ``edit`` and return the supervisor's reply (None if nobody answered)."""
+def send(router: str, swarm: str, edit: Edit, *, timeout_s: float = TIMEOUT_S) -> EditReply | None:
+    """Send ``edit`` from a session of its own and return the supervisor's reply (None if
+    nobody answered)."""
     with zenoh.open(client_config(router)) as session:
-        for reply in session.get(keys.edit(swarm), payload=msgspec.json.encode(edit), timeout=timeout_s):
-            if reply.ok is not None:
-                return msgspec.json.decode(reply.ok.payload.to_bytes(), type=EditReply)
-    return None
+        return request_edit(session, swarm, edit, timeout_s=timeout_s)
 
 
 def main(args: argparse.Namespace) -> int:

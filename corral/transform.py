@@ -13,7 +13,7 @@ experiment does. Pure scalar math.
 
 :func:`axis_kinematics` is the readable spec of one axis. :func:`kinematics_xyz` computes
 the same for the three axes at once (the controller's hot path: no per-axis calls or
-tuples), on boxes prepared once by :func:`box_of`, with two rewrites that agree to
+tuples), on spans prepared once by :func:`span_of`, with two rewrites that agree to
 rounding (~1e-16 relative): p-bar = ln(a / b) and c' = c (a - b) / (a b), where
 a = beta - L, b = U - beta (one logarithm and four operations fewer per axis).
 """
@@ -24,7 +24,7 @@ import math
 from typing import Optional
 
 Bounds = Optional[tuple[float, float]]
-Box = Optional[tuple[float, float, float]]  # (L, U, U - L) in m, or None: see box_of
+Span = Optional[tuple[float, float, float]]  # one axis as (L, U, U - L) in m, or None: see span_of
 Vec3 = tuple[float, float, float]
 CLAMP_FRACTION = 1e-6  # of the box width: how far inside an escaped beta is taken to be
 
@@ -94,21 +94,21 @@ def _inside(a_m: float, width_m: float) -> tuple[float, float]:
     return width_m - b_m, b_m
 
 
-def box_of(bounds: Bounds) -> Box:
+def span_of(bounds: Bounds) -> Span:
     """``bounds`` with the width precomputed, for :func:`kinematics_xyz`."""
     return None if bounds is None else (bounds[0], bounds[1], bounds[1] - bounds[0])
 
 
 def kinematics_xyz(
-    pos_m: Vec3, vel_m_s: Vec3, delta: tuple[Vec3, Vec3, Vec3], boxes: tuple[Box, Box, Box]
+    pos_m: Vec3, vel_m_s: Vec3, delta: tuple[Vec3, Vec3, Vec3], spans: tuple[Span, Span, Span]
 ) -> tuple[Vec3, Vec3, Vec3, Vec3, Vec3]:
     """:func:`axis_kinematics` of x, y, z, unrolled: (beta, p-bar, p-bar-dot, c, eta) as
     3-tuples (equal to the per-axis function's to rounding, see the module docstring).
 
-    ``delta`` is (Delta, Delta-dot, Delta-ddot), ``boxes`` the axes' :func:`box_of`."""
+    ``delta`` is (Delta, Delta-dot, Delta-ddot), ``spans`` the axes' :func:`span_of`."""
     log = math.log
     (dx, dy, dz), (ddx, ddy, ddz), (dddx, dddy, dddz) = delta
-    box_x, box_y, box_z = boxes
+    box_x, box_y, box_z = spans
     # x: beta = nu - Delta; (2): p-bar = ln(a / b), c = (U - L) / (a b);
     # (4): p-bar-dot = c beta-dot, eta = c' beta-dot^2 - c Delta-ddot, c' = c (a - b) / (a b)
     bx, dbx = pos_m[0] - dx, vel_m_s[0] - ddx

@@ -15,9 +15,10 @@ queryable; JSON in, JSON out), publishes every accepted version, and answers ``c
 queries with the version in force (for agents that start late).
 Asks the plant's ``plant/states`` for the current positions when an offset edit needs
 them for its box check (it does not subscribe to the states: that would put one more
-receiver on every state of the loop, measured 12-25 % of lockstep speed at 4 UAVs), and
-reads liveliness ``alive/**`` (who is up). Edits are handled one at a time on a thread of
-their own, not in Zenoh's callback, because an offset edit itself queries the plant.
+receiver on every state of the loop, measured 12-25 % of lockstep speed at 4 UAVs).
+Edits are handled one at a time on a thread of their own, not in Zenoh's callback,
+because an offset edit itself queries the plant. It watches its children as OS
+processes (exit codes), not through liveliness.
 """
 
 from __future__ import annotations
@@ -38,13 +39,17 @@ from typing import Any, Optional
 import msgspec
 import zenoh
 
+from commands.runner import write_summary
 from corral import keys
-from corral.config import (Config, Edit, EditReply, Pause, Refused, Reset, SetOffset, apply_edit, apply_reset,
-                           initial_config)
-from corral.messages import RunControl, Status
-from corral.plant_states import ask_states
+from corral.codec import Rejected, encode, encode_json, json_decoder
+from corral.config import Refused, apply_edit, initial_config
+from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
+from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, load
-from corral.zenoh_config import DEFAULT_ENDPOINT, client_config
+from corral.summary import PlantPart, RunSummary, with_outcome
+from net.plant_states import ask_states
+from net.receive import Counts
+from net.session import DEFAULT_ENDPOINT, client_config, free_port
 
 GRACE_S = 5.0
 # --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
@@ -56,29 +61,34 @@ ROUTER_ATTEMPTS = 3
 
 
 def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
-    """``preferred`` if its port is free on 127.0.0.1, else a free port there."""
+    """``preferred`` if its port is free on its host (port 0: any), else a free port on 127.0.0.1."""
     host, _, port = preferred.removeprefix("tcp/").rpartition(":")
-    with socket.socket() as s:
-        if int(port) == 0:  # any port: take a concrete one below
-            host = ""
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Zenoh does: TIME_WAIT is free
-        try:
-            if host:
+    if int(port) != 0:
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Zenoh does: TIME_WAIT is free
+            try:
                 s.bind((host, int(port)))
                 return preferred
-        except OSError:
-            pass
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+            except OSError:
+                pass
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def _read_line(stream, into: list[bytes], done: threading.Event) -> None:
+    into.append(stream.readline())
+    done.set()
 
 
 class Child:
     def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path) -> None:
         self.role, self.ident, self.argv = role, ident, argv
-        self.log = open(log_path, "wb")
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE if role in ("router", "dashboard") else self.log,
-                                     stderr=self.log, start_new_session=True)
+        self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
+        self.proc = subprocess.Popen(
+            argv,
+            stdout=subprocess.PIPE if role in ("router", "dashboard") else self.log,
+            stderr=self.log,
+            start_new_session=True,
+        )
         self.expected_exit = False
 
     def as_json(self) -> dict[str, Any]:
@@ -86,9 +96,21 @@ class Child:
 
 
 class Supervisor:
-    def __init__(self, scenario_path: Path, *, clock: str, duration_s: Optional[float], run_dir: Path,
-                 router: Optional[str], record: Optional[Path], swarm: Optional[str], headless: bool = True,
-                 dashboard_host: str = "127.0.0.1", dashboard_port: int = 8080, links: str = "auto") -> None:
+    def __init__(
+        self,
+        scenario_path: Path,
+        *,
+        clock: str,
+        duration_s: Optional[float],
+        run_dir: Path,
+        router: Optional[str],
+        record: Optional[Path],
+        swarm: Optional[str],
+        headless: bool = True,
+        dashboard_host: str = "127.0.0.1",
+        dashboard_port: int = 8080,
+        links: str = "auto",
+    ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path)
         self.clock = clock
@@ -106,15 +128,15 @@ class Supervisor:
         self.config: Config = initial_config(self.scenario)
         self.positions: dict[int, tuple[float, float, float]] = {u.id: tuple(u.position) for u in self.scenario.uav}
         self.t_s = 0.0
-        self.edit_decoder = msgspec.json.Decoder(Edit)
-        self.edit_queue: "queue.Queue[zenoh.Query]" = queue.Queue()
-        self.malformed = 0
-        self.alive: set[str] = set()
+        self.decode_edit = json_decoder(Edit)
+        self.edit_queue: queue.Queue[zenoh.Query] = queue.Queue()
+        self.counts = Counts()
         self._next_status = 0.0
         self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
         self.routed = links == "routed" or (links == "auto" and len(self.scenario.uav) > PEER_MAX_UAVS)
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
+        self._shut_down = False
 
     # -- processes ------------------------------------------------------------------
     def _corral(self, *args: str) -> list[str]:
@@ -125,50 +147,95 @@ class Supervisor:
         self.children.append(child)
         return child
 
-    def _start_router(self, attempts: int = ROUTER_ATTEMPTS) -> None:
+    def start_router(self, attempts: int = ROUTER_ATTEMPTS) -> None:
         """Start our router on ``self.router``. Another ``corral up`` starting at the same
         moment may take the port between our check and the router's bind: then the router
         exits without its ready line, and we try again on a free port."""
-        for attempt in range(attempts):
+        for _ in range(attempts):
             router = self._start("router", 0, "router", "--listen", self.router, "--swarm", self.swarm)
             line: list[bytes] = []
             ready = threading.Event()
-            threading.Thread(target=lambda: (line.append(router.proc.stdout.readline()), ready.set()), daemon=True).start()
+            threading.Thread(target=_read_line, args=(router.proc.stdout, line, ready), daemon=True).start()
             if not ready.wait(START_TIMEOUT_S):
                 raise RuntimeError(f"the router did not start on {self.router}")
             if line[0].startswith(b"corral router listening"):
                 return
             router.proc.wait(START_TIMEOUT_S)
             self.children.remove(router)
-            print(f"corral up: the router could not listen on {self.router}; trying another port", file=sys.stderr,
-                  flush=True)
+            print(
+                f"corral up: the router could not listen on {self.router}; trying another port",
+                file=sys.stderr,
+                flush=True,
+            )
             self.router = free_endpoint("tcp/127.0.0.1:0")
         raise RuntimeError(f"the router did not start after {attempts} attempts (last: {self.router})")
 
-    def start_all(self) -> None:
+    def start_all(self, session: zenoh.Session) -> None:
+        """Every process but the router, on the supervisor's ``session`` (a client of it)."""
         scen = str(self.scenario_path)
-        if self.own_router:
-            self._start_router()
-        common = ["--router", self.router, "--swarm", self.swarm, "--clock", self.clock]
-        if self.routed:  # see corral.zenoh_config.node_config
-            common.append("--client")
-        self.session = zenoh.open(client_config(self.router))
+        self.session = session
+        common = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
+        if self.routed:  # plant and agents as clients of the router, see net.session.node_config
+            common += ["--mode", "client"]
         self._declare()
         if not self.headless:
             self._start_dashboard(scen)
         for u in self.scenario.uav:
-            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *common,
-                        "--counts-out", str(self.run_dir / f"agent-{u.id}.json"))
+            self._start(
+                "agent",
+                u.id,
+                "agent",
+                scen,
+                "--id",
+                str(u.id),
+                *common,
+                "--counts-out",
+                str(self.run_dir / f"agent-{u.id}.json"),
+            )
         if self.record is not None:
-            self._start("recorder", 0, "record", scen, "--router", self.router, "--swarm", self.swarm, "--out", str(self.record))
-        self.plant = self._start("plant", 0, "plant", scen, *common, "--duration", str(self.duration_s),
-                                 "--summary-out", str(self.run_dir / "plant.json"))
+            self._start(
+                "recorder",
+                0,
+                "record",
+                scen,
+                "--connect",
+                self.router,
+                "--swarm",
+                self.swarm,
+                "--out",
+                str(self.record),
+            )
+        self.plant = self._start(
+            "plant",
+            0,
+            "plant",
+            scen,
+            *common,
+            "--duration",
+            str(self.duration_s),
+            "--summary-out",
+            str(self.run_dir / "plant.json"),
+        )
         self.write_run_json()
 
     # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
     def _start_dashboard(self, scen: str) -> None:
-        child = self._start("dashboard", 0, "dashboard", scen, "--router", self.router, "--swarm", self.swarm,
-                            "--host", self.dashboard_host, "--port", str(self.dashboard_port), "--clock", self.clock)
+        child = self._start(
+            "dashboard",
+            0,
+            "dashboard",
+            scen,
+            "--connect",
+            self.router,
+            "--swarm",
+            self.swarm,
+            "--host",
+            self.dashboard_host,
+            "--port",
+            str(self.dashboard_port),
+            "--clock",
+            self.clock,
+        )
 
         def read_url() -> None:
             for line in child.proc.stdout:
@@ -185,10 +252,15 @@ class Supervisor:
 
     def write_run_json(self) -> None:
         info = {
-            "swarm": self.swarm, "scenario": str(self.scenario_path), "router": self.router, "clock": self.clock,
-            "links": "routed" if self.routed else "peer", "supervisor_pid": os.getpid(),
+            "swarm": self.swarm,
+            "scenario": str(self.scenario_path),
+            "router": self.router,
+            "clock": self.clock,
+            "links": "routed" if self.routed else "peer",
+            "supervisor_pid": os.getpid(),
             "processes": [c.as_json() for c in self.children],
-            "recording": str(self.record) if self.record else None, "failures": self.failures,
+            "recording": str(self.record) if self.record else None,
+            "failures": self.failures,
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
         }
         tmp = self.run_dir / "run.json.tmp"  # write then rename: readers never see half a file
@@ -199,25 +271,18 @@ class Supervisor:
     def _declare(self) -> None:
         s = self.session
         self.config_pub = s.declare_publisher(keys.config(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK)
-        self.run_pub = s.declare_publisher(keys.run_control(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK)
+        self.run_pub = s.declare_publisher(
+            keys.run_control(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK
+        )
         threading.Thread(target=self._edit_worker, name="edits", daemon=True).start()
         s.declare_queryable(keys.edit(self.swarm), self._on_edit)
         s.declare_queryable(keys.config(self.swarm), self._on_config_query)
-        s.liveliness().declare_subscriber(f"{keys.prefix(self.swarm)}/alive/**", self._on_alive, history=True)
         self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
         self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        name = str(sample.key_expr).split("/alive/", 1)[1]
-        with self.lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(name)
-            else:
-                self.alive.discard(name)
-
     def _on_config_query(self, query: zenoh.Query) -> None:
         with self.lock:
-            payload = msgspec.msgpack.encode(self.config)
+            payload = encode(self.config)
         query.reply(keys.config(self.swarm), payload)
 
     def _on_edit(self, query: zenoh.Query) -> None:
@@ -228,7 +293,7 @@ class Supervisor:
             query = self.edit_queue.get()
             try:
                 reply = self.handle_edit(query.payload.to_bytes() if query.payload is not None else b"")
-                query.reply(keys.edit(self.swarm), msgspec.json.encode(reply))
+                query.reply(keys.edit(self.swarm), encode_json(reply))
             except Exception as exc:  # a broken link must not end the worker
                 print(f"corral up: could not answer an edit: {exc}", file=sys.stderr, flush=True)
             finally:
@@ -237,39 +302,39 @@ class Supervisor:
     def _refresh_positions(self) -> None:
         """The plant's current state of every UAV into ``positions`` and ``t_s`` (kept as they
         were if the plant does not answer within ``STATES_QUERY_S``)."""
-        states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, on_malformed=self._count_malformed)
+        states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, counts=self.counts)
         with self.lock:
             for uid, st in zip(self.scenario.ids, states or ()):
                 self.positions[uid] = st.pos_world_m
                 self.t_s = max(self.t_s, st.t_s)
 
-    def _count_malformed(self) -> None:
-        self.malformed += 1
-
     def handle_edit(self, data: bytes) -> EditReply:
-        try:
-            edit = self.edit_decoder.decode(data)
-        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-            self.malformed += 1
-            return EditReply(False, f"malformed edit request: {exc}", self.config.version)
-        if isinstance(edit, Pause):
-            if self.clock != "lockstep":
-                return EditReply(False, "pause works in lockstep only (a realtime plant follows the wall clock)", self.config.version)
-            self.run_pub.put(msgspec.msgpack.encode(RunControl(edit.paused)))
-            return EditReply(True, "paused" if edit.paused else "resumed", self.config.version)
-        if isinstance(edit, SetOffset):
-            self._refresh_positions()
+        """Decode one edit request, apply it if it is valid, and say what happened."""
+        edit = self.decode_edit(data)
+        if isinstance(edit, Rejected):
+            self.counts.rejected(edit)
+            return EditReply(False, f"malformed edit request: {edit.reason}", self.config.version)
+        match edit:
+            case Pause(paused=paused):
+                if self.clock != "lockstep":
+                    return EditReply(
+                        False,
+                        "pause works in lockstep only (a realtime plant follows the wall clock)",
+                        self.config.version,
+                    )
+                self.run_pub.put(encode(RunControl(paused)))
+                return EditReply(True, "paused" if paused else "resumed", self.config.version)
+            case SetOffset():
+                self._refresh_positions()
         with self.lock:
             try:
-                if isinstance(edit, Reset):
-                    new = apply_reset(self.config, self.scenario, edit)
-                else:
-                    new = apply_edit(self.config, edit, ids=self.scenario.ids, box=self.scenario.box,
-                                     positions_m=dict(self.positions), t_s=self.t_s)
+                new = apply_edit(
+                    self.config, edit, scenario=self.scenario, positions_m=dict(self.positions), t_s=self.t_s
+                )
             except Refused as exc:
                 return EditReply(False, str(exc), self.config.version)
             self.config = new
-            self.config_pub.put(msgspec.msgpack.encode(new))
+            self.config_pub.put(encode(new))
         return EditReply(True, f"accepted as version {new.version}", new.version)
 
     # -- life -----------------------------------------------------------------------
@@ -287,7 +352,10 @@ class Supervisor:
             self._announce_dashboard()
             if time.monotonic() >= self._next_status:
                 self._next_status = time.monotonic() + 1.0
-                self.status_pub.put(msgspec.msgpack.encode(Status("supervisor", 0, 0, 0, self.malformed, self.t_s, self.config.version)))
+                c = self.counts
+                self.status_pub.put(
+                    encode(Status("supervisor", 0, c.sent, c.received, c.malformed, self.t_s, self.config.version))
+                )
         code = self.plant.proc.poll()
         if code not in (None, 0):
             self._failed(self.plant, code)
@@ -299,7 +367,7 @@ class Supervisor:
         self.failures.append(message)
         self.write_run_json()
 
-    def shutdown(self) -> None:
+    def _stop_children(self) -> None:
         """SIGTERM every child still running (plant and agents first, router last), then
         SIGKILL what is left after the grace period; wait for all."""
         order = [c for c in self.children if c.role != "router"] + [c for c in self.children if c.role == "router"]
@@ -315,65 +383,119 @@ class Supervisor:
                 except subprocess.TimeoutExpired:
                     c.proc.kill()
                     c.proc.wait()
-                    self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) did not stop on SIGTERM and was killed")
+                    self.failures.append(
+                        f"{c.role} {c.ident} (pid {c.proc.pid}) did not stop on SIGTERM and was killed"
+                    )
         for c in order:
             code = c.proc.returncode
-            if code not in (0, None) and not (c.expected_exit and code == -signal.SIGTERM):
-                if not any(f.startswith(f"{c.role} {c.ident} ") for f in self.failures):
-                    self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) ended with code {code}")
+            stopped_by_us = c.expected_exit and code == -signal.SIGTERM
+            if (
+                code not in (0, None)
+                and not stopped_by_us
+                and not any(f.startswith(f"{c.role} {c.ident} ") for f in self.failures)
+            ):
+                self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) ended with code {code}")
             c.log.close()
         self.write_run_json()
 
-    def summary(self, wall_s: float) -> dict[str, Any]:
-        from corral.check import predicted_consensus_beta
-
-        out: dict[str, Any] = {"scenario": self.scenario.name, "runner": "up", "plant": "mujoco", "clock": self.clock,
-                               "n_uav": len(self.scenario.uav), "swarm": self.swarm}
+    def summary(self, wall_s: float) -> RunSummary:
+        """The run's summary: the plant's part (``plant.json``) and every process's counts."""
+        out = RunSummary(
+            scenario=self.scenario.name,
+            runner="up",
+            plant="mujoco",
+            clock=self.clock,
+            n_uav=len(self.scenario.uav),
+            predicted_consensus_beta_m=predicted_consensus_beta(self.scenario),
+            swarm=self.swarm,
+            command_wall_time_s=wall_s,
+            config_version=self.config.version,
+        )
+        processes: dict[str, Any] = {}
         plant_path = self.run_dir / "plant.json"
-        plant = json.loads(plant_path.read_text()) if plant_path.exists() else {}
-        out.update({k: v for k, v in plant.items() if k not in ("counts", "uav")})
-        out["command_wall_time_s"] = wall_s
-        out["predicted_consensus_beta_m"] = predicted_consensus_beta(self.scenario)
-        out["uav"] = plant.get("uav", {})
-        processes: dict[str, Any] = {"plant": plant.get("counts", {})}
+        if plant_path.exists():
+            plant = msgspec.json.decode(plant_path.read_bytes(), type=PlantPart)
+            out = with_outcome(
+                msgspec.structs.replace(
+                    out,
+                    sim_time_s=plant.sim_time_s,
+                    wall_time_s=plant.wall_time_s,
+                    real_time_factor=plant.real_time_factor,
+                    uav=plant.uav,
+                    control_latency_us=plant.control_latency_us or msgspec.UNSET,
+                ),
+                plant.outcome,
+            )
+            processes["plant"] = plant.counts
         for u in self.scenario.uav:
             path = self.run_dir / f"agent-{u.id}.json"
             processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
-        processes["supervisor"] = {"malformed": self.malformed}
-        out["processes"] = processes
-        out["config_version"] = self.config.version
-        out["failures"] = list(self.failures)
-        return out
+        processes["supervisor"] = {"malformed": self.counts.malformed}
+        return msgspec.structs.replace(out, processes=processes, failures=list(self.failures))
+
+    def shutdown(self) -> None:
+        if not self._shut_down:
+            self._shut_down = True
+            self._stop_children()
 
 
-def main(scenario_path: Path, *, clock: str = "lockstep", duration_s: Optional[float] = None, run_dir: Optional[Path] = None,
-         router: Optional[str] = None, record: Optional[Path] = None, summary: Optional[Path] = None,
-         swarm: Optional[str] = None, headless: bool = True, dashboard_host: str = "127.0.0.1",
-         dashboard_port: int = 8080, links: str = "auto") -> int:
+def main(
+    scenario_path: Path,
+    *,
+    clock: str = "lockstep",
+    duration_s: Optional[float] = None,
+    run_dir: Optional[Path] = None,
+    router: Optional[str] = None,
+    record: Optional[Path] = None,
+    summary: Optional[Path] = None,
+    swarm: Optional[str] = None,
+    headless: bool = True,
+    dashboard_host: str = "127.0.0.1",
+    dashboard_port: int = 8080,
+    links: str = "auto",
+) -> int:
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
-    sup = Supervisor(scenario_path, clock=clock, duration_s=duration_s, run_dir=run_dir, router=router, record=record, swarm=swarm,
-                     headless=headless, dashboard_host=dashboard_host, dashboard_port=dashboard_port, links=links)
+    sup = Supervisor(
+        scenario_path,
+        clock=clock,
+        duration_s=duration_s,
+        run_dir=run_dir,
+        router=router,
+        record=record,
+        swarm=swarm,
+        headless=headless,
+        dashboard_host=dashboard_host,
+        dashboard_port=dashboard_port,
+        links=links,
+    )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())
     wall0 = time.perf_counter()
     try:
-        sup.start_all()
-        print(f"corral up: swarm {sup.swarm} on {sup.router}, {len(sup.scenario.uav)} agents, run dir {run_dir}", file=sys.stderr, flush=True)
-        sup.wait()
+        if sup.own_router:
+            sup.start_router()
+        with zenoh.open(client_config(sup.router)) as session:
+            try:
+                sup.start_all(session)
+                print(
+                    f"corral up: swarm {sup.swarm} on {sup.router}, {len(sup.scenario.uav)} agents, run dir {run_dir}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                sup.wait()
+            finally:
+                sup.shutdown()  # before the session closes: the children first, the router last
     finally:
-        sup.shutdown()
-        if hasattr(sup, "session"):
-            sup.session.close()
+        sup.shutdown()  # a router that did not start: whatever did
     result = sup.summary(time.perf_counter() - wall0)
     if summary is not None:
-        text = json.dumps(result, indent=2)
-        if str(summary) == "-":
-            print(text)
-        else:
-            Path(summary).write_text(text + "\n")
-    if result.get("final_spread_m") is not None:
-        print(f"corral up: {result.get('sim_time_s', 0):.1f} s simulated, final spread {result['final_spread_m'] * 100:.3f} cm, "
-              f"{result.get('violations')} violations", file=sys.stderr)
+        write_summary(result, summary)
+    if result.final_spread_m is not msgspec.UNSET:
+        print(
+            f"corral up: {result.sim_time_s:.1f} s simulated, final spread {result.final_spread_m * 100:.3f} cm, "
+            f"{result.violations} violations",
+            file=sys.stderr,
+        )
     for failure in sup.failures:
         print(f"corral up: failure: {failure}", file=sys.stderr)
     return 1 if sup.failures else 0

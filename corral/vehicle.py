@@ -44,9 +44,7 @@ def vehicle_params(vehicle: Vehicle) -> VehicleParams:
     """The preset with the scenario's overrides applied."""
     base = PRESETS[vehicle.preset]
     changes = {
-        name: getattr(vehicle, name)
-        for name in VehicleParams._fields
-        if getattr(vehicle, name, None) is not None
+        name: getattr(vehicle, name) for name in VehicleParams._fields if getattr(vehicle, name, None) is not None
     }
     if "inertia_kg_m2" in changes:
         changes["inertia_kg_m2"] = tuple(changes["inertia_kg_m2"])

@@ -10,7 +10,9 @@ from typing import TextIO
 class Progress:
     """``Progress(total_s)``; ``update(t_s)`` redraws "label  t / total s  RTF"; silent off a tty."""
 
-    def __init__(self, total_s: float, *, label: str = "", stream: TextIO | None = None, period_s: float = 0.25) -> None:
+    def __init__(
+        self, total_s: float, *, label: str = "", stream: TextIO | None = None, period_s: float = 0.25
+    ) -> None:
         self.total_s, self.label = total_s, label
         self.stream = stream or sys.stderr
         self.enabled = self.stream.isatty()

@@ -1,0 +1,174 @@
+"""UAV i's side of the per-tick protocol, as a state machine without I/O.
+
+The same object runs inside ``corral sim`` (:mod:`commands.runner`) and inside the agent
+process (:mod:`agents.process`, which only wires Zenoh to it); both feed it the same events
+and it calls the same two ``send`` functions, so the two runners compute the same floats.
+
+Events, in the order the wire delivers them:
+
+- :meth:`AgentProtocol.on_state` (state of tick k): the share of tick k goes out at once
+  (it depends on the own state only), then the command as soon as it can;
+- :meth:`AgentProtocol.on_share` (an in-neighbour's share): kept by tick; it may complete
+  the command waiting for tick k;
+- :meth:`AgentProtocol.on_config` (a configuration version from the supervisor);
+- :meth:`AgentProtocol.overdue` (the caller's clock): a neighbour that stays silent.
+
+The rule (lockstep): the command answering tick k uses exactly the in-neighbours' shares
+of tick k, and waits for all of them (bounded by the caller's ``overdue``). Realtime:
+the command uses the newest share of each neighbour, at once. A state seen a second time
+(the plant re-sends while commands are late) gets the same share and command again. A
+newer state overtakes one still waiting: that one is answered with the shares it has.
+
+Configuration: the plant stamps each state with the version it adopted at that tick. A
+state whose version is not the one in force is *parked*; :meth:`AgentProtocol.unpark`
+(called by the process's main thread, because re-wiring declares Zenoh subscribers,
+which is not done inside a callback) takes parked states in order and, before the first
+state of a new version, returns that version's in-neighbours for the caller to wire, then
+:meth:`AgentProtocol.adopt` switches graph and offset at exactly that tick. So every agent
+switches at the same tick. Nothing here locks: the caller serialises the calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Optional
+
+from agents.controller import Controller
+from corral.config import neighbours_of
+from corral.messages import Command, Config, Share, State
+from corral.swarm import SwarmView
+
+KEEP_TICKS = 64  # lockstep: shares kept per neighbour, and answers kept for re-sent states
+
+
+class AgentProtocol:
+    """The protocol of UAV ``controller.uav_id``; ``send_share`` and ``send_command``
+    put one message on the wire (or, in ``corral sim``, hand it to the other UAVs)."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        view: SwarmView,
+        *,
+        lockstep: bool,
+        send_share: Callable[[Share], None],
+        send_command: Callable[[Command], None],
+    ) -> None:
+        self.controller = controller
+        self.uav_id = controller.uav_id
+        self.view = view
+        self.lockstep = lockstep
+        self.send_share, self.send_command = send_share, send_command
+        self.version = min(view.configs)
+        self.shares: dict[int, dict[int, Share]] = {}  # j -> tick -> share (lockstep)
+        self.latest: dict[int, Share] = {}  # j -> newest share (realtime)
+        self.shares_from: dict[int, dict[str, int]] = {}  # j -> {"count", "last_tick"}
+        self.parked: list[State] = []  # states waiting for a configuration to be adopted
+        self.current: Optional[State] = None  # the state whose command waits for shares
+        self.current_since_s = 0.0
+        self.answered: dict[int, tuple[Share, Optional[Command]]] = {}  # tick -> what went out
+
+    # -- events -------------------------------------------------------------------------
+    def on_state(self, state: State, now_s: float = 0.0) -> bool:
+        """Take the state of a tick; False if it is parked (call :meth:`unpark`)."""
+        if state.config_version != self.version or self.parked:
+            self.parked.append(state)
+            return False
+        self._take(state, now_s)
+        return True
+
+    def on_share(self, j: int, share: Share) -> None:
+        """Take in-neighbour ``j``'s share."""
+        entry = self.shares_from.get(j)
+        if entry is None:
+            entry = self.shares_from[j] = {"count": 0, "last_tick": -1}
+        entry["count"] += 1
+        if share.tick > entry["last_tick"]:
+            entry["last_tick"] = share.tick
+        self.latest[j] = share
+        ticks = self.shares.get(j)
+        if ticks is None:
+            ticks = self.shares[j] = {}
+        ticks[share.tick] = share
+        if len(ticks) > KEEP_TICKS:
+            del ticks[min(ticks)]
+        current = self.current
+        if current is not None and current.tick == share.tick:
+            self._try_command()
+
+    def on_config(self, config: Config) -> bool:
+        """Keep a configuration version; True if parked states may now go on."""
+        self.view.add_config(config)
+        return bool(self.parked)
+
+    def overdue(self, now_s: float, wait_s: float) -> bool:
+        """Answer the waiting state with the shares there are, if it waited over ``wait_s``."""
+        if self.current is not None and now_s - self.current_since_s > wait_s:
+            self._command(self._available(self.current.tick))
+            return True
+        return False
+
+    # -- configuration ------------------------------------------------------------------
+    def unpark(self, now_s: float = 0.0) -> Optional[tuple[int, dict[int, float]]]:
+        """Take parked states in order. Returns (version, in-neighbours) when the next one
+        needs a version whose configuration is here: wire those, then :meth:`adopt` it and
+        call again. None when nothing is left, or the configuration has not come yet."""
+        while self.parked:
+            state = self.parked[0]
+            if state.config_version == self.version:
+                self.parked.pop(0)
+                self._take(state, now_s)
+                continue
+            config = self.view.configs.get(state.config_version)
+            if config is None:
+                return None  # not here yet: on_config will say when
+            return config.version, neighbours_of(config, self.uav_id)
+        return None
+
+    def adopt(self, version: int, neighbours: dict[int, float]) -> None:
+        """Switch to ``version`` at the tick of the first parked state that carries it."""
+        for j in list(self.shares):
+            if j not in neighbours:
+                del self.shares[j]
+                self.latest.pop(j, None)
+        self.controller.neighbours = dict(neighbours)
+        self.view.adopt(version, self.parked[0].t_s)
+        self.controller.offset = self.view.offset(self.uav_id, version)
+        self.version = version
+
+    # -- the rule -----------------------------------------------------------------------
+    def _take(self, state: State, now_s: float) -> None:
+        answered = self.answered.get(state.tick)
+        if answered is not None:  # the plant re-sent: answer the same again
+            share, command = answered
+            self.send_share(share)
+            if command is not None:
+                self.send_command(command)
+            return
+        if self.current is not None:  # a newer state overtakes one still waiting
+            self._command(self._available(self.current.tick))
+        share = self.controller.share(state)
+        self.send_share(share)
+        self.answered[state.tick] = (share, None)
+        self.answered.pop(state.tick - KEEP_TICKS, None)
+        self.current, self.current_since_s = state, now_s
+        self._try_command()
+
+    def _available(self, tick: int) -> dict[int, Share]:
+        shares = self.shares
+        return {j: shares[j][tick] for j in self.controller.neighbours if tick in shares.get(j, ())}
+
+    def _try_command(self) -> None:
+        if not self.lockstep:
+            self._command(dict(self.latest))
+            return
+        shares = self._available(self.current.tick)
+        if len(shares) == len(self.controller.neighbours):
+            self._command(shares)
+
+    def _command(self, shares: dict[int, Share]) -> None:
+        state = self.current
+        self.current = None
+        command = self.controller.command(state, shares)
+        self.answered[state.tick] = (self.answered[state.tick][0], command)
+        self.send_command(command)

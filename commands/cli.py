@@ -1,0 +1,359 @@
+"""The ``corral`` command line: argparse lives here, each command is a ``main`` elsewhere.
+
+    corral check SCENARIO [--json]
+    corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
+    corral plot RECORDING.mcap [--out DIR]
+    corral router [--listen tcp/127.0.0.1:7447] [--swarm ID]
+    corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
+              [--record PATH] [--run-dir DIR] [--router ENDPOINT]
+              [--dashboard-host 127.0.0.1] [--dashboard-port 8080]
+    corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
+    corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset ...
+    corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
+
+ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.session`):
+``--connect EP`` (repeatable; ``--router EP`` is the same), ``--listen EP`` (repeatable),
+``--mode peer|client``, ``--zenoh-config FILE``.
+
+Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
+2 bad input (a scenario that does not load, bad flags).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional
+
+from corral.scenario import ScenarioError, load
+
+if TYPE_CHECKING:
+    import zenoh
+
+EXIT_BAD_INPUT = 2
+
+
+def _check(args: argparse.Namespace) -> int:
+    from commands.check import check, error_report
+
+    try:
+        report = check(load(args.scenario))
+    except ScenarioError as exc:
+        if args.json:
+            print(json.dumps(error_report(str(exc))))
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f"scenario {report['scenario']}: {report['n_uav']} UAVs, {report['n_edge']} edges")
+    if report["spanning_tree"]:
+        print(f"  directed spanning tree: yes, root component {report['roots']}")
+        omega = ", ".join(f"{k}: {v:.4g}" for k, v in report["omega"].items())
+        print(f"  omega: {omega}")
+        beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
+        print(f"  predicted consensus beta: [{beta}] m")
+        if report["rate_bound_per_s"] is not None:
+            print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
+    for warning in report["warnings"]:
+        print(f"  warning: {warning}")
+    return 0
+
+
+def _sim(args: argparse.Namespace) -> int:
+    from commands.runner import run, write_summary
+
+    try:
+        scenario = load(args.scenario)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    summary = run(
+        scenario,
+        plant=args.plant,
+        duration_s=args.duration,
+        record=args.record,
+        scenario_text=Path(args.scenario).read_text(),
+        progress=not args.quiet,
+    )
+    if args.summary is not None:
+        write_summary(summary, args.summary)
+    if args.summary is None or str(args.summary) != "-":
+        s = summary
+        ttc = "never" if s.time_to_consensus_s is None else f"{s.time_to_consensus_s:.2f} s"
+        margin = "unbounded" if s.min_margin_m is None else f"{s.min_margin_m:.4f} m"
+        print(
+            f"{s.scenario} on {s.plant}: {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
+            f"({s.real_time_factor:.1f}x real time); final spread {s.final_spread_m * 100:.3f} cm, "
+            f"consensus at {ttc}, min margin {margin}, {s.violations} violations",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from commands.plot import plot
+
+    try:
+        paths = plot(args.recording, args.out)
+    except (ScenarioError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for path in paths:
+        print(path)
+    return 0
+
+
+def _router(args: argparse.Namespace) -> int:
+    from commands.router import main as router_main
+
+    return router_main(listen=args.listen, swarm=args.swarm)
+
+
+def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
+    """The ``zenoh.Config`` of a process's Zenoh flags; ``loop``: a process of the control
+    loop (a peer unless ``--mode client``, on the two-thread runtime); else a client."""
+    from net.session import DEFAULT_ENDPOINT, ZenohOptions, use_loop_runtime, zenoh_config
+
+    if loop:
+        use_loop_runtime()
+    connect = tuple(args.connect) if args.connect else () if args.zenoh_config else (DEFAULT_ENDPOINT,)
+    options = ZenohOptions(
+        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config
+    )
+    return zenoh_config(options, default_mode="peer" if loop else "client")
+
+
+def _agent(args: argparse.Namespace) -> int:
+    from agents.process import main
+
+    conf = _zenoh(args, loop=True)
+    return main(
+        conf, str(args.scenario), uav_id=args.id, swarm=args.swarm, clock=args.clock, counts_out=args.counts_out
+    )
+
+
+def _plant(args: argparse.Namespace) -> int:
+    from plant.process import main
+
+    conf, out = _zenoh(args, loop=True), args.summary_out
+    return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from commands.recorder import main
+
+    return main(_zenoh(args, loop=False), str(args.scenario), swarm=args.swarm, out=str(args.out))
+
+
+def _up(args: argparse.Namespace) -> int:
+    from commands.supervisor import main
+
+    try:
+        load(args.scenario)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    run = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
+    net = {"router": args.router, "swarm": args.swarm, "links": args.links, "record": args.record}
+    dashboard = {
+        "headless": args.headless,
+        "dashboard_host": args.dashboard_host,
+        "dashboard_port": args.dashboard_port,
+    }
+    return main(args.scenario, **run, **net, **dashboard)
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    from dashboard.process import main
+
+    conf, a = _zenoh(args, loop=False), args
+    return main(conf, str(a.scenario), swarm=a.swarm, host=a.host, port=a.port, clock=a.clock, draw_hz=a.draw_hz)
+
+
+def _edit(args: argparse.Namespace) -> int:
+    from commands.edit import main as edit_main
+
+    return edit_main(args)
+
+
+def _swarm_flags(p: argparse.ArgumentParser) -> None:
+    """``--swarm`` and the Zenoh flags of a process on the swarm's network (:mod:`net.session`)."""
+    from net.session import DEFAULT_ENDPOINT
+
+    p.add_argument("--swarm", required=True, help="swarm id: the key prefix corral/<swarm>/")
+    z = p.add_argument_group("Zenoh")
+    z.add_argument(
+        "--connect",
+        "--router",
+        dest="connect",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to connect to, the router first (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    z.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/192.168.1.5:0 to be reachable from other machines "
+        "(repeatable; default: a peer listens on an ephemeral port of the router's host)",
+    )
+    z.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default=None,
+        help="Zenoh mode (default: peer for the plant and agents, client for the other tools)",
+    )
+    z.add_argument(
+        "--zenoh-config",
+        default=None,
+        metavar="FILE",
+        help="a Zenoh JSON5 config file to start from (the flags above override its fields)",
+    )
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="corral", description="Distributed consensus of a quadrotor swarm in a box.")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("check", help="analyse a scenario's graph and predict its consensus point")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=_check)
+
+    p = sub.add_parser("sim", help="fly a scenario in one process (lockstep)")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: the scenario's)"
+    )
+    p.add_argument(
+        "--summary", type=Path, default=None, metavar="PATH", help="write the summary JSON here ('-': stdout)"
+    )
+    p.add_argument("--record", type=Path, default=None, metavar="PATH.mcap", help="record every message to MCAP")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_sim)
+
+    p = sub.add_parser("plot", help="draw the paper's figures from a recording")
+    p.add_argument("recording", type=Path, metavar="RECORDING.mcap")
+    p.add_argument(
+        "--out", type=Path, default=Path("plots"), metavar="DIR", help="folder for the PNG files (default: plots)"
+    )
+    p.set_defaults(func=_plot)
+
+    from net.session import DEFAULT_ENDPOINT
+
+    p = sub.add_parser("router", help="run a Zenoh router for the other corral processes")
+    p.add_argument("--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help=f"default {DEFAULT_ENDPOINT}")
+    p.add_argument("--swarm", default=None, help="hold the liveliness token alive/router/0 of this swarm")
+    p.set_defaults(func=_router)
+
+    p = sub.add_parser("agent", help="run UAV I's controller as a process (started by corral up)")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--id", type=int, required=True, metavar="I")
+    _swarm_flags(p)
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--counts-out", default=None, metavar="PATH", help="write message counts here at exit")
+    p.set_defaults(func=_agent)
+
+    p = sub.add_parser("plant", help="run the MuJoCo plant as a process (started by corral up)")
+    p.add_argument("scenario", type=Path)
+    _swarm_flags(p)
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--summary-out", default=None, metavar="PATH", help="write the plant's summary here at the end")
+    p.set_defaults(func=_plant)
+
+    p = sub.add_parser("record", help="record every message of a swarm to MCAP")
+    p.add_argument("scenario", type=Path)
+    _swarm_flags(p)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.mcap")
+    p.set_defaults(func=_record)
+
+    p = sub.add_parser("up", help="start the whole swarm as processes: router, plant, agents, recorder")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--headless", action="store_true", help="no dashboard")
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: the scenario's)"
+    )
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument(
+        "--summary", type=Path, default=None, metavar="PATH", help="write the summary JSON here ('-': stdout)"
+    )
+    p.add_argument("--record", type=Path, default=None, metavar="PATH.mcap")
+    p.add_argument(
+        "--run-dir", type=Path, default=None, metavar="DIR", help="run.json, logs and counts (default runs/up-<time>)"
+    )
+    p.add_argument("--router", default=None, metavar="ENDPOINT", help="use this running router instead of starting one")
+    p.add_argument("--swarm", default=None, help="swarm id (default: scenario name + random suffix)")
+    p.add_argument(
+        "--dashboard-host", default="127.0.0.1", metavar="HOST", help="address the dashboard binds (default 127.0.0.1)"
+    )
+    p.add_argument(
+        "--dashboard-port",
+        type=int,
+        default=8080,
+        metavar="PORT",
+        help="dashboard port (default 8080; the next free one if busy)",
+    )
+    p.add_argument(
+        "--links",
+        choices=("auto", "peer", "routed"),
+        default="auto",
+        help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 16 UAVs)",
+    )
+    p.set_defaults(func=_up)
+
+    p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")
+    p.add_argument("scenario", type=Path)
+    _swarm_flags(p)
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
+    p.add_argument(
+        "--clock", choices=("lockstep", "realtime", "unknown"), default="unknown", help="the run's clock, for display"
+    )
+    p.add_argument(
+        "--draw-hz", type=float, default=30.0, metavar="HZ", help="scene updates per second of wall time (default 30)"
+    )
+    p.set_defaults(func=_dashboard)
+
+    p = sub.add_parser("edit", help="send a configuration edit to a running swarm")
+    p.add_argument("--run-dir", type=Path, required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true", help="apply even if the graph loses its spanning tree")
+    what = p.add_subparsers(dest="edit", required=True, metavar="EDIT")
+    e = what.add_parser("add-edge", help="FROM TO [--weight W]: TO starts hearing FROM")
+    e.add_argument("from_id", type=int, metavar="FROM")
+    e.add_argument("to_id", type=int, metavar="TO")
+    e.add_argument("--weight", type=float, default=1.0)
+    e = what.add_parser("remove-edge", help="FROM TO")
+    e.add_argument("from_id", type=int, metavar="FROM")
+    e.add_argument("to_id", type=int, metavar="TO")
+    e = what.add_parser("set-weight", help="FROM TO W")
+    e.add_argument("from_id", type=int, metavar="FROM")
+    e.add_argument("to_id", type=int, metavar="TO")
+    e.add_argument("weight", type=float)
+    e = what.add_parser("offset", help="ID (--constant X Y Z | --circle RADIUS RATE PHASE | --none)")
+    e.add_argument("uav_id", type=int, metavar="ID")
+    g = e.add_mutually_exclusive_group(required=True)
+    g.add_argument("--constant", type=float, nargs=3, metavar=("X", "Y", "Z"))
+    g.add_argument("--circle", type=float, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
+    g.add_argument("--none", action="store_true")
+    e.add_argument("--transition", type=float, default=2.0, metavar="S", help="blend time (default 2 s)")
+    what.add_parser("pause", help="hold the lockstep clock")
+    what.add_parser("resume", help="let the lockstep clock go again")
+    e = what.add_parser("reset", help="back to the scenario file's graph and offsets")
+    e.add_argument("--transition", type=float, default=2.0, metavar="S", help="blend time of the offsets (default 2 s)")
+    p.set_defaults(func=_edit)
+    return top
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

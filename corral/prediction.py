@@ -1,0 +1,59 @@
+"""What the topology and the references predict before a run starts (no I/O).
+
+With no delay, the Euler update of (3a) conserves omega^T p-bar_d exactly, where omega is
+the left eigenvector of L-bar = diag(k1) L for eigenvalue 0 with sum 1 (:func:`corral.graph.omega`),
+so every UAV's p-bar_d tends to omega^T p-bar_d(0) and beta to its inverse transform.
+This module computes p-bar_d(0) as the scenario sets it up (the runner, the agents and
+``corral check`` all take it from here) and that predicted point.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from corral import graph as g
+from corral.offsets import offset_at
+from corral.scenario import Scenario, Uav
+from corral.transform import beta_of, pbar_of
+
+Vec3 = tuple[float, float, float]
+
+
+def scenario_graph(scenario: Scenario) -> g.Graph:
+    """The scenario file's graph (edges j -> i with weight a_ij)."""
+    return g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
+
+
+def initial_reference(scenario: Scenario, uav: Uav) -> Vec3:
+    """p-bar_d(0) of ``uav``: its ``reference`` if given, else the transformed initial
+    position p-bar(beta(0)); an axis of ``[control.fixed_reference]`` at its fixed value."""
+    bounds = scenario.box.bounds
+    reference = uav.reference
+    if reference is None:
+        delta = offset_at(uav.offset, 0.0).value
+        reference = tuple(pbar_of(uav.position[k] - delta[k], bounds[k]) for k in range(3))
+    fixed = scenario.control.fixed_reference
+    return tuple(f if (f := fixed.axis(k)) is not None else reference[k] for k in range(3))  # type: ignore[return-value]
+
+
+def predicted_consensus_beta(scenario: Scenario) -> Optional[list[float]]:
+    """Inverse transform of omega^T p-bar_d(0) per axis, m; None without a spanning tree."""
+    w = g.omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])
+    if w is None:
+        return None
+    import numpy as np  # only here: an agent process, which needs none of this, does not load it
+
+    pbar = w @ np.asarray([initial_reference(scenario, u) for u in scenario.uav])
+    bounds = scenario.box.bounds
+    return [beta_of(float(pbar[k]), bounds[k]) for k in range(3)]
+
+
+def predicted_consensus_yaw(scenario: Scenario) -> Optional[float]:
+    """omega_2^T psi_d(0) (omega of diag(k2) L), rad; None without a spanning tree or
+    without yaw consensus."""
+    if not scenario.control.yaw_consensus:
+        return None
+    import numpy as np
+
+    w = g.omega(scenario_graph(scenario), [scenario.gains_of(u).k2 for u in scenario.uav])
+    return None if w is None else float(w @ np.asarray([u.yaw_reference for u in scenario.uav]))

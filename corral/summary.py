@@ -1,0 +1,108 @@
+"""The summary of a run, as ``corral sim`` and ``corral up`` write it (``--summary``).
+
+One Struct for both runners; a field that does not apply to a runner is left UNSET and
+omitted from the JSON, so a ``corral sim`` summary holds no process counts and a
+``corral up`` summary no recording count. The plant process
+writes its part (:class:`PlantPart`) for the supervisor to merge. Fields are documented in
+the README ("The summary"). Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional, TypeVar, Union
+
+import msgspec
+from msgspec import UNSET, UnsetType
+
+from corral.metrics import SwarmMetrics
+
+Vec3 = tuple[float, float, float]
+T = TypeVar("T")
+Maybe = Union[T, UnsetType]  # a field that a runner may leave out
+
+
+class UavResult(msgspec.Struct, omit_defaults=True):  # missing_shares only where known
+    final_position_m: Vec3  # world frame, m
+    final_beta_m: Vec3  # p - Delta under the adopted offsets, m
+    final_yaw_rad: float
+    missing_shares: Optional[int] = None  # in-neighbour shares not there when needed (sim)
+
+
+class Latency(msgspec.Struct):
+    """Realtime control latency: state published -> its command back at the plant, us."""
+
+    p50: Optional[float]
+    p99: Optional[float]
+    n: int
+
+
+class Outcome(msgspec.Struct):
+    """What the metrics say at the end of a run (:class:`corral.metrics.SwarmMetrics`)."""
+
+    final_spread_m: float
+    final_yaw_spread_rad: float
+    final_consensus_beta_m: Vec3
+    time_to_consensus_s: Optional[float]
+    min_margin_m: Optional[float]
+    violations: int
+
+    @classmethod
+    def of(cls, metrics: SwarmMetrics) -> Outcome:
+        return cls(
+            metrics.final_spread_m,
+            metrics.final_yaw_spread_rad,
+            metrics.final_mean_beta_m,
+            metrics.time_to_consensus_s,
+            metrics.min_margin_m,
+            metrics.violations,
+        )
+
+
+class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realtime only
+    """The plant process's part of a ``corral up`` summary (``plant.json`` in the run dir)."""
+
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: Optional[float]
+    config_version: int
+    outcome: Outcome
+    uav: dict[str, UavResult]
+    counts: dict[str, Any]
+    control_latency_us: Optional[Latency] = None  # realtime only
+
+
+class RunSummary(msgspec.Struct):
+    """A whole run. Fields left UNSET are those of the other runner (or of a plant that did
+    not report); they are omitted from the JSON, while a None is written as null."""
+
+    scenario: str
+    runner: str  # "sim" or "up"
+    plant: str  # "mujoco" or "ideal"
+    clock: str  # "lockstep" or "realtime"
+    n_uav: int
+    predicted_consensus_beta_m: Optional[list[float]]  # corral.prediction, m
+    sim_time_s: Maybe[float] = UNSET
+    wall_time_s: Maybe[float] = UNSET  # the loop's, s
+    real_time_factor: Maybe[Optional[float]] = UNSET
+    control_rate_hz: Maybe[float] = UNSET  # sim
+    physics_dt_s: Maybe[float] = UNSET  # sim
+    final_spread_m: Maybe[float] = UNSET
+    final_yaw_spread_rad: Maybe[float] = UNSET
+    final_consensus_beta_m: Maybe[Vec3] = UNSET
+    time_to_consensus_s: Maybe[Optional[float]] = UNSET  # None: never
+    min_margin_m: Maybe[Optional[float]] = UNSET  # None: no bounded axis
+    violations: Maybe[int] = UNSET
+    uav: dict[str, UavResult] = {}
+    recording: Maybe[str] = UNSET  # sim --record
+    recorded_messages: Maybe[int] = UNSET
+    swarm: Maybe[str] = UNSET  # up
+    command_wall_time_s: Maybe[float] = UNSET  # up: the whole command, start-up included
+    control_latency_us: Maybe[Latency] = UNSET  # up, realtime
+    config_version: Maybe[int] = UNSET  # up: the version in force at the end
+    processes: Maybe[dict[str, Any]] = UNSET  # up: every process's message counts
+    failures: Maybe[list[str]] = UNSET  # up: what went wrong, empty when nothing did
+
+
+def with_outcome(summary: RunSummary, outcome: Outcome) -> RunSummary:
+    """``summary`` with the metrics' fields of ``outcome``."""
+    return msgspec.structs.replace(summary, **msgspec.structs.asdict(outcome))

@@ -1,0 +1,123 @@
+"""The plant's side of the per-tick protocol, as a state machine without I/O.
+
+The plant is the clock. Per tick k it adopts the newest configuration version
+(:meth:`PlantClock.adopt_newest`; every state of the tick carries it), publishes every
+UAV's state of tick k, collects the commands (:meth:`PlantClock.on_command`), and then
+holds one command per UAV over the control period:
+
+- lockstep: the commands answering tick k exactly (:meth:`PlantClock.take`); the caller
+  waits until :meth:`PlantClock.complete` (re-sending the states while some are missing)
+  and, after giving up, flies a UAV without one on :func:`failsafe`;
+- realtime: each UAV's newest command (zero-order hold), unless it answers a state more
+  than ``stale_ticks`` old: then :func:`failsafe` (:meth:`PlantClock.held`).
+
+It also measures the control latency: from publishing a tick's states to the first
+command answering that tick, on the caller's clock (nanoseconds passed in). The same
+object runs inside ``corral sim`` (:mod:`commands.runner`) and inside the plant process
+(:mod:`plant.process`, which only wires Zenoh to it). Nothing here locks: the caller
+serialises the calls.
+"""
+
+from __future__ import annotations
+
+from array import array
+from collections.abc import Sequence
+from typing import Optional
+
+from corral.messages import AttitudeCommand, Command, Config, State
+from corral.rotation import euler_from_quat
+from corral.swarm import SwarmView
+
+KEEP_PUBLISHED = 1000  # ticks whose publication time is kept for the latency
+
+
+def failsafe(state: State, hover_thrust_n: float) -> AttitudeCommand:
+    """Level at hover thrust, holding the current yaw (the plant's own command for a UAV
+    whose agent is silent)."""
+    return AttitudeCommand(state.tick, hover_thrust_n, 0.0, 0.0, euler_from_quat(state.quat_wxyz)[2])
+
+
+class PlantClock:
+    """Commands of UAVs ``ids`` by tick, the configuration in force, the latency."""
+
+    def __init__(self, ids: Sequence[int], view: SwarmView, *, lockstep: bool, stale_ticks: int) -> None:
+        self.ids = list(ids)
+        self.view = view
+        self.lockstep = lockstep
+        self.stale_ticks = stale_ticks
+        self.version = min(view.configs)
+        self.commands: dict[int, dict[int, Command]] = {uid: {} for uid in self.ids}  # id -> tick -> command
+        self.answered: dict[int, int] = {}  # tick -> how many UAVs' commands for it have come
+        self.latest: dict[int, Command] = {}  # id -> newest command
+        self.published_ns: dict[int, int] = {}  # tick -> when its states went out
+        self.latency_us = array("d")  # every tick's first answer, 8 bytes each
+        self.late_ticks = 0  # lockstep ticks flown without every command
+        self.failsafe_ticks = 0  # realtime ticks with some UAV on the failsafe
+
+    # -- events -------------------------------------------------------------------------
+    def on_config(self, config: Config) -> None:
+        self.view.add_config(config)
+
+    def adopt_newest(self, t_s: float) -> int:
+        """The newest configuration version comes into force at ``t_s``; returns it."""
+        newest = max(self.view.configs)
+        if newest != self.version:
+            self.version = newest
+            self.view.adopt(newest, t_s)
+        return self.version
+
+    def published(self, tick: int, now_ns: int) -> None:
+        """Tick ``tick``'s states went out at ``now_ns`` (a re-send counts anew)."""
+        self.published_ns[tick] = now_ns
+        self.published_ns.pop(tick - KEEP_PUBLISHED, None)
+
+    def on_command(self, uid: int, command: Command, now_ns: int) -> bool:
+        """Take UAV ``uid``'s command; True if it was the last one missing for its tick
+        (lockstep: the moment to wake whoever waits in :meth:`complete`)."""
+        latest = self.latest.get(uid)
+        if latest is None or command.tick > latest.tick:  # the first answer to its tick
+            sent = self.published_ns.get(command.tick)
+            if sent is not None:
+                self.latency_us.append((now_ns - sent) / 1e3)
+        if latest is None or command.tick >= latest.tick:
+            self.latest[uid] = command
+        if not self.lockstep:
+            return False
+        by_tick = self.commands[uid]
+        last = False
+        if command.tick not in by_tick:
+            answered = self.answered[command.tick] = self.answered.get(command.tick, 0) + 1
+            last = answered == len(self.ids)
+        by_tick[command.tick] = command
+        return last
+
+    # -- what to fly --------------------------------------------------------------------
+    def complete(self, tick: int) -> bool:
+        """Lockstep: every UAV's command answering ``tick`` is here."""
+        commands = self.commands
+        return all(tick in commands[uid] for uid in self.ids)
+
+    def take(self, tick: int) -> list[Optional[Command]]:
+        """Lockstep: the commands answering ``tick`` in ``ids`` order (None: none came, fly
+        the failsafe); forgets everything up to ``tick``."""
+        answers = [self.commands[uid].pop(tick, None) for uid in self.ids]
+        if None in answers:
+            self.late_ticks += 1
+        for uid in self.ids:
+            by_tick = self.commands[uid]
+            for old in [t for t in by_tick if t < tick]:
+                del by_tick[old]
+        for old in [t for t in self.answered if t <= tick]:
+            del self.answered[old]
+        return answers
+
+    def held(self, states: Sequence[State]) -> list[Optional[Command]]:
+        """Realtime: each UAV's newest command, None where there is none or it answers a
+        state more than ``stale_ticks`` older than ``states`` (fly the failsafe)."""
+        out: list[Optional[Command]] = []
+        for uid, state in zip(self.ids, states):
+            command = self.latest.get(uid)
+            out.append(None if command is None or state.tick - command.tick > self.stale_ticks else command)
+        if None in out:
+            self.failsafe_ticks += 1
+        return out

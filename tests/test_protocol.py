@@ -1,0 +1,187 @@
+"""The per-tick protocol as pure state machines, without processes: the agent's
+(:mod:`agents.lockstep`) and the plant's (:mod:`plant.clock`). ``corral sim`` and the
+processes of ``corral up`` both drive these objects; here a test drives them by hand."""
+
+from __future__ import annotations
+
+import msgspec
+import pytest
+
+from agents.controller import from_scenario
+from agents.lockstep import KEEP_TICKS, AgentProtocol
+from corral.config import initial_config
+from corral.messages import Config, EdgeWeight, OffsetTransition, State, TorqueCommand
+from corral.offsets import ConstantOffset, offset_at
+from corral.scenario import load
+from corral.swarm import SwarmView
+from plant.clock import PlantClock, failsafe
+from plant.ideal import IdealPlant
+
+from conftest import TOPOLOGIES
+
+PAPER = load(TOPOLOGIES / "paper-sim.toml")  # directed ring 1 -> 2 -> 3 -> 4 -> 1
+IDS = PAPER.ids
+
+
+class Agent:
+    """An AgentProtocol of the paper's UAV ``uid`` and what it sent."""
+
+    def __init__(self, uid: int, *, lockstep: bool = True) -> None:
+        self.shares, self.commands = [], []
+        self.p = AgentProtocol(
+            from_scenario(PAPER, IDS.index(uid)),
+            SwarmView(IDS, initial_config(PAPER)),
+            lockstep=lockstep,
+            send_share=self.shares.append,
+            send_command=self.commands.append,
+        )
+
+
+def states(tick: int = 0, version: int = 0) -> list[State]:
+    plant = IdealPlant(PAPER)
+    plant.tick, plant.t_s = tick, tick * PAPER.control_period_s
+    return [msgspec.structs.replace(s, config_version=version) for s in plant.states()]
+
+
+def share_of(uid: int, tick: int = 0):
+    """The share UAV ``uid`` sends for tick ``tick`` (from a protocol of its own)."""
+    a = Agent(uid)
+    a.p.on_state(states(tick)[IDS.index(uid)])
+    return a.shares[0]
+
+
+def test_lockstep_sends_the_share_at_once_and_the_command_once_every_in_neighbour_s_share_of_the_tick_is_in():
+    a = Agent(2)  # hears 1 only
+    assert a.p.on_state(states()[1])
+    assert len(a.shares) == 1 and a.shares[0].tick == 0 and a.commands == []
+    a.p.on_share(1, share_of(1, tick=1))  # another tick's share does not complete tick 0
+    assert a.commands == []
+    a.p.on_share(1, share_of(1))
+    assert len(a.commands) == 1 and a.commands[0].tick == 0
+    reference = from_scenario(PAPER, 1)  # the controller alone, given exactly that share
+    reference.share(states()[1])
+    assert a.commands[0] == reference.command(states()[1], {1: share_of(1)})
+    assert a.p.controller.missing_shares == 0
+
+
+def test_a_re_sent_state_gets_the_same_answer_again_without_computing_anew():
+    a = Agent(2)
+    a.p.on_state(states()[1])
+    a.p.on_share(1, share_of(1))
+    t_last = a.p.controller.t_last_s
+    a.p.on_state(states()[1])
+    assert a.shares == [a.shares[0]] * 2 and a.commands == [a.commands[0]] * 2
+    assert a.p.controller.t_last_s == t_last
+
+
+def test_a_newer_state_overtakes_one_still_waiting_and_a_silent_neighbour_is_overdue():
+    a = Agent(2)
+    a.p.on_state(states(0)[1], now_s=0.0)
+    a.p.on_state(states(1)[1], now_s=0.1)  # tick 0 is answered with the shares it has (none)
+    assert [c.tick for c in a.commands] == [0] and a.p.controller.missing_shares == 1
+    assert not a.p.overdue(now_s=5.0, wait_s=10.0)
+    assert a.p.overdue(now_s=10.2, wait_s=10.0)
+    assert [c.tick for c in a.commands] == [0, 1] and a.p.controller.missing_shares == 2
+
+
+def test_realtime_commands_at_once_with_the_newest_share_of_each_neighbour():
+    a = Agent(2, lockstep=False)
+    a.p.on_state(states(0)[1])
+    assert [c.tick for c in a.commands] == [0]  # no share yet: at once, without it
+    a.p.on_share(1, share_of(1, tick=0))
+    a.p.on_state(states(5)[1])
+    assert [c.tick for c in a.commands] == [0, 5]
+
+
+def test_shares_kept_per_neighbour_are_bounded():
+    a = Agent(2)
+    for tick in range(3 * KEEP_TICKS):
+        a.p.on_share(1, msgspec.structs.replace(share_of(1), tick=tick))
+    assert len(a.p.shares[1]) == KEEP_TICKS and min(a.p.shares[1]) == 2 * KEEP_TICKS
+    assert a.p.shares_from[1] == {"count": 3 * KEEP_TICKS, "last_tick": 3 * KEEP_TICKS - 1}
+
+
+def test_a_new_version_is_adopted_at_the_tick_the_plant_stamps():
+    a = Agent(2)
+    a.p.on_state(states(0)[1])
+    a.p.on_share(1, share_of(1))
+    offset = ConstantOffset(value=(0.0, 0.0, 0.5))
+    v1 = Config(version=1, edges=(EdgeWeight(3, 2, 2.0),), offsets={2: OffsetTransition(None, offset, 1.0)})
+    stamped = states(7, version=1)[1]
+    assert not a.p.on_state(stamped)  # parked: version 1 is not known yet
+    assert a.p.unpark() is None and len(a.shares) == 1
+    assert a.p.on_config(v1)  # parked states may go on
+    assert a.p.unpark() == (1, {3: 2.0})  # wire these first
+    a.p.adopt(1, {3: 2.0})
+    assert a.p.unpark() is None
+    assert [s.tick for s in a.shares] == [0, 7] and a.p.version == 1
+    assert a.p.controller.neighbours == {3: 2.0}
+    # the transition starts at the stamped tick's time: halfway after 0.5 s
+    delta = offset_at(a.p.controller.offset, stamped.t_s + 0.5).value
+    assert delta[2] == pytest.approx(0.25)
+    assert offset_at(a.p.controller.offset, stamped.t_s).value == (0.0, 0.0, 0.0)
+    a.p.on_share(3, share_of(3, tick=7))
+    assert [c.tick for c in a.commands] == [0, 7]
+
+
+# -- the plant ------------------------------------------------------------------------------
+
+
+def clock(*, lockstep: bool = True, stale_ticks: int = 10) -> PlantClock:
+    return PlantClock(IDS, SwarmView(IDS, initial_config(PAPER)), lockstep=lockstep, stale_ticks=stale_ticks)
+
+
+def cmd(tick: int) -> TorqueCommand:
+    return TorqueCommand(tick, 0.3, (0.0, 0.0, 0.0))
+
+
+def test_lockstep_clock_wakes_once_on_the_last_command_of_a_tick_and_takes_them_in_id_order():
+    c = clock()
+    wakes = [c.on_command(uid, cmd(0), 0) for uid in (4, 2, 2, 1)]  # 2 twice: counted once
+    assert wakes == [False, False, False, False] and not c.complete(0)
+    assert c.on_command(3, cmd(0), 0) and c.complete(0)
+    assert c.take(0) == [cmd(0)] * 4 and c.late_ticks == 0
+
+
+def test_lockstep_clock_gives_none_for_a_missing_command_counts_the_late_tick_and_forgets_older_ticks():
+    c = clock()
+    c.on_command(1, cmd(0), 0)
+    for uid in (1, 2, 3):
+        c.on_command(uid, cmd(1), 0)
+    answers = c.take(1)
+    assert answers == [cmd(1), cmd(1), cmd(1), None] and c.late_ticks == 1
+    assert all(not by_tick for by_tick in c.commands.values()) and not c.answered
+
+
+def test_realtime_clock_holds_the_newest_command_until_it_is_stale():
+    c = clock(lockstep=False, stale_ticks=10)
+    c.on_command(1, cmd(5), 0)
+    c.on_command(1, cmd(3), 0)  # older: does not replace the newest
+    held = c.held(states(15))
+    assert held[0] == cmd(5) and held[1:] == [None, None, None] and c.failsafe_ticks == 1
+    assert c.held(states(16))[0] is None  # 11 ticks old
+
+
+def test_latency_is_from_publication_to_the_first_answer_of_the_tick():
+    c = clock(lockstep=False)
+    c.published(7, 1_000_000)
+    c.on_command(1, cmd(7), 1_250_000)
+    c.on_command(1, cmd(7), 9_000_000)  # a second answer to the same tick: not counted
+    assert list(c.latency_us) == [250.0]
+
+
+def test_the_clock_adopts_the_newest_version_at_the_tick_it_is_asked_and_stamps_it():
+    c = clock()
+    assert c.adopt_newest(0.0) == 0
+    c.on_config(Config(version=1, edges=(), offsets={}))
+    c.on_config(Config(version=2, edges=(), offsets={1: ConstantOffset(value=(0.0, 0.0, 1.0))}))
+    assert c.adopt_newest(0.5) == 2 and c.view.adopted_at_s[2] == 0.5
+    s = msgspec.structs.replace(states()[0], config_version=2, t_s=0.6)
+    assert c.view.beta(1, s) == pytest.approx((s.pos_world_m[0], s.pos_world_m[1], s.pos_world_m[2] - 1.0))
+
+
+def test_failsafe_is_level_hover_thrust_at_the_current_yaw():
+    s = states()[0]
+    f = failsafe(s, hover_thrust_n=0.26)
+    assert (f.tick, f.thrust_n, f.roll_d_rad, f.pitch_d_rad) == (0, 0.26, 0.0, 0.0)
+    assert f.yaw_d_rad == pytest.approx(PAPER.uav[0].attitude[2])
