@@ -62,10 +62,12 @@ class AgentProtocol:
         self.version = min(view.configs)
         self.shares: dict[int, dict[int, Share]] = {}  # j -> tick -> share (lockstep)
         self.latest: dict[int, Share] = {}  # j -> newest share (realtime)
-        self.shares_from: dict[int, dict[str, int]] = {}  # j -> {"count", "last_tick"}
+        self.shares_from: dict[int, list[int]] = {}  # j -> [shares received, newest tick]
         self.parked: list[State] = []  # states waiting for a configuration to be adopted
         self.current: Optional[State] = None  # the state whose command waits for shares
         self.current_since_s = 0.0
+        self.missing: set[int] = set()  # lockstep: in-neighbours whose share of the current tick is not in
+        self.newest_share_tick = -1  # of any neighbour (no share of a later tick: all of this one are missing)
         self.answered: dict[int, tuple[Share, Optional[Command]]] = {}  # tick -> what went out
 
     # -- events -------------------------------------------------------------------------
@@ -79,22 +81,29 @@ class AgentProtocol:
 
     def on_share(self, j: int, share: Share) -> None:
         """Take in-neighbour ``j``'s share."""
-        entry = self.shares_from.get(j)
-        if entry is None:
-            entry = self.shares_from[j] = {"count": 0, "last_tick": -1}
-        entry["count"] += 1
-        if share.tick > entry["last_tick"]:
-            entry["last_tick"] = share.tick
-        self.latest[j] = share
+        tick = share.tick
+        if tick > self.newest_share_tick:
+            self.newest_share_tick = tick
+        seen = self.shares_from.get(j)
+        if seen is None:
+            seen = self.shares_from[j] = [0, -1]
+        seen[0] += 1
+        if tick > seen[1]:
+            seen[1] = tick
+        if not self.lockstep:
+            self.latest[j] = share  # realtime: the newest is all that counts
+            return
         ticks = self.shares.get(j)
         if ticks is None:
             ticks = self.shares[j] = {}
-        ticks[share.tick] = share
+        ticks[tick] = share
         if len(ticks) > KEEP_TICKS:
-            del ticks[min(ticks)]
-        current = self.current
-        if current is not None and current.tick == share.tick:
-            self._try_command()
+            del ticks[next(iter(ticks))]  # the oldest (a neighbour's shares come in tick order)
+        missing = self.missing
+        if j in missing and self.current.tick == tick:  # missing is empty unless a state waits
+            missing.discard(j)
+            if not missing:
+                self._command(self._available(tick))
 
     def on_config(self, config: Config) -> bool:
         """Keep a configuration version; True if parked states may now go on."""
@@ -135,6 +144,12 @@ class AgentProtocol:
         self.view.adopt(version, self.parked[0].t_s)
         self.controller.offset = self.view.offset(self.uav_id, version)
         self.version = version
+        current = self.current
+        if current is not None and self.lockstep:  # the state still waiting: for its new neighbours
+            shares = self.shares
+            self.missing = {j for j in neighbours if current.tick not in shares.get(j, ())}
+            if not self.missing:
+                self._command(self._available(current.tick))
 
     # -- the rule -----------------------------------------------------------------------
     def _take(self, state: State, now_s: float) -> None:
@@ -149,26 +164,29 @@ class AgentProtocol:
             self._command(self._available(self.current.tick))
         share = self.controller.share(state)
         self.send_share(share)
-        self.answered[state.tick] = (share, None)
-        self.answered.pop(state.tick - KEEP_TICKS, None)
+        answered = self.answered
+        answered[state.tick] = (share, None)
+        answered.pop(state.tick - KEEP_TICKS, None)
         self.current, self.current_since_s = state, now_s
-        self._try_command()
+        if not self.lockstep:
+            self._command(dict(self.latest))
+            return
+        tick, shares = state.tick, self.shares  # wait for the in-neighbours' shares of this tick
+        if tick > self.newest_share_tick:  # none of them is here yet (the usual case in corral sim)
+            self.missing = set(self.controller.neighbours)
+        else:
+            self.missing = {j for j in self.controller.neighbours if tick not in shares.get(j, ())}
+        if not self.missing:
+            self._command(self._available(tick))
 
     def _available(self, tick: int) -> dict[int, Share]:
         shares = self.shares
         return {j: shares[j][tick] for j in self.controller.neighbours if tick in shares.get(j, ())}
 
-    def _try_command(self) -> None:
-        if not self.lockstep:
-            self._command(dict(self.latest))
-            return
-        shares = self._available(self.current.tick)
-        if len(shares) == len(self.controller.neighbours):
-            self._command(shares)
-
     def _command(self, shares: dict[int, Share]) -> None:
         state = self.current
         self.current = None
+        self.missing = set()
         command = self.controller.command(state, shares)
         self.answered[state.tick] = (self.answered[state.tick][0], command)
         self.send_command(command)

@@ -168,7 +168,7 @@ class Agent:
             "received": c.received,
             "malformed": c.malformed,
             "missing_shares": p.controller.missing_shares,
-            "shares_from": {str(j): dict(v) for j, v in p.shares_from.items()},
+            "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 
 

@@ -175,67 +175,26 @@ class Supervisor:
         scen = str(self.scenario_path)
         self.session = session
         common = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
-        if self.routed:  # plant and agents as clients of the router, see net.session.node_config
+        if self.routed:  # plant and agents as clients of the router (net/session.py says why)
             common += ["--mode", "client"]
         self._declare()
         if not self.headless:
             self._start_dashboard(scen)
         for u in self.scenario.uav:
-            self._start(
-                "agent",
-                u.id,
-                "agent",
-                scen,
-                "--id",
-                str(u.id),
-                *common,
-                "--counts-out",
-                str(self.run_dir / f"agent-{u.id}.json"),
-            )
+            counts = str(self.run_dir / f"agent-{u.id}.json")
+            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *common, "--counts-out", counts)
         if self.record is not None:
-            self._start(
-                "recorder",
-                0,
-                "record",
-                scen,
-                "--connect",
-                self.router,
-                "--swarm",
-                self.swarm,
-                "--out",
-                str(self.record),
-            )
-        self.plant = self._start(
-            "plant",
-            0,
-            "plant",
-            scen,
-            *common,
-            "--duration",
-            str(self.duration_s),
-            "--summary-out",
-            str(self.run_dir / "plant.json"),
-        )
+            net = ["--connect", self.router, "--swarm", self.swarm]
+            self._start("recorder", 0, "record", scen, *net, "--out", str(self.record))
+        end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
+        self.plant = self._start("plant", 0, "plant", scen, *common, *end)
         self.write_run_json()
 
     # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
     def _start_dashboard(self, scen: str) -> None:
-        child = self._start(
-            "dashboard",
-            0,
-            "dashboard",
-            scen,
-            "--connect",
-            self.router,
-            "--swarm",
-            self.swarm,
-            "--host",
-            self.dashboard_host,
-            "--port",
-            str(self.dashboard_port),
-            "--clock",
-            self.clock,
-        )
+        net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
+        page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        child = self._start("dashboard", 0, "dashboard", scen, *net, *page)
 
         def read_url() -> None:
             for line in child.proc.stdout:

@@ -24,8 +24,9 @@ Bounds = tuple[Optional[tuple[float, float]], Optional[tuple[float, float]], Opt
 
 def spread(betas: Sequence[Sequence[float]]) -> float:
     n = len(betas)
-    mean = [sum(b[k] for b in betas) / n for k in range(3)]
-    return max(math.sqrt(sum((b[k] - mean[k]) ** 2 for k in range(3))) for b in betas)
+    xs, ys, zs = zip(*betas)
+    mx, my, mz = sum(xs) / n, sum(ys) / n, sum(zs) / n
+    return max(math.sqrt((x - mx) ** 2 + (y - my) ** 2 + (z - mz) ** 2) for x, y, z in betas)
 
 
 def mean_yaw(yaws: Sequence[float]) -> float:
@@ -44,9 +45,9 @@ def margin(betas: Sequence[Sequence[float]], bounds: Bounds) -> Optional[float]:
         if b is None:
             continue
         lower, upper = b
-        for beta in betas:
-            d = min(beta[k] - lower, upper - beta[k])
-            out = d if out is None or d < out else out
+        values = [beta[k] for beta in betas]
+        d = min(min(values) - lower, upper - max(values))
+        out = d if out is None or d < out else out
     return out
 
 
@@ -61,8 +62,7 @@ class SwarmMetrics:
         self.settled_since_s: Optional[float] = 0.0
         self.last_t_s = 0.0
         self.final_spread_m = math.inf
-        self.final_yaw_spread_rad = math.inf
-        self.final_mean_beta_m: Vec3 = (math.nan, math.nan, math.nan)
+        self._last: Optional[tuple[Sequence[Sequence[float]], Sequence[float]]] = None  # the last tick's betas, yaws
 
     def observe(
         self, t_s: float, betas: Sequence[Sequence[float]], yaws: Sequence[float]
@@ -81,11 +81,21 @@ class SwarmMetrics:
             self.settled_since_s = None
         elif self.settled_since_s is None:
             self.settled_since_s = t_s
-        n = len(betas)
         self.final_spread_m = s
-        self.final_yaw_spread_rad = yaw_spread(yaws)
-        self.final_mean_beta_m = tuple(sum(b[k] for b in betas) / n for k in range(3))  # type: ignore[assignment]
+        self._last = (betas, yaws)
         return s, m
+
+    @property
+    def final_yaw_spread_rad(self) -> float:
+        return math.inf if self._last is None else yaw_spread(self._last[1])
+
+    @property
+    def final_mean_beta_m(self) -> Vec3:
+        if self._last is None:
+            return (math.nan, math.nan, math.nan)
+        betas = self._last[0]
+        n = len(betas)
+        return tuple(sum(b[k] for b in betas) / n for k in range(3))  # type: ignore[return-value]
 
     @property
     def time_to_consensus_s(self) -> Optional[float]:

@@ -9,17 +9,19 @@ given override the file's fields; without a file, corral's defaults below apply.
 :func:`zenoh_config` turns them into the ``zenoh.Config`` that each process's ``main``
 receives and opens with ``with zenoh.open(conf) as session``.
 
-Without a file, every corral session has multicast
-scouting is off (unreliable in containers and CI; peers are found through the router),
-a router listens on its endpoint, everything else connects to it. The link lease is short
+Without a file, every corral session has multicast scouting off (unreliable in
+containers and CI; peers are found through the router): a router listens on its
+endpoint, everything else connects to it. The link lease is short
 (1 s) so a frozen process's liveliness tokens vanish within about a second. Zenoh's
 shared-memory transport is off (it put a 16 MB pool into every agent of 32 and more UAVs).
 
-The processes in the control loop (plant, agents) are *peers* (:func:`node_config`): they
-connect to the router, learn about each other through its gossip, and then talk over
-direct links, which saves the router's hop (ping-pong on loopback measured here: 215 us
-p50 peer-to-peer against 353 us through the Python router). Tools off the loop
-(supervisor, recorder, dashboard, ``corral edit``) are clients of the router.
+The processes in the control loop (plant, agents) are *peers* by default: they connect
+to the router, learn about each other through its gossip, and then talk over direct
+links, which saves the router's hop (ping-pong on loopback measured here: 215 us p50
+peer-to-peer against 353 us through the Python router). Peers link all to all, N^2
+links, which at 64 UAVs cost 7x more than routing (measured 0.018x against 0.129x real
+time), so ``corral up`` makes them clients of the router (``--mode client``) above 16
+UAVs. Tools off the loop (supervisor, recorder, dashboard, ``corral edit``) are clients.
 
 The router, the plant and the agents run Zenoh's Rust runtime on two threads
 (:data:`LOOP_RUNTIME`, set by :func:`use_loop_runtime` unless ``ZENOH_RUNTIME`` is set):
@@ -78,15 +80,6 @@ def client_config(router: str) -> zenoh.Config:
     return session_config(mode="client", connect=[router])
 
 
-def node_config(router: str, *, peer: bool = True) -> zenoh.Config:
-    """A session for a process in the control loop. ``peer``: connected to ``router``,
-    listening on an ephemeral port of the router's host, linking directly to every other
-    peer. Otherwise a client of the router: peers link all to all, N^2 links, which at 64
-    UAVs cost 7x more than routing (measured 0.018x against 0.129x real time), so
-    ``corral up`` uses peers for small swarms only."""
-    return _peer_config((router,), ()) if peer else client_config(router)
-
-
 Mode = Literal["peer", "client"]
 
 
@@ -99,17 +92,12 @@ class ZenohOptions:
     mode: Optional[Mode] = None  # None: the process's own default (loop: peer, tools: client)
     config_file: Optional[str] = None  # a Zenoh JSON5 config file to start from
 
-    @property
-    def router(self) -> str:
-        """The first endpoint connected to (the one a tool reports)."""
-        return self.connect[0] if self.connect else DEFAULT_ENDPOINT
-
 
 def zenoh_config(options: ZenohOptions, *, default_mode: Mode = "client") -> zenoh.Config:
     """The ``zenoh.Config`` of ``options``; ``default_mode`` where ``--mode`` was not given.
 
     A peer without ``--listen`` listens on an ephemeral port of its first connect
-    endpoint's host (so peers on one machine link over loopback), see :func:`node_config`."""
+    endpoint's host, so peers on one machine link over loopback."""
     mode = options.mode or default_mode
     if options.config_file is None:
         if mode == "peer":

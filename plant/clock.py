@@ -42,6 +42,7 @@ class PlantClock:
 
     def __init__(self, ids: Sequence[int], view: SwarmView, *, lockstep: bool, stale_ticks: int) -> None:
         self.ids = list(ids)
+        self.n_uav = len(self.ids)
         self.view = view
         self.lockstep = lockstep
         self.stale_ticks = stale_ticks
@@ -74,22 +75,24 @@ class PlantClock:
     def on_command(self, uid: int, command: Command, now_ns: int) -> bool:
         """Take UAV ``uid``'s command; True if it was the last one missing for its tick
         (lockstep: the moment to wake whoever waits in :meth:`complete`)."""
+        tick = command.tick
         latest = self.latest.get(uid)
-        if latest is None or command.tick > latest.tick:  # the first answer to its tick
-            sent = self.published_ns.get(command.tick)
+        if latest is None or tick > latest.tick:  # the first answer to its tick
+            self.latest[uid] = command
+            sent = self.published_ns.get(tick)
             if sent is not None:
                 self.latency_us.append((now_ns - sent) / 1e3)
-        if latest is None or command.tick >= latest.tick:
+        elif tick == latest.tick:
             self.latest[uid] = command
         if not self.lockstep:
             return False
         by_tick = self.commands[uid]
-        last = False
-        if command.tick not in by_tick:
-            answered = self.answered[command.tick] = self.answered.get(command.tick, 0) + 1
-            last = answered == len(self.ids)
-        by_tick[command.tick] = command
-        return last
+        if tick in by_tick:  # a second answer (to a re-sent state): already counted
+            by_tick[tick] = command
+            return False
+        by_tick[tick] = command
+        answered = self.answered[tick] = self.answered.get(tick, 0) + 1
+        return answered == self.n_uav
 
     # -- what to fly --------------------------------------------------------------------
     def complete(self, tick: int) -> bool:
@@ -103,12 +106,15 @@ class PlantClock:
         answers = [self.commands[uid].pop(tick, None) for uid in self.ids]
         if None in answers:
             self.late_ticks += 1
-        for uid in self.ids:
-            by_tick = self.commands[uid]
-            for old in [t for t in by_tick if t < tick]:
-                del by_tick[old]
-        for old in [t for t in self.answered if t <= tick]:
-            del self.answered[old]
+        for by_tick in self.commands.values():
+            if by_tick:  # (usually empty: only early or late commands stay)
+                for old in [t for t in by_tick if t < tick]:
+                    del by_tick[old]
+        answered = self.answered
+        answered.pop(tick, None)
+        if answered:
+            for old in [t for t in answered if t < tick]:
+                del answered[old]
         return answers
 
     def held(self, states: Sequence[State]) -> list[Optional[Command]]:

@@ -98,7 +98,7 @@ def test_shares_kept_per_neighbour_are_bounded():
     for tick in range(3 * KEEP_TICKS):
         a.p.on_share(1, msgspec.structs.replace(share_of(1), tick=tick))
     assert len(a.p.shares[1]) == KEEP_TICKS and min(a.p.shares[1]) == 2 * KEEP_TICKS
-    assert a.p.shares_from[1] == {"count": 3 * KEEP_TICKS, "last_tick": 3 * KEEP_TICKS - 1}
+    assert a.p.shares_from[1] == [3 * KEEP_TICKS, 3 * KEEP_TICKS - 1]
 
 
 def test_a_new_version_is_adopted_at_the_tick_the_plant_stamps():
