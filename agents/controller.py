@@ -26,10 +26,12 @@ from collections.abc import Mapping
 from typing import Optional
 
 from agents import law
+from agents.governor import HEADING_BAND_RAD, Governor
+from corral.envelope import envelope
 from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
 from corral.prediction import initial_reference
-from corral.rotation import euler_and_rates, wrap_angle
+from corral.rotation import euler_rates_trig, wrap_angle
 from corral.scenario import Control, Gains, Scenario
 from corral.transform import Bounds, Span, kinematics_xyz, span_of
 from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
@@ -43,7 +45,7 @@ class Observation:
     per axis beta (m), p-bar, p-bar-dot, c and eta of (2), (4); Euler angles (rad) and
     their rates (rad/s)."""
 
-    __slots__ = ("tick", "t_s", "beta", "pbar", "pbar_dot", "c", "eta", "euler", "euler_rate")
+    __slots__ = ("tick", "t_s", "beta", "pbar", "pbar_dot", "c", "eta", "euler", "euler_rate", "trig")
 
     def __init__(self, state: State, delta: Parts, spans: tuple[Span, Span, Span]) -> None:
         """``delta``: (Delta, Delta-dot, Delta-ddot) at the state's time; ``spans``: the
@@ -53,8 +55,8 @@ class Observation:
         self.beta, self.pbar, self.pbar_dot, self.c, self.eta = kinematics_xyz(
             state.pos_world_m, state.vel_world_m_s, delta, spans
         )
-        # euler_from_quat, euler_rates_from_body
-        self.euler, self.euler_rate = euler_and_rates(state.quat_wxyz, state.rate_body_rad_s)
+        # euler_from_quat, euler_rates_from_body (and sin, cos of roll and pitch)
+        self.euler, self.euler_rate, self.trig = euler_rates_trig(state.quat_wxyz, state.rate_body_rad_s)
 
 
 class Controller:
@@ -74,6 +76,7 @@ class Controller:
         yaw_d0_rad: float,
         offset: AnyOffset = None,
         neighbours: Optional[Mapping[int, float]] = None,
+        rigid_body: bool = True,
     ) -> None:
         self.uav_id = uav_id
         self.gains, self.control, self.vehicle, self.bounds = gains, control, vehicle, bounds
@@ -92,12 +95,40 @@ class Controller:
         self.gain_max = control.attitude_gain_period_max / control_period_s - gains.lambda_gamma
         self._obs: Optional[Observation] = None
         self.missing_shares = 0  # neighbour shares that were not there when needed
+        # what the summary reports of this UAV: ticks the governor shaped, ticks a bound cut
+        # the command (alpha_z, tilt, thrust), the largest thrust / the motors' total
+        self.governor_ticks = 0
+        self.saturated_ticks = 0
+        self.max_thrust_fraction = 0.0
         # Constants of the hot path, as plain floats and flags (same values as the spec's).
         self._spans = tuple(span_of(b) for b in bounds)
+        self.governor = (
+            Governor(
+                envelope(vehicle, control),
+                self._spans,
+                gains.lambda_p,
+                arm_m=vehicle.arm_m,
+                yaw_per_thrust_m=vehicle.yaw_torque_per_thrust_m,
+            )
+            if control.governor == "on"
+            else None
+        )
+        if self.governor is not None:  # its bounds as plain floats, for the fast paths below
+            gov = self.governor
+            self._gov_cruise2, self._gov_accel2 = gov.cruise2, gov.accel2
+            self._gov_walls = tuple(  # per axis (L, U, 2 a_b towards U, 2 a_b towards L), or None
+                None if span is None else (span[0], span[1], gov.brake_upper[k], gov.brake_lower[k])
+                for k, span in enumerate(self._spans)
+            )
+            self._gov_alpha_z = gov.alpha_z_m_s2
+            self._gov_horizontal = gov.horizontal_m_s2
+            self._gov_yaw_k, self._gov_arm = vehicle.yaw_torque_per_thrust_m, vehicle.arm_m
         self._frozen = tuple(f is not None for f in self.fixed)  # axes with a fixed reference
         # (3a) freezes an axis while sum_j a_ij |..| <= dead band; -inf: never
         self._dead_band_m = control.dead_band_m if control.dead_band_m > 0.0 else -math.inf
         self._attitude_mode = control.mode == "attitude"
+        # "auto": the rigid body unless the caller says it flies the paper's model (1)
+        self._rigid = control.torque_map == "rigid" or (control.torque_map == "auto" and rigid_body)
         self._yaw_consensus = control.yaw_consensus
         self._max_thrust_n = vehicle.max_thrust_n
         self._filter_steps: dict[float, tuple[float, float, float, float]] = {}  # dt -> law.filter_step
@@ -199,6 +230,16 @@ class Controller:
             ry = ay = 0.0
         if frozen[2] or sz <= band:
             rz = az = 0.0
+        cx, cy, cz = obs.c
+        governor = self.governor
+        shaped = False
+        if governor is not None:  # agents.governor (1.): the reference's speed and acceleration
+            icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
+            qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
+            if qx * qx + qy * qy + qz * qz > self._gov_cruise2 or bx * bx + by * by + bz * bz > self._gov_accel2:
+                speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
+                shaped = True
+                rx, ry, rz, ax, ay, az = speed * rx, speed * ry, speed * rz, accel * ax, accel * ay, accel * az
         self.pbar_d_rate = [rx, ry, rz]
         if self._yaw_consensus:
             yaw_rate, yaw_accel = g.k2 * yr, g.k2 * ya
@@ -208,13 +249,45 @@ class Controller:
 
         # (6): law.virtual_control
         lpq, lq = self._lpq, self._lq
-        cx, cy, cz = obs.c
         ex, ey, ez = obs.eta
-        alx = (ax - ex - lpq * (px - pdx) - lq * (vx - rx)) / cx
-        aly = (ay - ey - lpq * (py - pdy) - lq * (vy - ry)) / cy
-        alz = GRAVITY_M_S2 + (az - ez - lpq * (pz - pdz) - lq * (vz - rz)) / cz
+        erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
+        if governor is not None:  # agents.governor (2.): the speed the loop asks for, per axis
+            lam, cruise2 = g.lambda_p, self._gov_cruise2
+            wx, wy, wz = self._gov_walls  # (L, U, 2 a_b up, 2 a_b down) or None
+            bx, by, bz = obs.beta
+            v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
+            v2 = v * v
+            if v2 > cruise2 or (wx is not None and v2 > (wx[3] * (bx - wx[0]) if v < 0.0 else wx[2] * (wx[1] - bx))):
+                e = governor.error(0, erx, rx, cx, bx)
+                shaped, erx = shaped or e != erx, e
+            v = (ry - lam * ery) * icy  # y
+            v2 = v * v
+            if v2 > cruise2 or (wy is not None and v2 > (wy[3] * (by - wy[0]) if v < 0.0 else wy[2] * (wy[1] - by))):
+                e = governor.error(1, ery, ry, cy, by)
+                shaped, ery = shaped or e != ery, e
+            v = (rz - lam * erz) * icz  # z
+            v2 = v * v
+            if v2 > cruise2 or (wz is not None and v2 > (wz[3] * (bz - wz[0]) if v < 0.0 else wz[2] * (wz[1] - bz))):
+                e = governor.error(2, erz, rz, cz, bz)
+                shaped, erz = shaped or e != erz, e
+        alx = (ax - ex - lpq * erx - lq * (vx - rx)) / cx
+        aly = (ay - ey - lpq * ery - lq * (vy - ry)) / cy
+        alz = GRAVITY_M_S2 + (az - ez - lpq * erz - lq * (vz - rz)) / cz
+        saturated = False
+        if governor is not None:  # agents.governor (3.): alpha within the planned accelerations
+            low, high = self._gov_alpha_z
+            if alz < low:
+                alz, shaped = low, True
+            elif alz > high:
+                alz, shaped = high, True
+            a_h = self._gov_horizontal
+            if alx > a_h or alx < -a_h:
+                alx, shaped = (a_h if alx > 0.0 else -a_h), True
+            if aly > a_h or aly < -a_h:
+                aly, shaped = (a_h if aly > 0.0 else -a_h), True
         if alz < self._alpha_z_min_m_s2:
             alz = self._alpha_z_min_m_s2
+            saturated = True
         h2 = alx * alx + aly * aly
         limit = alz * self.tan_max_tilt
         if h2 > limit * limit:  # |horizontal| > limit, without a square root when not
@@ -222,12 +295,20 @@ class Controller:
             alx *= limit / horizontal
             aly *= limit / horizontal
             h2 = alx * alx + aly * aly
+            saturated = True
 
         # (7), (8): law.thrust_and_tilt
         norm = math.sqrt(h2 + alz * alz)
+        heading = yaw_d  # the yaw (8) resolves alpha with
+        if governor is not None and not -HEADING_BAND_RAD <= yaw - yaw_d <= HEADING_BAND_RAD:  # (4.)
+            turned = governor.heading(yaw, yaw_d)  # (wraps the difference; psi_d if within the band)
+            if turned != yaw_d:
+                heading, shaped = turned, True
+        if shaped:
+            self.governor_ticks += 1
         trig = self._yaw_trig
-        if trig[0] != yaw_d:
-            trig = self._yaw_trig = (yaw_d, math.sin(yaw_d), math.cos(yaw_d))
+        if trig[0] != heading:
+            trig = self._yaw_trig = (heading, math.sin(heading), math.cos(heading))
         _, syd, cyd = trig
         sin_roll = (alx * syd - aly * cyd) / norm
         roll_d = math.asin(1.0 if sin_roll > 1.0 else -1.0 if sin_roll < -1.0 else sin_roll)
@@ -235,8 +316,16 @@ class Controller:
         thrust = veh.mass_kg * norm
         if not thrust < self._max_thrust_n:
             thrust = self._max_thrust_n
+            saturated = True
+        if saturated:
+            self.saturated_ticks += 1
+        fraction = thrust / self._max_thrust_n
+        if fraction > self.max_thrust_fraction:
+            self.max_thrust_fraction = fraction
         if self._attitude_mode:
-            return AttitudeCommand(obs.tick, thrust, roll_d, pitch_d, yaw_d)
+            # the yaw (8) used: the set-point tilts the thrust along alpha (heading is psi_d unless
+            # the governor turned it), and the yaw still goes to psi_d through the band
+            return AttitudeCommand(obs.tick, thrust, roll_d, pitch_d, heading)
 
         # gamma-dot_d, gamma-ddot_d of phi_d, theta_d: law.CommandFilter.update of both filters,
         # inlined for the usual step (both running, dt > 0); the rest goes through update().
@@ -279,15 +368,38 @@ class Controller:
         e_roll, e_pitch, e_yaw = roll - roll_d, pitch - pitch_d, yaw - yaw_d
         if not (NEG_PI <= e_roll < PI and NEG_PI <= e_pitch < PI and NEG_PI <= e_yaw < PI):
             e_roll, e_pitch, e_yaw = wrap_angle(e_roll), wrap_angle(e_pitch), wrap_angle(e_yaw)
-        tx = ix * (ddroll_d - kla * e_roll - kl * (droll - droll_d)) - iyz * dpitch * dyaw
-        ty = iy * (ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)) - izx * droll * dyaw
-        tz = iz * (yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)) - ixy * dpitch * droll
+        if self._rigid:  # law.rigid_body_torque: (10)'s Euler accelerations on a rigid body
+            a1 = ddroll_d - kla * e_roll - kl * (droll - droll_d)
+            a2 = ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)
+            a3 = yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)
+            sr, cr, sp, cp = obs.trig
+            wx = a1 - a3 * sp - dyaw * dpitch * cp
+            u = a3 * cp - dyaw * dpitch * sp  # d/dt (yaw-dot cos pitch)
+            wy = a2 * cr - dpitch * droll * sr + u * sr + dyaw * cp * droll * cr
+            wz = -a2 * sr - dpitch * droll * cr + u * cr - dyaw * cp * droll * sr
+            p, q, r = state.rate_body_rad_s
+            tx = ix * wx + (iz - iy) * q * r
+            ty = iy * wy + (ix - iz) * r * p
+            tz = iz * wz + (iy - ix) * p * q
+        else:
+            tx = ix * (ddroll_d - kla * e_roll - kl * (droll - droll_d)) - iyz * dpitch * dyaw
+            ty = iy * (ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)) - izx * droll * dyaw
+            tz = iz * (yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)) - ixy * dpitch * droll
+        if governor is not None:  # agents.governor (5.), governor.yaw_torque_n_m: yaw gives way
+            room = thrust - ((tx if tx > 0.0 else -tx) + (ty if ty > 0.0 else -ty)) / self._gov_arm
+            bound = self._gov_yaw_k * room if room > 0.0 else 0.0
+            if tz > bound or tz < -bound:
+                tz = bound if tz > 0.0 else -bound
+                if not shaped:
+                    self.governor_ticks += 1
         return TorqueCommand(obs.tick, thrust, (tx, ty, tz))
 
 
-def from_scenario(scenario: Scenario, index: int) -> Controller:
+def from_scenario(scenario: Scenario, index: int, *, rigid_body: bool = True) -> Controller:
     """The controller of ``scenario.uav[index]`` as the scenario file sets it up
-    (configuration version 0: the file's in-neighbours and offset)."""
+    (configuration version 0: the file's in-neighbours and offset). ``rigid_body``: the
+    plant is a rigid body (MuJoCo, a real vehicle), not the paper's model (1) (the ideal
+    plant); it picks the torque map where the scenario says "auto"."""
     uav = scenario.uav[index]
     return Controller(
         uav.id,
@@ -300,4 +412,5 @@ def from_scenario(scenario: Scenario, index: int) -> Controller:
         yaw_d0_rad=uav.yaw_reference,
         offset=uav.offset,
         neighbours={e.from_: e.weight for e in scenario.edge if e.to == uav.id},
+        rigid_body=rigid_body,
     )

@@ -164,6 +164,30 @@ def torque(
     return tx, ty, tz
 
 
+def rigid_body_torque(euler: Vec3, euler_rate: Vec3, euler_accel: Vec3, rate_body: Vec3, inertia_kg_m2: Vec3) -> Vec3:
+    """The body torque that gives a rigid body the Euler-angle accelerations ``euler_accel``
+    (the law's gamma-ddot_d - K s - lambda_gamma e-dot of (10)), N*m.
+
+    (1) lets the torque drive gamma-ddot directly, which a rigid body does only near level
+    flight; a rigid body has omega = W(gamma) gamma-dot (body rates from Euler rates,
+    :func:`corral.rotation.body_rates_from_euler`), so omega-dot = W gamma-ddot + W-dot
+    gamma-dot and tau = J omega-dot + omega x (J omega), with the measured omega. Not the
+    paper's (10) (that is :func:`torque`): the controller uses this with
+    ``torque_map = "rigid"``, and with the default "auto" on a rigid-body plant."""
+    roll, pitch, _ = euler
+    droll, dpitch, dyaw = euler_rate
+    a1, a2, a3 = euler_accel
+    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    # p = droll - dyaw sp;  q = dpitch cr + dyaw cp sr;  r = -dpitch sr + dyaw cp cr
+    wx = a1 - a3 * sp - dyaw * dpitch * cp
+    u = a3 * cp - dyaw * dpitch * sp  # d/dt (dyaw cp)
+    wy = a2 * cr - dpitch * droll * sr + u * sr + dyaw * cp * droll * cr
+    wz = -a2 * sr - dpitch * droll * cr + u * cr - dyaw * cp * droll * sr
+    ix, iy, iz = inertia_kg_m2
+    p, q, r = rate_body
+    return ix * wx + (iz - iy) * q * r, iy * wy + (ix - iz) * r * p, iz * wz + (iy - ix) * p * q
+
+
 def filter_step(omega_rad_s: float, dt_s: float) -> tuple[float, float, float, float]:
     """The constants of a :class:`CommandFilter` step: (exp(-w dt), 1 + w dt, 1 - w dt, w^2 dt)."""
     w = omega_rad_s

@@ -49,6 +49,7 @@ class Agent:
         scenario = load(scenario_path)
         self.session, self.uav_id, self.swarm = session, uav_id, swarm
         controller = from_scenario(scenario, scenario.ids.index(uav_id))
+        self.period_s = scenario.control_period_s
         view = SwarmView(scenario.ids, initial_config(scenario))
         self.protocol = AgentProtocol(
             controller, view, lockstep=clock == "lockstep", send_share=self._send_share, send_command=self._send_command
@@ -151,6 +152,8 @@ class Agent:
                             c.malformed,
                             protocol.controller.t_last_s or 0.0,
                             protocol.version,
+                            protocol.controller.governor_ticks * self.period_s,
+                            protocol.controller.saturated_ticks,
                         )
                     )
                 )
@@ -168,6 +171,9 @@ class Agent:
             "received": c.received,
             "malformed": c.malformed,
             "missing_shares": p.controller.missing_shares,
+            "governor_active_s": p.controller.governor_ticks * self.period_s,
+            "saturated_ticks": p.controller.saturated_ticks,
+            "max_thrust_fraction": p.controller.max_thrust_fraction,
             "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 

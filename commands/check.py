@@ -2,8 +2,10 @@
 
 Reads a scenario; reports whether the graph has a directed spanning tree (and its root
 component), omega, the predicted consensus point in beta-space (:mod:`corral.prediction`)
-and the rate bound. A graph without a spanning tree is a warning (consensus is
-impossible), not an error. Pure apart from :func:`load` in the caller.
+and the rate bound; the vehicle's envelope (:mod:`corral.envelope`), each UAV's demand at
+the start against it and a verdict (:mod:`corral.feasibility`). A graph without a spanning
+tree, or a UAV that needs the governor, is a warning, not an error. Pure apart from
+:func:`load` in the caller.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from corral import graph as g
+from corral.feasibility import initial_demands, warnings_of
 from corral.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
 from corral.scenario import Scenario
 
@@ -29,6 +32,16 @@ def check(scenario: Scenario) -> dict[str, Any]:
             f"dead band of {scenario.control.dead_band_m} m: references freeze early, "
             "so the consensus point is only approximately the predicted one"
         )
+    env, demands = initial_demands(scenario)
+    warnings += warnings_of(scenario, demands)
+    needs = [d.uav_id for d in demands if d.needs_governor]
+    acts = [d.uav_id for d in demands if d.governor_acts]
+    if not needs:
+        verdict = "feasible: every demand at the start is within what the vehicle can brake from"
+    elif scenario.control.governor == "on":
+        verdict = f"needs the governor (UAVs {needs}); it is on"
+    else:
+        verdict = f'infeasible with governor = "off": UAVs {needs} ask for more than they can brake from'
     return {
         "scenario": scenario.name,
         "n_uav": len(scenario.uav),
@@ -39,6 +52,29 @@ def check(scenario: Scenario) -> dict[str, Any]:
         "predicted_consensus_beta_m": predicted_consensus_beta(scenario),
         "predicted_consensus_yaw_rad": predicted_consensus_yaw(scenario),
         "rate_bound_per_s": g.rate_bound(graph, k1),
+        "envelope": {
+            "thrust_to_weight": env.thrust_to_weight,
+            "tilt_limit_deg": env.tilt_limit_deg,
+            "up_m_s2": env.up_m_s2,
+            "down_m_s2": env.down_m_s2,
+            "horizontal_m_s2": env.horizontal_m_s2,
+            "planned_fraction": env.fraction,
+            "cruise_speed_m_s": env.cruise_speed_m_s,
+        },
+        "governor": scenario.control.governor,
+        "demands": [
+            {
+                "uav": d.uav_id,
+                "reference_error_m": d.reference_error_m,
+                "consensus_speed_m_s": d.consensus_speed_m_s,
+                "axes": [a._asdict() for a in d.axes],
+                "needs_governor": d.needs_governor,
+                "governor_expected_to_act": d.governor_acts,
+            }
+            for d in demands
+        ],
+        "verdict": verdict,
+        "governor_expected_to_act": bool(acts) and scenario.control.governor == "on",
         "errors": [],
         "warnings": warnings,
     }

@@ -58,6 +58,25 @@ def _check(args: argparse.Namespace) -> int:
         print(f"  predicted consensus beta: [{beta}] m")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
+    env = report["envelope"]
+    print(
+        f"  vehicle: thrust/weight {env['thrust_to_weight']:.2f}, tilt up to {env['tilt_limit_deg']:.0f} deg: "
+        f"up {env['up_m_s2']:.1f}, down {env['down_m_s2']:.1f}, horizontal {env['horizontal_m_s2']:.1f} m/s^2; "
+        f"the governor plans with {env['planned_fraction']:.0%}, cruise {env['cruise_speed_m_s']:.1f} m/s"
+    )
+    for d in report["demands"]:
+        fastest = max(d["axes"], key=lambda a: abs(a["speed_m_s"]))
+        print(
+            f"  UAV {d['uav']}: reference error {d['reference_error_m']:.2f} m, consensus asks "
+            f"{d['consensus_speed_m_s']:.1f} m/s, the loop {abs(fastest['speed_m_s']):.1f} m/s along "
+            f"{fastest['axis']}" + (": needs the governor" if d["needs_governor"] else "")
+        )
+    print(f"  verdict: {report['verdict']}")
+    if report["governor"] == "on":
+        acts = "yes" if report["governor_expected_to_act"] else "no"
+        print(f"  governor: on; expected to act at the start: {acts}")
+    else:
+        print("  governor: off (the paper's law literally)")
     for warning in report["warnings"]:
         print(f"  warning: {warning}")
     return 0

@@ -80,7 +80,7 @@ def run(
             clock.on_command(uid, command, 0)
 
         return AgentProtocol(
-            from_scenario(scenario, index),
+            from_scenario(scenario, index, rigid_body=plant != "ideal"),
             SwarmView(ids, config),
             lockstep=True,
             send_share=lambda share: sent_shares.append((uid, share)),
@@ -90,7 +90,7 @@ def run(
     agents = [agent(k) for k in range(len(ids))]
     controllers = [a.controller for a in agents]
     hears = {uid: [a for a in agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
-    metrics = SwarmMetrics(scenario.box.bounds)
+    metrics = SwarmMetrics(scenario.box.bounds, len(ids))
     duration_s = scenario.duration_s if duration_s is None else duration_s
     n_ticks = round(duration_s / scenario.control_period_s)
     recorder = None
@@ -108,6 +108,7 @@ def run(
         states = the_plant.states()
         obs = [c.observe(s) for c, s in zip(controllers, states)]
         metrics.observe(states[0].t_s, [o.beta for o in obs], [o.euler[2] for o in obs])
+        metrics.observe_attitude(states)
         if tick == n_ticks:
             break
         clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits
@@ -151,13 +152,29 @@ def run(
         control_rate_hz=1.0 / scenario.control_period_s,
         physics_dt_s=scenario.clock.physics_dt_s,
         uav={
-            str(i): UavResult(s.pos_world_m, c.observe(s).beta, c.observe(s).euler[2], c.missing_shares)
-            for i, c, s in zip(ids, controllers, final_states)
+            str(i): uav_result(s, c.observe(s).beta, c.observe(s).euler[2], metrics, k, c, scenario.control_period_s)
+            for k, (i, c, s) in enumerate(zip(ids, controllers, final_states))
         },
     )
     if recorder is not None:
         summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recorder.count)
     return with_outcome(summary, Outcome.of(metrics))
+
+
+def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float) -> UavResult:
+    """One UAV's part of the summary: where it ended, and what its vehicle went through."""
+    return UavResult(
+        state.pos_world_m,
+        beta,
+        yaw,
+        missing_shares=controller.missing_shares,
+        max_tilt_deg=metrics.max_tilt_deg(index),
+        flipped=metrics.flipped(index),
+        max_body_rate_rad_s=metrics.max_body_rate_rad_s(index),
+        max_thrust_fraction=controller.max_thrust_fraction,
+        saturated_ticks=controller.saturated_ticks,
+        governor_active_s=controller.governor_ticks * period_s,
+    )
 
 
 def write_summary(summary: RunSummary, path: Optional[Path]) -> None:

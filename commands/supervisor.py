@@ -386,9 +386,17 @@ class Supervisor:
                 plant.outcome,
             )
             processes["plant"] = plant.counts
+        uav = dict(out.uav)
         for u in self.scenario.uav:
             path = self.run_dir / f"agent-{u.id}.json"
-            processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
+            agent = processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
+            if agent is not None and str(u.id) in uav:  # the vehicle's figures that the agent knows
+                uav[str(u.id)] = msgspec.structs.replace(
+                    uav[str(u.id)],
+                    **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
+                )
+        if plant_path.exists():
+            out = with_outcome(msgspec.structs.replace(out, uav=uav), plant.outcome)
         processes["supervisor"] = {"malformed": self.counts.malformed}
         return msgspec.structs.replace(out, processes=processes, failures=list(self.failures))
 

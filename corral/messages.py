@@ -81,6 +81,8 @@ class Status(msgspec.Struct, frozen=True):
     malformed: int
     t_s: float = 0.0  # the simulation time the process last saw, s
     config_version: int = 0
+    governor_active_s: float = 0.0  # an agent: simulated time its governor shaped the demand, s
+    saturated_ticks: int = 0  # an agent: ticks whose command hit a bound (thrust, tilt, alpha_z)
 
 
 class StateSnapshot(msgspec.Struct, frozen=True):

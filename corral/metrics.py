@@ -5,6 +5,8 @@
   (None if the last tick is not below it).
 - margin = min over UAVs and bounded axes of the distance of beta to the box (m);
   a violation is a tick whose margin is <= 0.
+- tilt = the angle between a UAV's body z axis and the world's (deg); a UAV has *flipped*
+  if its tilt ever passed 90 deg.
 The summary takes them as :class:`corral.summary.Outcome`. Pure: no I/O.
 """
 
@@ -38,6 +40,12 @@ def yaw_spread(yaws: Sequence[float]) -> float:
     return max(abs(wrap_angle(y - centre)) for y in yaws)
 
 
+def cos_tilt(quat_wxyz: Sequence[float]) -> float:
+    """cos of the angle between the body z axis and the world z axis (R(q)[2][2])."""
+    _, x, y, _ = quat_wxyz
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
 def margin(betas: Sequence[Sequence[float]], bounds: Bounds) -> Optional[float]:
     """Distance of the closest beta to the box, m; None if no axis is bounded."""
     out = None
@@ -54,8 +62,10 @@ def margin(betas: Sequence[Sequence[float]], bounds: Bounds) -> Optional[float]:
 class SwarmMetrics:
     """Accumulates the per-tick figures of one run."""
 
-    def __init__(self, bounds: Bounds) -> None:
+    def __init__(self, bounds: Bounds, n_uav: int = 0) -> None:
         self.bounds = bounds
+        self.min_cos_tilt = [1.0] * n_uav  # per UAV, scenario order (see observe_attitude)
+        self.max_rate2 = [0.0] * n_uav  # the largest |body rate|^2, (rad/s)^2
         self.ticks = 0
         self.violations = 0
         self.min_margin_m: Optional[float] = None
@@ -84,6 +94,27 @@ class SwarmMetrics:
         self.final_spread_m = s
         self._last = (betas, yaws)
         return s, m
+
+    def observe_attitude(self, states: Sequence) -> None:
+        """Take one tick's states (scenario order) for the tilt and body-rate figures."""
+        low, high = self.min_cos_tilt, self.max_rate2
+        for k, s in enumerate(states):
+            c = cos_tilt(s.quat_wxyz)
+            if c < low[k]:
+                low[k] = c
+            p, q, r = s.rate_body_rad_s
+            w2 = p * p + q * q + r * r
+            if w2 > high[k]:
+                high[k] = w2
+
+    def max_body_rate_rad_s(self, index: int) -> float:
+        return math.sqrt(self.max_rate2[index])
+
+    def max_tilt_deg(self, index: int) -> float:
+        return math.degrees(math.acos(max(-1.0, min(1.0, self.min_cos_tilt[index]))))
+
+    def flipped(self, index: int) -> bool:
+        return self.min_cos_tilt[index] < 0.0
 
     @property
     def final_yaw_spread_rad(self) -> float:

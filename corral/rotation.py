@@ -67,6 +67,22 @@ def euler_and_rates(q: Quat, rate_body: Vec3) -> tuple[Vec3, Vec3]:
     return (roll, pitch, yaw), (p + u * math.tan(pitch), q_ * cr - r * sr, u / math.cos(pitch))
 
 
+def euler_rates_trig(q: Quat, rate_body: Vec3) -> tuple[Vec3, Vec3, tuple[float, float, float, float]]:
+    """:func:`euler_and_rates` and (sin roll, cos roll, sin pitch, cos pitch) it computes on
+    the way (the controller's rigid-body torque needs them; sin pitch is asin's argument)."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    sp = 2.0 * (w * y - z * x)
+    sp = 1.0 if sp > 1.0 else -1.0 if sp < -1.0 else sp
+    pitch = math.asin(sp)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    p, q_, r = rate_body
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp = math.cos(pitch)
+    u = q_ * sr + r * cr
+    return (roll, pitch, yaw), (p + u * math.tan(pitch), q_ * cr - r * sr, u / cp), (sr, cr, sp, cp)
+
+
 def body_rates_from_euler(euler: Vec3, euler_rate: Vec3) -> Vec3:
     """Body rates (p, q, r) from d/dt (roll, pitch, yaw)."""
     roll, pitch, _ = euler

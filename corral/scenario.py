@@ -112,6 +112,17 @@ class Control(_Strict):
     alpha_z_min_g: float = 0.2
     # The thrust direction alpha tilts at most this much from vertical, deg.
     max_tilt_deg: float = 45.0
+    # "on": shape what the position loop is asked for so that it stays inside the vehicle's
+    # envelope (docs/theory.md#the-governor); "off": the paper's law literally.
+    governor: Literal["on", "off"] = "on"
+    # How (10)'s Euler-angle accelerations become a body torque: "rigid" through the
+    # rigid-body kinematics (what a real vehicle and MuJoCo need at large tilts), "euler" as
+    # printed in the paper (exact on its model (1), the ideal plant), "auto": the one exact
+    # for the plant flown. To reproduce the paper: governor "off", torque_map "euler".
+    torque_map: Literal["auto", "rigid", "euler"] = "auto"
+    # Fraction of the vehicle's accelerations the governor plans with (the rest is margin
+    # for tracking errors and the attitude's lag).
+    envelope_fraction: float = 0.5
 
 
 class Vehicle(_Strict):
@@ -123,6 +134,9 @@ class Vehicle(_Strict):
     arm_m: Optional[float] = None  # centre to motor, per axis of the X (motor at (+-a, +-a))
     max_thrust_per_motor_n: Optional[float] = None
     yaw_torque_per_thrust_m: Optional[float] = None
+    # The vehicle's own attitude controller in attitude mode (plant/onboard.py): "tilt-first"
+    # on the attitude quaternion, tilt before yaw; "euler": the cascade on Euler angles.
+    attitude_controller: Literal["tilt-first", "euler"] = "tilt-first"
 
 
 class Uav(_Strict):
@@ -246,6 +260,10 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
         raise ScenarioError(source, "$.control.dead_band_m", f"must be >= 0, got {s.control.dead_band_m}")
     if not s.control.alpha_z_min_g < 1.0:
         raise ScenarioError(source, "$.control.alpha_z_min_g", "must be < 1 (a fraction of g)")
+    if not 0.0 < s.control.envelope_fraction <= 1.0:
+        raise ScenarioError(
+            source, "$.control.envelope_fraction", f"must be in (0, 1], got {s.control.envelope_fraction}"
+        )
     if not 0.0 < s.control.max_tilt_deg < 90.0:
         raise ScenarioError(source, "$.control.max_tilt_deg", f"must be in (0, 90), got {s.control.max_tilt_deg}")
     v = s.vehicle

@@ -21,11 +21,17 @@ T = TypeVar("T")
 Maybe = Union[T, UnsetType]  # a field that a runner may leave out
 
 
-class UavResult(msgspec.Struct, omit_defaults=True):  # missing_shares only where known
+class UavResult(msgspec.Struct):
     final_position_m: Vec3  # world frame, m
     final_beta_m: Vec3  # p - Delta under the adopted offsets, m
     final_yaw_rad: float
-    missing_shares: Optional[int] = None  # in-neighbour shares not there when needed (sim)
+    missing_shares: Maybe[int] = UNSET  # in-neighbour shares not there when needed (sim)
+    max_tilt_deg: float = 0.0  # largest angle of the body z axis from the vertical, deg
+    flipped: bool = False  # the tilt passed 90 deg at some tick
+    max_body_rate_rad_s: float = 0.0  # largest |angular velocity|, body frame, rad/s
+    max_thrust_fraction: float = 0.0  # largest commanded thrust / the motors' total
+    saturated_ticks: int = 0  # ticks whose command hit a bound (thrust, tilt, alpha_z >= 0.2 g)
+    governor_active_s: float = 0.0  # simulated time the governor shaped the demand, s
 
 
 class Latency(msgspec.Struct):
@@ -101,8 +107,35 @@ class RunSummary(msgspec.Struct):
     config_version: Maybe[int] = UNSET  # up: the version in force at the end
     processes: Maybe[dict[str, Any]] = UNSET  # up: every process's message counts
     failures: Maybe[list[str]] = UNSET  # up: what went wrong, empty when nothing did
+    # the vehicle, over the swarm (per UAV in ``uav``): the longest any UAV's governor acted,
+    # the largest tilt and thrust fraction, saturated ticks summed, any UAV flipped, and how
+    # far the final consensus is from the predicted point (the governor's reference shaping
+    # moves it while it acts), m
+    governor_active_s: Maybe[float] = UNSET
+    max_tilt_deg: Maybe[float] = UNSET
+    max_thrust_fraction: Maybe[float] = UNSET
+    saturated_ticks: Maybe[int] = UNSET
+    flipped: Maybe[bool] = UNSET
+    consensus_shift_m: Maybe[Optional[float]] = UNSET
 
 
 def with_outcome(summary: RunSummary, outcome: Outcome) -> RunSummary:
-    """``summary`` with the metrics' fields of ``outcome``."""
-    return msgspec.structs.replace(summary, **msgspec.structs.asdict(outcome))
+    """``summary`` with the metrics' fields of ``outcome``, and the swarm's vehicle figures
+    from its UAVs' (``summary.uav``)."""
+    summary = msgspec.structs.replace(summary, **msgspec.structs.asdict(outcome))
+    uavs = list(summary.uav.values())
+    predicted = summary.predicted_consensus_beta_m
+    shift = None
+    if predicted is not None:
+        shift = sum((a - b) ** 2 for a, b in zip(outcome.final_consensus_beta_m, predicted)) ** 0.5
+    if not uavs:
+        return msgspec.structs.replace(summary, consensus_shift_m=shift)
+    return msgspec.structs.replace(
+        summary,
+        governor_active_s=max(u.governor_active_s for u in uavs),
+        max_tilt_deg=max(u.max_tilt_deg for u in uavs),
+        max_thrust_fraction=max(u.max_thrust_fraction for u in uavs),
+        saturated_ticks=sum(u.saturated_ticks for u in uavs),
+        flipped=any(u.flipped for u in uavs),
+        consensus_shift_m=shift,
+    )

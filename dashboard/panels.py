@@ -53,8 +53,9 @@ def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
 
 
 def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int = 0) -> str:
-    """One row per process: alive (liveliness token), and its last status message's counts."""
-    out = ["| process | alive | sent | received | malformed |", "|---|---|---|---|---|"]
+    """One row per process: alive (liveliness token), its last status message's counts, and
+    for an agent how long its governor has shaped the demand and how many ticks saturated."""
+    out = ["| process | alive | sent | received | malformed | governor s / saturated |", "|---|---|---|---|---|---|"]
     total = 0
     for r in rows:
         s = r.status
@@ -62,9 +63,10 @@ def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int =
         if s is not None:
             total += s.malformed
         if s is None:
-            cells = ("–", "–", "–")
+            cells = ("–", "–", "–", "–")
         else:
-            cells = (str(s.sent), str(s.received), str(s.malformed) + (" (old)" if stale else ""))
+            vehicle = f"{s.governor_active_s:.1f} / {s.saturated_ticks}" if r.role == "agent" else ""
+            cells = (str(s.sent), str(s.received), str(s.malformed) + (" (old)" if stale else ""), vehicle)
         out.append(f"| {r.role} {r.ident} | {'yes' if r.alive else '**no**'} | {' | '.join(cells)} |")
     out.append("")
     out.append(f"Messages dropped as malformed: **{total}** (from the processes' status messages)")

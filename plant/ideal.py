@@ -72,6 +72,7 @@ class IdealPlant:
             tuple(u.position) + (0.0, 0.0, 0.0) + tuple(u.attitude) + (0.0, 0.0, 0.0) for u in scenario.uav
         ]
         self.commands: list[Command | None] = [None] * self.n_uav
+        self.attitude_controller = scenario.vehicle.attitude_controller
 
     def states(self) -> list[State]:
         out = []
@@ -88,6 +89,7 @@ class IdealPlant:
         self.commands[index] = command
 
     def step(self) -> None:
+        attitude = onboard.CONTROLLERS[self.attitude_controller]
         m, inertia = self.params.mass_kg, self.params.inertia_kg_m2
         for k in range(self.n_uav):
             s, cmd = self.x[k], self.commands[k]
@@ -99,7 +101,7 @@ class IdealPlant:
                     quat = quat_from_euler(*euler)
                     rate = body_rates_from_euler(euler, s[9:12])
                     thrust = cmd.thrust_n
-                    tau = onboard.torque_body_n_m(quat, rate, cmd.roll_d_rad, cmd.pitch_d_rad, cmd.yaw_d_rad, inertia)
+                    tau = attitude(quat, rate, cmd.roll_d_rad, cmd.pitch_d_rad, cmd.yaw_d_rad, inertia)
                 else:
                     thrust, tau = 0.0, (0.0, 0.0, 0.0)
                 s = rk4_step(s, self.dt_s, thrust, tau, m, inertia)

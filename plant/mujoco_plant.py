@@ -10,8 +10,10 @@ Commands are held (zero-order hold) until replaced. At every physics step, for e
   (capped, then clipped to [0, max] per motor) -> :func:`plant.mixer.wrench`. This does not depend on
   the state, so it is computed once, in :meth:`MujocoPlant.apply`.
 - :class:`~corral.messages.AttitudeCommand`: the on-board controller
-  (:func:`plant.onboard.torque_body_n_m`) recomputes tau from the current state at every
-  physics step, then the same mixer and clipping.
+  (:mod:`plant.onboard`, ``[vehicle] attitude_controller``) recomputes tau from the current state at every
+  physics step, lets yaw give way to thrust, roll and pitch
+  (:func:`plant.onboard.yaw_gives_way`, as a flight controller's mixer does), then the
+  same mixer and clipping.
 - The wrench the motors really produce is applied through ``data.xfrc_applied`` (world
   frame, at the centre of mass): force R(q) [0, 0, T], torque R(q) tau, where R is taken
   at the attitude predicted for the middle of the physics step (see
@@ -36,7 +38,7 @@ from corral.scenario import Scenario
 from corral.vehicle import VehicleParams, vehicle_params
 from plant.mixer import MotorThrusts, motor_thrusts, wrench
 from plant.model import INTEGRATOR, build_model
-from plant.onboard import torque_body_n_m
+from plant.onboard import CONTROLLERS, yaw_gives_way
 
 _ZERO_MOTORS: MotorThrusts = (0.0, 0.0, 0.0, 0.0)
 _ZERO_WRENCH = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -70,6 +72,7 @@ class MujocoPlant:
         self.tick = 0
         self.t_s = 0.0
         self._substeps = scenario.ticks_per_control
+        self._onboard = CONTROLLERS[scenario.vehicle.attitude_controller]  # attitude mode
         self._half_dt_s = 0.5 * scenario.clock.physics_dt_s
         self._period_s = scenario.control_period_s
         # Per UAV: None (no command yet), or (thrust_n, tau_x, tau_y, tau_z) for a torque
@@ -151,6 +154,8 @@ class MujocoPlant:
         c = self._half_dt_s
         params = self.params
         inertia = params.inertia_kg_m2
+        arm, yaw_per_thrust = params.arm_m, params.yaw_torque_per_thrust_m
+        onboard = self._onboard
         out: list[float] = []
         put = out.extend
         j, v = 3, 3  # UAV k's quaternion at qpos[7k + 3], body rates at qvel[6k + 3]
@@ -167,9 +172,8 @@ class MujocoPlant:
             if type(hold) is tuple:
                 thrust_n, tx, ty, tz = hold
             else:  # AttitudeCommand: the on-board controller, every physics step
-                tau = torque_body_n_m(
-                    (w, x, y, z), (p, q, r), hold.roll_d_rad, hold.pitch_d_rad, hold.yaw_d_rad, inertia
-                )
+                tau = onboard((w, x, y, z), (p, q, r), hold.roll_d_rad, hold.pitch_d_rad, hold.yaw_d_rad, inertia)
+                tau = yaw_gives_way(hold.thrust_n, tau, arm, yaw_per_thrust)
                 f = motor_thrusts(hold.thrust_n, tau, params)
                 self.motor_thrusts_n[k] = f
                 thrust_n, (tx, ty, tz) = wrench(f, params)

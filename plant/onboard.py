@@ -80,3 +80,73 @@ def torque_body_n_m(
         jy * rate_gain_1_s * (q_d - q) + (r * hx - p * hz),
         jz * rate_gain_1_s * (r_d - r) + (p * hy - q * hx),
     )
+
+
+def yaw_gives_way(thrust_n: float, torque_body_n_m: Vec3, arm_m: float, yaw_torque_per_thrust_m: float) -> Vec3:
+    """The torque with tau_z bounded to what the X mixer gives beside ``thrust_n`` and the
+    roll and pitch torques: k (T - (|tau_x| + |tau_y|) / a), 0 if nothing is left (each motor
+    is T/4 -+ tau_x/4a -+ tau_y/4a -+ tau_z/4k and must stay >= 0). Yaw is what a flight
+    controller lets go first; without this a large yaw error (the rate loop asks 2000 1/s^2
+    per rad) clips the low pair of motors at 0 and takes roll, pitch and thrust with it."""
+    tx, ty, tz = torque_body_n_m
+    room = thrust_n - (abs(tx) + abs(ty)) / arm_m
+    bound = yaw_torque_per_thrust_m * room if room > 0.0 else 0.0
+    if -bound <= tz <= bound:
+        return torque_body_n_m
+    return tx, ty, (bound if tz > 0.0 else -bound)
+
+
+def tilt_first_torque_body_n_m(
+    quat_wxyz: Quat,
+    rate_body_rad_s: Vec3,
+    roll_d_rad: float,
+    pitch_d_rad: float,
+    yaw_d_rad: float,
+    inertia_kg_m2: Vec3,
+    *,
+    angle_gain_1_s: float = ANGLE_GAIN_1_S,
+    rate_gain_1_s: float = RATE_GAIN_1_S,
+) -> Vec3:
+    """The same cascade on the attitude itself rather than on Euler angles, tilt first.
+
+    The error from the attitude to the set-point is the body-frame quaternion
+    q_e = q^-1 (x) q_d (the short way), split as q_e = q_tilt (x) q_yaw, q_yaw about body z
+    (Brescianini, Hehn, D'Andrea 2013): the body z axis is turned onto the desired one by
+    the shortest rotation whatever the yaw error, and yaw follows on its own. Desired body
+    rates: 2 ``angle_gain`` times the vector part of each; then the same rate loop. Near
+    hover it equals :func:`torque_body_n_m` to first order; it has no Euler singularity
+    and a large yaw error does not tilt the thrust (the Euler loop couples them)."""
+    w, x, y, z = quat_wxyz
+    cr, sr = math.cos(0.5 * roll_d_rad), math.sin(0.5 * roll_d_rad)
+    cp, sp = math.cos(0.5 * pitch_d_rad), math.sin(0.5 * pitch_d_rad)
+    cy, sy = math.cos(0.5 * yaw_d_rad), math.sin(0.5 * yaw_d_rad)
+    dw = cr * cp * cy + sr * sp * sy  # corral.rotation.quat_from_euler, written out
+    dx = sr * cp * cy - cr * sp * sy
+    dy = cr * sp * cy + sr * cp * sy
+    dz = cr * cp * sy - sr * sp * cy
+    # q_e = conj(q) (x) q_d
+    ew = w * dw + x * dx + y * dy + z * dz
+    ex = w * dx - x * dw - y * dz + z * dy
+    ey = w * dy + x * dz - y * dw - z * dx
+    ez = w * dz - x * dy + y * dx - z * dw
+    if ew < 0.0:  # the same rotation, the short way
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    n = math.sqrt(ew * ew + ez * ez)
+    if n > 1e-9:
+        tilt_x, tilt_y = (ew * ex - ey * ez) / n, (ew * ey + ex * ez) / n
+        yaw_z = ez / n  # q_yaw = (ew, 0, 0, ez) / n, ew >= 0
+    else:  # upside down relative to the set-point: tilt about any horizontal axis, yaw later
+        tilt_x, tilt_y, yaw_z = ex, ey, 0.0
+    k = 2.0 * angle_gain_1_s
+    p_d, q_d, r_d = k * tilt_x, k * tilt_y, k * yaw_z
+    p, q, r = rate_body_rad_s
+    jx, jy, jz = inertia_kg_m2
+    hx, hy, hz = jx * p, jy * q, jz * r
+    return (
+        jx * rate_gain_1_s * (p_d - p) + (q * hz - r * hy),
+        jy * rate_gain_1_s * (q_d - q) + (r * hx - p * hz),
+        jz * rate_gain_1_s * (r_d - r) + (p * hy - q * hx),
+    )
+
+
+CONTROLLERS = {"tilt-first": tilt_first_torque_body_n_m, "euler": torque_body_n_m}

@@ -141,7 +141,7 @@ class PlantNode:
             )
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
-        metrics = SwarmMetrics(self.scenario.box.bounds)
+        metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids))
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
         t0 = time.monotonic_ns()
@@ -178,6 +178,7 @@ class PlantNode:
         return metrics
 
     def _observe(self, metrics: SwarmMetrics, states: list[State]) -> None:
+        metrics.observe_attitude(states)
         metrics.observe(
             states[0].t_s,
             [self.view.beta(u, x) for u, x in zip(self.ids, states)],
@@ -210,8 +211,15 @@ class PlantNode:
         sim_s = metrics.last_t_s
         protocol = self.protocol
         uav = {
-            str(uid): UavResult(st.pos_world_m, self.view.beta(uid, st), euler_from_quat(st.quat_wxyz)[2])
-            for uid, st in zip(self.ids, self.final_states)
+            str(uid): UavResult(
+                st.pos_world_m,
+                self.view.beta(uid, st),
+                euler_from_quat(st.quat_wxyz)[2],
+                max_tilt_deg=metrics.max_tilt_deg(k),
+                flipped=metrics.flipped(k),
+                max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
+            )
+            for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
         }
         counts = {
             "sent": self.counts.sent,

@@ -163,11 +163,14 @@ def test_model_edges_processes_and_prediction_follow_tokens_and_configs():
         model.on_token(f"wire/{j}/{i}", True)
     model.on_token("wire/2/1", True)  # wired, not configured
     model.on_status(Status("plant", 0, 10, 20, 3), 0.0)
+    model.on_status(Status("agent", 3, 5, 6, 0, 1.0, 0, governor_active_s=1.25, saturated_ticks=7), 0.0)
     snap = model.snapshot(1.0)
     assert snap.edges == {(1, 2): "wired", (2, 3): "wired", (3, 4): "wired", (4, 1): "down", (2, 1): "unconfigured"}
     rows = {(r.role, r.ident): r for r in snap.processes}
     assert rows[("agent", "1")].alive and not rows[("plant", "0")].alive and rows[("plant", "0")].status.malformed == 3
-    assert "| plant 0 | **no** | 10 | 20 | 3 |" in panels.processes_markdown(snap.processes)
+    table = panels.processes_markdown(snap.processes)
+    assert "| plant 0 | **no** | 10 | 20 | 3 |  |" in table
+    assert "| agent 3 | yes | 5 | 6 | 0 | 1.2 / 7 |" in table  # the governor's seconds / saturated ticks
     assert "| 1 | 4 (1) | 4 → 1 **down**, 2 → 1 unwiring |" in panels.hears_markdown(snap.config, snap.edges, sc.ids)
     model.on_token("alive/agent/2", False)
     snap = model.snapshot(1.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -15,7 +16,14 @@ from corral import graph as g
 from corral.messages import TorqueCommand
 from corral.offsets import CircleOffset, ConstantOffset, Transition, offset_at
 from corral.prediction import scenario_graph
-from corral.rotation import body_rates_from_euler, body_z, euler_from_quat, euler_rates_from_body, quat_from_euler
+from corral.rotation import (
+    body_rates_from_euler,
+    body_z,
+    euler_from_quat,
+    euler_rates_from_body,
+    quat_from_euler,
+    wrap_angle,
+)
 from corral.scenario import load
 from corral.transform import axis_kinematics, beta_of, c_of, dc_of, pbar_of
 from plant.ideal import IdealPlant
@@ -177,11 +185,13 @@ def test_transition_offsets_are_smooth():
 
 @pytest.mark.parametrize("name", ["paper-sim", "paper-sim-leader", "swarm-12-weighted"])
 def test_omega_weighted_reference_is_conserved_without_delay(name):
-    """omega^T p-bar_d(t) = omega^T p-bar_d(0) at every tick of a lockstep run (Euler on (3a))."""
+    """omega^T p-bar_d(t) = omega^T p-bar_d(0) at every tick of a lockstep run (Euler on (3a));
+    the paper's law (governor off: its reference shaping would move the point, by design)."""
     s = load(TOPOLOGIES / f"{name}.toml")
+    s = msgspec.structs.replace(s, control=msgspec.structs.replace(s.control, governor="off"))
     w = g.omega(scenario_graph(s), [s.gains_of(u).k1 for u in s.uav])
     plant = IdealPlant(s)
-    ctrls = [from_scenario(s, k) for k in range(len(s.uav))]
+    ctrls = [from_scenario(s, k, rigid_body=False) for k in range(len(s.uav))]
     first = np.asarray([c.pbar_d for c in ctrls])
     start = w @ first
     for _ in range(500):
@@ -242,22 +252,35 @@ def _spec_commands(s, index, ticks):
         droll, ddroll = filters[0].update(roll_d, dt)
         dpitch, ddpitch = filters[1].update(pitch_d, dt)
         gain = min(law.attitude_gain(thrust, max(c), veh.mass_kg, g.lambda_gamma, g.q_p, g.q_gamma), gain_max)
-        tau = law.torque(
-            euler,
-            euler_rate,
-            (roll_d, pitch_d, yaw_d),
-            (droll, dpitch, yaw_rate),
-            (ddroll, ddpitch, yaw_accel),
-            gain,
-            g.lambda_gamma,
-            veh.inertia_kg_m2,
-        )
+        if ctl.torque_map == "euler":
+            tau = law.torque(
+                euler,
+                euler_rate,
+                (roll_d, pitch_d, yaw_d),
+                (droll, dpitch, yaw_rate),
+                (ddroll, ddpitch, yaw_accel),
+                gain,
+                g.lambda_gamma,
+                veh.inertia_kg_m2,
+            )
+        else:  # the same Euler accelerations of (10), through the rigid-body kinematics
+            lam = g.lambda_gamma
+            wanted = [
+                acc - gain * lam * wrap_angle(x - xd) - (gain + lam) * (dx - dxd)
+                for acc, x, xd, dx, dxd in zip(
+                    (ddroll, ddpitch, yaw_accel), euler, (roll_d, pitch_d, yaw_d), euler_rate, (droll, dpitch, yaw_rate)
+                )
+            ]
+            tau = law.rigid_body_torque(euler, euler_rate, wanted, state.rate_body_rad_s, veh.inertia_kg_m2)
         yield thrust, tau
 
 
-def test_the_controllers_fused_arithmetic_is_the_spec():
-    """agents.controller inlines agents.law for speed: both give the same commands."""
+@pytest.mark.parametrize("torque_map", ["euler", "rigid"])
+def test_the_controllers_fused_arithmetic_is_the_spec(torque_map):
+    """agents.controller inlines agents.law for speed: both give the same commands (the
+    paper's law: governor off; either torque map)."""
     s = load(TOPOLOGIES / "paper-sim.toml")
+    s = msgspec.structs.replace(s, control=msgspec.structs.replace(s.control, governor="off", torque_map=torque_map))
     plant = IdealPlant(s)
     ctrls = [from_scenario(s, k) for k in range(len(s.uav))]
     ticks, got = [], []
@@ -275,3 +298,29 @@ def test_the_controllers_fused_arithmetic_is_the_spec():
         assert cmd.thrust_n == pytest.approx(thrust, rel=1e-9)
         scale = max(abs(t) for t in tau) + 1e-12
         assert max(abs(a - b) for a, b in zip(cmd.torque_body_n_m, tau)) <= 1e-9 * scale
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    st.tuples(*[st.floats(-20.0, 20.0)] * 3),
+)
+def test_a_rigid_body_given_the_rigid_body_torque_has_the_laws_euler_accelerations(euler, euler_rate, euler_accel):
+    """torque_map = "rigid": tau = J (W gamma-ddot* + W-dot gamma-dot) + omega x J omega, so
+    Euler's equations J omega-dot = tau - omega x J omega give omega-dot = d/dt W(gamma) gamma-dot
+    along gamma-ddot = gamma-ddot* (checked by a finite difference of the kinematics)."""
+    inertia = (2.3951e-5, 2.3951e-5, 3.2347e-5)
+    omega = body_rates_from_euler(euler, euler_rate)
+    tau = law.rigid_body_torque(euler, euler_rate, euler_accel, omega, inertia)
+    ix, iy, iz = inertia
+    p, q, r = omega
+    gyro = ((iz - iy) * q * r, (ix - iz) * r * p, (iy - ix) * p * q)
+    omega_dot = [(tau[k] - gyro[k]) / inertia[k] for k in range(3)]
+    h = 1e-6
+    later = body_rates_from_euler(
+        tuple(euler[k] + h * euler_rate[k] + 0.5 * h * h * euler_accel[k] for k in range(3)),
+        tuple(euler_rate[k] + h * euler_accel[k] for k in range(3)),
+    )
+    for k in range(3):
+        assert (later[k] - omega[k]) / h == pytest.approx(omega_dot[k], rel=1e-4, abs=1e-3)

@@ -7,11 +7,11 @@ references inside the box, small random yaws. The run lasts until the slowest co
 mode (rate bound r) has decayed by e^-6 plus 4 s of tracking, capped at 14 s; when the
 cap cuts a run short only the box is checked.
 
-Theorem 1 assumes unbounded inputs, so the sweep's vehicle has thrust to spare (3 N per
-motor, thrust/weight 45) and a tilt limit of 80 deg: it checks the law and its
-implementation, not the Crazyflie. With the Crazyflie's own limits (2.27 thrust/weight,
-45 deg) a few random scenarios with large initial reference errors do leave the box: the
-law asks for several m/s in the middle of the box and bounded thrust cannot brake in time.
+This sweep checks the paper's law against its theory, not the vehicle: Theorem 1 assumes
+unbounded inputs, so it flies ``governor = "off"`` (the law literally) on a vehicle with
+thrust to spare (3 N per motor, thrust/weight 45) and a tilt limit of 80 deg. The vehicle
+corral ships, with the governor, is swept in tests/test_governor.py (60 scenarios of the
+new-user class on MuJoCo) and bench/vehicle_sweep.py.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ def random_scenario(seed: int) -> Scenario:
         "max_thrust_per_motor_n = 3.0",
         "[control]",
         "max_tilt_deg = 80.0",
+        'governor = "off"',
         "[box]",
     ]
     lines += [f"{axis} = [{lo!r}, {hi!r}]" for axis, (lo, hi) in box.items()]

@@ -139,6 +139,12 @@ def test_lockstep_up_reproduces_sim(up_factory):
     for uid, uav in local.uav.items():
         got = distributed["uav"][uid]["final_position_m"]
         assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9
+        # the vehicle's figures: the governor's time and saturation from the agents, the tilt from the plant
+        mine = distributed["uav"][uid]
+        assert mine["governor_active_s"] == pytest.approx(uav.governor_active_s) and uav.governor_active_s > 0
+        assert mine["saturated_ticks"] == uav.saturated_ticks and mine["max_tilt_deg"] == pytest.approx(
+            uav.max_tilt_deg
+        )
     assert distributed["violations"] == 0 and distributed["final_spread_m"] < 0.02
     for name, counts in distributed["processes"].items():
         if name.startswith("agent"):

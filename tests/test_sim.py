@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 
+import msgspec
 import pytest
 
 from commands import recording
@@ -28,6 +29,9 @@ def _close(a, b):
 
 @pytest.mark.parametrize("plant, spread_m, prediction_m", [("ideal", 0.01, 0.001), ("mujoco", 0.02, 0.01)])
 def test_paper_sim_reaches_the_predicted_consensus(paper_sim, plant, spread_m, prediction_m):
+    """The paper's law (governor off: its reference shaping moves the point by design; the
+    governor's own bound is in tests/test_governor.py)."""
+    paper_sim = msgspec.structs.replace(paper_sim, control=msgspec.structs.replace(paper_sim.control, governor="off"))
     s = run(paper_sim, plant=plant, duration_s=20.0)
     assert s.sim_time_s == pytest.approx(20.0)
     assert s.final_spread_m < spread_m

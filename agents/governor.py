@@ -1,0 +1,143 @@
+"""The governor: what the position loop is asked for stays inside the vehicle's envelope.
+
+Theorem 1 assumes unbounded inputs. The paper's law asks, in beta-space, for the speed
+p-bar-dot_d / c that the consensus reference (3a) has, and the position loop (6) for the
+speed (p-bar-dot_d - lambda_p e) / c that closing the error e = p-bar - p-bar_d at rate
+lambda_p needs. Both grow without bound: far references, large k1 a_ij and the transform's
+c, small in the middle of the box, make them tens of m/s. A vehicle with 2.3 g of thrust
+and a tilt limit cannot fly that, nor brake from it before a wall. Five shapings, per UAV:
+
+1. **Reference** (:meth:`Governor.reference`): the beta-space speed of (3a),
+   |p-bar-dot_d / c|, is bounded by the envelope's cruise speed, and the feedforward
+   |p-bar-ddot_d / c| by its slowest planned acceleration, each by one positive factor
+   on all three axes (direction kept). The reference is integrated with the scaled rate.
+2. **Tracking** (:meth:`Governor.error`): per axis, the speed the loop asks for,
+   v = (p-bar-dot_d - lambda_p e) / c, is bounded by the cruise speed and, towards a
+   wall at distance d, by sqrt(2 a_brake d), the speed from which the planned
+   deceleration a_brake stops the vehicle at the wall; where v is over the bound, the
+   loop is given the error e' that asks for exactly the bound. The sliding variable
+   s = lambda_p e' + e-dot then makes the vehicle approach at that speed.
+3. **Acceleration**: alpha_z is kept within g less the planned downward acceleration and
+   g plus the planned upward one, so that a descending UAV keeps horizontal authority
+   (alpha_z tan(tilt)) to brake with, and alpha_x, alpha_y each within the planned
+   horizontal acceleration of an axis (1/sqrt(2) of it), so that a demand on one axis
+   never takes the tilt that braking on the other needs.
+4. **Heading** (:meth:`Governor.heading`): (8) turns alpha into roll and pitch for the yaw
+   psi_d; while the measured yaw is far from psi_d (a UAV that starts at 1 rad, say) that
+   tilts the thrust the wrong way, up to 1 rad off. (8) is given the yaw within
+   ``HEADING_BAND_RAD`` of the measured one instead; the attitude loop still turns the UAV
+   to psi_d.
+5. **Yaw torque** (:meth:`Governor.yaw_torque_n_m`, torque mode): the X mixer makes yaw
+   from the difference of the motors' thrusts, 0.006 N*m per N: a 1 rad yaw error asks
+   for more than all four motors have, the low pair clips at 0 and takes the roll and
+   pitch torques and the thrust with it. |tau_z| is bounded by what the motors give with
+   the thrust, roll and pitch intact; yaw is the least urgent.
+
+Where none acts the controller computes exactly what the paper's law does (the same
+floats: it takes the unshaped values unchanged). With a positive factor on (3a) per UAV
+consensus still holds on a digraph with a spanning tree, but omega^T p-bar_d is conserved
+only while no reference is scaled, so the consensus point moves while (1.) acts; (2.)-(5.)
+do not touch (3a), so omega^T p-bar_d stays conserved whatever the tracking does. The
+argument for the box is in docs/theory.md ("The governor"). Pure scalar math.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from corral.envelope import Envelope
+from corral.rotation import wrap_angle
+
+HEADING_BAND_RAD = 0.1  # (4.): how far the yaw (8) uses may be from the measured yaw
+
+Span = Optional[tuple[float, float, float]]  # (L, U, U - L) of an axis, or None (see corral.transform)
+
+
+class Governor:
+    """The shaping of one UAV's demands, prepared once from the envelope and the box."""
+
+    __slots__ = (
+        "cruise_m_s",
+        "cruise2",
+        "accel_m_s2",
+        "accel2",
+        "brake_upper",
+        "brake_lower",
+        "spans",
+        "lambda_p",
+        "alpha_z_m_s2",
+        "horizontal_m_s2",
+        "arm_m",
+        "yaw_per_thrust_m",
+    )
+
+    def __init__(
+        self,
+        envelope: Envelope,
+        spans: tuple[Span, Span, Span],
+        lambda_p: float,
+        *,
+        arm_m: float = 0.0325,
+        yaw_per_thrust_m: float = 0.005964552,
+    ) -> None:
+        self.cruise_m_s = envelope.cruise_speed_m_s
+        self.cruise2 = self.cruise_m_s**2
+        self.accel_m_s2 = envelope.fraction * min(envelope.up_m_s2, envelope.down_m_s2, envelope.horizontal_m_s2)
+        self.accel2 = self.accel_m_s2**2
+        # 2 a_brake per axis, moving towards the upper wall / the lower wall
+        self.brake_upper = tuple(2.0 * envelope.brake_m_s2(k, True) for k in range(3))
+        self.brake_lower = tuple(2.0 * envelope.brake_m_s2(k, False) for k in range(3))
+        self.spans = spans
+        self.lambda_p = lambda_p
+        self.alpha_z_m_s2 = envelope.alpha_z_range_m_s2  # (3.) the vertical demand's range
+        self.horizontal_m_s2 = envelope.brake_m_s2(0, True)  # (3.) each horizontal axis' bound
+        self.arm_m, self.yaw_per_thrust_m = arm_m, yaw_per_thrust_m  # (5.) the X mixer's
+
+    def reference(
+        self, rate: tuple[float, float, float], accel: tuple[float, float, float], c: tuple[float, float, float]
+    ) -> tuple[float, float]:
+        """(factor on p-bar-dot_d, factor on p-bar-ddot_d), each in (0, 1]: 1 where the
+        reference's beta-space speed (accel) is within the bound."""
+        vx, vy, vz = rate[0] / c[0], rate[1] / c[1], rate[2] / c[2]
+        v2 = vx * vx + vy * vy + vz * vz
+        speed = 1.0 if v2 <= self.cruise2 else self.cruise_m_s / math.sqrt(v2)
+        ax, ay, az = speed * accel[0] / c[0], speed * accel[1] / c[1], speed * accel[2] / c[2]
+        a2 = ax * ax + ay * ay + az * az
+        return speed, (speed if a2 <= self.accel2 else speed * self.accel_m_s2 / math.sqrt(a2))
+
+    def yaw_torque_n_m(self, thrust_n: float, torque_x_n_m: float, torque_y_n_m: float) -> float:
+        """(5.) The largest |tau_z| the X mixer gives with ``thrust_n`` and the roll and
+        pitch torques intact: each motor is T/4 -+ tau_x/4a -+ tau_y/4a -+ tau_z/4k and must
+        stay >= 0, so |tau_z| <= k (T - (|tau_x| + |tau_y|) / a) (0 if nothing is left)."""
+        room = thrust_n - (abs(torque_x_n_m) + abs(torque_y_n_m)) / self.arm_m
+        return self.yaw_per_thrust_m * room if room > 0.0 else 0.0
+
+    def heading(self, yaw_rad: float, yaw_d_rad: float) -> float:
+        """The yaw that (8) resolves alpha with: psi_d, unless the measured yaw psi is more
+        than ``HEADING_BAND_RAD`` away, then the angle that far from psi towards psi_d."""
+        error = wrap_angle(yaw_rad - yaw_d_rad)
+        if -HEADING_BAND_RAD <= error <= HEADING_BAND_RAD:
+            return yaw_d_rad
+        return yaw_d_rad + (error - HEADING_BAND_RAD if error > 0.0 else error + HEADING_BAND_RAD)
+
+    def error(self, axis: int, error: float, rate: float, c: float, beta_m: float) -> float:
+        """The error e' the loop of ``axis`` is given (``error`` itself when the speed it
+        asks for, (rate - lambda_p error) / c, is within the bound)."""
+        lam = self.lambda_p
+        speed = (rate - lam * error) / c  # beta-space, m/s
+        if speed == 0.0:
+            return error
+        span = self.spans[axis]
+        upwards = speed > 0.0
+        bound = self.cruise_m_s
+        if span is not None:
+            lower, upper, _ = span
+            room = (upper - beta_m) if upwards else (beta_m - lower)
+            brake = (self.brake_upper if upwards else self.brake_lower)[axis]
+            wall = math.sqrt(brake * room) if room > 0.0 else 0.0
+            if wall < bound:
+                bound = wall
+        if abs(speed) <= bound:
+            return error
+        return (rate - (bound if upwards else -bound) * c) / lam
