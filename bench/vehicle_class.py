@@ -34,17 +34,27 @@ NEAR_WALL_FRACTION = 0.3  # of the UAVs
 NEAR_WALL_WIDTH = 0.03  # of the box's width on the wall's axis
 
 
+def random_digraph(
+    rng: np.random.Generator, ids: list[int], order: list[int], *, weights: tuple[float, float]
+) -> dict[tuple[int, int], float]:
+    """{(j, i): a_ij}: a random spanning tree rooted at ``order[0]`` (each UAV in ``order``
+    hears one before it), plus up to n + 1 random extra edges; weights uniform in ``weights``."""
+    low, high = weights
+    edges: dict[tuple[int, int], float] = {}
+    for k in range(1, len(order)):
+        edges[(order[int(rng.integers(0, k))], order[k])] = float(rng.uniform(low, high))
+    for _ in range(int(rng.integers(0, len(ids) + 2))):
+        j, i = (int(x) for x in rng.choice(ids, 2, replace=False))
+        edges[(j, i)] = float(rng.uniform(low, high))
+    return edges
+
+
 def scenario_text(seed: int) -> str:
     rng = np.random.default_rng(seed)
     n = int(rng.integers(3, 9))
     ids = list(range(1, n + 1))
     order = [int(x) for x in rng.permutation(ids)]
-    edges: dict[tuple[int, int], float] = {}
-    for k in range(1, n):  # a random spanning tree rooted at order[0]
-        edges[(order[int(rng.integers(0, k))], order[k])] = float(rng.uniform(0.3, 2.5))
-    for _ in range(int(rng.integers(0, n + 2))):
-        j, i = (int(x) for x in rng.choice(ids, 2, replace=False))
-        edges[(j, i)] = float(rng.uniform(0.3, 2.5))
+    edges = random_digraph(rng, ids, order, weights=(0.3, 2.5))
     box = {}
     for axis in "xyz":
         lower = 0.0 if axis == "z" else float(rng.uniform(-5.0, -1.0))

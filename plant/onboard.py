@@ -73,7 +73,22 @@ def torque_body_n_m(
     p_d = d_roll - d_yaw * s_p
     q_d = d_pitch * cr + d_yaw * c_p * sr
     r_d = -d_pitch * sr + d_yaw * c_p * cr
-    # rate loop plus gyroscopic compensation omega x (J omega)
+    return _rate_loop(p_d, q_d, r_d, p, q, r, jx, jy, jz, rate_gain_1_s)
+
+
+def _rate_loop(
+    p_d: float,
+    q_d: float,
+    r_d: float,
+    p: float,
+    q: float,
+    r: float,
+    jx: float,
+    jy: float,
+    jz: float,
+    rate_gain_1_s: float,
+) -> Vec3:
+    """The rate loop plus gyroscopic compensation omega x (J omega), N*m."""
     hx, hy, hz = jx * p, jy * q, jz * r
     return (
         jx * rate_gain_1_s * (p_d - p) + (q * hz - r * hy),
@@ -138,15 +153,9 @@ def tilt_first_torque_body_n_m(
     else:  # upside down relative to the set-point: tilt about any horizontal axis, yaw later
         tilt_x, tilt_y, yaw_z = ex, ey, 0.0
     k = 2.0 * angle_gain_1_s
-    p_d, q_d, r_d = k * tilt_x, k * tilt_y, k * yaw_z
     p, q, r = rate_body_rad_s
     jx, jy, jz = inertia_kg_m2
-    hx, hy, hz = jx * p, jy * q, jz * r
-    return (
-        jx * rate_gain_1_s * (p_d - p) + (q * hz - r * hy),
-        jy * rate_gain_1_s * (q_d - q) + (r * hx - p * hz),
-        jz * rate_gain_1_s * (r_d - r) + (p * hy - q * hx),
-    )
+    return _rate_loop(k * tilt_x, k * tilt_y, k * yaw_z, p, q, r, jx, jy, jz, rate_gain_1_s)
 
 
 CONTROLLERS = {"tilt-first": tilt_first_torque_body_n_m, "euler": torque_body_n_m}

@@ -98,31 +98,15 @@ def test_the_paper_s_law_flies_a_failing_scenario_through_the_wall_and_the_gover
     assert on.violations == 0 and on.governor_active_s > 0.0 and not on.flipped
 
 
-GENTLE = """
-name = "gentle"
-[box]
-x = [-3.0, 3.0]
-y = [-3.0, 3.0]
-z = [0.0, 4.0]
-[[uav]]
-id = 1
-position = [0.1, 0.0, 2.0]
-[[uav]]
-id = 2
-position = [0.0, 0.1, 2.05]
-[[uav]]
-id = 3
-position = [-0.1, 0.0, 1.95]
-[[edge]]
-from = 1
-to = 2
-[[edge]]
-from = 2
-to = 3
-[[edge]]
-from = 3
-to = 1
-"""
+# three UAVs near each other mid-box on a directed ring: nothing asks for much
+GENTLE = (
+    'name = "gentle"\n[box]\nx = [-3.0, 3.0]\ny = [-3.0, 3.0]\nz = [0.0, 4.0]\n'
+    + "".join(
+        f"[[uav]]\nid = {i}\nposition = {list(p)}\n"
+        for i, p in ((1, (0.1, 0.0, 2.0)), (2, (0.0, 0.1, 2.05)), (3, (-0.1, 0.0, 1.95)))
+    )
+    + "".join(f"[[edge]]\nfrom = {j}\nto = {i}\n" for j, i in ((1, 2), (2, 3), (3, 1)))
+)
 
 
 @pytest.mark.parametrize("plant", ["mujoco", "ideal"])

@@ -21,6 +21,7 @@ import math
 import numpy as np
 import pytest
 
+from bench.vehicle_class import random_digraph
 from commands.runner import run
 from corral import graph as g
 from corral.scenario import Scenario, decode
@@ -38,12 +39,7 @@ def random_scenario(seed: int) -> Scenario:
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 7))
     ids = [int(x) for x in rng.permutation(np.arange(1, n + 1))]
-    edges = {}
-    for k in range(1, n):
-        edges[(ids[int(rng.integers(0, k))], ids[k])] = float(rng.uniform(0.5, 2.0))
-    for _ in range(int(rng.integers(0, n + 2))):
-        j, i = (int(x) for x in rng.choice(ids, 2, replace=False))
-        edges[(j, i)] = float(rng.uniform(0.5, 2.0))
+    edges = random_digraph(rng, ids, ids, weights=(0.5, 2.0))
     box = {}
     for axis in "xyz":
         if axis == "z" or rng.random() < 0.7:
