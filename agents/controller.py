@@ -116,9 +116,11 @@ class Controller:
         if self.governor is not None:  # its bounds as plain floats, for the fast paths below
             gov = self.governor
             self._gov_cruise2, self._gov_accel2 = gov.cruise2, gov.accel2
-            self._gov_walls = tuple(  # per axis (L, U, 2 a_b towards U, 2 a_b towards L), or None
-                None if span is None else (span[0], span[1], gov.brake_upper[k], gov.brake_lower[k])
+            inf = math.inf  # per axis L, U, 2 a_b towards U, 2 a_b towards L (an unbounded axis: -inf, inf)
+            self._gov_walls = tuple(
+                x
                 for k, span in enumerate(self._spans)
+                for x in ((-inf, inf) if span is None else span[:2]) + (gov.brake_upper[k], gov.brake_lower[k])
             )
             self._gov_alpha_z = gov.alpha_z_m_s2
             self._gov_horizontal = gov.horizontal_m_s2
@@ -253,21 +255,21 @@ class Controller:
         erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         if governor is not None:  # agents.governor (2.): the speed the loop asks for, per axis
             lam, cruise2 = g.lambda_p, self._gov_cruise2
-            wx, wy, wz = self._gov_walls  # (L, U, 2 a_b up, 2 a_b down) or None
+            lx, ux, upx, dnx, ly, uy, upy, dny, lz, uz, upz, dnz = self._gov_walls
             bx, by, bz = obs.beta
             v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
             v2 = v * v
-            if v2 > cruise2 or (wx is not None and v2 > (wx[3] * (bx - wx[0]) if v < 0.0 else wx[2] * (wx[1] - bx))):
+            if v2 > cruise2 or v2 > (dnx * (bx - lx) if v < 0.0 else upx * (ux - bx)):
                 e = governor.error(0, erx, rx, cx, bx)
                 shaped, erx = shaped or e != erx, e
             v = (ry - lam * ery) * icy  # y
             v2 = v * v
-            if v2 > cruise2 or (wy is not None and v2 > (wy[3] * (by - wy[0]) if v < 0.0 else wy[2] * (wy[1] - by))):
+            if v2 > cruise2 or v2 > (dny * (by - ly) if v < 0.0 else upy * (uy - by)):
                 e = governor.error(1, ery, ry, cy, by)
                 shaped, ery = shaped or e != ery, e
             v = (rz - lam * erz) * icz  # z
             v2 = v * v
-            if v2 > cruise2 or (wz is not None and v2 > (wz[3] * (bz - wz[0]) if v < 0.0 else wz[2] * (wz[1] - bz))):
+            if v2 > cruise2 or v2 > (dnz * (bz - lz) if v < 0.0 else upz * (uz - bz)):
                 e = governor.error(2, erz, rz, cz, bz)
                 shaped, erz = shaped or e != erz, e
         alx = (ax - ex - lpq * erx - lq * (vx - rx)) / cx
@@ -373,14 +375,13 @@ class Controller:
             a2 = ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)
             a3 = yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)
             sr, cr, sp, cp = obs.trig
-            wx = a1 - a3 * sp - dyaw * dpitch * cp
-            u = a3 * cp - dyaw * dpitch * sp  # d/dt (yaw-dot cos pitch)
-            wy = a2 * cr - dpitch * droll * sr + u * sr + dyaw * cp * droll * cr
-            wz = -a2 * sr - dpitch * droll * cr + u * cr - dyaw * cp * droll * sr
+            ycp = dyaw * cp
+            m = a2 + ycp * droll
+            n = a3 * cp - dyaw * dpitch * sp - dpitch * droll  # d/dt (yaw-dot cos pitch) - pitch-dot roll-dot
             p, q, r = state.rate_body_rad_s
-            tx = ix * wx + (iz - iy) * q * r
-            ty = iy * wy + (ix - iz) * r * p
-            tz = iz * wz + (iy - ix) * p * q
+            tx = ix * (a1 - a3 * sp - ycp * dpitch) - iyz * q * r
+            ty = iy * (cr * m + sr * n) - izx * r * p
+            tz = iz * (cr * n - sr * m) - ixy * p * q
         else:
             tx = ix * (ddroll_d - kla * e_roll - kl * (droll - droll_d)) - iyz * dpitch * dyaw
             ty = iy * (ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)) - izx * droll * dyaw
