@@ -125,6 +125,17 @@ class Controller:
             self._gov_alpha_z = gov.alpha_z_m_s2
             self._gov_horizontal = gov.horizontal_m_s2
             self._gov_yaw_k, self._gov_arm = vehicle.yaw_torque_per_thrust_m, vehicle.arm_m
+            # all of them in one tuple: the hot path loads it once
+            self._gov = (
+                gov.cruise2,
+                gov.accel2,
+                gains.lambda_p,
+                *self._gov_walls,
+                *self._gov_alpha_z,
+                self._gov_horizontal,
+                1.0 / vehicle.arm_m,
+                self._gov_yaw_k,
+            )
         self._frozen = tuple(f is not None for f in self.fixed)  # axes with a fixed reference
         # (3a) freezes an axis while sum_j a_ij |..| <= dead band; -inf: never
         self._dead_band_m = control.dead_band_m if control.dead_band_m > 0.0 else -math.inf
@@ -236,9 +247,31 @@ class Controller:
         governor = self.governor
         shaped = False
         if governor is not None:  # agents.governor (1.): the reference's speed and acceleration
+            (
+                cruise2,
+                accel2,
+                lam,
+                lx,
+                ux,
+                upx,
+                dnx,
+                ly,
+                uy,
+                upy,
+                dny,
+                lz,
+                uz,
+                upz,
+                dnz,
+                z_low,
+                z_high,
+                a_h,
+                inv_arm,
+                yaw_k,
+            ) = self._gov
             icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
             qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
-            if qx * qx + qy * qy + qz * qz > self._gov_cruise2 or bx * bx + by * by + bz * bz > self._gov_accel2:
+            if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
                 speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
                 shaped = True
                 rx, ry, rz, ax, ay, az = speed * rx, speed * ry, speed * rz, accel * ax, accel * ay, accel * az
@@ -254,8 +287,6 @@ class Controller:
         ex, ey, ez = obs.eta
         erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         if governor is not None:  # agents.governor (2.): the speed the loop asks for, per axis
-            lam, cruise2 = g.lambda_p, self._gov_cruise2
-            lx, ux, upx, dnx, ly, uy, upy, dny, lz, uz, upz, dnz = self._gov_walls
             bx, by, bz = obs.beta
             v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
             v2 = v * v
@@ -277,12 +308,10 @@ class Controller:
         alz = GRAVITY_M_S2 + (az - ez - lpq * erz - lq * (vz - rz)) / cz
         saturated = False
         if governor is not None:  # agents.governor (3.): alpha within the planned accelerations
-            low, high = self._gov_alpha_z
-            if alz < low:
-                alz, shaped = low, True
-            elif alz > high:
-                alz, shaped = high, True
-            a_h = self._gov_horizontal
+            if alz < z_low:
+                alz, shaped = z_low, True
+            elif alz > z_high:
+                alz, shaped = z_high, True
             if alx > a_h or alx < -a_h:
                 alx, shaped = (a_h if alx > 0.0 else -a_h), True
             if aly > a_h or aly < -a_h:
@@ -387,8 +416,8 @@ class Controller:
             ty = iy * (ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)) - izx * droll * dyaw
             tz = iz * (yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)) - ixy * dpitch * droll
         if governor is not None:  # agents.governor (5.), governor.yaw_torque_n_m: yaw gives way
-            room = thrust - ((tx if tx > 0.0 else -tx) + (ty if ty > 0.0 else -ty)) / self._gov_arm
-            bound = self._gov_yaw_k * room if room > 0.0 else 0.0
+            room = thrust - ((tx if tx > 0.0 else -tx) + (ty if ty > 0.0 else -ty)) * inv_arm
+            bound = yaw_k * room if room > 0.0 else 0.0
             if tz > bound or tz < -bound:
                 tz = bound if tz > 0.0 else -bound
                 if not shaped:
