@@ -113,28 +113,22 @@ class Controller:
             if control.governor == "on"
             else None
         )
-        if self.governor is not None:  # its bounds as plain floats, for the fast paths below
-            gov = self.governor
-            self._gov_cruise2, self._gov_accel2 = gov.cruise2, gov.accel2
-            inf = math.inf  # per axis L, U, 2 a_b towards U, 2 a_b towards L (an unbounded axis: -inf, inf)
-            self._gov_walls = tuple(
+        if self.governor is not None:  # its bounds as plain floats in one tuple, loaded once a tick
+            gov, inf = self.governor, math.inf
+            walls = tuple(  # per axis L, U, 2 a_b towards U, 2 a_b towards L (an unbounded axis: -inf, inf)
                 x
                 for k, span in enumerate(self._spans)
                 for x in ((-inf, inf) if span is None else span[:2]) + (gov.brake_upper[k], gov.brake_lower[k])
             )
-            self._gov_alpha_z = gov.alpha_z_m_s2
-            self._gov_horizontal = gov.horizontal_m_s2
-            self._gov_yaw_k, self._gov_arm = vehicle.yaw_torque_per_thrust_m, vehicle.arm_m
-            # all of them in one tuple: the hot path loads it once
             self._gov = (
                 gov.cruise2,
                 gov.accel2,
                 gains.lambda_p,
-                *self._gov_walls,
-                *self._gov_alpha_z,
-                self._gov_horizontal,
+                *walls,
+                *gov.alpha_z_m_s2,
+                gov.horizontal_m_s2,
                 1.0 / vehicle.arm_m,
-                self._gov_yaw_k,
+                vehicle.yaw_torque_per_thrust_m,
             )
         self._frozen = tuple(f is not None for f in self.fixed)  # axes with a fixed reference
         # (3a) freezes an axis while sum_j a_ij |..| <= dead band; -inf: never
