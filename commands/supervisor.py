@@ -372,21 +372,8 @@ class Supervisor:
         )
         processes: dict[str, Any] = {}
         plant_path = self.run_dir / "plant.json"
-        if plant_path.exists():
-            plant = msgspec.json.decode(plant_path.read_bytes(), type=PlantPart)
-            out = with_outcome(
-                msgspec.structs.replace(
-                    out,
-                    sim_time_s=plant.sim_time_s,
-                    wall_time_s=plant.wall_time_s,
-                    real_time_factor=plant.real_time_factor,
-                    uav=plant.uav,
-                    control_latency_us=plant.control_latency_us or msgspec.UNSET,
-                ),
-                plant.outcome,
-            )
-            processes["plant"] = plant.counts
-        uav = dict(out.uav)
+        plant = msgspec.json.decode(plant_path.read_bytes(), type=PlantPart) if plant_path.exists() else None
+        uav = dict(plant.uav) if plant is not None else {}
         for u in self.scenario.uav:
             path = self.run_dir / f"agent-{u.id}.json"
             agent = processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
@@ -395,8 +382,17 @@ class Supervisor:
                     uav[str(u.id)],
                     **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
                 )
-        if plant_path.exists():
-            out = with_outcome(msgspec.structs.replace(out, uav=uav), plant.outcome)
+        if plant is not None:
+            processes = {"plant": plant.counts, **processes}
+            out = msgspec.structs.replace(
+                out,
+                sim_time_s=plant.sim_time_s,
+                wall_time_s=plant.wall_time_s,
+                real_time_factor=plant.real_time_factor,
+                uav=uav,
+                control_latency_us=plant.control_latency_us or msgspec.UNSET,
+            )
+            out = with_outcome(out, plant.outcome)
         processes["supervisor"] = {"malformed": self.counts.malformed}
         return msgspec.structs.replace(out, processes=processes, failures=list(self.failures))
 
