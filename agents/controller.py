@@ -96,10 +96,10 @@ class Controller:
         self._obs: Optional[Observation] = None
         self.missing_shares = 0  # neighbour shares that were not there when needed
         # what the summary reports of this UAV: ticks the governor shaped, ticks a bound cut
-        # the command (alpha_z, tilt, thrust), the largest thrust / the motors' total
+        # the command (alpha_z, tilt, thrust), the largest thrust commanded (N)
         self.governor_ticks = 0
         self.saturated_ticks = 0
-        self.max_thrust_fraction = 0.0
+        self.peak_thrust_n = 0.0
         # Constants of the hot path, as plain floats and flags (same values as the spec's).
         self._spans = tuple(span_of(b) for b in bounds)
         self.governor = (
@@ -126,6 +126,7 @@ class Controller:
                 gains.lambda_p,
                 *walls,
                 *gov.alpha_z_m_s2,
+                -gov.horizontal_m_s2,
                 gov.horizontal_m_s2,
                 1.0 / vehicle.arm_m,
                 vehicle.yaw_torque_per_thrust_m,
@@ -145,6 +146,11 @@ class Controller:
         self._lpq, self._lq = gains.lambda_p * gains.q_p, gains.lambda_p + gains.q_p  # (6)
         self._lam_m = gains.lambda_gamma * vehicle.mass_kg  # (10): K
         self._yaw_trig = (math.nan, 0.0, 0.0)  # (psi_d, sin psi_d, cos psi_d) last used in (8)
+
+    @property
+    def max_thrust_fraction(self) -> float:
+        """The largest thrust commanded so far / the motors' total."""
+        return self.peak_thrust_n / self._max_thrust_n
 
     def _filter_step(self, dt_s: float) -> tuple[float, float, float, float]:
         """law.filter_step of the command filters for ``dt_s``, remembered (a few distinct dt)."""
@@ -259,6 +265,7 @@ class Controller:
                 dnz,
                 z_low,
                 z_high,
+                neg_a_h,
                 a_h,
                 inv_arm,
                 yaw_k,
@@ -306,10 +313,10 @@ class Controller:
                 alz, shaped = z_low, True
             elif alz > z_high:
                 alz, shaped = z_high, True
-            if alx > a_h or alx < -a_h:
-                alx, shaped = (a_h if alx > 0.0 else -a_h), True
-            if aly > a_h or aly < -a_h:
-                aly, shaped = (a_h if aly > 0.0 else -a_h), True
+            if not neg_a_h <= alx <= a_h:
+                alx, shaped = (a_h if alx > 0.0 else neg_a_h), True
+            if not neg_a_h <= aly <= a_h:
+                aly, shaped = (a_h if aly > 0.0 else neg_a_h), True
         if alz < self._alpha_z_min_m_s2:
             alz = self._alpha_z_min_m_s2
             saturated = True
@@ -344,9 +351,8 @@ class Controller:
             saturated = True
         if saturated:
             self.saturated_ticks += 1
-        fraction = thrust / self._max_thrust_n
-        if fraction > self.max_thrust_fraction:
-            self.max_thrust_fraction = fraction
+        if thrust > self.peak_thrust_n:
+            self.peak_thrust_n = thrust
         if self._attitude_mode:
             # the yaw (8) used: the set-point tilts the thrust along alpha (heading is psi_d unless
             # the governor turned it), and the yaw still goes to psi_d through the band
