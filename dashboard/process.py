@@ -18,7 +18,9 @@ to :class:`dashboard.state.DashboardModel`; the main thread polls the states and
 browser is connected, so that a late one gets the plots from the start, and skips only
 the drawing). The first line on stdout is
 ``dashboard: http://HOST:PORT`` once the server listens (viser takes the next free port if
-PORT is busy); everything printed later goes to stderr. SIGINT / SIGTERM stop it cleanly.
+PORT is busy); everything printed later goes to stderr. Bound to anything but loopback
+(127.0.0.1, the default), it first warns on stderr that whoever reaches the page can edit
+the swarm (:mod:`dashboard.exposure`). SIGINT / SIGTERM stop it cleanly.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from corral.codec import decoder, encode
 from corral.messages import Config, EdgeWeight, Status
 from corral.scenario import ScenarioError, load
 from dashboard.app import DashboardApp
+from dashboard.exposure import exposure_warning
 from dashboard.state import DashboardModel
 from net.edits import request_edit
 from net.plant_states import ask_states
@@ -106,6 +109,8 @@ def main(
     sys.stdout.flush()
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever libraries print, to stderr
     scenario = load(scenario_path)
+    if (warning := exposure_warning(host)) is not None:
+        print(warning, file=sys.stderr, flush=True)
     model = DashboardModel(scenario)
     counts = Counts()
     stop = threading.Event()
