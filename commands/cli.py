@@ -16,24 +16,54 @@ ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.sessio
 ``--mode peer|client``, ``--zenoh-config FILE``.
 
 Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
-2 bad input (a scenario that does not load, bad flags).
+1 a failure while running (``corral up``: a process failed; ``corral edit``: the edit was
+refused; any unexpected error, one line ``corral <cmd>: error: <Type>: <message>``, the
+traceback with ``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
+(:mod:`commands.args` checks every one), a scenario that does not load, a UAV id not in the
+scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering;
+130 interrupted (Ctrl-C). Bad input is one line on stderr naming the argument,
+``corral sim: error: argument --duration: must be a finite number > 0, got 'nan'``, and
+no usage text.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import secrets
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, NoReturn, Optional
 
-from corral.scenario import ScenarioError, load
+from commands import args as valid
+from commands.args import BadInput
+from corral.scenario import Scenario, ScenarioError, load
 
 if TYPE_CHECKING:
     import zenoh
 
+EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
+DEBUG_ENV = "CORRAL_DEBUG"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose every mistake is one line on stderr, ``corral sim: error: argument
+    --duration: ...``, and exit 2 (no usage text: ``corral sim -h`` has it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _load(args: argparse.Namespace) -> Scenario:
+    """The scenario of ``args``; one that does not load is bad input naming file and field."""
+    try:
+        return load(args.scenario)
+    except ScenarioError as exc:
+        raise BadInput("SCENARIO", str(exc)) from None
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -44,8 +74,7 @@ def _check(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         if args.json:
             print(json.dumps(error_report(str(exc))))
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise BadInput("SCENARIO", str(exc)) from None
     if args.json:
         print(json.dumps(report))
         return 0
@@ -85,11 +114,7 @@ def _check(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     from commands.runner import run, write_summary
 
-    try:
-        scenario = load(args.scenario)
-    except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    scenario = _load(args)
     summary = run(
         scenario,
         plant=args.plant,
@@ -119,8 +144,8 @@ def _plot(args: argparse.Namespace) -> int:
     try:
         paths = plot(args.recording, args.out)
     except (ScenarioError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        at_out = isinstance(exc, OSError) and str(exc.filename or "").startswith(str(args.out))
+        raise BadInput("--out" if at_out else "RECORDING.mcap", str(exc)) from None
     for path in paths:
         print(path)
     return 0
@@ -149,6 +174,9 @@ def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
 def _agent(args: argparse.Namespace) -> int:
     from agents.process import main
 
+    scenario = _load(args)
+    if args.id not in scenario.ids:
+        raise BadInput("--id", f"UAV {args.id} is not in {args.scenario} (its UAVs: {scenario.ids})")
     conf = _zenoh(args, loop=True)
     return main(
         conf, str(args.scenario), uav_id=args.id, swarm=args.swarm, clock=args.clock, counts_out=args.counts_out
@@ -158,6 +186,7 @@ def _agent(args: argparse.Namespace) -> int:
 def _plant(args: argparse.Namespace) -> int:
     from plant.process import main
 
+    _load(args)
     conf, out = _zenoh(args, loop=True), args.summary_out
     return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)
 
@@ -165,19 +194,20 @@ def _plant(args: argparse.Namespace) -> int:
 def _record(args: argparse.Namespace) -> int:
     from commands.recorder import main
 
+    _load(args)
     return main(_zenoh(args, loop=False), str(args.scenario), swarm=args.swarm, out=str(args.out))
 
 
 def _up(args: argparse.Namespace) -> int:
     from commands.supervisor import main
+    from dashboard.exposure import exposure_warning
 
-    try:
-        load(args.scenario)
-    except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    scenario = _load(args)
+    if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
+        print(warning, file=sys.stderr, flush=True)
+    swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
     run = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
-    net = {"router": args.router, "swarm": args.swarm, "links": args.links, "record": args.record}
+    net = {"router": args.router, "swarm": swarm, "links": args.links, "record": args.record}
     dashboard = {
         "headless": args.headless,
         "dashboard_host": args.dashboard_host,
@@ -189,6 +219,7 @@ def _up(args: argparse.Namespace) -> int:
 def _dashboard(args: argparse.Namespace) -> int:
     from dashboard.process import main
 
+    _load(args)
     conf, a = _zenoh(args, loop=False), args
     return main(conf, str(a.scenario), swarm=a.swarm, host=a.host, port=a.port, clock=a.clock, draw_hz=a.draw_hz)
 
@@ -203,19 +234,21 @@ def _swarm_flags(p: argparse.ArgumentParser) -> None:
     """``--swarm`` and the Zenoh flags of a process on the swarm's network (:mod:`net.session`)."""
     from net.session import DEFAULT_ENDPOINT
 
-    p.add_argument("--swarm", required=True, help="swarm id: the key prefix corral/<swarm>/")
+    p.add_argument("--swarm", required=True, type=valid.swarm_id, help="swarm id: the key prefix corral/<swarm>/")
     z = p.add_argument_group("Zenoh")
     z.add_argument(
         "--connect",
         "--router",
         dest="connect",
         action="append",
+        type=valid.endpoint,
         metavar="ENDPOINT",
         help=f"endpoint to connect to, the router first (repeatable; default {DEFAULT_ENDPOINT})",
     )
     z.add_argument(
         "--listen",
         action="append",
+        type=valid.listen_endpoint,
         metavar="ENDPOINT",
         help="endpoint to listen on, e.g. tcp/192.168.1.5:0 to be reachable from other machines "
         "(repeatable; default: a peer listens on an ephemeral port of the router's host)",
@@ -229,91 +262,146 @@ def _swarm_flags(p: argparse.ArgumentParser) -> None:
     z.add_argument(
         "--zenoh-config",
         default=None,
+        type=valid.existing_file,
         metavar="FILE",
         help="a Zenoh JSON5 config file to start from (the flags above override its fields)",
     )
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="corral", description="Distributed consensus of a quadrotor swarm in a box.")
+    top = _Parser(prog="corral", description="Distributed consensus of a quadrotor swarm in a box.")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("check", help="analyse a scenario's graph and predict its consensus point")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_check)
 
     p = sub.add_parser("sim", help="fly a scenario in one process (lockstep)")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
     p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: the scenario's)"
+        "--duration",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's)",
     )
     p.add_argument(
-        "--summary", type=Path, default=None, metavar="PATH", help="write the summary JSON here ('-': stdout)"
+        "--summary",
+        type=valid.summary_file,
+        default=None,
+        metavar="PATH",
+        help="write the summary JSON here ('-': stdout)",
     )
-    p.add_argument("--record", type=Path, default=None, metavar="PATH.mcap", help="record every message to MCAP")
+    p.add_argument(
+        "--record", type=valid.output_file, default=None, metavar="PATH.mcap", help="record every message to MCAP"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_sim)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a recording")
-    p.add_argument("recording", type=Path, metavar="RECORDING.mcap")
+    p.add_argument("recording", type=valid.mcap_file, metavar="RECORDING.mcap")
     p.add_argument(
-        "--out", type=Path, default=Path("plots"), metavar="DIR", help="folder for the PNG files (default: plots)"
+        "--out",
+        type=valid.output_dir,
+        default=Path("plots"),
+        metavar="DIR",
+        help="folder for the PNG files (default: plots)",
     )
     p.set_defaults(func=_plot)
 
     from net.session import DEFAULT_ENDPOINT
 
     p = sub.add_parser("router", help="run a Zenoh router for the other corral processes")
-    p.add_argument("--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help=f"default {DEFAULT_ENDPOINT}")
-    p.add_argument("--swarm", default=None, help="hold the liveliness token alive/router/0 of this swarm")
+    p.add_argument(
+        "--listen",
+        default=DEFAULT_ENDPOINT,
+        type=valid.listen_endpoint,
+        metavar="ENDPOINT",
+        help=f"default {DEFAULT_ENDPOINT}",
+    )
+    p.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="hold the liveliness token alive/router/0 of this swarm"
+    )
     p.set_defaults(func=_router)
 
     p = sub.add_parser("agent", help="run UAV I's controller as a process (started by corral up)")
-    p.add_argument("scenario", type=Path)
-    p.add_argument("--id", type=int, required=True, metavar="I")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    p.add_argument("--id", type=valid.uav_id, required=True, metavar="I")
     _swarm_flags(p)
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--counts-out", default=None, metavar="PATH", help="write message counts here at exit")
+    p.add_argument(
+        "--counts-out", default=None, type=valid.output_file, metavar="PATH", help="write message counts here at exit"
+    )
     p.set_defaults(func=_agent)
 
     p = sub.add_parser("plant", help="run the MuJoCo plant as a process (started by corral up)")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     _swarm_flags(p)
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--duration", type=float, default=None, metavar="S")
-    p.add_argument("--summary-out", default=None, metavar="PATH", help="write the plant's summary here at the end")
+    p.add_argument("--duration", type=valid.positive_number, default=None, metavar="S")
+    p.add_argument(
+        "--summary-out",
+        default=None,
+        type=valid.output_file,
+        metavar="PATH",
+        help="write the plant's summary here at the end",
+    )
     p.set_defaults(func=_plant)
 
     p = sub.add_parser("record", help="record every message of a swarm to MCAP")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     _swarm_flags(p)
-    p.add_argument("--out", type=Path, required=True, metavar="FILE.mcap")
+    p.add_argument("--out", type=valid.output_file, required=True, metavar="FILE.mcap")
     p.set_defaults(func=_record)
 
     p = sub.add_parser("up", help="start the whole swarm as processes: router, plant, agents, recorder")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument("--headless", action="store_true", help="no dashboard")
     p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: the scenario's)"
+        "--duration",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's)",
     )
     p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument(
-        "--summary", type=Path, default=None, metavar="PATH", help="write the summary JSON here ('-': stdout)"
+        "--summary",
+        type=valid.summary_file,
+        default=None,
+        metavar="PATH",
+        help="write the summary JSON here ('-': stdout)",
     )
-    p.add_argument("--record", type=Path, default=None, metavar="PATH.mcap")
+    p.add_argument("--record", type=valid.output_file, default=None, metavar="PATH.mcap")
     p.add_argument(
-        "--run-dir", type=Path, default=None, metavar="DIR", help="run.json, logs and counts (default runs/up-<time>)"
+        "--run-dir",
+        type=valid.output_dir,
+        default=None,
+        metavar="DIR",
+        help="run.json, logs and counts (default runs/up-<time>)",
     )
-    p.add_argument("--router", default=None, metavar="ENDPOINT", help="use this running router instead of starting one")
-    p.add_argument("--swarm", default=None, help="swarm id (default: scenario name + random suffix)")
     p.add_argument(
-        "--dashboard-host", default="127.0.0.1", metavar="HOST", help="address the dashboard binds (default 127.0.0.1)"
+        "--router",
+        default=None,
+        type=valid.endpoint,
+        metavar="ENDPOINT",
+        help="use this running router instead of starting one",
+    )
+    p.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + random suffix)"
+    )
+    p.add_argument(
+        "--dashboard-host",
+        default="127.0.0.1",
+        type=valid.host,
+        metavar="HOST",
+        help="address the dashboard binds (default 127.0.0.1)",
     )
     p.add_argument(
         "--dashboard-port",
-        type=int,
+        type=valid.port,
         default=8080,
         metavar="PORT",
         help="dashboard port (default 8080; the next free one if busy)",
@@ -327,51 +415,82 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_up)
 
     p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")
-    p.add_argument("scenario", type=Path)
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
     _swarm_flags(p)
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
+    p.add_argument("--host", default="127.0.0.1", type=valid.host, help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=valid.port, default=8080, help="port (default 8080; the next free one if busy)")
     p.add_argument(
         "--clock", choices=("lockstep", "realtime", "unknown"), default="unknown", help="the run's clock, for display"
     )
     p.add_argument(
-        "--draw-hz", type=float, default=30.0, metavar="HZ", help="scene updates per second of wall time (default 30)"
+        "--draw-hz",
+        type=valid.positive_number,
+        default=30.0,
+        metavar="HZ",
+        help="scene updates per second of wall time (default 30)",
     )
     p.set_defaults(func=_dashboard)
 
     p = sub.add_parser("edit", help="send a configuration edit to a running swarm")
-    p.add_argument("--run-dir", type=Path, required=True, metavar="DIR")
+    p.add_argument("--run-dir", type=valid.existing_dir, required=True, metavar="DIR", help="the run dir of corral up")
     p.add_argument("--force", action="store_true", help="apply even if the graph loses its spanning tree")
     what = p.add_subparsers(dest="edit", required=True, metavar="EDIT")
     e = what.add_parser("add-edge", help="FROM TO [--weight W]: TO starts hearing FROM")
-    e.add_argument("from_id", type=int, metavar="FROM")
-    e.add_argument("to_id", type=int, metavar="TO")
-    e.add_argument("--weight", type=float, default=1.0)
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("--weight", type=valid.positive_number, default=1.0)
     e = what.add_parser("remove-edge", help="FROM TO")
-    e.add_argument("from_id", type=int, metavar="FROM")
-    e.add_argument("to_id", type=int, metavar="TO")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
     e = what.add_parser("set-weight", help="FROM TO W")
-    e.add_argument("from_id", type=int, metavar="FROM")
-    e.add_argument("to_id", type=int, metavar="TO")
-    e.add_argument("weight", type=float)
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("weight", type=valid.positive_number, metavar="W")
     e = what.add_parser("offset", help="ID (--constant X Y Z | --circle RADIUS RATE PHASE | --none)")
-    e.add_argument("uav_id", type=int, metavar="ID")
+    e.add_argument("uav_id", type=valid.uav_id, metavar="ID")
     g = e.add_mutually_exclusive_group(required=True)
-    g.add_argument("--constant", type=float, nargs=3, metavar=("X", "Y", "Z"))
-    g.add_argument("--circle", type=float, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
+    g.add_argument("--constant", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"))
+    g.add_argument("--circle", type=valid.finite_number, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
     g.add_argument("--none", action="store_true")
-    e.add_argument("--transition", type=float, default=2.0, metavar="S", help="blend time (default 2 s)")
+    e.add_argument(
+        "--transition", type=valid.positive_number, default=2.0, metavar="S", help="blend time (default 2 s)"
+    )
     what.add_parser("pause", help="hold the lockstep clock")
     what.add_parser("resume", help="let the lockstep clock go again")
     e = what.add_parser("reset", help="back to the scenario file's graph and offsets")
-    e.add_argument("--transition", type=float, default=2.0, metavar="S", help="blend time of the offsets (default 2 s)")
+    e.add_argument(
+        "--transition",
+        type=valid.positive_number,
+        default=2.0,
+        metavar="S",
+        help="blend time of the offsets (default 2 s)",
+    )
     p.set_defaults(func=_edit)
     return top
 
 
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command of ``argv``; its exit code (the module docstring lists them). The last
+    resort: an unexpected exception is one line (its traceback with ``CORRAL_DEBUG=1``)."""
     args = parser().parse_args(argv)
-    return args.func(args)
+    prog = f"corral {args.command}"
+    try:
+        return args.func(args)
+    except BadInput as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+            raise
+        print(f"{prog}: error: {_one_line(exc)} (set {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":

@@ -1,17 +1,20 @@
 """``corral edit --run-dir DIR ...``: send one edit request to a running swarm's supervisor.
 
 Reads ``DIR/run.json`` for the router and the swarm id, sends the edit as JSON to the
-``config/edit`` queryable and prints the reply. Exit 0 accepted, 1 refused, 2 no answer.
+``config/edit`` queryable and prints the reply. Exit 0 accepted, 1 refused; a directory
+without a readable ``run.json``, a router that cannot be reached or a supervisor that does
+not answer is a :class:`commands.args.BadInput` of ``--run-dir`` (one line, exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
+from pathlib import Path
 
 import zenoh
 
+from commands.args import BadInput
 from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetOffset, SetWeight
 from corral.offsets import CircleOffset, ConstantOffset
 from net.edits import TIMEOUT_S, request_edit
@@ -32,6 +35,8 @@ def edit_of(args: argparse.Namespace) -> Edit:
     if args.constant is not None:
         offset = ConstantOffset(value=tuple(args.constant))
     elif args.circle is not None:
+        if args.circle[0] < 0.0:
+            raise BadInput("--circle", f"RADIUS must be >= 0, got {args.circle[0]:g}")
         offset = CircleOffset(radius=args.circle[0], rate=args.circle[1], phase=args.circle[2])
     else:
         offset = None
@@ -45,11 +50,31 @@ def send(router: str, swarm: str, edit: Edit, *, timeout_s: float = TIMEOUT_S) -
         return request_edit(session, swarm, edit, timeout_s=timeout_s)
 
 
+def read_run(run_dir: Path) -> tuple[str, str]:
+    """The router and the swarm id of the run ``corral up`` wrote in ``run_dir``."""
+    path = run_dir / "run.json"
+    try:
+        run = json.loads(path.read_text())
+        router, swarm = run["router"], run["swarm"]
+    except FileNotFoundError:
+        raise BadInput("--run-dir", f"no run in {str(run_dir)!r}: it has no run.json (corral up writes one)") from None
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        why = f"{type(exc).__name__}: {exc}"
+        raise BadInput("--run-dir", f"{str(path)!r} is not corral up's run.json ({why})") from None
+    if not (isinstance(router, str) and isinstance(swarm, str)):
+        raise BadInput("--run-dir", f"{str(path)!r} is not corral up's run.json (router, swarm not strings)")
+    return router, swarm
+
+
 def main(args: argparse.Namespace) -> int:
-    run = json.loads((args.run_dir / "run.json").read_text())
-    reply = send(run["router"], run["swarm"], edit_of(args))
+    edit = edit_of(args)
+    router, swarm = read_run(args.run_dir)
+    try:
+        reply = send(router, swarm, edit)
+    except zenoh.ZError as exc:
+        first = str(exc).split("  at ", 1)[0].strip()
+        raise BadInput("--run-dir", f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
     if reply is None:
-        print(f"error: no answer from the supervisor of swarm {run['swarm']} on {run['router']}", file=sys.stderr)
-        return 2
+        raise BadInput("--run-dir", f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")
     print(("accepted: " if reply.accepted else "refused: ") + reply.reason)
     return 0 if reply.accepted else 1
