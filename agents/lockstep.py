@@ -26,6 +26,14 @@ which is not done inside a callback) takes parked states in order and, before th
 state of a new version, returns that version's in-neighbours for the caller to wire, then
 :meth:`AgentProtocol.adopt` switches graph and offset at exactly that tick. So every agent
 switches at the same tick. Nothing here locks: the caller serialises the calls.
+
+Validation (:mod:`corral.validate`): every event's message is checked before it is
+taken; a rejected one changes nothing and is counted in ``rejected`` (key -> reason ->
+count). States: valid values, ticks in order, a re-sent tick equal to the first, at most
+``STATE_AHEAD_TICKS`` ahead of the newest unless the next tick confirms the jump. Shares:
+valid and plausible values, ticks in order per neighbour and within
+``SHARE_AHEAD_TICKS`` ahead and ``SHARE_BEHIND_S`` behind the own newest state.
+Configurations: newer versions only, well formed.
 """
 
 from __future__ import annotations
@@ -34,11 +42,24 @@ from collections.abc import Callable
 from typing import Optional
 
 from agents.controller import Controller
+from corral import keys
 from corral.config import neighbours_of
 from corral.messages import Command, Config, Share, State
 from corral.swarm import SwarmView
+from corral.validate import (
+    CONFLICT,
+    SHARE_AHEAD_TICKS,
+    SHARE_BEHIND_S,
+    Limits,
+    Rejections,
+    TickGate,
+    check_config,
+    check_share,
+    check_state,
+)
 
 KEEP_TICKS = 64  # lockstep: shares kept per neighbour, and answers kept for re-sent states
+STATE_AHEAD_TICKS = 2  # a state this far ahead of the newest is taken at once (the plant steps by 1)
 
 
 class AgentProtocol:
@@ -50,6 +71,7 @@ class AgentProtocol:
         controller: Controller,
         view: SwarmView,
         *,
+        limits: Limits,
         lockstep: bool,
         send_share: Callable[[Share], None],
         send_command: Callable[[Command], None],
@@ -57,6 +79,15 @@ class AgentProtocol:
         self.controller = controller
         self.uav_id = controller.uav_id
         self.view = view
+        self.limits = limits
+        self.ids = tuple(view.ids)
+        self.rejected = Rejections()
+        self.state_key = keys.uav(self.uav_id, "state")
+        self.state_gate = TickGate()
+        self.newest_state: Optional[State] = None
+        self.share_gates: dict[int, TickGate] = {}  # j -> its ticks
+        self.last_share: dict[int, Share] = {}  # j -> the newest share taken
+        self.share_behind_ticks = max(KEEP_TICKS, round(SHARE_BEHIND_S / controller.control_period_s))
         self.lockstep = lockstep
         self.send_share, self.send_command = send_share, send_command
         self.version = min(view.configs)
@@ -72,7 +103,20 @@ class AgentProtocol:
 
     # -- events -------------------------------------------------------------------------
     def on_state(self, state: State, now_s: float = 0.0) -> bool:
-        """Take the state of a tick; False if it is parked (call :meth:`unpark`)."""
+        """Take the state of a tick; False if it is parked (call :meth:`unpark`). A state
+        that is not valid is counted and dropped (True: nothing to do)."""
+        reason = check_state(state)
+        if reason is None:
+            newest = self.newest_state
+            if newest is not None and state.tick == newest.tick:
+                reason = None if state == newest else CONFLICT
+            else:
+                high = None if newest is None else newest.tick + STATE_AHEAD_TICKS
+                reason = self.state_gate.admit(state.tick, 0, high)
+        if reason is not None:
+            self.rejected.add(self.state_key, reason)
+            return True
+        self.newest_state = state
         if state.config_version != self.version or self.parked:
             self.parked.append(state)
             return False
@@ -80,8 +124,26 @@ class AgentProtocol:
         return True
 
     def on_share(self, j: int, share: Share) -> None:
-        """Take in-neighbour ``j``'s share."""
+        """Take in-neighbour ``j``'s share (if valid; else count and drop it)."""
         tick = share.tick
+        reason = check_share(share, self.limits)
+        if reason is None:
+            last = self.last_share.get(j)
+            if last is not None and tick == last.tick:
+                if share != last:
+                    reason = CONFLICT
+                else:
+                    return  # the same share again (its state was re-sent): nothing new
+            else:
+                gate = self.share_gates.get(j)
+                if gate is None:
+                    gate = self.share_gates[j] = TickGate()
+                own = -1 if self.newest_state is None else self.newest_state.tick
+                reason = gate.admit(tick, own - self.share_behind_ticks, own + SHARE_AHEAD_TICKS)
+        if reason is not None:
+            self.rejected.add(keys.uav(j, "share"), reason)
+            return
+        self.last_share[j] = share
         if tick > self.newest_share_tick:
             self.newest_share_tick = tick
         seen = self.shares_from.get(j)
@@ -106,7 +168,15 @@ class AgentProtocol:
                 self._command(self._available(tick))
 
     def on_config(self, config: Config) -> bool:
-        """Keep a configuration version; True if parked states may now go on."""
+        """Keep a configuration version (a newer, well-formed one; the one already kept
+        again is ignored); True if parked states may now go on."""
+        known = self.view.configs.get(config.version)
+        if known is not None and known == config:
+            return False
+        reason = check_config(config, self.ids, max(self.view.configs))
+        if reason is not None:
+            self.rejected.add(keys.CONFIG, reason)
+            return False
         self.view.add_config(config)
         return bool(self.parked)
 

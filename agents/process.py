@@ -35,6 +35,7 @@ from corral.config import initial_config
 from corral.messages import Command, Config, Share, State, Status
 from corral.scenario import load
 from corral.swarm import SwarmView
+from corral.validate import combined, limits_of
 from net.receive import Counts, get, subscribe
 
 SHARE_WAIT_S = 10.0  # lockstep: longest wait for a neighbour's share of the same tick
@@ -52,7 +53,12 @@ class Agent:
         self.period_s = scenario.control_period_s
         view = SwarmView(scenario.ids, initial_config(scenario))
         self.protocol = AgentProtocol(
-            controller, view, lockstep=clock == "lockstep", send_share=self._send_share, send_command=self._send_command
+            controller,
+            view,
+            limits=limits_of(scenario),
+            lockstep=clock == "lockstep",
+            send_share=self._send_share,
+            send_command=self._send_command,
         )
         self.counts = Counts()
         self.stop = threading.Event()
@@ -154,12 +160,18 @@ class Agent:
                             protocol.version,
                             protocol.controller.governor_ticks * self.period_s,
                             protocol.controller.saturated_ticks,
+                            self.rejected(),
                         )
                     )
                 )
             with self.lock:  # a neighbour that stays silent: go on without it
                 protocol.overdue(time.monotonic(), SHARE_WAIT_S)
         alive.undeclare()
+
+    def rejected(self) -> dict[str, dict[str, int]]:
+        """Every message this agent dropped: undecodable (``counts``) or not valid (the protocol)."""
+        with self.lock:
+            return combined(self.counts.rejections.by_key, self.protocol.rejected.by_key)
 
     def counts_report(self) -> dict:
         """What ``--counts-out`` writes at exit."""
@@ -170,6 +182,7 @@ class Agent:
             "sent": c.sent,
             "received": c.received,
             "malformed": c.malformed,
+            "rejected": self.rejected(),
             "missing_shares": p.controller.missing_shares,
             "governor_active_s": p.controller.governor_ticks * self.period_s,
             "saturated_ticks": p.controller.saturated_ticks,

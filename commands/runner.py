@@ -37,6 +37,7 @@ from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
 from corral.summary import Outcome, RunSummary, UavResult, with_outcome
 from corral.swarm import SwarmView
+from corral.validate import limits_of
 from plant.clock import PlantClock, failsafe
 
 
@@ -68,7 +69,8 @@ def run(
     the_plant = make_plant(scenario, plant)
     ids = scenario.ids
     config = initial_config(scenario)
-    clock = PlantClock(ids, SwarmView(ids, config), lockstep=True, stale_ticks=1)
+    limits = limits_of(scenario)
+    clock = PlantClock(ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1)
     sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
     commands: dict[int, Command] = {}  # this tick's, by UAV id
 
@@ -82,6 +84,7 @@ def run(
         return AgentProtocol(
             from_scenario(scenario, index, rigid_body=plant != "ideal"),
             SwarmView(ids, config),
+            limits=limits,
             lockstep=True,
             send_share=lambda share: sent_shares.append((uid, share)),
             send_command=send_command,
@@ -112,6 +115,7 @@ def run(
         if tick == n_ticks:
             break
         clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits
+        clock.published(tick, 0)
         sent_shares.clear()
         commands.clear()
         for a, s in zip(agents, states):

@@ -47,6 +47,7 @@ from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffse
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, load
 from corral.summary import PlantPart, RunSummary, with_outcome
+from corral.validate import combined
 from net.plant_states import ask_states
 from net.receive import Counts
 from net.session import DEFAULT_ENDPOINT, client_config, free_port
@@ -271,7 +272,7 @@ class Supervisor:
         """Decode one edit request, apply it if it is valid, and say what happened."""
         edit = self.decode_edit(data)
         if isinstance(edit, Rejected):
-            self.counts.rejected(edit)
+            self.counts.rejected(edit, keys.edit(self.swarm))
             return EditReply(False, f"malformed edit request: {edit.reason}", self.config.version)
         match edit:
             case Pause(paused=paused):
@@ -393,8 +394,9 @@ class Supervisor:
                 control_latency_us=plant.control_latency_us or msgspec.UNSET,
             )
             out = with_outcome(out, plant.outcome)
-        processes["supervisor"] = {"malformed": self.counts.malformed}
-        return msgspec.structs.replace(out, processes=processes, failures=list(self.failures))
+        processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
+        rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
+        return msgspec.structs.replace(out, processes=processes, failures=list(self.failures), rejected=rejected)
 
     def shutdown(self) -> None:
         if not self._shut_down:

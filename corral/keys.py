@@ -13,25 +13,34 @@ def prefix(swarm: str) -> str:
     return f"{ROOT}/{swarm}"
 
 
+def uav(uav_id: int, kind: str) -> str:
+    """``uav/<i>/<kind>`` (kind: state, share, cmd), relative to the swarm: how the run's
+    rejection counts name a UAV's keys."""
+    return f"uav/{uav_id}/{kind}"
+
+
+CONFIG = "config"  # the configuration's key relative to the swarm
+
+
 def state(swarm: str, uav_id: int) -> str:
     """Plant -> agent i, recorder: :class:`corral.messages.State` (the supervisor and the
     dashboard ask :func:`plant_states` instead of subscribing)."""
-    return f"{ROOT}/{swarm}/uav/{uav_id}/state"
+    return f"{ROOT}/{swarm}/{uav(uav_id, 'state')}"
 
 
 def share(swarm: str, uav_id: int) -> str:
     """Agent i -> its out-neighbours, dashboard, recorder: :class:`corral.messages.Share`."""
-    return f"{ROOT}/{swarm}/uav/{uav_id}/share"
+    return f"{ROOT}/{swarm}/{uav(uav_id, 'share')}"
 
 
 def cmd(swarm: str, uav_id: int) -> str:
     """Agent i -> plant, recorder: :data:`corral.messages.Command`."""
-    return f"{ROOT}/{swarm}/uav/{uav_id}/cmd"
+    return f"{ROOT}/{swarm}/{uav(uav_id, 'cmd')}"
 
 
 def config(swarm: str) -> str:
     """Supervisor -> everyone: the versioned configuration."""
-    return f"{ROOT}/{swarm}/config"
+    return f"{ROOT}/{swarm}/{CONFIG}"
 
 
 def edit(swarm: str) -> str:
@@ -50,9 +59,14 @@ def run_control(swarm: str) -> str:
     return f"{ROOT}/{swarm}/run"
 
 
+def status_name(role: str, ident: str | int) -> str:
+    """``status/<role>/<id>``, relative to the swarm (rejection counts)."""
+    return f"status/{role}/{ident}"
+
+
 def status(swarm: str, role: str, ident: str | int) -> str:
     """Each process -> dashboard, about once a second: :class:`corral.messages.Status`."""
-    return f"{ROOT}/{swarm}/status/{role}/{ident}"
+    return f"{ROOT}/{swarm}/{status_name(role, ident)}"
 
 
 def alive(swarm: str, role: str, ident: str | int) -> str:

@@ -83,6 +83,8 @@ class Status(msgspec.Struct, frozen=True):
     config_version: int = 0
     governor_active_s: float = 0.0  # an agent: simulated time its governor shaped the demand, s
     saturated_ticks: int = 0  # an agent: ticks whose command hit a bound (thrust, tilt, alpha_z)
+    # messages this process dropped, per key relative to the swarm and reason (corral.validate)
+    rejected: dict[str, dict[str, int]] = msgspec.field(default_factory=dict)
 
 
 class StateSnapshot(msgspec.Struct, frozen=True):

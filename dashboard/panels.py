@@ -53,23 +53,29 @@ def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
 
 
 def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int = 0) -> str:
-    """One row per process: alive (liveliness token), its last status message's counts, and
-    for an agent how long its governor has shaped the demand and how many ticks saturated."""
-    out = ["| process | alive | sent | received | malformed | governor s / saturated |", "|---|---|---|---|---|---|"]
+    """One row per process: alive (liveliness token), its last status message's counts
+    (rejected: every message it dropped, malformed or not valid, with the commonest reason),
+    and for an agent how long its governor has shaped the demand and how many ticks saturated."""
+    out = ["| process | alive | sent | received | rejected | governor s / saturated |", "|---|---|---|---|---|---|"]
     total = 0
     for r in rows:
         s = r.status
         stale = r.status_age_s is not None and r.status_age_s > 3.0
-        if s is not None:
-            total += s.malformed
         if s is None:
             cells = ("–", "–", "–", "–")
         else:
+            reasons: dict[str, int] = {}
+            for by_reason in s.rejected.values():
+                for reason, n in by_reason.items():
+                    reasons[reason] = reasons.get(reason, 0) + n
+            dropped = max(s.malformed, sum(reasons.values()))
+            total += dropped
+            commonest = f" ({max(reasons, key=reasons.__getitem__)})" if reasons else ""
             vehicle = f"{s.governor_active_s:.1f} / {s.saturated_ticks}" if r.role == "agent" else ""
-            cells = (str(s.sent), str(s.received), str(s.malformed) + (" (old)" if stale else ""), vehicle)
+            cells = (str(s.sent), str(s.received), f"{dropped}{commonest}" + (" (old)" if stale else ""), vehicle)
         out.append(f"| {r.role} {r.ident} | {'yes' if r.alive else '**no**'} | {' | '.join(cells)} |")
     out.append("")
-    out.append(f"Messages dropped as malformed: **{total}** (from the processes' status messages)")
+    out.append(f"Messages dropped (malformed or not valid): **{total}** (from the processes' status messages)")
     return "\n".join(out)
 
 

@@ -40,6 +40,7 @@ from corral import keys
 from corral.codec import decoder, encode
 from corral.messages import Config, EdgeWeight, Status
 from corral.scenario import ScenarioError, load
+from corral.validate import combined
 from dashboard.app import DashboardApp
 from dashboard.exposure import exposure_warning
 from dashboard.state import DashboardModel
@@ -144,6 +145,7 @@ def main(
                             counts.malformed,
                             model.latest_t_s(),
                             model.latest_version(),
+                            rejected=combined(counts.rejections.by_key, model.rejected_by_key()),
                         )
                     )
                 )

@@ -38,6 +38,7 @@ from corral.metrics import margin, spread
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
 from corral.swarm import SwarmView
+from corral.validate import Rejections, check_config, check_state, check_status
 from dashboard.scene import EdgeState, Trail, edge_state
 
 Vec3 = tuple[float, float, float]
@@ -107,6 +108,7 @@ class DashboardModel:
         self._wires: set[tuple[int, int]] = set()  # (j, i) of the wire/<j>/<i> tokens present
         self._seen: set[tuple[str, str]] = {("supervisor", "0"), ("plant", "0")} | {("agent", str(i)) for i in self.ids}
         self._statuses: dict[tuple[str, str], tuple[Status, float]] = {}
+        self.rejected = Rejections()  # messages that decoded but are not valid (corral.validate)
         self._trails = {i: Trail(trail_s) for i in self.ids}
         self._history: deque[tuple[float, ...]] = deque(maxlen=max(2, round(history_s / sample_dt_s)))
         self._history_revision = 0
@@ -117,6 +119,9 @@ class DashboardModel:
     def on_state(self, uav_id: int, state: State, wall_s: float) -> None:
         with self._lock:
             if uav_id not in self._trails:
+                return
+            if (reason := check_state(state)) is not None:
+                self.rejected.add(keys.uav(uav_id, "state"), reason)
                 return
             if self._latest and state.t_s < max(s.t_s for s in self._latest.values()) - 1.0:
                 self._restart()  # a new run on the same key (time went back)
@@ -130,6 +135,11 @@ class DashboardModel:
 
     def on_config(self, config: Config) -> None:
         with self._lock:
+            if self._view.configs.get(config.version) == config:
+                return
+            if (reason := check_config(config, tuple(self.ids), self._view.newest.version)) is not None:
+                self.rejected.add(keys.CONFIG, reason)
+                return
             self._add_config(config)
 
     def on_token(self, name: str, present: bool) -> None:
@@ -142,11 +152,14 @@ class DashboardModel:
                     self._seen.add(process)
                 else:
                     self._alive.discard(process)
-            elif (wire := keys.parse_wire(name)) is not None:
-                (self._wires.add if present else self._wires.discard)(wire)
+            elif (wire := keys.parse_wire(name)) is not None and wire[0] in self._trails and wire[1] in self._trails:
+                (self._wires.add if present else self._wires.discard)(wire)  # (UAVs of this scenario only)
 
     def on_status(self, status: Status, wall_s: float) -> None:
         with self._lock:
+            if (reason := check_status(status)) is not None:
+                self.rejected.add(keys.status_name(status.role, status.ident), reason)
+                return
             key = (status.role, str(status.ident))
             self._seen.add(key)
             self._statuses[key] = (status, wall_s)
@@ -210,6 +223,11 @@ class DashboardModel:
         return tuple(rows)
 
     # -- reading (draw thread) -----------------------------------------------------------
+    def rejected_by_key(self) -> dict[str, dict[str, int]]:
+        """A copy of the model's rejection counts (key -> reason -> count)."""
+        with self._lock:
+            return {k: dict(v) for k, v in self.rejected.by_key.items()}
+
     def latest_version(self) -> int:
         """The newest configuration version received."""
         with self._lock:

@@ -10,28 +10,34 @@ and never raises in a Zenoh callback.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Optional, TypeVar
 
 import zenoh
 
+from corral import keys
 from corral.codec import Decode, Rejected
+from corral.validate import MALFORMED, Rejections
 
 T = TypeVar("T")
 
 
 @dataclass
 class Counts:
-    """A process's message counts (what its ``status/<role>/<id>`` reports)."""
+    """A process's message counts (what its ``status/<role>/<id>`` reports); ``rejections``
+    holds the malformed ones per key (relative to the swarm) under ``"malformed"``."""
 
     sent: int = 0
     received: int = 0
     malformed: int = 0
     last_rejection: str = ""  # the reason of the newest malformed message
+    rejections: Rejections = field(default_factory=Rejections)
 
-    def rejected(self, rejection: Rejected) -> None:
+    def rejected(self, rejection: Rejected, key: str = "") -> None:
         self.malformed += 1
         self.last_rejection = rejection.reason
+        parts = keys.split(key)
+        self.rejections.add(parts[1] if parts is not None else key, MALFORMED)
 
 
 def subscribe(
@@ -43,7 +49,7 @@ def subscribe(
         counts.received += 1
         message = decode(sample.payload.to_bytes())
         if type(message) is Rejected:
-            counts.rejected(message)
+            counts.rejected(message, str(sample.key_expr))
             return
         handler(message)
 
@@ -66,6 +72,6 @@ def get(
         message = decode(reply.ok.payload.to_bytes())
         if type(message) is Rejected:
             if counts is not None:
-                counts.rejected(message)
+                counts.rejected(message, key)
             continue
         yield message

@@ -16,6 +16,13 @@ command answering that tick, on the caller's clock (nanoseconds passed in). The 
 object runs inside ``corral sim`` (:mod:`commands.runner`) and inside the plant process
 (:mod:`plant.process`, which only wires Zenoh to it). Nothing here locks: the caller
 serialises the calls.
+
+Validation (:mod:`corral.validate`): a command is taken only if its values are valid and
+plausible (:func:`corral.validate.check_command`), it answers a tick the plant has
+published and not older than the hold window (``stale_ticks``), its UAV's ticks never go
+back, and a second command for the same tick equals the first; anything else is counted
+in ``rejected`` (key -> reason -> count) and changes nothing. Configurations: newer
+versions only, well formed.
 """
 
 from __future__ import annotations
@@ -24,9 +31,11 @@ from array import array
 from collections.abc import Sequence
 from typing import Optional
 
+from corral import keys
 from corral.messages import AttitudeCommand, Command, Config, State
 from corral.rotation import euler_from_quat
 from corral.swarm import SwarmView
+from corral.validate import CONFLICT, Limits, Rejections, TickGate, check_command, check_config
 
 KEEP_PUBLISHED = 1000  # ticks whose publication time is kept for the latency
 
@@ -40,8 +49,15 @@ def failsafe(state: State, hover_thrust_n: float) -> AttitudeCommand:
 class PlantClock:
     """Commands of UAVs ``ids`` by tick, the configuration in force, the latency."""
 
-    def __init__(self, ids: Sequence[int], view: SwarmView, *, lockstep: bool, stale_ticks: int) -> None:
+    def __init__(
+        self, ids: Sequence[int], view: SwarmView, *, limits: Limits, lockstep: bool, stale_ticks: int
+    ) -> None:
         self.ids = list(ids)
+        self.limits = limits
+        self.rejected = Rejections()
+        self.newest_published = -1  # the newest tick whose states went out
+        self.gates = {uid: TickGate() for uid in self.ids}  # each UAV's command ticks
+        self.cmd_keys = {uid: keys.uav(uid, "cmd") for uid in self.ids}
         self.n_uav = len(self.ids)
         self.view = view
         self.lockstep = lockstep
@@ -57,6 +73,13 @@ class PlantClock:
 
     # -- events -------------------------------------------------------------------------
     def on_config(self, config: Config) -> None:
+        """Keep a newer, well-formed configuration version (the newest again: ignored)."""
+        if self.view.configs.get(config.version) == config:
+            return
+        reason = check_config(config, tuple(self.ids), max(self.view.configs))
+        if reason is not None:
+            self.rejected.add(keys.CONFIG, reason)
+            return
         self.view.add_config(config)
 
     def adopt_newest(self, t_s: float) -> int:
@@ -69,14 +92,27 @@ class PlantClock:
 
     def published(self, tick: int, now_ns: int) -> None:
         """Tick ``tick``'s states went out at ``now_ns`` (a re-send counts anew)."""
+        if tick > self.newest_published:
+            self.newest_published = tick
         self.published_ns[tick] = now_ns
         self.published_ns.pop(tick - KEEP_PUBLISHED, None)
 
     def on_command(self, uid: int, command: Command, now_ns: int) -> bool:
         """Take UAV ``uid``'s command; True if it was the last one missing for its tick
-        (lockstep: the moment to wake whoever waits in :meth:`complete`)."""
+        (lockstep: the moment to wake whoever waits in :meth:`complete`). A command that
+        is not valid is counted and dropped."""
         tick = command.tick
         latest = self.latest.get(uid)
+        reason = check_command(command, self.limits)
+        if reason is None:
+            if latest is not None and tick == latest.tick:
+                reason = None if command == latest else CONFLICT
+            else:
+                newest = self.newest_published
+                reason = self.gates[uid].admit(tick, newest - self.stale_ticks, newest)
+        if reason is not None:
+            self.rejected.add(self.cmd_keys[uid], reason)
+            return False
         if latest is None or tick > latest.tick:  # the first answer to its tick
             self.latest[uid] = command
             sent = self.published_ns.get(tick)

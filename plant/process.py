@@ -42,6 +42,7 @@ from corral.rotation import euler_from_quat
 from corral.scenario import load
 from corral.summary import Latency, Outcome, PlantPart, UavResult
 from corral.swarm import SwarmView
+from corral.validate import combined, limits_of
 from net.receive import Counts, subscribe
 from plant.clock import PlantClock, failsafe
 from plant.mujoco_plant import MujocoPlant
@@ -72,7 +73,9 @@ class PlantNode:
         self.plant = MujocoPlant(self.scenario)
         self.view = SwarmView(self.ids, initial_config(self.scenario))
         stale_ticks = max(1, round(STALE_S / self.scenario.control_period_s))
-        self.protocol = PlantClock(self.ids, self.view, lockstep=self.lockstep, stale_ticks=stale_ticks)
+        self.protocol = PlantClock(
+            self.ids, self.view, limits=limits_of(self.scenario), lockstep=self.lockstep, stale_ticks=stale_ticks
+        )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
         self.newest_states: list[State] = []  # of the current tick, for plant/states queries
@@ -155,9 +158,17 @@ class PlantNode:
                 break
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + STATUS_S
-                status_pub.put(
-                    encode(Status("plant", 0, counts.sent, counts.received, counts.malformed, states[0].t_s, version))
+                status = Status(
+                    "plant",
+                    0,
+                    counts.sent,
+                    counts.received,
+                    counts.malformed,
+                    states[0].t_s,
+                    version,
+                    rejected=self.rejected(),
                 )
+                status_pub.put(encode(status))
             while self.lockstep and not self.running.is_set() and not self.stop.is_set():
                 self.running.wait(0.1)  # paused: hold the clock
             self._publish(pubs, states)
@@ -176,6 +187,11 @@ class PlantNode:
         self.final_states = self.plant.states()
         alive.undeclare()
         return metrics
+
+    def rejected(self) -> dict[str, dict[str, int]]:
+        """Every message the plant dropped: undecodable (``counts``) or not valid (the clock)."""
+        with self.cond:
+            return combined(self.counts.rejections.by_key, self.protocol.rejected.by_key)
 
     def _observe(self, metrics: SwarmMetrics, states: list[State]) -> None:
         metrics.observe_attitude(states)
@@ -227,6 +243,7 @@ class PlantNode:
             "malformed": self.counts.malformed,
             "late_ticks": protocol.late_ticks,
             "failsafe_ticks": protocol.failsafe_ticks,
+            "rejected": self.rejected(),
         }
         latency = None
         if not self.lockstep:

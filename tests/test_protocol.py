@@ -14,6 +14,7 @@ from corral.messages import Config, EdgeWeight, OffsetTransition, State, TorqueC
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 from corral.swarm import SwarmView
+from corral.validate import limits_of
 from plant.clock import PlantClock, failsafe
 from plant.ideal import IdealPlant
 
@@ -31,6 +32,7 @@ class Agent:
         self.p = AgentProtocol(
             from_scenario(PAPER, IDS.index(uid)),
             SwarmView(IDS, initial_config(PAPER)),
+            limits=limits_of(PAPER),
             lockstep=lockstep,
             send_share=self.shares.append,
             send_command=self.commands.append,
@@ -54,10 +56,12 @@ def test_lockstep_sends_the_share_at_once_and_the_command_once_every_in_neighbou
     a = Agent(2)  # hears 1 only
     assert a.p.on_state(states()[1])
     assert len(a.shares) == 1 and a.shares[0].tick == 0 and a.commands == []
-    a.p.on_share(1, share_of(1, tick=1))  # another tick's share does not complete tick 0
-    assert a.commands == []
     a.p.on_share(1, share_of(1))
     assert len(a.commands) == 1 and a.commands[0].tick == 0
+    a.p.on_share(1, share_of(1, tick=1))  # a share ahead of the own state waits for it
+    assert len(a.commands) == 1
+    a.p.on_state(states(tick=1)[1])
+    assert [c.tick for c in a.commands] == [0, 1]
     reference = from_scenario(PAPER, 1)  # the controller alone, given exactly that share
     reference.share(states()[1])
     assert a.commands[0] == reference.command(states()[1], {1: share_of(1)})
@@ -89,14 +93,16 @@ def test_realtime_commands_at_once_with_the_newest_share_of_each_neighbour():
     a.p.on_state(states(0)[1])
     assert [c.tick for c in a.commands] == [0]  # no share yet: at once, without it
     a.p.on_share(1, share_of(1, tick=0))
-    a.p.on_state(states(5)[1])
-    assert [c.tick for c in a.commands] == [0, 5]
+    a.p.on_state(states(1)[1])
+    assert [c.tick for c in a.commands] == [0, 1]
 
 
 def test_shares_kept_per_neighbour_are_bounded():
     a = Agent(2)
+    own, share = states(0)[1], share_of(1)
     for tick in range(3 * KEEP_TICKS):
-        a.p.on_share(1, msgspec.structs.replace(share_of(1), tick=tick))
+        a.p.on_state(msgspec.structs.replace(own, tick=tick))  # shares are taken near the own tick
+        a.p.on_share(1, msgspec.structs.replace(share, tick=tick))
     assert len(a.p.shares[1]) == KEEP_TICKS and min(a.p.shares[1]) == 2 * KEEP_TICKS
     assert a.p.shares_from[1] == [3 * KEEP_TICKS, 3 * KEEP_TICKS - 1]
 
@@ -106,29 +112,33 @@ def test_a_new_version_is_adopted_at_the_tick_the_plant_stamps():
     a.p.on_state(states(0)[1])
     a.p.on_share(1, share_of(1))
     offset = ConstantOffset(value=(0.0, 0.0, 0.5))
-    v1 = Config(version=1, edges=(EdgeWeight(3, 2, 2.0),), offsets={2: OffsetTransition(None, offset, 1.0)})
-    stamped = states(7, version=1)[1]
+    v0 = initial_config(PAPER)  # the ring 1 -> 2 -> 3 -> 4 -> 1; v1: 2 hears 3 instead of 1
+    edges = tuple(e for e in v0.edges if e.to_id != 2) + (EdgeWeight(3, 2, 2.0),)
+    v1 = Config(version=1, edges=edges, offsets={**v0.offsets, 2: OffsetTransition(None, offset, 1.0)})
+    stamped = states(1, version=1)[1]
     assert not a.p.on_state(stamped)  # parked: version 1 is not known yet
     assert a.p.unpark() is None and len(a.shares) == 1
     assert a.p.on_config(v1)  # parked states may go on
     assert a.p.unpark() == (1, {3: 2.0})  # wire these first
     a.p.adopt(1, {3: 2.0})
     assert a.p.unpark() is None
-    assert [s.tick for s in a.shares] == [0, 7] and a.p.version == 1
+    assert [s.tick for s in a.shares] == [0, 1] and a.p.version == 1
     assert a.p.controller.neighbours == {3: 2.0}
     # the transition starts at the stamped tick's time: halfway after 0.5 s
     delta = offset_at(a.p.controller.offset, stamped.t_s + 0.5).value
     assert delta[2] == pytest.approx(0.25)
     assert offset_at(a.p.controller.offset, stamped.t_s).value == (0.0, 0.0, 0.0)
-    a.p.on_share(3, share_of(3, tick=7))
-    assert [c.tick for c in a.commands] == [0, 7]
+    a.p.on_share(3, share_of(3, tick=1))
+    assert [c.tick for c in a.commands] == [0, 1]
 
 
 # -- the plant ------------------------------------------------------------------------------
 
 
 def clock(*, lockstep: bool = True, stale_ticks: int = 10) -> PlantClock:
-    return PlantClock(IDS, SwarmView(IDS, initial_config(PAPER)), lockstep=lockstep, stale_ticks=stale_ticks)
+    return PlantClock(
+        IDS, SwarmView(IDS, initial_config(PAPER)), limits=limits_of(PAPER), lockstep=lockstep, stale_ticks=stale_ticks
+    )
 
 
 def cmd(tick: int) -> TorqueCommand:
@@ -137,6 +147,7 @@ def cmd(tick: int) -> TorqueCommand:
 
 def test_lockstep_clock_wakes_once_on_the_last_command_of_a_tick_and_takes_them_in_id_order():
     c = clock()
+    c.published(0, 0)
     wakes = [c.on_command(uid, cmd(0), 0) for uid in (4, 2, 2, 1)]  # 2 twice: counted once
     assert wakes == [False, False, False, False] and not c.complete(0)
     assert c.on_command(3, cmd(0), 0) and c.complete(0)
@@ -145,7 +156,9 @@ def test_lockstep_clock_wakes_once_on_the_last_command_of_a_tick_and_takes_them_
 
 def test_lockstep_clock_gives_none_for_a_missing_command_counts_the_late_tick_and_forgets_older_ticks():
     c = clock()
+    c.published(0, 0)
     c.on_command(1, cmd(0), 0)
+    c.published(1, 0)
     for uid in (1, 2, 3):
         c.on_command(uid, cmd(1), 0)
     answers = c.take(1)
@@ -155,6 +168,7 @@ def test_lockstep_clock_gives_none_for_a_missing_command_counts_the_late_tick_an
 
 def test_realtime_clock_holds_the_newest_command_until_it_is_stale():
     c = clock(lockstep=False, stale_ticks=10)
+    c.published(5, 0)
     c.on_command(1, cmd(5), 0)
     c.on_command(1, cmd(3), 0)  # older: does not replace the newest
     held = c.held(states(15))
@@ -173,8 +187,11 @@ def test_latency_is_from_publication_to_the_first_answer_of_the_tick():
 def test_the_clock_adopts_the_newest_version_at_the_tick_it_is_asked_and_stamps_it():
     c = clock()
     assert c.adopt_newest(0.0) == 0
-    c.on_config(Config(version=1, edges=(), offsets={}))
-    c.on_config(Config(version=2, edges=(), offsets={1: ConstantOffset(value=(0.0, 0.0, 1.0))}))
+    v0 = initial_config(PAPER)
+    c.on_config(msgspec.structs.replace(v0, version=1))
+    c.on_config(
+        msgspec.structs.replace(v0, version=2, offsets={**v0.offsets, 1: ConstantOffset(value=(0.0, 0.0, 1.0))})
+    )
     assert c.adopt_newest(0.5) == 2 and c.view.adopted_at_s[2] == 0.5
     s = msgspec.structs.replace(states()[0], config_version=2, t_s=0.6)
     assert c.view.beta(1, s) == pytest.approx((s.pos_world_m[0], s.pos_world_m[1], s.pos_world_m[2] - 1.0))

@@ -1,0 +1,279 @@
+"""What every receiver checks before a message may steer anything: pure, and the same in
+``corral sim`` and in the processes (the protocols in :mod:`agents.lockstep` and
+:mod:`plant.clock` call it).
+
+A message that decodes (:mod:`corral.codec`) is taken only if it is also *valid*:
+
+- every number finite (:data:`NON_FINITE`);
+- plausible for this box and vehicle (:data:`IMPLAUSIBLE`, :class:`Limits`): a share's
+  p-bar no farther out than the transform (2) of a state can be (the kinematics clamp an
+  escaped beta :data:`corral.transform.CLAMP_FRACTION` of the width inside), its
+  p-bar-dot no larger than c(p-bar) times the fastest a vehicle can move in this box; a
+  command's thrust between what the law always asks for (alpha_z >= ``alpha_z_min_g``)
+  and the motors' total, its torque within a generous multiple of what the motors give;
+- in time (:class:`TickGate`): a command only for a tick the plant has published and not
+  older than its hold window; a share only within a window of the receiver's own tick;
+  ticks never go back per sender (:data:`OUT_OF_ORDER`), and a second message for the same
+  tick must equal the first (:data:`CONFLICT`); a state far ahead of the newest is taken only
+  once the next tick confirms it (:data:`FUTURE` until then);
+- a configuration only of a newer version (:data:`OLD_VERSION`) and well formed (UAVs of the
+  scenario, finite positive weights, finite offsets, a spanning tree unless forced).
+
+Each check returns None (take it) or the reason, one of :data:`REASONS`;
+:class:`Rejections` counts them per key and reason. What an open network cannot tell
+apart is a well-formed message from an impostor: that is what ``--secure`` is for.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Optional
+
+from corral import graph
+from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, Share, State, Status, TorqueCommand
+from corral.offsets import CircleOffset, ConstantOffset
+from corral.scenario import Scenario
+from corral.transform import CLAMP_FRACTION
+from corral.vehicle import GRAVITY_M_S2, vehicle_params
+
+MALFORMED = "malformed"  # does not decode (corral.codec)
+NON_FINITE = "non-finite"
+IMPLAUSIBLE = "implausible"
+FUTURE = "future-tick"
+STALE = "stale-tick"
+OUT_OF_ORDER = "out-of-order"
+CONFLICT = "conflicting-duplicate"
+WRONG_MODE = "wrong-mode"
+OLD_VERSION = "old-version"
+BAD_CONFIG = "bad-config"
+REASONS = (
+    MALFORMED,
+    NON_FINITE,
+    IMPLAUSIBLE,
+    FUTURE,
+    STALE,
+    OUT_OF_ORDER,
+    CONFLICT,
+    WRONG_MODE,
+    OLD_VERSION,
+    BAD_CONFIG,
+)
+
+SHARE_AHEAD_TICKS = 2  # a neighbour's share may be this many ticks ahead of the own state
+SHARE_BEHIND_S = 2.0  # ... and this much older (realtime uses the newest share it has)
+UNBOUNDED_REACH_M = 1000.0  # on an axis without walls: farther from 0 is not plausible
+TORQUE_MARGIN = 1000.0  # a command's torque may exceed what the motors give by this factor
+PLAUSIBLE_RATE_RAD_S = 1000.0  # |yaw rate| of a share, |angle| of an attitude set-point
+SPEED_MARGIN = 2.0  # on the fastest a vehicle gets across the box from rest
+
+
+class Limits(NamedTuple):
+    """The plausible values of one scenario's messages (:func:`limits_of`)."""
+
+    pbar_max: tuple[float, float, float]  # |p-bar| per axis (m on an axis without walls)
+    widths_m: tuple[Optional[float], Optional[float], Optional[float]]  # U - L per axis, None: no walls
+    speed_max_m_s: float  # |beta-dot| per axis
+    thrust_min_n: float
+    thrust_max_n: float
+    torque_max_n_m: tuple[float, float, float]
+    mode: str  # "torque" or "attitude": the commands the plant takes
+
+
+def limits_of(scenario: Scenario) -> Limits:
+    """The limits of ``scenario``'s box and vehicle."""
+    veh = vehicle_params(scenario.vehicle)
+    bounds = scenario.box.bounds
+    widths = tuple(None if b is None else b[1] - b[0] for b in bounds)
+    edge = math.log((1.0 - CLAMP_FRACTION) / CLAMP_FRACTION) * (1.0 + 1e-9)  # p-bar at the clamp
+    pbar_max = tuple(UNBOUNDED_REACH_M if w is None else edge for w in widths)
+    # from rest, at full thrust plus gravity, across the box's diagonal
+    accel_max = GRAVITY_M_S2 + veh.max_thrust_n / veh.mass_kg
+    diagonal = math.sqrt(sum((UNBOUNDED_REACH_M if w is None else w) ** 2 for w in widths))
+    speed_max = SPEED_MARGIN * math.sqrt(2.0 * accel_max * diagonal)
+    roll_pitch = TORQUE_MARGIN * veh.arm_m * veh.max_thrust_n
+    return Limits(
+        pbar_max=pbar_max,  # type: ignore[arg-type]
+        widths_m=widths,  # type: ignore[arg-type]
+        speed_max_m_s=speed_max,
+        thrust_min_n=veh.mass_kg * scenario.control.alpha_z_min_g * GRAVITY_M_S2 * (1.0 - 1e-9),
+        thrust_max_n=veh.max_thrust_n,
+        torque_max_n_m=(roll_pitch, roll_pitch, TORQUE_MARGIN * veh.yaw_torque_per_thrust_m * veh.max_thrust_n),
+        mode=scenario.control.mode,
+    )
+
+
+def _finite(*values: float) -> bool:
+    return all(map(math.isfinite, values))  # (NaN and +-inf are not; ints are)
+
+
+def check_share(share: Share, limits: Limits) -> Optional[str]:
+    """The values of a neighbour's share (its tick is the caller's :class:`TickGate`'s)."""
+    (px, py, pz), (vx, vy, vz) = share.pbar, share.pbar_dot
+    if not _finite(share.t_s, px, py, pz, vx, vy, vz, share.yaw_rad, share.yaw_rate_rad_s):
+        return NON_FINITE
+    if share.tick < 0 or share.t_s < 0.0:
+        return IMPLAUSIBLE
+    for p, v, p_max, width in zip(share.pbar, share.pbar_dot, limits.pbar_max, limits.widths_m):
+        if not -p_max <= p <= p_max:
+            return IMPLAUSIBLE
+        # p-bar-dot = c beta-dot, c = (U - L) / (a b) = 4 cosh^2(p-bar / 2) / (U - L)
+        c = 1.0 if width is None else 4.0 * math.cosh(0.5 * p) ** 2 / width
+        if abs(v) > c * limits.speed_max_m_s:
+            return IMPLAUSIBLE
+    if abs(share.yaw_rad) > 4.0 * math.pi or abs(share.yaw_rate_rad_s) > PLAUSIBLE_RATE_RAD_S:
+        return IMPLAUSIBLE
+    return None
+
+
+def check_command(command: Command, limits: Limits) -> Optional[str]:
+    """The values of an agent's command (its tick is checked against what was published)."""
+    if isinstance(command, TorqueCommand):
+        if limits.mode != "torque":
+            return WRONG_MODE
+        tx, ty, tz = command.torque_body_n_m
+        if not _finite(command.thrust_n, tx, ty, tz):
+            return NON_FINITE
+        mx, my, mz = limits.torque_max_n_m
+        if abs(tx) > mx or abs(ty) > my or abs(tz) > mz:
+            return IMPLAUSIBLE
+    elif isinstance(command, AttitudeCommand):
+        if limits.mode != "attitude":
+            return WRONG_MODE
+        if not _finite(command.thrust_n, command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad):
+            return NON_FINITE
+        half_pi = 0.5 * math.pi * (1.0 + 1e-12)  # asin and atan's range, (8)
+        if abs(command.roll_d_rad) > half_pi or abs(command.pitch_d_rad) > half_pi:
+            return IMPLAUSIBLE
+        if abs(command.yaw_d_rad) > PLAUSIBLE_RATE_RAD_S * 1e3:
+            return IMPLAUSIBLE
+    else:
+        return MALFORMED
+    if not limits.thrust_min_n <= command.thrust_n <= limits.thrust_max_n or command.tick < 0:
+        return IMPLAUSIBLE
+    return None
+
+
+def check_state(state: State) -> Optional[str]:
+    """The plant's state of one UAV: finite, a unit quaternion, sane tick and version."""
+    (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r) = (
+        state.pos_world_m,
+        state.vel_world_m_s,
+        state.quat_wxyz,
+        state.rate_body_rad_s,
+    )
+    if not _finite(state.t_s, x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r):
+        return NON_FINITE
+    if state.tick < 0 or state.t_s < 0.0 or state.config_version < 0:
+        return IMPLAUSIBLE
+    if abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) > 1e-6:
+        return IMPLAUSIBLE
+    if max(abs(x), abs(y), abs(z)) > 1e6 or max(abs(vx), abs(vy), abs(vz)) > 1e5:
+        return IMPLAUSIBLE
+    return None
+
+
+def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> Optional[str]:
+    """A configuration version: newer than ``newest_version`` and well formed."""
+    if config.version <= newest_version:
+        return OLD_VERSION
+    known = set(ids)
+    edges = []
+    for e in config.edges:
+        if e.from_id not in known or e.to_id not in known or e.from_id == e.to_id:
+            return BAD_CONFIG
+        if not (math.isfinite(e.weight) and e.weight > 0.0):
+            return BAD_CONFIG
+        edges.append((e.from_id, e.to_id, e.weight))
+    if set(config.offsets) != known:
+        return BAD_CONFIG
+    for offset in config.offsets.values():
+        if not _offset_finite(offset):
+            return BAD_CONFIG
+    if not config.forced and not graph.has_spanning_tree(graph.Graph.of(ids, edges)):
+        return BAD_CONFIG
+    return None
+
+
+def _offset_finite(offset) -> bool:
+    if offset is None:
+        return True
+    if isinstance(offset, ConstantOffset):
+        return _finite(*offset.value)
+    if isinstance(offset, CircleOffset):
+        return _finite(*offset.center, offset.radius, offset.rate, offset.phase) and offset.radius >= 0.0
+    if isinstance(offset, OffsetTransition):
+        duration = offset.duration_s
+        return _finite(duration) and duration >= 0.0 and _offset_finite(offset.old) and _offset_finite(offset.new)
+    return False
+
+
+def check_status(status: Status) -> Optional[str]:
+    """A process's status (the dashboard shows it): finite, counts not negative."""
+    if not _finite(status.t_s, status.governor_active_s):
+        return NON_FINITE
+    if min(status.sent, status.received, status.malformed, status.saturated_ticks, status.config_version) < 0:
+        return IMPLAUSIBLE
+    if status.role not in ("plant", "agent", "supervisor", "recorder", "dashboard"):
+        return IMPLAUSIBLE
+    return None
+
+
+class TickGate:
+    """Ticks of one sender, in order: :meth:`admit` says whether tick ``tick`` may be
+    taken given the receiver's reference tick (``None``: no window, only order)."""
+
+    __slots__ = ("newest", "candidate")
+
+    def __init__(self) -> None:
+        self.newest = -1  # the newest tick taken
+        self.candidate = -2  # a tick beyond the window, taken if the next one follows it
+
+    def admit(self, tick: int, low: int, high: Optional[int]) -> Optional[str]:
+        """None (take ``tick``, which may equal the newest: a re-send) or the reason.
+        Ticks in [``low``, ``high``] are taken; below ``low`` are stale; above ``high``
+        (if given) are future, unless ``tick`` follows the previous future tick, i.e. the
+        sender's clock really jumped (a state after a long stall)."""
+        if tick < self.newest:
+            return OUT_OF_ORDER
+        if tick < low:
+            return STALE
+        if high is not None and tick > high:
+            confirmed = tick == self.candidate + 1
+            self.candidate = tick
+            if not confirmed:
+                return FUTURE
+        self.newest = tick
+        return None
+
+
+class Rejections:
+    """Rejected messages per key (relative to the swarm, e.g. ``uav/2/cmd``) and reason."""
+
+    __slots__ = ("by_key", "total")
+
+    def __init__(self) -> None:
+        self.by_key: dict[str, dict[str, int]] = {}
+        self.total = 0
+
+    def add(self, key: str, reason: str) -> None:
+        reasons = self.by_key.get(key)
+        if reasons is None:
+            reasons = self.by_key[key] = {}
+        reasons[reason] = reasons.get(reason, 0) + 1
+        self.total += 1
+
+    def merge(self, other: dict[str, dict[str, int]]) -> None:
+        """Add ``other`` (the same shape, e.g. another process's report)."""
+        for key, reasons in other.items():
+            for reason, n in reasons.items():
+                mine = self.by_key.setdefault(key, {})
+                mine[reason] = mine.get(reason, 0) + n
+                self.total += n
+
+
+def combined(*by_keys: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """The sum of several rejection counts (key -> reason -> count), as a new dict."""
+    out = Rejections()
+    for by_key in by_keys:
+        out.merge(by_key)
+    return out.by_key

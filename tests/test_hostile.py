@@ -1,0 +1,137 @@
+"""Hostile input on an open swarm (no ``--secure``): a Zenoh client that is not part of corral
+puts the attacks of issue 10 on the wire of a real ``corral up`` (router, plant, agents).
+
+- a torque command on ``uav/2/cmd`` stamped with tick 10^9 (zero thrust, and hover thrust);
+- the same with NaN thrust and torque;
+- shares with p-bar = 10^9 on ``uav/1/share`` (UAV 2 hears UAV 1).
+
+Every receiver validates (corral.validate), so in lockstep the run equals the undisturbed
+one to 1e-9 (``corral sim``, which lockstep ``corral up`` reproduces exactly), and in
+realtime, under a flood of all three at ten times the control rate, no tick flies on the
+failsafe and the consensus is within 1 cm of an undisturbed realtime run. The summary
+counts what was dropped, per key and reason.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import pytest
+import zenoh
+
+from commands.runner import run
+from corral import keys
+from corral.codec import encode
+from corral.messages import Share, TorqueCommand
+from corral.scenario import load
+from net.session import client_config
+
+from procs import wait_for
+from test_runtime import PAPER, Watcher, up_factory  # noqa: F401  (the fixture)
+
+LOCKSTEP_S = 60.0  # long enough (about 1-2 s of wall time) for the attack to land mid-flight
+REALTIME_S = 15.0
+
+
+def attack_messages(swarm: str, attack: str) -> list[tuple[str, bytes]]:
+    """(key, payload) of one round of ``attack``."""
+    big = 1e9
+    if attack == "future-tick command":
+        return [
+            (keys.cmd(swarm, 2), encode(TorqueCommand(10**9, 0.0, (0.0, 0.0, 0.0)))),
+            (keys.cmd(swarm, 2), encode(TorqueCommand(10**9, 0.3, (0.0, 0.0, 0.0)))),  # plausible thrust
+        ]
+    if attack == "NaN command":
+        return [(keys.cmd(swarm, 2), encode(TorqueCommand(10, math.nan, (math.nan, math.nan, math.nan))))]
+    if attack == "huge shares":
+        return [(keys.share(swarm, 1), encode(Share(10, 0.1, (big, big, big), (big, big, big), 0.0, 0.0)))]
+    raise ValueError(attack)
+
+
+class Attacker:
+    """A foreign client that puts ``messages`` round after round, ``rate_hz`` rounds a
+    second, until :meth:`stop` (the rate is paced on an Event's timeout, not a sleep used
+    to synchronise anything)."""
+
+    def __init__(self, router: str, messages: list[tuple[str, bytes]], rate_hz: float) -> None:
+        self.session = zenoh.open(client_config(router))
+        self.messages, self.period_s = messages, 1.0 / rate_hz
+        self.done = threading.Event()
+        self.rounds = 0
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self.done.is_set():
+            for key, payload in self.messages:
+                self.session.put(key, payload)
+            self.rounds += 1
+            self.done.wait(self.period_s)
+
+    def stop(self) -> None:
+        self.done.set()
+        self.thread.join(5.0)
+        self.session.close()
+
+
+def dropped(summary: dict, key: str) -> int:
+    return sum(summary["rejected"].get(key, {}).values())
+
+
+@pytest.mark.parametrize("attack", ["future-tick command", "NaN command", "huge shares"])
+def test_an_attack_in_lockstep_changes_nothing(up_factory, attack):
+    up = up_factory("--clock", "lockstep", "--duration", str(LOCKSTEP_S))
+    swarm = up.info["swarm"]
+    watch = Watcher(up.info["router"], swarm)
+    try:
+        wait_for(lambda: watch.tick > 5, what="states")
+        attacker = Attacker(up.info["router"], attack_messages(swarm, attack), rate_hz=100.0)
+        try:
+            code, err = up.finish()
+        finally:
+            attacker.stop()
+    finally:
+        watch.close()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    key = keys.relative(swarm, attack_messages(swarm, attack)[0][0])
+    assert dropped(s, key) > 0, s["rejected"]  # the attack landed while the swarm flew
+    assert s["violations"] == 0
+    undisturbed = run(load(PAPER), plant="mujoco", duration_s=LOCKSTEP_S)
+    for uid, uav in undisturbed.uav.items():
+        got = s["uav"][uid]["final_position_m"]
+        assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9, uid
+
+
+def test_a_flood_of_every_attack_in_realtime_changes_nothing(up_factory):
+    calm = up_factory("--clock", "realtime", "--duration", str(REALTIME_S), name="calm")
+    code, err = calm.finish()
+    assert code == 0, err
+    undisturbed = json.loads(calm.summary.read_text())
+
+    up = up_factory("--clock", "realtime", "--duration", str(REALTIME_S), name="flood")
+    swarm = up.info["swarm"]
+    watch = Watcher(up.info["router"], swarm)
+    messages = [m for a in ("future-tick command", "NaN command", "huge shares") for m in attack_messages(swarm, a)]
+    try:
+        wait_for(lambda: watch.tick > 5, what="states")
+        attacker = Attacker(up.info["router"], messages, rate_hz=1000.0)  # 10x the control rate, per key
+        try:
+            code, err = up.finish()
+        finally:
+            attacker.stop()
+    finally:
+        watch.close()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    assert dropped(s, keys.relative(swarm, keys.cmd(swarm, 2))) > 1000, s["rejected"]
+    assert dropped(s, keys.relative(swarm, keys.share(swarm, 1))) > 1000, s["rejected"]
+    assert s["violations"] == 0
+    # no control loop was late: no more ticks on the failsafe than undisturbed (the first
+    # tick flies it, before any command can have come)
+    calm_failsafe = undisturbed["processes"]["plant"]["failsafe_ticks"]
+    assert s["processes"]["plant"]["failsafe_ticks"] <= max(calm_failsafe, 1), calm_failsafe
+    shift = math.dist(s["final_consensus_beta_m"], undisturbed["final_consensus_beta_m"])
+    assert shift < 0.01, (s["final_consensus_beta_m"], undisturbed["final_consensus_beta_m"])
