@@ -1,0 +1,424 @@
+"""Every ``corral`` subcommand refuses a bad argument with one line naming it and exit 2.
+
+A table of bad invocations (most run in-process through :func:`commands.cli.main`, some
+as real ``python -m corral`` processes), the pure validators of :mod:`commands.args` on
+good and bad values, the entry point's last-resort guard (exit 1, or 130 on Ctrl-C) and
+the dashboard's warning when it binds anything but loopback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from commands import args as valid
+from commands import cli
+from dashboard.exposure import exposure_warning, is_loopback
+from net.session import free_port
+
+from conftest import ROOT, TOPOLOGIES
+
+SCENARIO = str(TOPOLOGIES / "paper-sim.toml")
+TIMEOUT_S = 60.0
+EDIT_TIMEOUT_S = 30.0  # corral edit may wait 5 s for a supervisor that does not answer
+
+
+@pytest.fixture
+def places(tmp_path: Path) -> dict[str, str]:
+    """The paths a row's ``{name}`` stands for."""
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a directory")
+    bad_scenario = tmp_path / "bad.toml"
+    bad_scenario.write_text('name = "x"\nnot toml [[[\n')
+    fake_mcap = tmp_path / "fake.mcap"
+    fake_mcap.write_bytes(valid.MCAP_MAGIC)
+    dead_run = tmp_path / "dead-run"  # a run whose router is gone: nothing listens on its port
+    dead_run.mkdir()
+    (dead_run / "run.json").write_text(json.dumps({"router": f"tcp/127.0.0.1:{free_port()}", "swarm": "gone"}))
+    not_json = tmp_path / "not-json"
+    not_json.mkdir()
+    (not_json / "run.json").write_text("{ half")
+    return {
+        "sc": SCENARIO,
+        "tmp": str(tmp_path),
+        "file": str(a_file),
+        "missing": str(tmp_path / "missing.toml"),
+        "bad": str(bad_scenario),
+        "fake_mcap": str(fake_mcap),
+        "dead_run": str(dead_run),
+        "not_json": str(not_json),
+    }
+
+
+IN, SUB = "in-process", "subprocess"
+BAD = [  # (how, argv, the argument's name the error line must carry)
+    # sim: durations, paths, choices
+    (SUB, "sim {sc} --duration nan", "--duration"),
+    (IN, "sim {sc} --duration -5", "--duration"),
+    (IN, "sim {sc} --duration inf", "--duration"),
+    (IN, "sim {sc} --duration 0", "--duration"),
+    (IN, "sim {sc} --duration soon", "--duration"),
+    (IN, "sim {missing}", "SCENARIO"),
+    (IN, "sim {bad}", "SCENARIO"),
+    (IN, "sim {sc} --summary {file}/summary.json", "--summary"),
+    (IN, "sim {sc} --record {tmp}", "--record"),
+    (IN, "sim {sc} --plant bogus", "--plant"),
+    # check: a scenario that does not exist or does not load (also with --json)
+    (SUB, "check {missing}", "SCENARIO"),
+    (IN, "check {bad} --json", "SCENARIO"),
+    # plot: a recording that is not MCAP, an output folder that cannot be made
+    (IN, "plot {sc}", "RECORDING.mcap"),
+    (IN, "plot {tmp}/missing.mcap", "RECORDING.mcap"),
+    (IN, "plot {fake_mcap} --out {file}", "--out"),
+    (IN, "plot {fake_mcap} --out {file}/plots", "--out"),
+    # router: endpoints and swarm ids
+    (SUB, "router --listen foo", "--listen"),
+    (IN, "router --listen tcp/127.0.0.1:70000", "--listen"),
+    (IN, "router --listen http/127.0.0.1:7447", "--listen"),
+    (IN, "router --swarm a/b", "--swarm"),
+    # up: durations, ports, hosts, endpoints, swarm ids, run dirs, scenarios
+    (IN, "up {sc} --duration -1", "--duration"),
+    (IN, "up {sc} --dashboard-port 0", "--dashboard-port"),
+    (IN, "up {sc} --dashboard-port 65536", "--dashboard-port"),
+    (IN, "up {sc} --dashboard-port 80.5", "--dashboard-port"),
+    (IN, ["up", "{sc}", "--dashboard-host", "bad host"], "--dashboard-host"),
+    (IN, "up {sc} --dashboard-host http://example.com", "--dashboard-host"),
+    (IN, "up {sc} --router 127.0.0.1:7447", "--router"),
+    (IN, ["up", "{sc}", "--swarm", ""], "--swarm"),
+    (IN, "up {sc} --swarm x$y", "--swarm"),
+    (IN, "up {sc} --run-dir {file}", "--run-dir"),
+    (IN, "up {sc} --summary {tmp}", "--summary"),
+    (SUB, "up {missing} --headless", "SCENARIO"),
+    # dashboard
+    (IN, "dashboard {sc} --swarm x --port -1", "--port"),
+    (IN, ["dashboard", "{sc}", "--swarm", "x", "--host", ""], "--host"),
+    (IN, "dashboard {sc} --swarm x --host 999.1.1.1", "--host"),
+    (IN, "dashboard {sc} --swarm x --draw-hz nan", "--draw-hz"),
+    (IN, "dashboard {sc} --swarm a#b", "--swarm"),
+    (IN, "dashboard {bad} --swarm x", "SCENARIO"),
+    # agent: ids (negative, not an integer, not in the scenario), endpoints, files
+    (SUB, "agent {sc} --id 9 --swarm x", "--id"),
+    (IN, "agent {sc} --id -1 --swarm x", "--id"),
+    (IN, "agent {sc} --id one --swarm x", "--id"),
+    (IN, "agent {sc} --id 1", "--swarm"),
+    (IN, "agent {sc} --id 1 --swarm x --connect tcp/127.0.0.1:0", "--connect"),
+    (IN, "agent {sc} --id 1 --swarm x --listen tls/[::1:7447", "--listen"),
+    (IN, "agent {sc} --id 1 --swarm x --mode router", "--mode"),
+    (IN, "agent {sc} --id 1 --swarm x --zenoh-config {missing}", "--zenoh-config"),
+    (IN, "agent {sc} --id 1 --swarm x --counts-out {tmp}", "--counts-out"),
+    # plant
+    (IN, "plant {sc} --swarm x --duration nan", "--duration"),
+    (IN, "plant {sc} --swarm x --summary-out {file}/plant.json", "--summary-out"),
+    (IN, "plant {sc} --swarm a?b", "--swarm"),
+    (IN, "plant {missing} --swarm x", "SCENARIO"),
+    # record
+    (IN, "record {sc} --swarm x --out {file}/r.mcap", "--out"),
+    (IN, "record {sc} --swarm x --out {tmp}/r.mcap --connect udp/:7447", "--connect"),
+    (IN, "record {missing} --swarm x --out {tmp}/r.mcap", "SCENARIO"),
+    # edit: run dirs without a run or without a swarm, ids, weights, offsets, transitions
+    (SUB, "edit --run-dir {tmp} pause", "--run-dir"),
+    (SUB, "edit --run-dir {dead_run} pause", "--run-dir"),
+    (IN, "edit --run-dir {tmp}/nope pause", "--run-dir"),
+    (IN, "edit --run-dir {not_json} resume", "--run-dir"),
+    (IN, "edit --run-dir {tmp} add-edge 1 -2", "TO"),
+    (IN, "edit --run-dir {tmp} remove-edge x 2", "FROM"),
+    (IN, "edit --run-dir {tmp} add-edge 1 2 --weight 0", "--weight"),
+    (IN, "edit --run-dir {tmp} set-weight 1 2 nan", "W"),
+    (IN, "edit --run-dir {tmp} offset -3 --none", "ID"),
+    (IN, "edit --run-dir {tmp} offset 1 --constant 0 inf 0", "--constant"),
+    (IN, "edit --run-dir {tmp} offset 1 --circle -1 0 0", "--circle"),
+    (IN, "edit --run-dir {tmp} offset 1 --none --transition -2", "--transition"),
+    (IN, "edit --run-dir {tmp} reset --transition nan", "--transition"),
+    (IN, "edit --run-dir {tmp} frobnicate", "EDIT"),
+    (IN, "fly {sc}", "COMMAND"),
+]
+
+
+def _argv(template: str | list[str], places: dict[str, str]) -> list[str]:
+    words = template.split(" ") if isinstance(template, str) else template
+    return [w.format(**places) for w in words]
+
+
+def _run_in_process(argv: list[str], capsys) -> tuple[int, str, str]:
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _run_process(argv: list[str]) -> tuple[int, str, str]:
+    env = {k: v for k, v in os.environ.items() if k != cli.DEBUG_ENV}
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", *argv],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=EDIT_TIMEOUT_S if argv[0] == "edit" else TIMEOUT_S,
+    )
+    return done.returncode, done.stdout, done.stderr
+
+
+def test_the_table_covers_every_subcommand_and_enough_processes():
+    commands = {(row[1].split(" ") if isinstance(row[1], str) else row[1])[0] for row in BAD}
+    subcommands = set(cli.parser()._subparsers._group_actions[0].choices)
+    assert subcommands <= commands, subcommands - commands
+    assert len(BAD) >= 30 and sum(row[0] == SUB for row in BAD) >= 5
+
+
+@pytest.mark.parametrize(("how", "template", "name"), BAD, ids=[f"{r[0]}: {r[1]}" for r in BAD])
+def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, places, capsys):
+    argv = _argv(template, places)
+    code, out, err = _run_in_process(argv, capsys) if how == IN else _run_process(argv)
+    assert "Traceback" not in out + err, err
+    assert code == cli.EXIT_BAD_INPUT, (code, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err  # the error and nothing else: no usage text, no warning
+    errors = [line for line in lines if "error:" in line]
+    assert len(errors) == 1, err
+    assert errors[0].startswith(f"corral {argv[0]}") or argv[0] == "fly", errors[0]
+    assert f"argument {name}" in errors[0] or f"arguments are required: {name}" in errors[0], errors[0]
+
+
+def test_corral_edit_says_no_supervisor_answered_naming_the_run_dir(places):
+    code, _out, err = _run_process(_argv("edit --run-dir {dead_run} pause", places))
+    assert code == 2 and "argument --run-dir: no supervisor answered" in err, err
+
+
+def test_corral_edit_with_a_router_but_no_supervisor_waits_then_says_so(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen(
+        [sys.executable, "-m", "corral", "router", "--listen", endpoint, "--swarm", "nobody"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        ready = threading.Event()
+        threading.Thread(target=lambda: (router.stdout.readline(), ready.set()), daemon=True).start()
+        assert ready.wait(TIMEOUT_S), "the router did not say it was listening"
+        (tmp_path / "run.json").write_text(json.dumps({"router": endpoint, "swarm": "nobody"}))
+        code, out, err = _run_process(["edit", "--run-dir", str(tmp_path), "pause"])
+    finally:
+        router.kill()
+        router.wait(TIMEOUT_S)
+    assert "Traceback" not in out + err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "corral edit: error: argument --run-dir: no supervisor answered: swarm nobody" in err, err
+
+
+def test_the_good_values_still_parse():
+    args = cli.parser().parse_args(["sim", SCENARIO, "--duration", "2.5", "--summary", "-"])
+    assert args.duration == 2.5 and str(args.summary) == "-"
+    args = cli.parser().parse_args(["router"])
+    assert args.listen == "tcp/127.0.0.1:7447" and args.swarm is None
+    args = cli.parser().parse_args(["edit", "--run-dir", str(ROOT), "offset", "0", "--circle", "0.5", "-0.3", "1"])
+    assert args.uav_id == 0 and args.circle == [0.5, -0.3, 1.0] and args.transition == 2.0
+
+
+# -- the pure validators -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("check", "good", "bad"),
+    [
+        (valid.positive_number, {"1": 1.0, "0.002": 0.002, "1e3": 1000.0}, ["0", "-5", "nan", "inf", "-inf", "", "x"]),
+        (valid.finite_number, {"-2.5": -2.5, "0": 0.0}, ["nan", "inf", "", "one"]),
+        (valid.non_negative_number, {"0": 0.0, "3": 3.0}, ["-0.1", "nan", "inf"]),
+        (valid.uav_id, {"0": 0, "17": 17}, ["-1", "1.5", "", "one"]),
+        (valid.port, {"1": 1, "8080": 8080, "65535": 65535}, ["0", "-1", "65536", "80.5", "", "http"]),
+        (
+            valid.host,
+            {h: h for h in ("127.0.0.1", "0.0.0.0", "::1", "::", "localhost", "a-b.example.com", "fe80::1")},
+            ["", " ", "bad host", "999.1.1.1", "http://x", "host:8080", "-a.b", "a..b", "[::1]"],
+        ),
+        (
+            valid.endpoint,
+            {e: e for e in ("tcp/127.0.0.1:7447", "udp/localhost:1", "tls/[::1]:65535", "tcp/router.lan:7447")},
+            [
+                "127.0.0.1:7447",
+                "tcp/127.0.0.1",
+                "tcp/127.0.0.1:0",
+                "tcp/127.0.0.1:70000",
+                "quic/127.0.0.1:7447",
+                "tcp/::1:7447",
+                "tcp/:7447",
+                "tcp/127.0.0.1:7447/x",
+                "http://127.0.0.1:7447",
+                "",
+            ],
+        ),
+        (valid.listen_endpoint, {"tcp/127.0.0.1:0": "tcp/127.0.0.1:0"}, ["tcp/127.0.0.1:-1", "tcp/0.0.0.0"]),
+        (
+            valid.swarm_id,
+            {s: s for s in ("paper-sim-3fa2c1", "a_b.c", "X9")},
+            ["", "a/b", "a*", "a$b", "a?b", "a#b", "a b", "é"],
+        ),
+    ],
+    ids=lambda v: getattr(v, "__name__", ""),
+)
+def test_a_validator_takes_the_good_and_refuses_the_bad(check, good, bad):
+    for text, value in good.items():
+        assert check(text) == value
+    for text in bad:
+        with pytest.raises(argparse.ArgumentTypeError) as info:
+            check(text)
+        assert repr(text) in str(info.value), str(info.value)  # says what it got
+
+
+def test_the_default_swarm_id_of_any_scenario_name_is_valid():
+    assert valid.swarm_id_of("paper-sim", "3fa2c1") == "paper-sim-3fa2c1"
+    assert valid.swarm_id_of("my swarm/1 *é", "ab") == "my-swarm-1----ab"
+
+
+def test_the_path_validators(tmp_path):
+    a_file = tmp_path / "f"
+    a_file.write_bytes(valid.MCAP_MAGIC + b"rest")
+    other = tmp_path / "g.mcap"
+    other.write_bytes(b"PK\x03\x04 not mcap")
+    assert valid.existing_file(str(a_file)) == a_file and valid.mcap_file(str(a_file)) == a_file
+    assert valid.existing_dir(str(tmp_path)) == tmp_path
+    assert valid.output_dir(str(tmp_path / "new" / "deeper")) == tmp_path / "new" / "deeper"
+    assert valid.output_file(str(tmp_path / "new" / "s.json")) == tmp_path / "new" / "s.json"
+    assert valid.output_file(str(a_file)) == a_file  # overwriting a file is fine
+    assert str(valid.summary_file("-")) == "-"
+    assert not (tmp_path / "new").exists()  # the checks create nothing
+    for check, text in [
+        (valid.existing_file, tmp_path / "nope"),
+        (valid.existing_file, tmp_path),
+        (valid.existing_dir, a_file),
+        (valid.existing_dir, tmp_path / "nope"),
+        (valid.mcap_file, other),
+        (valid.output_dir, a_file),
+        (valid.output_dir, a_file / "sub"),
+        (valid.output_dir, ""),
+        (valid.output_file, tmp_path),
+        (valid.output_file, a_file / "x.json"),
+        (valid.output_file, ""),
+        (valid.summary_file, a_file / "deeper" / "x.json"),
+    ]:
+        with pytest.raises(argparse.ArgumentTypeError):
+            check(str(text))
+
+
+# -- the last-resort guard of the entry point ---------------------------------------------------
+
+
+def _raise(exc: BaseException):
+    def command(args) -> int:
+        raise exc
+
+    return command
+
+
+def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch, capsys):
+    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("the disk\nmore lines")))
+    code, out, err = _run_in_process(["check", SCENARIO], capsys)
+    assert code == 1
+    assert err == "corral check: error: RuntimeError: the disk (set CORRAL_DEBUG=1 for the traceback)\n"
+
+
+def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):
+    monkeypatch.setattr(cli, "_check", _raise(KeyboardInterrupt()))
+    assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "")
+
+
+def test_corral_debug_shows_the_traceback(monkeypatch):
+    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("boom")))
+    monkeypatch.setenv(cli.DEBUG_ENV, "1")
+    with pytest.raises(RuntimeError, match="boom"):
+        cli.main(["check", SCENARIO])
+
+
+BOOM = (
+    "import sys\nfrom commands import cli\n"
+    "def boom(args):\n    raise ZeroDivisionError('deliberately')\n"
+    "cli._check = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
+)
+
+
+@pytest.mark.parametrize("debug", [False, True])
+def test_the_guard_in_a_real_process(debug):
+    env = {k: v for k, v in os.environ.items() if k != cli.DEBUG_ENV}
+    if debug:
+        env[cli.DEBUG_ENV] = "1"
+    done = subprocess.run(
+        [sys.executable, "-c", BOOM, SCENARIO], cwd=ROOT, env=env, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
+    assert done.returncode == 1
+    if debug:
+        assert "Traceback" in done.stderr and "ZeroDivisionError: deliberately" in done.stderr
+    else:
+        assert done.stderr == (
+            "corral check: error: ZeroDivisionError: deliberately (set CORRAL_DEBUG=1 for the traceback)\n"
+        )
+
+
+# -- the dashboard binds loopback; anywhere else it warns -----------------------------------------
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "127.0.0.53", "localhost", "LOCALHOST", "::1"])
+def test_loopback_needs_no_warning(host):
+    assert is_loopback(host) and exposure_warning(host) is None
+
+
+@pytest.mark.parametrize("host", ["0.0.0.0", "::", "192.168.1.5", "10.0.0.1", "corral.example.com"])
+def test_any_other_address_warns_that_anyone_can_edit_the_swarm(host):
+    warning = exposure_warning(host)
+    assert not is_loopback(host) and warning is not None and "\n" not in warning
+    assert warning.startswith("corral dashboard: warning: ") and host in warning
+    assert "anyone who can reach" in warning and "edit the swarm" in warning
+
+
+def test_the_dashboard_defaults_to_loopback():
+    assert cli.parser().parse_args(["dashboard", SCENARIO, "--swarm", "x"]).host == "127.0.0.1"
+    assert cli.parser().parse_args(["up", SCENARIO]).dashboard_host == "127.0.0.1"
+
+
+@pytest.mark.parametrize(
+    ("flags", "warned"),
+    [([], False), (["--dashboard-host", "0.0.0.0"], True), (["--dashboard-host", "0.0.0.0", "--headless"], False)],
+)
+def test_corral_up_warns_before_it_starts_a_dashboard_off_loopback(flags, warned, monkeypatch, capsys):
+    import commands.supervisor
+
+    seen = {}
+    monkeypatch.setattr(commands.supervisor, "main", lambda path, **kw: seen.update(kw) or 0)
+    code, _out, err = _run_in_process(["up", SCENARIO, *flags], capsys)
+    assert code == 0 and seen["dashboard_host"] == (flags[1] if flags else "127.0.0.1")
+    assert seen["swarm"].startswith("paper-sim-") and valid.swarm_id(seen["swarm"])
+    expected = exposure_warning("0.0.0.0", prog="corral up") + "\n" if warned else ""
+    assert err == expected
+
+
+# The real dashboard process up to the bind: zenoh.open is replaced by an exit, so nothing
+# listens and no packet leaves; the warning comes before it.
+DASHBOARD = (
+    "import sys, zenoh\nfrom commands import cli\n"
+    "def stop(conf):\n    sys.exit(3)\n"
+    "zenoh.open = stop\nsys.exit(cli.main(['dashboard', sys.argv[1], '--swarm', 'x', *sys.argv[2:]]))\n"
+)
+
+
+@pytest.mark.parametrize(("host", "warned"), [("0.0.0.0", True), ("127.0.0.1", False)])
+def test_the_dashboard_process_warns_when_bound_off_loopback(host, warned):
+    done = subprocess.run(
+        [sys.executable, "-c", DASHBOARD, SCENARIO, "--host", host],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert done.returncode == 3, done.stderr
+    warnings = [line for line in done.stderr.splitlines() if "warning:" in line]
+    assert warnings == ([exposure_warning(host)] if warned else []), done.stderr
