@@ -83,7 +83,7 @@ class AgentProtocol:
         self.ids = tuple(view.ids)
         self.rejected = Rejections()
         self.state_key = keys.uav(self.uav_id, "state")
-        self.state_gate = TickGate()
+        self.state_gate = TickGate(resync=True)
         self.newest_state: Optional[State] = None
         self.share_gates: dict[int, TickGate] = {}  # j -> its ticks
         self.last_share: dict[int, Share] = {}  # j -> the newest share taken
@@ -105,7 +105,7 @@ class AgentProtocol:
     def on_state(self, state: State, now_s: float = 0.0) -> bool:
         """Take the state of a tick; False if it is parked (call :meth:`unpark`). A state
         that is not valid is counted and dropped (True: nothing to do)."""
-        reason = check_state(state)
+        reason = check_state(state, self.limits)
         if reason is None:
             newest = self.newest_state
             if newest is not None and state.tick == newest.tick:

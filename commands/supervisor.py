@@ -42,7 +42,7 @@ import zenoh
 from commands.runner import write_summary
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
-from corral.config import Refused, apply_edit, initial_config
+from corral.config import Refused, apply_edit, check_offset_edit, initial_config
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, load
@@ -50,6 +50,7 @@ from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
 from net.plant_states import ask_states
 from net.receive import Counts
+from net.secure import ACL_FILE, USERS_FILE, credential_path, write_secrets
 from net.session import DEFAULT_ENDPOINT, client_config, free_port
 
 GRACE_S = 5.0
@@ -111,6 +112,9 @@ class Supervisor:
         dashboard_host: str = "127.0.0.1",
         dashboard_port: int = 8080,
         links: str = "auto",
+        secure: bool = False,
+        tls: bool = False,
+        tls_hosts: tuple[str, ...] = (),
     ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path)
@@ -135,6 +139,15 @@ class Supervisor:
         self._next_status = 0.0
         self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
         self.routed = links == "routed" or (links == "auto" and len(self.scenario.uav) > PEER_MAX_UAVS)
+        self.secure, self.tls = secure or tls, tls
+        if self.secure:  # every process a client of the router, so its ACL sees every message
+            self.routed = True
+            write_secrets(self.run_dir, self.swarm, self.scenario.ids)
+        if tls:
+            from commands.certs import make_certs
+
+            self.certs = make_certs(self.run_dir / "certs", tls_hosts)
+            self.router = "tls/" + self.router.partition("/")[2]
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
         self._shut_down = False
@@ -148,12 +161,38 @@ class Supervisor:
         self.children.append(child)
         return child
 
+    def secure_args(self, role: str, ident: Any) -> list[str]:
+        """The flags of a child's credential file and CA in secure mode (paths, no secret)."""
+        if not self.secure:
+            return []
+        out = ["--credentials", str(credential_path(self.run_dir, role, ident))]
+        return out + (["--tls-ca", str(self.certs["ca.pem"])] if self.tls else [])
+
+    def session_config(self) -> zenoh.Config:
+        """The supervisor's own client session (its credentials in secure mode)."""
+        if not self.secure:
+            return client_config(self.router)
+        ca = self.certs["ca.pem"] if self.tls else None
+        return client_config(self.router, credentials=credential_path(self.run_dir, "supervisor", 0), tls_ca=ca)
+
+    def _router_args(self) -> list[str]:
+        if not self.secure:
+            return []
+        out = ["--users", str(self.run_dir / USERS_FILE), "--acl", str(self.run_dir / ACL_FILE)]
+        return out + (
+            ["--tls-cert", str(self.certs["router.pem"]), "--tls-key", str(self.certs["router-key.pem"])]
+            if self.tls
+            else []
+        )
+
     def start_router(self, attempts: int = ROUTER_ATTEMPTS) -> None:
         """Start our router on ``self.router``. Another ``corral up`` starting at the same
         moment may take the port between our check and the router's bind: then the router
         exits without its ready line, and we try again on a free port."""
         for _ in range(attempts):
-            router = self._start("router", 0, "router", "--listen", self.router, "--swarm", self.swarm)
+            router = self._start(
+                "router", 0, "router", "--listen", self.router, "--swarm", self.swarm, *self._router_args()
+            )
             line: list[bytes] = []
             ready = threading.Event()
             threading.Thread(target=_read_line, args=(router.proc.stdout, line, ready), daemon=True).start()
@@ -169,6 +208,8 @@ class Supervisor:
                 flush=True,
             )
             self.router = free_endpoint("tcp/127.0.0.1:0")
+            if self.tls:
+                self.router = "tls/" + self.router.partition("/")[2]
         raise RuntimeError(f"the router did not start after {attempts} attempts (last: {self.router})")
 
     def start_all(self, session: zenoh.Session) -> None:
@@ -183,19 +224,22 @@ class Supervisor:
             self._start_dashboard(scen)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
-            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *common, "--counts-out", counts)
+            own = self.secure_args("agent", u.id)
+            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *common, *own, "--counts-out", counts)
         if self.record is not None:
             net = ["--connect", self.router, "--swarm", self.swarm]
-            self._start("recorder", 0, "record", scen, *net, "--out", str(self.record))
+            self._start(
+                "recorder", 0, "record", scen, *net, *self.secure_args("recorder", 0), "--out", str(self.record)
+            )
         end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
-        self.plant = self._start("plant", 0, "plant", scen, *common, *end)
+        self.plant = self._start("plant", 0, "plant", scen, *common, *self.secure_args("plant", 0), *end)
         self.write_run_json()
 
     # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
     def _start_dashboard(self, scen: str) -> None:
         net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
         page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
-        child = self._start("dashboard", 0, "dashboard", scen, *net, *page)
+        child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
 
         def read_url() -> None:
             for line in child.proc.stdout:
@@ -222,6 +266,9 @@ class Supervisor:
             "recording": str(self.record) if self.record else None,
             "failures": self.failures,
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
+            "secure": self.secure,
+            "tls_ca": str(self.certs["ca.pem"]) if self.tls else None,
+            "edit_credentials": str(credential_path(self.run_dir, "edit", 0)) if self.secure else None,
         }
         tmp = self.run_dir / "run.json.tmp"  # write then rename: readers never see half a file
         tmp.write_text(json.dumps(info, indent=2))
@@ -285,6 +332,10 @@ class Supervisor:
                 self.run_pub.put(encode(RunControl(paused)))
                 return EditReply(True, "paused" if paused else "resumed", self.config.version)
             case SetOffset():
+                try:  # (before asking the plant for positions: a bad request costs no query)
+                    check_offset_edit(edit, set(self.scenario.ids))
+                except Refused as exc:
+                    return EditReply(False, str(exc), self.config.version)
                 self._refresh_positions()
         with self.lock:
             try:
@@ -418,6 +469,9 @@ def main(
     dashboard_host: str = "127.0.0.1",
     dashboard_port: int = 8080,
     links: str = "auto",
+    secure: bool = False,
+    tls: bool = False,
+    tls_hosts: tuple[str, ...] = (),
 ) -> int:
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
     sup = Supervisor(
@@ -432,6 +486,9 @@ def main(
         dashboard_host=dashboard_host,
         dashboard_port=dashboard_port,
         links=links,
+        secure=secure,
+        tls=tls,
+        tls_hosts=tls_hosts,
     )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())
@@ -439,7 +496,7 @@ def main(
     try:
         if sup.own_router:
             sup.start_router()
-        with zenoh.open(client_config(sup.router)) as session:
+        with zenoh.open(sup.session_config()) as session:
             try:
                 sup.start_all(session)
                 print(

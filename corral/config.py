@@ -93,14 +93,12 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
                 _check_weight(e.weight)
                 edges[e.from_id, e.to_id] = e.weight
         case SetOffset():
-            if not (math.isfinite(edit.transition_s) and edit.transition_s > 0.0):
-                raise Refused(f"transition_s must be a finite number > 0, got {edit.transition_s}")
+            check_offset_edit(edit, known)
             for uid, new in edit.offsets.items():
-                if uid not in known:
-                    raise Refused(f"unknown UAV id {uid}")
                 _check_offset_in_box(uid, new, scenario.box, positions_m[uid], t_s)
                 offsets[uid] = OffsetTransition(_settled(offsets.get(uid)), new, edit.transition_s)
         case Reset():
+            _check_transition(edit.transition_s)
             start = initial_config(scenario)
             return Config(
                 version=config.version + 1,
@@ -131,6 +129,26 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
 def _settled(offset: ConfigOffset) -> Optional[Offset]:
     """The plain offset a config offset ends at (a transition's new one)."""
     return settled(offset_for_time(offset, 0.0), math.inf)
+
+
+def check_offset_edit(edit: SetOffset, known: set[int]) -> None:
+    """What a :class:`SetOffset` must be before anything is looked up for it: UAVs of the
+    scenario, finite numbers, a transition of finite positive length (else :class:`Refused`)."""
+    _check_transition(edit.transition_s)
+    for uid, new in edit.offsets.items():
+        if uid not in known:
+            raise Refused(f"unknown UAV id {uid}")
+        if isinstance(new, CircleOffset):
+            numbers = (*new.center, new.radius, new.rate, new.phase)
+        else:
+            numbers = () if new is None else new.value
+        if not all(map(math.isfinite, numbers)):
+            raise Refused(f"UAV {uid}: offset is not finite")
+
+
+def _check_transition(transition_s: float) -> None:
+    if not (math.isfinite(transition_s) and transition_s > 0.0):
+        raise Refused(f"transition_s must be a finite number > 0, got {transition_s}")
 
 
 def _check_pair(from_id: int, to_id: int, known: set[int]) -> None:

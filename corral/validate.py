@@ -77,6 +77,7 @@ class Limits(NamedTuple):
     thrust_max_n: float
     torque_max_n_m: tuple[float, float, float]
     mode: str  # "torque" or "attitude": the commands the plant takes
+    period_s: float  # the control period: a tick's time is tick * period_s (to rounding)
 
 
 def limits_of(scenario: Scenario) -> Limits:
@@ -99,6 +100,7 @@ def limits_of(scenario: Scenario) -> Limits:
         thrust_max_n=veh.max_thrust_n,
         torque_max_n_m=(roll_pitch, roll_pitch, TORQUE_MARGIN * veh.yaw_torque_per_thrust_m * veh.max_thrust_n),
         mode=scenario.control.mode,
+        period_s=scenario.control_period_s,
     )
 
 
@@ -111,7 +113,7 @@ def check_share(share: Share, limits: Limits) -> Optional[str]:
     (px, py, pz), (vx, vy, vz) = share.pbar, share.pbar_dot
     if not _finite(share.t_s, px, py, pz, vx, vy, vz, share.yaw_rad, share.yaw_rate_rad_s):
         return NON_FINITE
-    if share.tick < 0 or share.t_s < 0.0:
+    if share.tick < 0 or not _on_time(share.tick, share.t_s, limits.period_s):
         return IMPLAUSIBLE
     for p, v, p_max, width in zip(share.pbar, share.pbar_dot, limits.pbar_max, limits.widths_m):
         if not -p_max <= p <= p_max:
@@ -153,8 +155,13 @@ def check_command(command: Command, limits: Limits) -> Optional[str]:
     return None
 
 
-def check_state(state: State) -> Optional[str]:
-    """The plant's state of one UAV: finite, a unit quaternion, sane tick and version."""
+def _on_time(tick: int, t_s: float, period_s: float) -> bool:
+    """``t_s`` is tick ``tick``'s time (within half a period: the plant's clock sums steps)."""
+    return abs(t_s - tick * period_s) <= 0.5 * period_s
+
+
+def check_state(state: State, limits: Limits) -> Optional[str]:
+    """The plant's state of one UAV: finite, a unit quaternion, sane tick, time and version."""
     (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r) = (
         state.pos_world_m,
         state.vel_world_m_s,
@@ -163,7 +170,7 @@ def check_state(state: State) -> Optional[str]:
     )
     if not _finite(state.t_s, x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r):
         return NON_FINITE
-    if state.tick < 0 or state.t_s < 0.0 or state.config_version < 0:
+    if state.tick < 0 or state.config_version < 0 or not _on_time(state.tick, state.t_s, limits.period_s):
         return IMPLAUSIBLE
     if abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) > 1e-6:
         return IMPLAUSIBLE
@@ -220,25 +227,28 @@ def check_status(status: Status) -> Optional[str]:
 
 class TickGate:
     """Ticks of one sender, in order: :meth:`admit` says whether tick ``tick`` may be
-    taken given the receiver's reference tick (``None``: no window, only order)."""
+    taken given the receiver's window. ``resync``: a tick beyond the window is taken once
+    the next one follows it (a plant's clock seen by an agent that stalled); without it,
+    never (a command beyond what the plant published)."""
 
-    __slots__ = ("newest", "candidate")
+    __slots__ = ("newest", "candidate", "resync")
 
-    def __init__(self) -> None:
+    def __init__(self, *, resync: bool = False) -> None:
         self.newest = -1  # the newest tick taken
         self.candidate = -2  # a tick beyond the window, taken if the next one follows it
+        self.resync = resync
 
     def admit(self, tick: int, low: int, high: Optional[int]) -> Optional[str]:
         """None (take ``tick``, which may equal the newest: a re-send) or the reason.
         Ticks in [``low``, ``high``] are taken; below ``low`` are stale; above ``high``
-        (if given) are future, unless ``tick`` follows the previous future tick, i.e. the
-        sender's clock really jumped (a state after a long stall)."""
+        (if given) are future, unless ``resync`` and ``tick`` follows the previous future
+        tick, i.e. the sender's clock really jumped."""
         if tick < self.newest:
             return OUT_OF_ORDER
         if tick < low:
             return STALE
         if high is not None and tick > high:
-            confirmed = tick == self.candidate + 1
+            confirmed = self.resync and tick == self.candidate + 1
             self.candidate = tick
             if not confirmed:
                 return FUTURE

@@ -38,7 +38,7 @@ from corral.metrics import margin, spread
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
 from corral.swarm import SwarmView
-from corral.validate import Rejections, check_config, check_state, check_status
+from corral.validate import Rejections, check_config, check_state, check_status, limits_of
 from dashboard.scene import EdgeState, Trail, edge_state
 
 Vec3 = tuple[float, float, float]
@@ -109,6 +109,7 @@ class DashboardModel:
         self._seen: set[tuple[str, str]] = {("supervisor", "0"), ("plant", "0")} | {("agent", str(i)) for i in self.ids}
         self._statuses: dict[tuple[str, str], tuple[Status, float]] = {}
         self.rejected = Rejections()  # messages that decoded but are not valid (corral.validate)
+        self.limits = limits_of(scenario)
         self._trails = {i: Trail(trail_s) for i in self.ids}
         self._history: deque[tuple[float, ...]] = deque(maxlen=max(2, round(history_s / sample_dt_s)))
         self._history_revision = 0
@@ -120,7 +121,7 @@ class DashboardModel:
         with self._lock:
             if uav_id not in self._trails:
                 return
-            if (reason := check_state(state)) is not None:
+            if (reason := check_state(state, self.limits)) is not None:
                 self.rejected.add(keys.uav(uav_id, "state"), reason)
                 return
             if self._latest and state.t_s < max(s.t_s for s in self._latest.values()) - 1.0:

@@ -1,16 +1,32 @@
-"""Shared fixtures: paths and a scenario from inline TOML."""
+"""Shared fixtures: paths, a scenario from inline TOML, ``corral up`` as a child process
+(:class:`Up`, the ``up_factory`` fixture) and a Zenoh client that watches a swarm (:class:`Watcher`)."""
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
 from pathlib import Path
 
 import pytest
+import zenoh
 
-from corral.scenario import Scenario, decode
+from corral import keys
+from corral.codec import decoder
+from corral.messages import State
+from corral.scenario import Scenario, decode, load
+from corral.validate import check_state, limits_of
+from net.session import client_config
+
+from procs import TIMEOUT_S, pid_alive, wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
 TOPOLOGIES = ROOT / "topologies"
 SCENARIO_FILES = sorted(TOPOLOGIES.glob("*.toml"))
+PAPER = TOPOLOGIES / "paper-sim.toml"
 
 
 @pytest.fixture
@@ -19,3 +35,107 @@ def make_scenario():
         return decode(text, source="inline.toml")
 
     return make
+
+
+class Up:
+    """A ``corral up`` child process with its run directory."""
+
+    def __init__(self, tmp: Path, *args: str, scenario: Path = PAPER) -> None:
+        self.run_dir = tmp / "run"
+        self.summary = tmp / "summary.json"
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "corral",
+                "up",
+                str(scenario),
+                "--headless",
+                "--run-dir",
+                str(self.run_dir),
+                "--summary",
+                str(self.summary),
+                *args,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        wait_for(lambda: (self.run_dir / "run.json").exists(), what="run.json")
+        self.info = json.loads((self.run_dir / "run.json").read_text())
+
+    def pids(self) -> list[int]:
+        return [p["pid"] for p in self.info["processes"]]
+
+    def finish(self, timeout_s: float = 120.0) -> tuple[int, str]:
+        _, err = self.proc.communicate(timeout=timeout_s)
+        return self.proc.returncode, err
+
+    def interrupt(self) -> tuple[int, str]:
+        self.proc.send_signal(signal.SIGINT)
+        return self.finish(TIMEOUT_S)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        for pid in self.pids():
+            if pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def up_factory(tmp_path):
+    started: list[Up] = []
+
+    def start(*args: str, scenario: Path = PAPER, name: str = "a") -> Up:
+        d = tmp_path / name
+        d.mkdir()
+        u = Up(d, *args, scenario=scenario)
+        started.append(u)
+        return u
+
+    yield start
+    for u in started:
+        u.kill()
+
+
+class Watcher:
+    """A Zenoh client that is not part of corral: liveliness and states of one swarm."""
+
+    def __init__(self, router: str, swarm: str, scenario: Path = PAPER) -> None:
+        self.swarm = swarm
+        self.limits = limits_of(load(scenario))
+        self.session = zenoh.open(client_config(router))
+        self.lock = threading.Lock()
+        self.tokens: set[str] = set()
+        self.tick = -1
+        self.decode_state = decoder(State)
+        self.session.liveliness().declare_subscriber(f"{keys.prefix(swarm)}/**", self._on_token, history=True)
+        self.session.declare_subscriber(keys.state(swarm, 1), self._on_state)
+
+    def _on_token(self, sample) -> None:
+        name = keys.relative(self.swarm, str(sample.key_expr))
+        with self.lock:
+            (self.tokens.add if sample.kind == zenoh.SampleKind.PUT else self.tokens.discard)(name)
+
+    def _on_state(self, sample) -> None:
+        """The plant's tick: from states that are valid and at most 2 ahead (the plant steps
+        by one; a fuzzer on the same key must not move it)."""
+        state = self.decode_state(sample.payload.to_bytes())
+        if type(state) is not State or check_state(state, self.limits) is not None:
+            return
+        with self.lock:
+            if self.tick < state.tick <= self.tick + 2 or self.tick < 0:
+                self.tick = state.tick
+
+    def wires(self) -> set[tuple[int, int]]:
+        with self.lock:
+            return {w for t in self.tokens if (w := keys.parse_wire(t)) is not None}
+
+    def has(self, token: str) -> bool:
+        with self.lock:
+            return token in self.tokens
+
+    def close(self) -> None:
+        self.session.close()

@@ -28,8 +28,8 @@ from corral.messages import Share, TorqueCommand
 from corral.scenario import load
 from net.session import client_config
 
+from conftest import PAPER, Watcher
 from procs import wait_for
-from test_runtime import PAPER, Watcher, up_factory  # noqa: F401  (the fixture)
 
 LOCKSTEP_S = 60.0  # long enough (about 1-2 s of wall time) for the attack to land mid-flight
 REALTIME_S = 15.0

@@ -101,8 +101,9 @@ def test_shares_kept_per_neighbour_are_bounded():
     a = Agent(2)
     own, share = states(0)[1], share_of(1)
     for tick in range(3 * KEEP_TICKS):
-        a.p.on_state(msgspec.structs.replace(own, tick=tick))  # shares are taken near the own tick
-        a.p.on_share(1, msgspec.structs.replace(share, tick=tick))
+        t_s = tick * PAPER.control_period_s
+        a.p.on_state(msgspec.structs.replace(own, tick=tick, t_s=t_s))  # shares are taken near the own tick
+        a.p.on_share(1, msgspec.structs.replace(share, tick=tick, t_s=t_s))
     assert len(a.p.shares[1]) == KEEP_TICKS and min(a.p.shares[1]) == 2 * KEEP_TICKS
     assert a.p.shares_from[1] == [3 * KEEP_TICKS, 3 * KEEP_TICKS - 1]
 
