@@ -40,9 +40,12 @@ import os
 import socket
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal, Optional
 
 import zenoh
+
+from net.secure import with_credentials, with_tls_ca
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
@@ -75,9 +78,14 @@ def session_config(
     return conf
 
 
-def client_config(router: str) -> zenoh.Config:
-    """A client session that reaches everything through ``router`` (an endpoint string)."""
-    return session_config(mode="client", connect=[router])
+def client_config(
+    router: str, *, credentials: Optional[str | Path] = None, tls_ca: Optional[str | Path] = None
+) -> zenoh.Config:
+    """A client session that reaches everything through ``router`` (an endpoint string);
+    in secure mode with the user of credential file ``credentials`` and, on a ``tls/``
+    endpoint, trusting the CA certificate ``tls_ca`` (:mod:`net.secure`)."""
+    conf = session_config(mode="client", connect=[router])
+    return with_tls_ca(with_credentials(conf, credentials), tls_ca)
 
 
 Mode = Literal["peer", "client"]
@@ -91,13 +99,22 @@ class ZenohOptions:
     listen: tuple[str, ...] = ()  # endpoints to listen on (a peer: default, an ephemeral port)
     mode: Optional[Mode] = None  # None: the process's own default (loop: peer, tools: client)
     config_file: Optional[str] = None  # a Zenoh JSON5 config file to start from
+    credentials: Optional[str] = None  # secure mode: a credential file {"user", "password"}
+    tls_ca: Optional[str] = None  # the CA certificate (PEM) that signed the router's, for tls/ links
 
 
 def zenoh_config(options: ZenohOptions, *, default_mode: Mode = "client") -> zenoh.Config:
     """The ``zenoh.Config`` of ``options``; ``default_mode`` where ``--mode`` was not given.
 
     A peer without ``--listen`` listens on an ephemeral port of its first connect
-    endpoint's host, so peers on one machine link over loopback."""
+    endpoint's host, so peers on one machine link over loopback. With ``credentials``
+    (secure mode) the default is a client: a listening peer would take links that the
+    router's access control never sees (docs/security.md)."""
+    conf = _zenoh_config(options, default_mode="client" if options.credentials else default_mode)
+    return with_tls_ca(with_credentials(conf, options.credentials), options.tls_ca)
+
+
+def _zenoh_config(options: ZenohOptions, *, default_mode: Mode) -> zenoh.Config:
     mode = options.mode or default_mode
     if options.config_file is None:
         if mode == "peer":
