@@ -3,17 +3,20 @@
     corral check SCENARIO [--json]
     corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
     corral plot RECORDING.mcap [--out DIR]
-    corral router [--listen tcp/127.0.0.1:7447] [--swarm ID]
+    corral router [--listen tcp/127.0.0.1:7447] [--swarm ID] [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
-              [--dashboard-host 127.0.0.1] [--dashboard-port 8080]
+              [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--secure [--tls]]
+    corral certs --out DIR [--host H ...]
+    corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset ...
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
 
 ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.session`):
 ``--connect EP`` (repeatable; ``--router EP`` is the same), ``--listen EP`` (repeatable),
-``--mode peer|client``, ``--zenoh-config FILE``.
+``--mode peer|client``, ``--zenoh-config FILE``; secure mode (docs/security.md):
+``--credentials FILE`` (this process's user and password), ``--tls-ca FILE``.
 
 Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
 1 a failure while running (``corral up``: a process failed; ``corral edit``: the edit was
@@ -154,7 +157,33 @@ def _plot(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     from commands.router import main as router_main
 
-    return router_main(listen=args.listen, swarm=args.swarm)
+    def path(value: Optional[Path]) -> Optional[str]:
+        return None if value is None else str(value)
+
+    return router_main(
+        listen=args.listen,
+        swarm=args.swarm,
+        users=path(args.users),
+        acl=path(args.acl),
+        tls_cert=path(args.tls_cert),
+        tls_key=path(args.tls_key),
+    )
+
+
+def _certs(args: argparse.Namespace) -> int:
+    from commands.certs import make_certs
+
+    for path in make_certs(args.out, args.host or (), days=args.days).values():
+        print(path)
+    return 0
+
+
+def _credentials(args: argparse.Namespace) -> int:
+    from net.secure import write_secrets
+
+    write_secrets(args.out, args.swarm, _load(args).ids)
+    print(args.out)
+    return 0
 
 
 def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
@@ -165,8 +194,12 @@ def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
     if loop:
         use_loop_runtime()
     connect = tuple(args.connect) if args.connect else () if args.zenoh_config else (DEFAULT_ENDPOINT,)
+    secure = {
+        "credentials": None if args.credentials is None else str(args.credentials),
+        "tls_ca": None if args.tls_ca is None else str(args.tls_ca),
+    }
     options = ZenohOptions(
-        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config
+        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config, **secure
     )
     return zenoh_config(options, default_mode="peer" if loop else "client")
 
@@ -208,6 +241,11 @@ def _up(args: argparse.Namespace) -> int:
     swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
     run = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
     net = {"router": args.router, "swarm": swarm, "links": args.links, "record": args.record}
+    if args.tls and not args.secure:
+        raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
+    if args.secure and args.router is not None:
+        raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
+    net |= {"secure": args.secure, "tls": args.tls, "tls_hosts": tuple(args.tls_host or ())}
     dashboard = {
         "headless": args.headless,
         "dashboard_host": args.dashboard_host,
@@ -265,6 +303,20 @@ def _swarm_flags(p: argparse.ArgumentParser) -> None:
         type=valid.existing_file,
         metavar="FILE",
         help="a Zenoh JSON5 config file to start from (the flags above override its fields)",
+    )
+    z.add_argument(
+        "--credentials",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help='secure mode: this process\'s credential file {"user": ..., "password": ...} (default mode: client)',
+    )
+    z.add_argument(
+        "--tls-ca",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help="the CA certificate (PEM) that signed the router's, for tls/ endpoints (corral certs)",
     )
 
 
@@ -324,7 +376,38 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--swarm", default=None, type=valid.swarm_id, help="hold the liveliness token alive/router/0 of this swarm"
     )
+    s = p.add_argument_group("secure mode (docs/security.md)")
+    s.add_argument(
+        "--users",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help="user:password lines; every link must log in",
+    )
+    s.add_argument("--acl", default=None, type=valid.existing_file, metavar="FILE", help="access_control JSON")
+    s.add_argument(
+        "--tls-cert", default=None, type=valid.existing_file, metavar="FILE", help="certificate, tls/ listen"
+    )
+    s.add_argument("--tls-key", default=None, type=valid.existing_file, metavar="FILE", help="its private key")
     p.set_defaults(func=_router)
+
+    p = sub.add_parser("certs", help="make a CA and a router certificate for tls/ links")
+    p.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
+    p.add_argument(
+        "--host",
+        action="append",
+        type=valid.host,
+        metavar="HOST",
+        help="an address the clients reach the router at (repeatable; localhost and 127.0.0.1 always)",
+    )
+    p.add_argument("--days", type=valid.positive_number, default=30.0, metavar="D", help="validity (default 30)")
+    p.set_defaults(func=_certs)
+
+    p = sub.add_parser("credentials", help="credentials, router users and ACL of a secure swarm started by hand")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    p.add_argument("--swarm", required=True, type=valid.swarm_id)
+    p.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
+    p.set_defaults(func=_credentials)
 
     p = sub.add_parser("agent", help="run UAV I's controller as a process (started by corral up)")
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
@@ -411,6 +494,20 @@ def parser() -> argparse.ArgumentParser:
         choices=("auto", "peer", "routed"),
         default="auto",
         help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 16 UAVs)",
+    )
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="user/password on every link, an ACL from the scenario, every process a client of the router "
+        "(credentials per run in DIR/credentials; docs/security.md)",
+    )
+    p.add_argument("--tls", action="store_true", help="with --secure: TLS links (a CA and certificate in DIR/certs)")
+    p.add_argument(
+        "--tls-host",
+        action="append",
+        type=valid.host,
+        metavar="HOST",
+        help="with --tls: another address the router's certificate names (repeatable)",
     )
     p.set_defaults(func=_up)
 

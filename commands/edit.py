@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Optional
 
 import zenoh
 
@@ -43,10 +44,18 @@ def edit_of(args: argparse.Namespace) -> Edit:
     return SetOffset({args.uav_id: offset}, transition_s=args.transition, force=args.force)
 
 
-def send(router: str, swarm: str, edit: Edit, *, timeout_s: float = TIMEOUT_S) -> EditReply | None:
+def send(
+    router: str,
+    swarm: str,
+    edit: Edit,
+    *,
+    timeout_s: float = TIMEOUT_S,
+    credentials: Optional[str] = None,
+    tls_ca: Optional[str] = None,
+) -> EditReply | None:
     """Send ``edit`` from a session of its own and return the supervisor's reply (None if
-    nobody answered)."""
-    with zenoh.open(client_config(router)) as session:
+    nobody answered); a secure swarm's ``credentials`` file and CA (docs/security.md)."""
+    with zenoh.open(client_config(router, credentials=credentials, tls_ca=tls_ca)) as session:
         return request_edit(session, swarm, edit, timeout_s=timeout_s)
 
 
@@ -66,11 +75,21 @@ def read_run(run_dir: Path) -> tuple[str, str]:
     return router, swarm
 
 
+def secure_files(run_dir: Path) -> dict[str, Optional[str]]:
+    """A secure run's credential file for ``corral edit`` and its CA (run.json says where;
+    none for a run that is not secure)."""
+    try:
+        run = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return {"credentials": run.get("edit_credentials"), "tls_ca": run.get("tls_ca")} if run.get("secure") else {}
+
+
 def main(args: argparse.Namespace) -> int:
     edit = edit_of(args)
     router, swarm = read_run(args.run_dir)
     try:
-        reply = send(router, swarm, edit)
+        reply = send(router, swarm, edit, **secure_files(args.run_dir))
     except zenoh.ZError as exc:
         first = str(exc).split("  at ", 1)[0].strip()
         raise BadInput("--run-dir", f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
