@@ -71,8 +71,8 @@ class Limits(NamedTuple):
     """The plausible values of one scenario's messages (:func:`limits_of`)."""
 
     pbar_max: tuple[float, float, float]  # |p-bar| per axis (m on an axis without walls)
-    widths_m: tuple[Optional[float], Optional[float], Optional[float]]  # U - L per axis, None: no walls
     speed_max_m_s: float  # |beta-dot| per axis
+    pbar_dot_scale: tuple[Optional[float], Optional[float], Optional[float]]  # 2 speed_max / (U - L)
     thrust_min_n: float
     thrust_max_n: float
     torque_max_n_m: tuple[float, float, float]
@@ -94,8 +94,8 @@ def limits_of(scenario: Scenario) -> Limits:
     roll_pitch = TORQUE_MARGIN * veh.arm_m * veh.max_thrust_n
     return Limits(
         pbar_max=pbar_max,  # type: ignore[arg-type]
-        widths_m=widths,  # type: ignore[arg-type]
         speed_max_m_s=speed_max,
+        pbar_dot_scale=tuple(None if w is None else 2.0 * speed_max / w for w in widths),  # type: ignore[arg-type]
         thrust_min_n=veh.mass_kg * scenario.control.alpha_z_min_g * GRAVITY_M_S2 * (1.0 - 1e-9),
         thrust_max_n=veh.max_thrust_n,
         torque_max_n_m=(roll_pitch, roll_pitch, TORQUE_MARGIN * veh.yaw_torque_per_thrust_m * veh.max_thrust_n),
@@ -115,12 +115,12 @@ def check_share(share: Share, limits: Limits) -> Optional[str]:
         return NON_FINITE
     if share.tick < 0 or not _on_time(share.tick, share.t_s, limits.period_s):
         return IMPLAUSIBLE
-    for p, v, p_max, width in zip(share.pbar, share.pbar_dot, limits.pbar_max, limits.widths_m):
+    cosh, speed_max = math.cosh, limits.speed_max_m_s
+    for p, v, p_max, scale in zip(share.pbar, share.pbar_dot, limits.pbar_max, limits.pbar_dot_scale):
         if not -p_max <= p <= p_max:
             return IMPLAUSIBLE
-        # p-bar-dot = c beta-dot, c = (U - L) / (a b) = 4 cosh^2(p-bar / 2) / (U - L)
-        c = 1.0 if width is None else 4.0 * math.cosh(0.5 * p) ** 2 / width
-        if abs(v) > c * limits.speed_max_m_s:
+        # p-bar-dot = c beta-dot, c = (U - L) / (a b) = 4 cosh^2(p-bar / 2) / (U - L) = 2 (1 + cosh p-bar) / (U - L)
+        if abs(v) > (speed_max if scale is None else scale * (1.0 + cosh(p))):
             return IMPLAUSIBLE
     if abs(share.yaw_rad) > 4.0 * math.pi or abs(share.yaw_rate_rad_s) > PLAUSIBLE_RATE_RAD_S:
         return IMPLAUSIBLE
