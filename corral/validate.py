@@ -63,7 +63,12 @@ SHARE_AHEAD_TICKS = 2  # a neighbour's share may be this many ticks ahead of the
 SHARE_BEHIND_S = 2.0  # ... and this much older (realtime uses the newest share it has)
 UNBOUNDED_REACH_M = 1000.0  # on an axis without walls: farther from 0 is not plausible
 TORQUE_MARGIN = 1000.0  # a command's torque may exceed what the motors give by this factor
-PLAUSIBLE_RATE_RAD_S = 1000.0  # |yaw rate| of a share, |angle| of an attitude set-point
+PLAUSIBLE_RATE_RAD_S = 1000.0  # |yaw rate| of a share
+YAW_MAX_RAD = 4.0 * math.pi  # |yaw| of a share (atan2's range, with room)
+HALF_PI = 0.5 * math.pi * (1.0 + 1e-12)  # |roll|, |pitch| of an attitude set-point: asin's and atan's range, (8)
+POSITION_MAX_M = 1e6  # a state's |x|, |y|, |z|
+SPEED_MAX_M_S = 1e5  # a state's |velocity| per axis
+BODY_RATE_MAX_RAD_S = 1e5  # a state's |body rate| per axis (a flipping vehicle reaches a few hundred)
 SPEED_MARGIN = 2.0  # on the fastest a vehicle gets across the box from rest
 
 
@@ -108,51 +113,56 @@ def _finite(*values: float) -> bool:
     return all(map(math.isfinite, values))  # (NaN and +-inf are not; ints are)
 
 
+def _why(*values: float) -> str:
+    """The reason for values that failed a range check: NaN and infinities fail every one
+    (each check is written ``lo <= x <= hi``, false for NaN), so the fast path of a valid
+    message is comparisons only and the reason is worked out here, for refused ones."""
+    return IMPLAUSIBLE if _finite(*values) else NON_FINITE
+
+
 def check_share(share: Share, limits: Limits) -> Optional[str]:
     """The values of a neighbour's share (its tick is the caller's :class:`TickGate`'s)."""
-    (px, py, pz), (vx, vy, vz) = share.pbar, share.pbar_dot
-    if not _finite(share.t_s, px, py, pz, vx, vy, vz, share.yaw_rad, share.yaw_rate_rad_s):
-        return NON_FINITE
-    if share.tick < 0 or not _on_time(share.tick, share.t_s, limits.period_s):
-        return IMPLAUSIBLE
-    cosh, speed_max = math.cosh, limits.speed_max_m_s
-    for p, v, p_max, scale in zip(share.pbar, share.pbar_dot, limits.pbar_max, limits.pbar_dot_scale):
-        if not -p_max <= p <= p_max:
-            return IMPLAUSIBLE
-        # p-bar-dot = c beta-dot, c = (U - L) / (a b) = 4 cosh^2(p-bar / 2) / (U - L) = 2 (1 + cosh p-bar) / (U - L)
-        if abs(v) > (speed_max if scale is None else scale * (1.0 + cosh(p))):
-            return IMPLAUSIBLE
-    if abs(share.yaw_rad) > 4.0 * math.pi or abs(share.yaw_rate_rad_s) > PLAUSIBLE_RATE_RAD_S:
-        return IMPLAUSIBLE
-    return None
+    (px, py, pz), (vx, vy, vz) = pbar, pbar_dot = share.pbar, share.pbar_dot
+    t_s, yaw, yaw_rate = share.t_s, share.yaw_rad, share.yaw_rate_rad_s
+    (mx, my, mz), (sx, sy, sz), speed = limits.pbar_max, limits.pbar_dot_scale, limits.speed_max_m_s
+    # p-bar-dot = c beta-dot, c = (U - L) / (a b) = 4 cosh^2(p-bar / 2) / (U - L) = 2 (1 + cosh p-bar) / (U - L)
+    cosh = math.cosh
+    if (
+        -mx <= px <= mx
+        and -my <= py <= my
+        and -mz <= pz <= mz
+        and abs(vx) <= (speed if sx is None else sx * (1.0 + cosh(px)))
+        and abs(vy) <= (speed if sy is None else sy * (1.0 + cosh(py)))
+        and abs(vz) <= (speed if sz is None else sz * (1.0 + cosh(pz)))
+        and -YAW_MAX_RAD <= yaw <= YAW_MAX_RAD
+        and -PLAUSIBLE_RATE_RAD_S <= yaw_rate <= PLAUSIBLE_RATE_RAD_S
+        and share.tick >= 0
+        and _on_time(share.tick, t_s, limits.period_s)
+    ):
+        return None
+    return _why(t_s, *pbar, *pbar_dot, yaw, yaw_rate)
 
 
 def check_command(command: Command, limits: Limits) -> Optional[str]:
     """The values of an agent's command (its tick is checked against what was published)."""
-    if isinstance(command, TorqueCommand):
+    thrust = command.thrust_n
+    thrust_ok = limits.thrust_min_n <= thrust <= limits.thrust_max_n and command.tick >= 0
+    if type(command) is TorqueCommand:
         if limits.mode != "torque":
             return WRONG_MODE
-        tx, ty, tz = command.torque_body_n_m
-        if not _finite(command.thrust_n, tx, ty, tz):
-            return NON_FINITE
+        tx, ty, tz = torque = command.torque_body_n_m
         mx, my, mz = limits.torque_max_n_m
-        if abs(tx) > mx or abs(ty) > my or abs(tz) > mz:
-            return IMPLAUSIBLE
-    elif isinstance(command, AttitudeCommand):
+        if thrust_ok and -mx <= tx <= mx and -my <= ty <= my and -mz <= tz <= mz:
+            return None
+        return _why(thrust, *torque)
+    if type(command) is AttitudeCommand:
         if limits.mode != "attitude":
             return WRONG_MODE
-        if not _finite(command.thrust_n, command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad):
-            return NON_FINITE
-        half_pi = 0.5 * math.pi * (1.0 + 1e-12)  # asin and atan's range, (8)
-        if abs(command.roll_d_rad) > half_pi or abs(command.pitch_d_rad) > half_pi:
-            return IMPLAUSIBLE
-        if abs(command.yaw_d_rad) > PLAUSIBLE_RATE_RAD_S * 1e3:
-            return IMPLAUSIBLE
-    else:
-        return MALFORMED
-    if not limits.thrust_min_n <= command.thrust_n <= limits.thrust_max_n or command.tick < 0:
-        return IMPLAUSIBLE
-    return None
+        roll, pitch, yaw = command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad
+        if thrust_ok and -HALF_PI <= roll <= HALF_PI and -HALF_PI <= pitch <= HALF_PI and -1e6 <= yaw <= 1e6:
+            return None
+        return _why(thrust, roll, pitch, yaw)
+    return MALFORMED
 
 
 def _on_time(tick: int, t_s: float, period_s: float) -> bool:
@@ -162,21 +172,30 @@ def _on_time(tick: int, t_s: float, period_s: float) -> bool:
 
 def check_state(state: State, limits: Limits) -> Optional[str]:
     """The plant's state of one UAV: finite, a unit quaternion, sane tick, time and version."""
-    (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r) = (
+    (x, y, z), (vx, vy, vz), (qw, qx, qy, qz), (p, q, r) = pos, vel, quat, rate = (
         state.pos_world_m,
         state.vel_world_m_s,
         state.quat_wxyz,
         state.rate_body_rad_s,
     )
-    if not _finite(state.t_s, x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q, r):
-        return NON_FINITE
-    if state.tick < 0 or state.config_version < 0 or not _on_time(state.tick, state.t_s, limits.period_s):
-        return IMPLAUSIBLE
-    if abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) > 1e-6:
-        return IMPLAUSIBLE
-    if max(abs(x), abs(y), abs(z)) > 1e6 or max(abs(vx), abs(vy), abs(vz)) > 1e5:
-        return IMPLAUSIBLE
-    return None
+    big, fast, spin = POSITION_MAX_M, SPEED_MAX_M_S, BODY_RATE_MAX_RAD_S
+    if (
+        -big <= x <= big
+        and -big <= y <= big
+        and -big <= z <= big
+        and -fast <= vx <= fast
+        and -fast <= vy <= fast
+        and -fast <= vz <= fast
+        and -spin <= p <= spin
+        and -spin <= q <= spin
+        and -spin <= r <= spin
+        and abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) <= 1e-6
+        and state.tick >= 0
+        and state.config_version >= 0
+        and _on_time(state.tick, state.t_s, limits.period_s)
+    ):
+        return None
+    return _why(state.t_s, *pos, *vel, *quat, *rate)
 
 
 def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> Optional[str]:
