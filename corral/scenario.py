@@ -282,6 +282,8 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
     seen: dict[int, int] = {}
     for k, u in enumerate(s.uav):
         field = f"$.uav[{k}]"
+        if u.id < 0:  # (an id is part of Zenoh keys and the command line: 0, 1, 2, ...)
+            raise ScenarioError(source, f"{field}.id", f"must be an integer >= 0, got {u.id}")
         if u.id in seen:
             raise ScenarioError(source, f"{field}.id", f"duplicate id {u.id} (also $.uav[{seen[u.id]}])")
         seen[u.id] = k

@@ -100,6 +100,7 @@ BAD = [
     ),
     ("missing id", _edit(MINIMAL, "id = 1\n", ""), "$.uav[0]", "missing required field `id`"),
     ("duplicate id", _edit(MINIMAL, "id = 2", "id = 1"), "$.uav[1].id", "duplicate id 1"),
+    ("negative id", _edit(MINIMAL, "id = 2", "id = -2"), "$.uav[1].id", "must be an integer >= 0, got -2"),
     ("edge to unknown id", _edit(MINIMAL, "to = 2", "to = 7"), "$.edge[0].to", "unknown UAV id 7"),
     ("edge from unknown id", _edit(MINIMAL, "from = 1", "from = 9"), "$.edge[0].from", "unknown UAV id 9"),
     ("self loop", _edit(MINIMAL, "to = 2", "to = 1"), "$.edge[0]", "self loop"),
