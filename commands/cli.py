@@ -245,7 +245,7 @@ def _up(args: argparse.Namespace) -> int:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
     if args.secure and args.router is not None:
         raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
-    net |= {"secure": args.secure, "tls": args.tls, "tls_hosts": tuple(args.tls_host or ())}
+    net |= {"secure": args.secure, "tls": args.tls}
     dashboard = {
         "headless": args.headless,
         "dashboard_host": args.dashboard_host,
@@ -501,13 +501,8 @@ def parser() -> argparse.ArgumentParser:
         help="user/password on every link, an ACL from the scenario, every process a client of the router "
         "(credentials per run in DIR/credentials; docs/security.md)",
     )
-    p.add_argument("--tls", action="store_true", help="with --secure: TLS links (a CA and certificate in DIR/certs)")
     p.add_argument(
-        "--tls-host",
-        action="append",
-        type=valid.host,
-        metavar="HOST",
-        help="with --tls: another address the router's certificate names (repeatable)",
+        "--tls", action="store_true", help="with --secure: tls/ links on loopback (a CA and certificate in DIR/certs)"
     )
     p.set_defaults(func=_up)
 

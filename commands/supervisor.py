@@ -114,7 +114,6 @@ class Supervisor:
         links: str = "auto",
         secure: bool = False,
         tls: bool = False,
-        tls_hosts: tuple[str, ...] = (),
     ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path)
@@ -146,7 +145,7 @@ class Supervisor:
         if tls:
             from commands.certs import make_certs
 
-            self.certs = make_certs(self.run_dir / "certs", tls_hosts)
+            self.certs = make_certs(self.run_dir / "certs")  # names localhost and 127.0.0.1
             self.router = "tls/" + self.router.partition("/")[2]
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
@@ -471,7 +470,6 @@ def main(
     links: str = "auto",
     secure: bool = False,
     tls: bool = False,
-    tls_hosts: tuple[str, ...] = (),
 ) -> int:
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
     sup = Supervisor(
@@ -488,7 +486,6 @@ def main(
         links=links,
         secure=secure,
         tls=tls,
-        tls_hosts=tls_hosts,
     )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())

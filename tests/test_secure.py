@@ -124,6 +124,47 @@ def test_agent_1_credentials_reach_the_plant_on_its_own_command_key_only(secure_
     assert sentinel.is_set() and set(got) == {keys.cmd(SWARM, 1)}
 
 
+def test_the_dashboard_sees_the_tokens_and_only_the_supervisor_answers_edits(secure_router):
+    endpoint, d = secure_router
+
+    def open_as(role: str, ident: int = 0) -> zenoh.Session:
+        return zenoh.open(client_config(endpoint, credentials=credential_path(d, role, ident)))
+
+    with open_as("dashboard") as dash, open_as("agent", 1) as agent, open_as("edit") as edit:
+        seen: set[str] = set()
+        both = threading.Event()
+
+        def on_token(sample: zenoh.Sample) -> None:
+            seen.add(keys.relative(SWARM, str(sample.key_expr)))
+            if {"alive/agent/1", "wire/4/1"} <= seen:
+                both.set()
+
+        live = dash.liveliness()
+        live.declare_subscriber(keys.alive(SWARM, "*", "*"), on_token, history=True)
+        live.declare_subscriber(keys.wire(SWARM, "*", "*"), on_token, history=True)
+        # agent 1 posing as the supervisor: its queryable on config/edit is never asked (declared
+        # before its tokens on the same link, so the router has it once the dashboard sees them)
+        agent.declare_queryable(keys.edit(SWARM), lambda q: q.reply(keys.edit(SWARM), b'{"forged": true}'))
+        agent.liveliness().declare_token(keys.alive(SWARM, "agent", 1))
+        agent.liveliness().declare_token(keys.wire(SWARM, 4, 1))
+        agent.liveliness().declare_token(keys.alive(SWARM, "plant", 0))  # not its token: denied
+        assert both.wait(TIMEOUT_S) and "alive/plant/0" not in seen
+        assert [r for r in edit.get(keys.edit(SWARM), payload=b"{}", timeout=1.0) if r.ok is not None] == []
+        with open_as("supervisor") as sup:
+            sup.declare_queryable(keys.edit(SWARM), lambda q: q.reply(keys.edit(SWARM), b"ok"))
+            replies: list[bytes] = []
+            wait_for(
+                lambda: (
+                    replies.extend(
+                        r.ok.payload.to_bytes() for r in edit.get(keys.edit(SWARM), timeout=0.5) if r.ok is not None
+                    )
+                    or replies
+                ),
+                what="the supervisor's reply",
+            )
+            assert set(replies) == {b"ok"}
+
+
 class Impostor:
     """A client with agent 1's credentials that, until stopped, puts zero-thrust commands
     and far-off shares for UAV 2 stamped with the ticks it sees on agent 1's state."""
