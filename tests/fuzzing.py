@@ -285,7 +285,10 @@ class Fuzzer:
             (keys.run_control(swarm), p.run),
             (keys.status(swarm, "agent", ids[0]), p.status),
         ]
-        publishers = [(s.declare_publisher(key), key, make) for key, make in puts]
+        # blocking, not Zenoh's default drop: under load a dropped payload would be one the
+        # test counts as missing, not one a receiver took
+        block = zenoh.CongestionControl.BLOCK
+        publishers = [(s.declare_publisher(key, congestion_control=block), key, make) for key, make in puts]
         on_edit, on_states = self._reply("config/edit"), self._reply("plant/states")
         live = s.liveliness()
         for _ in range(self.per_key):
