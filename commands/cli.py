@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import secrets
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -232,6 +231,8 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
+    import secrets  # (here: it loads OpenSSL, 4.5 MB that every agent, plant and tool would carry)
+
     from commands.supervisor import main
     from dashboard.exposure import exposure_warning
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Optional
@@ -50,6 +49,8 @@ def credential_path(folder: Path, role: str, ident: str | int) -> Path:
 
 def write_secrets(folder: Path, swarm: str, ids: Sequence[int]) -> None:
     """Credentials for every process, the router's dictionary and its ACL, into ``folder``."""
+    import secrets  # (here, not at the top: it loads OpenSSL, 4.5 MB in every agent that imports this module)
+
     folder = Path(folder)
     creds = folder / CREDENTIALS
     creds.mkdir(parents=True, exist_ok=True)

@@ -257,9 +257,10 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
     assert code == 0, err
 
 
-def test_agent_process_does_not_load_numpy():
-    """An agent's imports stay small (numpy is 13 MB of resident memory per process)."""
-    code = "import sys, agents.process; print('numpy' in sys.modules)"
+def test_agent_process_does_not_load_numpy_or_openssl():
+    """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL
+    (hashlib, which ``secrets`` loads) 4.5 MB; the command line is imported as ``corral agent`` does."""
+    code = "import sys, commands.cli, agents.process; print('numpy' in sys.modules or '_hashlib' in sys.modules)"
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,
