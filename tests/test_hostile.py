@@ -8,7 +8,7 @@ puts the attacks of issue 10 on the wire of a real ``corral up`` (router, plant,
 Every receiver validates (corral.validate), so in lockstep the run equals the undisturbed
 one to 1e-9 (``corral sim``, which lockstep ``corral up`` reproduces exactly), and in
 realtime, under a flood of all three at ten times the control rate, no tick flies on the
-failsafe and the consensus is within 1 cm of an undisturbed realtime run. The summary
+failsafe and the consensus stays within 1 cm of where the swarm had gathered before it. The summary
 counts what was dropped, per key and reason.
 """
 
@@ -24,15 +24,20 @@ import zenoh
 from commands.runner import run
 from corral import keys
 from corral.codec import encode
+from corral.config import initial_config
 from corral.messages import Share, TorqueCommand
+from corral.metrics import spread
 from corral.scenario import load
+from corral.swarm import SwarmView
+from net.plant_states import ask_states
+from net.receive import Counts
 from net.session import client_config
 
 from conftest import PAPER, Watcher
 from procs import wait_for
 
 LOCKSTEP_S = 60.0  # long enough (about 1-2 s of wall time) for the attack to land mid-flight
-REALTIME_S = 15.0
+REALTIME_S = 20.0  # paper-sim is together (spread < 5 mm) after about 8 s; the flood has the rest
 
 
 def attack_messages(swarm: str, attack: str) -> list[tuple[str, bytes]]:
@@ -106,32 +111,43 @@ def test_an_attack_in_lockstep_changes_nothing(up_factory, attack):
 
 
 def test_a_flood_of_every_attack_in_realtime_changes_nothing(up_factory):
-    calm = up_factory("--clock", "realtime", "--duration", str(REALTIME_S), name="calm")
-    code, err = calm.finish()
-    assert code == 0, err
-    undisturbed = json.loads(calm.summary.read_text())
-
-    up = up_factory("--clock", "realtime", "--duration", str(REALTIME_S), name="flood")
+    """Realtime runs are not reproducible to the millimetre: which share reaches an agent first
+    during the transient is a race, and it moves the consensus point (two undisturbed
+    paper-sim runs measured here end about 1 cm apart, in two modes). So the reference is the
+    run's own consensus: the flood starts once the swarm is together, and the consensus must
+    stay within 1 cm of where it was, with 0 violations and no tick more on the failsafe."""
+    scenario = load(PAPER)
+    up = up_factory("--clock", "realtime", "--duration", str(REALTIME_S))
     swarm = up.info["swarm"]
-    watch = Watcher(up.info["router"], swarm)
+    view = SwarmView(scenario.ids, initial_config(scenario))
+    session = zenoh.open(client_config(up.info["router"]))
     messages = [m for a in ("future-tick command", "NaN command", "huge shares") for m in attack_messages(swarm, a)]
+    together: list[list[float]] = []
+
+    def consensus_now() -> bool:
+        states = ask_states(session, swarm, timeout_s=1.0, counts=Counts())
+        if not states or states[0].t_s < 2.0:
+            return False
+        betas = [view.beta(uid, st) for uid, st in zip(scenario.ids, states)]
+        if spread(betas) > 0.005:
+            return False
+        together.append([sum(b[k] for b in betas) / len(betas) for k in range(3)])
+        return True
+
     try:
-        wait_for(lambda: watch.tick > 5, what="states")
+        wait_for(consensus_now, timeout_s=REALTIME_S, what="the swarm to reach consensus")
         attacker = Attacker(up.info["router"], messages, rate_hz=1000.0)  # 10x the control rate, per key
         try:
             code, err = up.finish()
         finally:
             attacker.stop()
     finally:
-        watch.close()
+        session.close()
     assert code == 0, err
     s = json.loads(up.summary.read_text())
     assert dropped(s, keys.relative(swarm, keys.cmd(swarm, 2))) > 1000, s["rejected"]
     assert dropped(s, keys.relative(swarm, keys.share(swarm, 1))) > 1000, s["rejected"]
     assert s["violations"] == 0
-    # no control loop was late: no more ticks on the failsafe than undisturbed (the first
-    # tick flies it, before any command can have come)
-    calm_failsafe = undisturbed["processes"]["plant"]["failsafe_ticks"]
-    assert s["processes"]["plant"]["failsafe_ticks"] <= max(calm_failsafe, 1), calm_failsafe
-    shift = math.dist(s["final_consensus_beta_m"], undisturbed["final_consensus_beta_m"])
-    assert shift < 0.01, (s["final_consensus_beta_m"], undisturbed["final_consensus_beta_m"])
+    assert s["processes"]["plant"]["failsafe_ticks"] <= 1  # no control loop was late (tick 0 flies it)
+    shift = math.dist(s["final_consensus_beta_m"], together[0])
+    assert shift < 0.01, (s["final_consensus_beta_m"], together[0])
