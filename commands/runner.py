@@ -38,7 +38,7 @@ from corral.scenario import Scenario
 from corral.summary import Outcome, RunSummary, UavResult, with_outcome
 from corral.swarm import SwarmView
 from corral.validate import limits_of
-from plant.clock import PlantClock, failsafe
+from plant.clock import PlantClock
 
 
 def make_plant(scenario: Scenario, kind: str):
@@ -70,7 +70,9 @@ def run(
     ids = scenario.ids
     config = initial_config(scenario)
     limits = limits_of(scenario)
-    clock = PlantClock(ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1)
+    clock = PlantClock(
+        ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1, bounds=scenario.box.bounds
+    )
     sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
     commands: dict[int, Command] = {}  # this tick's, by UAV id
 
@@ -123,8 +125,8 @@ def run(
         for uid, share in sent_shares:
             for a in hears[uid]:
                 a.on_share(uid, share)
-        for k, (s, command) in enumerate(zip(states, clock.take(tick))):
-            the_plant.apply(k, command if command is not None else failsafe(s, hover_n))
+        for k, command in enumerate(clock.fly(states, clock.take(tick), hover_n)):
+            the_plant.apply(k, command)
         if recorder is not None:
             shares = dict(sent_shares)
             for k, (s, uid) in enumerate(zip(states, ids)):

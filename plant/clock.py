@@ -7,7 +7,8 @@ holds one command per UAV over the control period:
 
 - lockstep: the commands answering tick k exactly (:meth:`PlantClock.take`); the caller
   waits until :meth:`PlantClock.complete` (re-sending the states while some are missing)
-  and, after giving up, flies a UAV without one on :func:`failsafe`;
+  and, after giving up, flies a UAV without one on :func:`failsafe` (:meth:`PlantClock.fly`:
+  it holds the point where the UAV's commands stopped);
 - realtime: each UAV's newest command (zero-order hold), unless it answers a state more
   than ``stale_ticks`` old: then :func:`failsafe` (:meth:`PlantClock.held`).
 
@@ -27,6 +28,7 @@ versions only, well formed.
 
 from __future__ import annotations
 
+import math
 from array import array
 from collections.abc import Sequence
 from typing import Optional
@@ -35,24 +37,73 @@ from corral import keys
 from corral.messages import AttitudeCommand, Command, Config, State
 from corral.rotation import euler_from_quat
 from corral.swarm import SwarmView
+from corral.transform import Bounds
 from corral.validate import CONFLICT, Limits, Rejections, TickGate, check_command, check_config
+from corral.vehicle import GRAVITY_M_S2
+
+Vec3 = tuple[float, float, float]
 
 KEEP_PUBLISHED = 1000  # ticks whose publication time is kept for the latency
 
 
-def failsafe(state: State, hover_thrust_n: float) -> AttitudeCommand:
-    """Level at hover thrust, holding the current yaw (the plant's own command for a UAV
-    whose agent is silent)."""
-    return AttitudeCommand(state.tick, hover_thrust_n, 0.0, 0.0, euler_from_quat(state.quat_wxyz)[2])
+HOLD_KP_PER_S2 = 4.0  # the failsafe's position hold: (2 rad/s)^2 ...
+HOLD_KD_PER_S = 4.0  # ... critically damped
+HOLD_TILT_MAX_RAD = math.radians(20.0)
+HOLD_ACCEL_MIN_G = 0.2  # alpha_z never below this (as the law's alpha_z_min_g)
+HOLD_WALL_FRACTION = 0.05  # a hold point is kept this fraction of the width inside the walls
+
+
+def failsafe(state: State, hover_thrust_n: float, hold_m: Optional[Vec3] = None) -> AttitudeCommand:
+    """The plant's own command for a UAV whose agent is silent: hold the position ``hold_m``
+    (default: where the state is) at the current yaw, as a Crazyflie's onboard position hold
+    would. A PD on position gives the acceleration alpha = g e_z + kp (hold - p) - kd v, its
+    horizontal part bounded by a 20 degree tilt; (7), (8) turn it into thrust, roll and pitch
+    for the vehicle's attitude controller. (Level at hover thrust, the first version's
+    failsafe, drifts: a killed agent's UAV left the box by 1.7 m.)"""
+    (x, y, z), (vx, vy, vz) = state.pos_world_m, state.vel_world_m_s
+    hx, hy, hz = state.pos_world_m if hold_m is None else hold_m
+    ax = HOLD_KP_PER_S2 * (hx - x) - HOLD_KD_PER_S * vx
+    ay = HOLD_KP_PER_S2 * (hy - y) - HOLD_KD_PER_S * vy
+    az = max(GRAVITY_M_S2 + HOLD_KP_PER_S2 * (hz - z) - HOLD_KD_PER_S * vz, HOLD_ACCEL_MIN_G * GRAVITY_M_S2)
+    horizontal, limit = math.hypot(ax, ay), az * math.tan(HOLD_TILT_MAX_RAD)
+    if horizontal > limit:
+        ax, ay = ax * limit / horizontal, ay * limit / horizontal
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    yaw = euler_from_quat(state.quat_wxyz)[2]
+    sy, cy = math.sin(yaw), math.cos(yaw)
+    roll = math.asin(max(-1.0, min(1.0, (ax * sy - ay * cy) / norm)))
+    pitch = math.atan((ax * cy + ay * sy) / az)
+    return AttitudeCommand(state.tick, hover_thrust_n * norm / GRAVITY_M_S2, roll, pitch, yaw)
+
+
+def hold_point(position_m: Vec3, bounds: Sequence[Bounds]) -> Vec3:
+    """Where the failsafe holds a UAV that was at ``position_m``: there, or, near or beyond a
+    wall, ``HOLD_WALL_FRACTION`` of the width inside it."""
+    out = []
+    for p, b in zip(position_m, bounds):
+        if b is not None:
+            margin = HOLD_WALL_FRACTION * (b[1] - b[0])
+            p = min(max(p, b[0] + margin), b[1] - margin)
+        out.append(p)
+    return tuple(out)  # type: ignore[return-value]
 
 
 class PlantClock:
     """Commands of UAVs ``ids`` by tick, the configuration in force, the latency."""
 
     def __init__(
-        self, ids: Sequence[int], view: SwarmView, *, limits: Limits, lockstep: bool, stale_ticks: int
+        self,
+        ids: Sequence[int],
+        view: SwarmView,
+        *,
+        limits: Limits,
+        lockstep: bool,
+        stale_ticks: int,
+        bounds: Sequence[Bounds] = (None, None, None),
     ) -> None:
         self.ids = list(ids)
+        self.bounds = tuple(bounds)  # the box per axis: the failsafe holds inside it
+        self.holds: dict[int, Vec3] = {}  # UAVs on the failsafe -> the point it holds
         self.limits = limits
         self.rejected = Rejections()
         self.newest_published = -1  # the newest tick whose states went out
@@ -152,6 +203,25 @@ class PlantClock:
             for old in [t for t in answered if t < tick]:
                 del answered[old]
         return answers
+
+    def fly(
+        self, states: Sequence[State], commands: Sequence[Optional[Command]], hover_thrust_n: float
+    ) -> list[Command]:
+        """What each UAV flies this tick: its command, or, where there is none, the
+        :func:`failsafe` holding the point where its commands stopped (:func:`hold_point`),
+        until they come again."""
+        out: list[Command] = []
+        for uid, state, command in zip(self.ids, states, commands):
+            if command is not None:
+                if self.holds:
+                    self.holds.pop(uid, None)
+                out.append(command)
+                continue
+            hold = self.holds.get(uid)
+            if hold is None:
+                hold = self.holds[uid] = hold_point(state.pos_world_m, self.bounds)
+            out.append(failsafe(state, hover_thrust_n, hold))
+        return out
 
     def held(self, states: Sequence[State]) -> list[Optional[Command]]:
         """Realtime: each UAV's newest command, None where there is none or it answers a

@@ -15,7 +15,8 @@ lockstep: publish every state of tick k, wait for every command answering tick k
   gets the failsafe and the tick is counted as late. Reproduces ``corral sim`` exactly.
 realtime: paced on the wall clock; each tick applies the latest command of each UAV
   (zero-order hold); a UAV whose newest command answers a state older than
-  ``STALE_S`` is held level at hover thrust (failsafe) until commands come again.
+  ``STALE_S`` holds its position (the failsafe, :func:`plant.clock.failsafe`) until commands
+  come again.
 
 The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
 part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
@@ -44,7 +45,7 @@ from corral.summary import Latency, Outcome, PlantPart, UavResult
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
 from net.receive import Counts, subscribe
-from plant.clock import PlantClock, failsafe
+from plant.clock import PlantClock
 from plant.mujoco_plant import MujocoPlant
 
 RESEND_S = 0.5
@@ -74,7 +75,12 @@ class PlantNode:
         self.view = SwarmView(self.ids, initial_config(self.scenario))
         stale_ticks = max(1, round(STALE_S / self.scenario.control_period_s))
         self.protocol = PlantClock(
-            self.ids, self.view, limits=limits_of(self.scenario), lockstep=self.lockstep, stale_ticks=stale_ticks
+            self.ids,
+            self.view,
+            limits=limits_of(self.scenario),
+            lockstep=self.lockstep,
+            stale_ticks=stale_ticks,
+            bounds=self.scenario.box.bounds,
         )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
@@ -218,9 +224,10 @@ class PlantNode:
             return protocol.take(tick)
 
     def _apply(self, states: list[State], commands: list[Optional[Command]]) -> None:
-        hover = self.plant.params.hover_thrust_n
-        for k, (state, command) in enumerate(zip(states, commands)):
-            self.plant.apply(k, command if command is not None else failsafe(state, hover))
+        with self.cond:
+            flown = self.protocol.fly(states, commands, self.plant.params.hover_thrust_n)
+        for k, command in enumerate(flown):
+            self.plant.apply(k, command)
 
     def summary(self, metrics: SwarmMetrics, wall_s: float) -> PlantPart:
         """This process's part of the run summary."""

@@ -4,6 +4,8 @@ processes of ``corral up`` both drive these objects; here a test drives them by 
 
 from __future__ import annotations
 
+import math
+
 import msgspec
 import pytest
 
@@ -15,8 +17,9 @@ from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 from corral.swarm import SwarmView
 from corral.validate import limits_of
-from plant.clock import PlantClock, failsafe
+from plant.clock import PlantClock, failsafe, hold_point
 from plant.ideal import IdealPlant
+from plant.mujoco_plant import MujocoPlant
 
 from conftest import TOPOLOGIES
 
@@ -198,8 +201,47 @@ def test_the_clock_adopts_the_newest_version_at_the_tick_it_is_asked_and_stamps_
     assert c.view.beta(1, s) == pytest.approx((s.pos_world_m[0], s.pos_world_m[1], s.pos_world_m[2] - 1.0))
 
 
-def test_failsafe_is_level_hover_thrust_at_the_current_yaw():
+def test_failsafe_at_rest_at_its_hold_point_is_level_hover_thrust_at_the_current_yaw():
     s = states()[0]
     f = failsafe(s, hover_thrust_n=0.26)
-    assert (f.tick, f.thrust_n, f.roll_d_rad, f.pitch_d_rad) == (0, 0.26, 0.0, 0.0)
+    assert (f.tick, f.thrust_n, f.roll_d_rad, f.pitch_d_rad) == (0, pytest.approx(0.26), 0.0, 0.0)
     assert f.yaw_d_rad == pytest.approx(PAPER.uav[0].attitude[2])
+
+
+def test_failsafe_pushes_back_towards_its_hold_point_and_the_hold_point_stays_inside_the_box():
+    s = msgspec.structs.replace(states()[0], vel_world_m_s=(1.0, 0.0, 0.0), quat_wxyz=(1.0, 0.0, 0.0, 0.0))  # +x, yaw 0
+    f = failsafe(s, hover_thrust_n=0.26, hold_m=s.pos_world_m)
+    assert f.pitch_d_rad < 0.0 and abs(f.roll_d_rad) < 1e-12  # tilts the thrust towards -x (8)
+    assert abs(f.pitch_d_rad) <= math.radians(20.0) + 1e-12
+    lower, upper = PAPER.box.x
+    held = hold_point((upper + 1.0, 0.0, 1.0), PAPER.box.bounds)
+    assert held[0] == pytest.approx(upper - 0.05 * (upper - lower)) and held[1:] == (0.0, 1.0)
+
+
+def test_a_uav_whose_commands_stop_holds_its_position_on_mujoco():
+    """Paper-sim flies 1 s with every command, then UAV 2's commands stop for 12 s (its agent
+    is dead): it stays inside the box, near the point where they stopped, while the others fly on."""
+    plant = MujocoPlant(PAPER)
+    controllers = [from_scenario(PAPER, k) for k in range(len(IDS))]
+    c = clock()
+    hover = plant.params.hover_thrust_n
+    period = PAPER.control_period_s
+    stopped_at = None
+    bounds = PAPER.box.bounds
+    worst_margin = math.inf
+    for tick in range(round(13.0 / period)):
+        now = plant.states()
+        shares = {i: ctl.share(st) for i, ctl, st in zip(IDS, controllers, now)}
+        commands = [ctl.command(st, shares) for ctl, st in zip(controllers, now)]
+        if tick * period >= 1.0:
+            if stopped_at is None:
+                stopped_at = now[1].pos_world_m
+            commands[1] = None
+        for k, command in enumerate(c.fly(now, commands, hover)):
+            plant.apply(k, command)
+        plant.step()
+        p = plant.states()[1].pos_world_m
+        worst_margin = min(worst_margin, *(min(p[k] - b[0], b[1] - p[k]) for k, b in enumerate(bounds) if b))
+    assert worst_margin > 0.0
+    assert math.dist(plant.states()[1].pos_world_m, stopped_at) < 0.5
+    assert math.dist(plant.states()[1].pos_world_m, c.holds[2]) < 0.02  # settled at its hold point

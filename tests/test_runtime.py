@@ -141,6 +141,7 @@ def test_killed_agent_is_reported(up_factory):
     watch = Watcher(up.info["router"], up.info["swarm"])
     try:
         wait_for(lambda: all(watch.has(f"alive/agent/{i}") for i in (1, 2, 3, 4)), what="every agent alive")
+        wait_for(lambda: watch.tick > 100, what="the swarm to fly")  # (the plant starts once all are up)
         pid = next(p["pid"] for p in up.info["processes"] if p["role"] == "agent" and p["id"] == 3)
         os.kill(pid, signal.SIGKILL)
         wait_for(lambda: not watch.has("alive/agent/3"), timeout_s=5.0, what="agent 3's token to vanish")
@@ -150,11 +151,15 @@ def test_killed_agent_is_reported(up_factory):
             what="the supervisor to report agent 3",
         )
         assert watch.has("alive/agent/2")
+        killed_at = watch.tick
+        wait_for(lambda: watch.tick > killed_at + 500, timeout_s=15.0, what="5 s of flight without agent 3")
     finally:
         watch.close()
     code, err = up.interrupt()
     assert code != 0 and "agent 3" in err and "killed by signal 9" in err
     assert not any(pid_alive(p) for p in up.pids())
+    s = json.loads(up.summary.read_text())  # its UAV held its position: inside the box throughout
+    assert s["violations"] == 0 and s["processes"]["plant"]["failsafe_ticks"] > 400
 
 
 def test_malformed_messages_are_counted_and_dropped(up_factory):
