@@ -43,6 +43,7 @@ def fly(seed: int, plant: str, governor: str, mode: str) -> dict:
         "converged": s.final_spread_m < CONSENSUS_SPREAD_M,
         "final_spread_m": s.final_spread_m,
         "governor_active_s": s.governor_active_s,
+        "rejected": sum(n for reasons in s.rejected.values() for n in reasons.values()),  # by validation
     }
 
 
@@ -65,6 +66,7 @@ def main() -> int:
     violating = [r["seed"] for r in rows if r["violations"]]
     flipped = [r["seed"] for r in rows if r["flipped"]]
     unconverged = [r["seed"] for r in rows if r["judged"] and not r["converged"]]
+    refused = [r["seed"] for r in rows if r["rejected"]]  # a message of the law refused by validation
     out = {
         "bench": "vehicle_sweep",
         "plant": args.plant,
@@ -76,6 +78,7 @@ def main() -> int:
         "violating": violating,
         "flipped": flipped,
         "unconverged": unconverged,
+        "refused": refused,
         "wall_s": wall_s,
         "jobs": args.jobs,
         "max_tilt_deg": max(r["max_tilt_deg"] for r in rows),
@@ -89,11 +92,12 @@ def main() -> int:
             "violating": len(violating),
             "flipped": len(flipped),
             "unconverged": len(unconverged),
+            "refused": len(refused),
         }
-        columns = "plant | mode | governor | runs:d | judged:d | violating:d | flipped:d | unconverged:d"
+        columns = "plant | mode | governor | runs:d | judged:d | violating:d | flipped:d | unconverged:d | refused:d"
         columns += " | max tilt deg=max_tilt_deg:.1f | max rate rad/s=max_body_rate_rad_s:.1f | wall s=wall_s:.1f"
         print_table("vehicle sweep", [row], columns)
-    return 1 if violating or flipped or unconverged else 0
+    return 1 if violating or flipped or unconverged or refused else 0
 
 
 if __name__ == "__main__":

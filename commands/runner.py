@@ -37,7 +37,7 @@ from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
 from corral.summary import Outcome, RunSummary, UavResult, with_outcome
 from corral.swarm import SwarmView
-from corral.validate import limits_of
+from corral.validate import combined, limits_of
 from plant.clock import PlantClock
 
 
@@ -162,6 +162,8 @@ def run(
             for k, (i, c, s) in enumerate(zip(ids, controllers, final_states))
         },
     )
+    rejected = combined(clock.rejected.by_key, *(a.rejected.by_key for a in agents))
+    summary = msgspec.structs.replace(summary, rejected=rejected)
     if recorder is not None:
         summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recorder.count)
     return with_outcome(summary, Outcome.of(metrics))

@@ -117,8 +117,9 @@ class RunSummary(msgspec.Struct):
     saturated_ticks: Maybe[int] = UNSET
     flipped: Maybe[bool] = UNSET
     consensus_shift_m: Maybe[Optional[float]] = UNSET
-    # up: the messages every receiver dropped, per key (relative to the swarm) and reason
-    # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over processes
+    # the messages every receiver dropped, per key (relative to the swarm) and reason
+    # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over
+    # receivers (up: over processes); empty when nothing was refused, as in any undisturbed run
     rejected: Maybe[dict[str, dict[str, int]]] = UNSET
 
 

@@ -85,6 +85,7 @@ def test_random_scenarios_of_the_new_user_class_stay_in_the_box_on_the_shipped_v
     violation, no flip, and consensus whenever the run is long enough to judge it."""
     sc = governed(seed)
     s = run(sc, plant="mujoco", duration_s=duration_s(sc))
+    assert s.rejected == {}  # validation refused nothing the law sent
     assert s.violations == 0, (s.min_margin_m, s.max_tilt_deg)
     assert not s.flipped, s.max_tilt_deg
     if long_enough(sc):
@@ -95,6 +96,7 @@ def test_the_paper_s_law_flies_a_failing_scenario_through_the_wall_and_the_gover
     off = run(governed(FAILING_SEED, "off"), plant="mujoco", duration_s=10.0)
     on = run(governed(FAILING_SEED, "on"), plant="mujoco", duration_s=10.0)
     assert off.violations > 0 and off.governor_active_s == 0.0
+    assert off.rejected == {}  # a vehicle flipping through the wall still sends valid commands
     assert on.violations == 0 and on.governor_active_s > 0.0 and not on.flipped
 
 

@@ -36,5 +36,6 @@ def test_final_positions_are_bit_for_bit_those_before_the_refactor(path, plant):
     if sc.name == "swarm-12-weighted":
         sc = msgspec.structs.replace(sc, gains=msgspec.structs.replace(sc.gains, k1=0.5))
     summary = run(sc, plant=plant)
+    assert summary.rejected == {}  # validation refuses nothing the paper's law sends
     final = {uid: list(u.final_position_m) for uid, u in summary.uav.items()}
     assert final == STORED[f"{path.name}:{plant}"]
