@@ -138,6 +138,16 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} reset --transition nan", "--transition"),
     (IN, "edit --run-dir {tmp} frobnicate", "EDIT"),
     (IN, "fly {sc}", "COMMAND"),
+    # secure mode: its flags and commands
+    (IN, "up {sc} --tls", "--tls"),
+    (IN, "up {sc} --secure --router tcp/127.0.0.1:7447", "--secure"),
+    (IN, "router --users {missing}", "--users"),
+    (IN, "agent {sc} --id 1 --swarm x --credentials {missing}", "--credentials"),
+    (IN, "plant {sc} --swarm x --tls-ca {missing}", "--tls-ca"),
+    (IN, "certs --out {file}/certs", "--out"),
+    (IN, "certs --out {tmp}/certs --days nan", "--days"),
+    (IN, "credentials {sc} --swarm a/b --out {tmp}/creds", "--swarm"),
+    (IN, "credentials {missing} --swarm x --out {tmp}/creds", "SCENARIO"),
 ]
 
 
@@ -168,13 +178,26 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
     return done.returncode, done.stdout, done.stderr
 
 
-# The subcommands the table covers; a new one gets rows here (and type= checks in cli.py).
-COVERED = {"check", "sim", "plot", "router", "up", "dashboard", "edit", "agent", "plant", "record"}
+# The subcommands the table covers: all of them (a new one gets rows here, and type= checks in cli.py).
+COVERED = {
+    "check",
+    "sim",
+    "plot",
+    "router",
+    "up",
+    "dashboard",
+    "edit",
+    "agent",
+    "plant",
+    "record",
+    "certs",
+    "credentials",
+}
 
 
 def test_the_table_covers_every_subcommand_and_enough_processes():
     commands = {(row[1].split(" ") if isinstance(row[1], str) else row[1])[0] for row in BAD}
-    assert set(cli.parser()._subparsers._group_actions[0].choices) >= COVERED
+    assert set(cli.parser()._subparsers._group_actions[0].choices) == COVERED
     assert commands >= COVERED, COVERED - commands
     assert len(BAD) >= 30 and sum(row[0] == SUB for row in BAD) >= 5
 
