@@ -48,6 +48,7 @@ from typing import Optional
 
 from corral.envelope import Envelope
 from corral.rotation import wrap_angle
+from corral.vehicle import yaw_torque_bound_n_m
 
 HEADING_BAND_RAD = 0.1  # (4.): how far the yaw (8) uses may be from the measured yaw
 
@@ -108,10 +109,8 @@ class Governor:
 
     def yaw_torque_n_m(self, thrust_n: float, torque_x_n_m: float, torque_y_n_m: float) -> float:
         """(5.) The largest |tau_z| the X mixer gives with ``thrust_n`` and the roll and
-        pitch torques intact: each motor is T/4 -+ tau_x/4a -+ tau_y/4a -+ tau_z/4k and must
-        stay >= 0, so |tau_z| <= k (T - (|tau_x| + |tau_y|) / a) (0 if nothing is left)."""
-        room = thrust_n - (abs(torque_x_n_m) + abs(torque_y_n_m)) / self.arm_m
-        return self.yaw_per_thrust_m * room if room > 0.0 else 0.0
+        pitch torques intact (:func:`corral.vehicle.yaw_torque_bound_n_m`)."""
+        return yaw_torque_bound_n_m(thrust_n, torque_x_n_m, torque_y_n_m, self.arm_m, self.yaw_per_thrust_m)
 
     def heading(self, yaw_rad: float, yaw_d_rad: float) -> float:
         """The yaw that (8) resolves alpha with: psi_d, unless the measured yaw psi is more

@@ -30,7 +30,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from corral.rotation import wrap_angle
+from corral.rotation import thrust_and_tilt, wrap_angle  # noqa: F401  ((7), (8): the plant's failsafe flies them too)
 from corral.vehicle import GRAVITY_M_S2
 
 Vec3 = tuple[float, float, float]
@@ -117,18 +117,6 @@ def virtual_control(
         ax *= limit / horizontal
         ay *= limit / horizontal
     return ax, ay, az
-
-
-def thrust_and_tilt(alpha: Vec3, yaw_d_rad: float, mass_kg: float, max_thrust_n: float) -> tuple[float, float, float]:
-    """(7), (8): (T in N bounded by ``max_thrust_n``, phi_d, theta_d in rad); needs alpha_z > 0."""
-    ax, ay, az = alpha
-    norm = math.sqrt(ax * ax + ay * ay + az * az)
-    sy, cy = math.sin(yaw_d_rad), math.cos(yaw_d_rad)
-    sin_roll = (ax * sy - ay * cy) / norm
-    roll_d = math.asin(1.0 if sin_roll > 1.0 else -1.0 if sin_roll < -1.0 else sin_roll)
-    pitch_d = math.atan((ax * cy + ay * sy) / az)
-    thrust = mass_kg * norm
-    return (thrust if thrust < max_thrust_n else max_thrust_n), roll_d, pitch_d
 
 
 def attitude_gain(

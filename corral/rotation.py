@@ -107,3 +107,15 @@ def body_z(q: Quat) -> Vec3:
     """The body z axis in the world frame (R-bar of the paper), i.e. R(q) e3."""
     w, x, y, z = q
     return 2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)
+
+
+def thrust_and_tilt(alpha: Vec3, yaw_d_rad: float, mass_kg: float, max_thrust_n: float) -> tuple[float, float, float]:
+    """(7), (8): (T in N bounded by ``max_thrust_n``, phi_d, theta_d in rad); needs alpha_z > 0."""
+    ax, ay, az = alpha
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    sy, cy = math.sin(yaw_d_rad), math.cos(yaw_d_rad)
+    sin_roll = (ax * sy - ay * cy) / norm
+    roll_d = math.asin(1.0 if sin_roll > 1.0 else -1.0 if sin_roll < -1.0 else sin_roll)
+    pitch_d = math.atan((ax * cy + ay * sy) / az)
+    thrust = mass_kg * norm
+    return (thrust if thrust < max_thrust_n else max_thrust_n), roll_d, pitch_d

@@ -13,6 +13,17 @@ from corral.scenario import Vehicle
 GRAVITY_M_S2 = 9.81
 
 
+def yaw_torque_bound_n_m(
+    thrust_n: float, torque_x_n_m: float, torque_y_n_m: float, arm_m: float, yaw_torque_per_thrust_m: float
+) -> float:
+    """The largest |tau_z| an X mixer gives beside ``thrust_n`` and the roll and pitch
+    torques intact: each motor is T/4 -+ tau_x/4a -+ tau_y/4a -+ tau_z/4k and must stay
+    >= 0, so |tau_z| <= k (T - (|tau_x| + |tau_y|) / a), 0 if nothing is left. (The plant's
+    mixer lets yaw give way by it; the governor bounds the law's yaw torque by it.)"""
+    room = thrust_n - (abs(torque_x_n_m) + abs(torque_y_n_m)) / arm_m
+    return yaw_torque_per_thrust_m * room if room > 0.0 else 0.0
+
+
 class VehicleParams(NamedTuple):
     mass_kg: float
     inertia_kg_m2: tuple[float, float, float]  # diagonal, body x, y, z

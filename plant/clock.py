@@ -35,7 +35,7 @@ from typing import Optional
 
 from corral import keys
 from corral.messages import AttitudeCommand, Command, Config, State
-from corral.rotation import euler_from_quat
+from corral.rotation import euler_from_quat, thrust_and_tilt
 from corral.swarm import SwarmView
 from corral.transform import Bounds
 from corral.validate import CONFLICT, Limits, Rejections, TickGate, check_command, check_config
@@ -68,12 +68,9 @@ def failsafe(state: State, hover_thrust_n: float, hold_m: Optional[Vec3] = None)
     horizontal, limit = math.hypot(ax, ay), az * math.tan(HOLD_TILT_MAX_RAD)
     if horizontal > limit:
         ax, ay = ax * limit / horizontal, ay * limit / horizontal
-    norm = math.sqrt(ax * ax + ay * ay + az * az)
     yaw = euler_from_quat(state.quat_wxyz)[2]
-    sy, cy = math.sin(yaw), math.cos(yaw)
-    roll = math.asin(max(-1.0, min(1.0, (ax * sy - ay * cy) / norm)))
-    pitch = math.atan((ax * cy + ay * sy) / az)
-    return AttitudeCommand(state.tick, hover_thrust_n * norm / GRAVITY_M_S2, roll, pitch, yaw)
+    thrust, roll, pitch = thrust_and_tilt((ax, ay, az), yaw, hover_thrust_n / GRAVITY_M_S2, math.inf)
+    return AttitudeCommand(state.tick, thrust, roll, pitch, yaw)
 
 
 def hold_point(position_m: Vec3, bounds: Sequence[Bounds]) -> Vec3:

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import math
 
+from corral.vehicle import yaw_torque_bound_n_m
+
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
 
@@ -104,8 +106,7 @@ def yaw_gives_way(thrust_n: float, torque_body_n_m: Vec3, arm_m: float, yaw_torq
     controller lets go first; without this a large yaw error (the rate loop asks 2000 1/s^2
     per rad) clips the low pair of motors at 0 and takes roll, pitch and thrust with it."""
     tx, ty, tz = torque_body_n_m
-    room = thrust_n - (abs(tx) + abs(ty)) / arm_m
-    bound = yaw_torque_per_thrust_m * room if room > 0.0 else 0.0
+    bound = yaw_torque_bound_n_m(thrust_n, tx, ty, arm_m, yaw_torque_per_thrust_m)
     if -bound <= tz <= bound:
         return torque_body_n_m
     return tx, ty, (bound if tz > 0.0 else -bound)
