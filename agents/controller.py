@@ -98,6 +98,7 @@ class Controller:
         # what the summary reports of this UAV: ticks the governor shaped, ticks a bound cut
         # the command (alpha_z, tilt, thrust), the largest thrust commanded (N)
         self.governor_ticks = 0
+        self.reference_shaped_ticks = 0  # of those, ticks it scaled the reference's rates (moves omega^T p-bar_d)
         self.saturated_ticks = 0
         self.peak_thrust_n = 0.0
         # Constants of the hot path, as plain floats and flags (same values as the spec's).
@@ -275,6 +276,7 @@ class Controller:
             if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
                 speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
                 shaped = True
+                self.reference_shaped_ticks += 1
                 rx, ry, rz, ax, ay, az = speed * rx, speed * ry, speed * rz, accel * ax, accel * ay, accel * az
         self.pbar_d_rate = [rx, ry, rz]
         if self._yaw_consensus:

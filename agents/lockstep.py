@@ -15,7 +15,16 @@ Events, in the order the wire delivers them:
 
 The rule (lockstep): the command answering tick k uses exactly the in-neighbours' shares
 of tick k, and waits for all of them (bounded by the caller's ``overdue``). Realtime:
-the command uses the newest share of each neighbour, at once. A state seen a second time
+the command uses the newest share of each neighbour, at once.
+
+Edge faults (:mod:`corral.faults`, in the configuration): on a faulted edge j -> i the
+share of tick m *arrives* at tick m + d(m), or never (:class:`corral.edge_line.EdgeLine`),
+and the command of tick k uses the newest share of j that has arrived by tick k (lockstep:
+it waits for that tick's share to be here; realtime: the newest received one of those).
+A neighbour none of whose shares has arrived yet is left out of the sum (3), as a
+missing share is; with every neighbour left out, the reference holds still.
+
+A state seen a second time
 (the plant re-sends while commands are late) gets the same share and command again. A
 newer state overtakes one still waiting: that one is answered with the shares it has.
 
@@ -44,6 +53,7 @@ from typing import Optional
 from agents.controller import Controller
 from corral import keys
 from corral.config import neighbours_of
+from corral.edge_line import EdgeLine
 from corral.messages import Command, Config, Share, State
 from corral.swarm import SwarmView
 from corral.validate import (
@@ -100,6 +110,13 @@ class AgentProtocol:
         self.missing: set[int] = set()  # lockstep: in-neighbours whose share of the current tick is not in
         self.newest_share_tick = -1  # of any neighbour (no share of a later tick: all of this one are missing)
         self.answered: dict[int, tuple[Share, Optional[Command]]] = {}  # tick -> what went out
+        self.period_s = controller.control_period_s
+        self.lines: dict[int, EdgeLine] = {}  # j -> the faults on edge j -> i (faulted edges only)
+        self.need: dict[int, int] = {}  # with faults: j -> the share tick the waiting command uses
+        self.held: dict[int, Share] = {}  # with faults: j -> the share last used (kept past the buffer)
+        self.keep_ticks = KEEP_TICKS
+        self.used: tuple[int, dict[int, Share]] = (-1, {})  # the last command's tick and shares
+        self._set_lines(view.configs[self.version], first_tick=0)
 
     # -- events -------------------------------------------------------------------------
     def on_state(self, state: State, now_s: float = 0.0) -> bool:
@@ -154,15 +171,18 @@ class AgentProtocol:
             seen[1] = tick
         if not self.lockstep:
             self.latest[j] = share  # realtime: the newest is all that counts
-            return
+            if j not in self.lines:
+                return  # (a faulted edge keeps its shares until they arrive)
         ticks = self.shares.get(j)
         if ticks is None:
             ticks = self.shares[j] = {}
         ticks[tick] = share
-        if len(ticks) > KEEP_TICKS:
+        if len(ticks) > self.keep_ticks:
             del ticks[next(iter(ticks))]  # the oldest (a neighbour's shares come in tick order)
-        missing = self.missing
-        if j in missing and self.current.tick == tick:  # missing is empty unless a state waits
+        if not self.lockstep:
+            return
+        missing = self.missing  # empty unless a state waits
+        if j in missing and (self.need[j] if self.lines else self.current.tick) == tick:
             missing.discard(j)
             if not missing:
                 self._command(self._available(tick))
@@ -214,12 +234,48 @@ class AgentProtocol:
         self.view.adopt(version, self.parked[0].t_s)
         self.controller.offset = self.view.offset(self.uav_id, version)
         self.version = version
+        self._set_lines(self.view.configs[version], first_tick=self.parked[0].tick)
         current = self.current
         if current is not None and self.lockstep:  # the state still waiting: for its new neighbours
             shares = self.shares
-            self.missing = {j for j in neighbours if current.tick not in shares.get(j, ())}
+            if self.lines:
+                need = self.need = self._needed(current.tick)
+                self.missing = {j for j, m in need.items() if m >= 0 and self._share(j, m) is None}
+            else:
+                self.missing = {j for j in neighbours if current.tick not in shares.get(j, ())}
             if not self.missing:
                 self._command(self._available(current.tick))
+
+    def _set_lines(self, config: Config, first_tick: int) -> None:
+        """The delay lines of ``config``'s faults on this UAV's in-edges; a line whose faults
+        did not change goes on as it was (its shares in flight, its burst chains)."""
+        lines: dict[int, EdgeLine] = {}
+        i = self.uav_id
+        for j in self.controller.neighbours:
+            indices = [k for k, f in enumerate(config.faults) if f.applies_to(j, i)]
+            if not indices:
+                continue
+            faults = [config.faults[k] for k in indices]
+            line = self.lines.get(j)
+            if line is None or line.seed != config.fault_seed:
+                line = EdgeLine(
+                    j, i, faults, indices, seed=config.fault_seed, period_s=self.period_s, first_tick=first_tick
+                )
+            elif line.faults != tuple(faults) or line.indices != tuple(indices):
+                line.set_faults(faults, indices)
+            lines[j] = line
+        self.lines = lines
+        self.keep_ticks = max([KEEP_TICKS] + [line.max_delay_ticks + 2 for line in lines.values()])
+
+    def share_age_s(self) -> dict[int, float]:
+        """Per in-neighbour, how old the share the last command used was, s (its state's
+        time minus the share's); a neighbour it had no share of is absent."""
+        tick, shares = self.used
+        return {j: (tick - s.tick) * self.period_s for j, s in shares.items()}
+
+    def lost_shares(self) -> int:
+        """Shares the edge faults lost so far (summed over the in-edges)."""
+        return sum(line.lost for line in self.lines.values())
 
     # -- the rule -----------------------------------------------------------------------
     def _take(self, state: State, now_s: float) -> None:
@@ -239,10 +295,13 @@ class AgentProtocol:
         answered.pop(state.tick - KEEP_TICKS, None)
         self.current, self.current_since_s = state, now_s
         if not self.lockstep:
-            self._command(dict(self.latest))
+            self._command(self._arrived(state.tick) if self.lines else dict(self.latest))
             return
         tick, shares = state.tick, self.shares  # wait for the in-neighbours' shares of this tick
-        if tick > self.newest_share_tick:  # none of them is here yet (the usual case in corral sim)
+        if self.lines:  # with faults: of the tick each edge's newest arrival has (none: -1)
+            need = self.need = self._needed(tick)
+            self.missing = {j for j, m in need.items() if m >= 0 and self._share(j, m) is None}
+        elif tick > self.newest_share_tick:  # none of them is here yet (the usual case in corral sim)
             self.missing = set(self.controller.neighbours)
         else:
             self.missing = {j for j in self.controller.neighbours if tick not in shares.get(j, ())}
@@ -251,12 +310,50 @@ class AgentProtocol:
 
     def _available(self, tick: int) -> dict[int, Share]:
         shares = self.shares
+        if self.lines:
+            out = {}
+            for j, m in self.need.items():
+                share = self._share(j, m) if m >= 0 else None
+                if share is not None:
+                    out[j] = self.held[j] = share
+            return out
         return {j: shares[j][tick] for j in self.controller.neighbours if tick in shares.get(j, ())}
+
+    def _share(self, j: int, tick: int) -> Optional[Share]:
+        """j's share of ``tick`` if it is here: in the buffer, or the one last used (a burst
+        of loss can keep the newest arrived share in use longer than the buffer keeps it)."""
+        share = self.shares.get(j, {}).get(tick)
+        if share is None and (held := self.held.get(j)) is not None and held.tick == tick:
+            return held
+        return share
+
+    def _needed(self, tick: int) -> dict[int, int]:
+        """With faults: per in-neighbour, the tick of its newest share arrived by ``tick``."""
+        lines = self.lines
+        return {j: (lines[j].newest_at(tick) if j in lines else tick) for j in self.controller.neighbours}
+
+    def _arrived(self, tick: int) -> dict[int, Share]:
+        """Realtime with faults: the newest share of each neighbour, of those that have
+        arrived by ``tick`` on a faulted edge (the newest received at or before the newest
+        arrival: one the wire lost is not waited for)."""
+        out = dict(self.latest)
+        for j, line in self.lines.items():
+            newest = line.newest_at(tick)
+            ticks = self.shares.get(j, {})
+            share = self._share(j, newest)
+            if share is None:
+                share = next((ticks[m] for m in reversed(ticks) if m <= newest), self.held.get(j))
+            if share is None:
+                out.pop(j, None)
+            else:
+                out[j] = self.held[j] = share
+        return out
 
     def _command(self, shares: dict[int, Share]) -> None:
         state = self.current
         self.current = None
         self.missing = set()
         command = self.controller.command(state, shares)
+        self.used = (state.tick, shares)
         self.answered[state.tick] = (self.answered[state.tick][0], command)
         self.send_command(command)

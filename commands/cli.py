@@ -40,8 +40,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Optional
 
 from commands import args as valid
+from commands import fault_flags
 from commands.args import BadInput
-from corral.scenario import Scenario, ScenarioError, load
+from corral.scenario import Scenario, ScenarioError, load, with_faults
 
 if TYPE_CHECKING:
     import zenoh
@@ -61,11 +62,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _load(args: argparse.Namespace) -> Scenario:
-    """The scenario of ``args``; one that does not load is bad input naming file and field."""
+    """The scenario of ``args``, with the faults of its ``--edge-*`` flags if it has them;
+    one that does not load is bad input naming file and field."""
     try:
-        return load(args.scenario)
+        scenario = load(args.scenario)
     except ScenarioError as exc:
         raise BadInput("SCENARIO", str(exc)) from None
+    if not hasattr(args, "edge_delay_ms"):
+        return scenario
+    from commands.fault_flags import faults_of
+
+    faults = faults_of(args, {(e.from_, e.to) for e in scenario.edge})
+    return scenario if not faults and args.seed is None else with_faults(scenario, faults, args.seed)
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -252,7 +260,14 @@ def _up(args: argparse.Namespace) -> int:
         "dashboard_host": args.dashboard_host,
         "dashboard_port": args.dashboard_port,
     }
-    return main(args.scenario, **run, **net, **dashboard)
+    changed = _has_edge_flags(args) or args.seed is not None  # then the processes fly the run dir's copy
+    return main(args.scenario, **run, **net, **dashboard, scenario=scenario if changed else None)
+
+
+def _has_edge_flags(args: argparse.Namespace) -> bool:
+    from commands.fault_flags import FLAGS
+
+    return any(getattr(args, f[2:].replace("-", "_")) for f in FLAGS)
 
 
 def _dashboard(args: argparse.Namespace) -> int:
@@ -351,6 +366,7 @@ def parser() -> argparse.ArgumentParser:
         "--record", type=valid.output_file, default=None, metavar="PATH.mcap", help="record every message to MCAP"
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    fault_flags.add(p)
     p.set_defaults(func=_sim)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a recording")
@@ -442,6 +458,7 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("up", help="start the whole swarm as processes: router, plant, agents, recorder")
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    fault_flags.add(p)
     p.add_argument("--headless", action="store_true", help="no dashboard")
     p.add_argument(
         "--duration",

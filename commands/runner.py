@@ -31,6 +31,7 @@ from commands.progress import Progress
 from corral import keys
 from corral.codec import encode
 from corral.config import initial_config
+from corral.faults import describe
 from corral.messages import Command, Share
 from corral.metrics import SwarmMetrics
 from corral.prediction import predicted_consensus_beta
@@ -108,6 +109,7 @@ def run(
         topics = [(keys.state(swarm, i), keys.share(swarm, i), keys.cmd(swarm, i)) for i in ids]
     bar = Progress(n_ticks * scenario.control_period_s, label=f"sim {scenario.name}") if progress else None
     hover_n = the_plant.params.hover_thrust_n
+    history = [] if scenario.fault else None  # per tick: p-bar, p-bar_d, yaw, yaw_d (corral.delay_theory)
     wall0 = time.perf_counter()
     for tick in range(n_ticks + 1):
         states = the_plant.states()
@@ -127,6 +129,16 @@ def run(
                 a.on_share(uid, share)
         for k, command in enumerate(clock.fly(states, clock.take(tick), hover_n)):
             the_plant.apply(k, command)
+        if history is not None:
+            history.append(
+                (
+                    [o.pbar for o in obs],
+                    [c.pbar_d for c in controllers],
+                    [o.euler[2] for o in obs],
+                    [c.yaw_d for c in controllers],
+                    sum(c.reference_shaped_ticks for c in controllers),
+                )
+            )
         if recorder is not None:
             shares = dict(sent_shares)
             for k, (s, uid) in enumerate(zip(states, ids)):
@@ -164,9 +176,27 @@ def run(
     )
     rejected = combined(clock.rejected.by_key, *(a.rejected.by_key for a in agents))
     summary = msgspec.structs.replace(summary, rejected=rejected)
+    if history is not None:
+        summary = msgspec.structs.replace(
+            summary,
+            faults=[describe(f) for f in scenario.fault],
+            fault_theory=theory_of(scenario, history),
+            lost_shares=sum(a.lost_shares() for a in agents),
+        )
     if recorder is not None:
         summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recorder.count)
     return with_outcome(summary, Outcome.of(metrics))
+
+
+def theory_of(scenario: Scenario, history: list) -> dict:
+    """corral.delay_theory.fault_theory of the run's per-tick history."""
+    import numpy as np
+
+    from corral.delay_theory import fault_theory
+
+    pbar, pbar_d, yaw, yaw_d, shaped = (np.asarray(x, dtype=float) for x in zip(*history))
+    grew = np.flatnonzero(np.diff(shaped, prepend=0.0))  # ticks where some reference was scaled
+    return fault_theory(scenario, pbar, pbar_d, yaw, yaw_d, int(grew[-1]) if grew.size else -1)
 
 
 def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float) -> UavResult:

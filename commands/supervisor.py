@@ -45,7 +45,7 @@ from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
 from corral.prediction import predicted_consensus_beta
-from corral.scenario import Scenario, load
+from corral.scenario import Scenario, load, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
 from net.plant_states import ask_states
@@ -54,6 +54,7 @@ from net.secure import ACL_FILE, USERS_FILE, credential_path, write_secrets
 from net.session import DEFAULT_ENDPOINT, client_config, free_port
 
 GRACE_S = 5.0
+SCENARIO_FILE = "scenario.toml"  # in the run dir: the scenario as flown, when the command line changed it
 # --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
 # against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
 PEER_MAX_UAVS = 16
@@ -114,14 +115,18 @@ class Supervisor:
         links: str = "auto",
         secure: bool = False,
         tls: bool = False,
+        scenario: Optional[Scenario] = None,
     ) -> None:
         self.scenario_path = Path(scenario_path)
-        self.scenario: Scenario = load(scenario_path)
+        self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
         self.clock = clock
         self.duration_s = self.scenario.duration_s if duration_s is None else duration_s
         self.swarm = swarm or f"{self.scenario.name}-{secrets.token_hex(3)}"
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if scenario is not None:  # the command line changed it (edge faults): every process flies this file
+            self.scenario_path = self.run_dir / SCENARIO_FILE
+            self.scenario_path.write_text(to_toml(scenario))
         self.own_router = router is None
         self.router = router or free_endpoint()
         self.record = record
@@ -470,7 +475,9 @@ def main(
     links: str = "auto",
     secure: bool = False,
     tls: bool = False,
+    scenario: Optional[Scenario] = None,
 ) -> int:
+    """``scenario``: the scenario as the command line changed it (else ``scenario_path``'s)."""
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
     sup = Supervisor(
         scenario_path,
@@ -486,6 +493,7 @@ def main(
         links=links,
         secure=secure,
         tls=tls,
+        scenario=scenario,
     )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())

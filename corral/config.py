@@ -9,7 +9,9 @@ An edit is refused, with the reason, when
   weight) exist, or a weight that is not a finite number > 0;
 - it would leave the graph without a directed spanning tree, unless ``force`` is set;
 - it would put some UAV's beta = p - Delta outside the box: the new offset is checked
-  against the UAV's current position over a whole period of the new offset.
+  against the UAV's current position over a whole period of the new offset;
+- it sets edge faults (:mod:`corral.faults`) on an edge not in the graph, or with a
+  parameter out of range. Faults never change the graph, so they need no spanning-tree check.
 An accepted offset change takes effect through a quintic transition of
 ``transition_s`` seconds, starting at the tick where the plant adopts the version.
 """
@@ -19,7 +21,10 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+import msgspec
+
 from corral import graph as g
+from corral.faults import describe, first_problem
 from corral.messages import (
     AddEdge,
     Config,
@@ -31,6 +36,7 @@ from corral.messages import (
     RemoveEdge,
     Reset,
     SetEdges,
+    SetFaults,
     SetOffset,
     SetWeight,
 )
@@ -49,6 +55,8 @@ def initial_config(scenario: Scenario) -> Config:
         version=0,
         edges=tuple(EdgeWeight(e.from_, e.to, e.weight) for e in scenario.edge),
         offsets={u.id: u.offset for u in scenario.uav},
+        faults=tuple(scenario.fault),
+        fault_seed=scenario.fault_seed,
     )
 
 
@@ -107,7 +115,12 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
                     uid: OffsetTransition(_settled(config.offsets.get(uid)), start.offsets.get(uid), edit.transition_s)
                     for uid in scenario.ids
                 },
+                faults=start.faults,
+                fault_seed=config.fault_seed,
             )
+        case SetFaults():
+            check_faults_edit(edit, set(edges))
+            return msgspec.structs.replace(config, version=config.version + 1, faults=tuple(edit.faults))
         case Pause():
             raise Refused("pause is not a configuration edit")
         case _:
@@ -123,7 +136,17 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
         offsets=offsets,
         forced=not has_tree,
+        faults=config.faults,
+        fault_seed=config.fault_seed,
     )
+
+
+def check_faults_edit(edit: SetFaults, edges: set[tuple[int, int]]) -> None:
+    """Faults for edges of the graph in force, with valid parameters (else :class:`Refused`)."""
+    bad = first_problem(edit.faults, edges)
+    if bad is not None:
+        k, field, reason = bad
+        raise Refused(f"fault {k} ({describe(edit.faults[k])}): {field}: {reason}")
 
 
 def _settled(offset: ConfigOffset) -> Optional[Offset]:

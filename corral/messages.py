@@ -21,6 +21,7 @@ from typing import Optional, Union
 
 import msgspec
 
+from corral.faults import EdgeFault
 from corral.offsets import CircleOffset, ConstantOffset, Offset
 
 Vec3 = tuple[float, float, float]
@@ -85,6 +86,9 @@ class Status(msgspec.Struct, frozen=True):
     saturated_ticks: int = 0  # an agent: ticks whose command hit a bound (thrust, tilt, alpha_z)
     # messages this process dropped, per key relative to the swarm and reason (corral.validate)
     rejected: dict[str, dict[str, int]] = msgspec.field(default_factory=dict)
+    # an agent: per in-neighbour id, how old the share it last used was (its tick's time
+    # minus the share's), s; 0 without faults; absent for a neighbour not heard from yet
+    share_age_s: dict[int, float] = msgspec.field(default_factory=dict)
 
 
 class StateSnapshot(msgspec.Struct, frozen=True):
@@ -128,6 +132,8 @@ class Config(msgspec.Struct, frozen=True):
     edges: tuple[EdgeWeight, ...]
     offsets: dict[int, ConfigOffset]  # UAV id -> offset (None: no offset)
     forced: bool = False  # accepted with force: may lack a spanning tree
+    faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.faults), in order
+    fault_seed: int = 0  # keys every fault's random draws (corral.edge_line)
 
 
 class AddEdge(msgspec.Struct, frozen=True, tag="add_edge"):
@@ -172,13 +178,20 @@ class Reset(msgspec.Struct, frozen=True, tag="reset"):
     force: bool = False
 
 
+class SetFaults(msgspec.Struct, frozen=True, tag="set_faults"):
+    """Replace the edge faults in force (an empty tuple clears them); the seed stays."""
+
+    faults: tuple[EdgeFault, ...] = ()
+    force: bool = False  # (not needed: faults never break the graph; kept for a uniform edit)
+
+
 class Pause(msgspec.Struct, frozen=True, tag="pause"):
     """Hold (paused=True) or release the lockstep clock; not a configuration change."""
 
     paused: bool = True
 
 
-Edit = Union[AddEdge, RemoveEdge, SetWeight, SetOffset, SetEdges, Reset, Pause]
+Edit = Union[AddEdge, RemoveEdge, SetWeight, SetOffset, SetEdges, Reset, SetFaults, Pause]
 
 
 class EditReply(msgspec.Struct, frozen=True):

@@ -17,6 +17,7 @@ from typing import Literal, Optional
 
 import msgspec
 
+from corral.faults import EdgeFault, TraceFault, first_problem, parse_trace_csv
 from corral.offsets import CircleOffset, Offset, offset_at
 
 Vec3 = tuple[float, float, float]
@@ -172,6 +173,8 @@ class Scenario(_Strict):
     control: Control = Control()
     vehicle: Vehicle = Vehicle()
     edge: list[Edge] = []
+    fault: list[EdgeFault] = []  # edge faults (corral.faults), as [[fault]] tables
+    fault_seed: int = 0  # keys the faults' random draws: same seed, same run
 
     @property
     def ids(self) -> list[int]:
@@ -194,8 +197,10 @@ class Scenario(_Strict):
         return self.ticks_per_control * self.clock.physics_dt_s
 
 
-def decode(data: bytes | str, *, source: str = "<scenario>") -> Scenario:
-    """Decode and validate TOML text; raise :class:`ScenarioError` naming ``source``."""
+def decode(data: bytes | str, *, source: str = "<scenario>", base_dir: Optional[Path] = None) -> Scenario:
+    """Decode and validate TOML text; raise :class:`ScenarioError` naming ``source``.
+    A ``[[fault]]`` trace's ``file`` is read relative to ``base_dir`` (default: the
+    current folder) into its ``points_ms``."""
     try:
         scenario = msgspec.toml.decode(data, type=Scenario)
     except msgspec.ValidationError as exc:
@@ -205,6 +210,7 @@ def decode(data: bytes | str, *, source: str = "<scenario>") -> Scenario:
         raise ScenarioError(source, path.rstrip("`"), reason) from None
     except msgspec.DecodeError as exc:
         raise ScenarioError(source, "(TOML syntax)", str(exc)) from None
+    scenario = _read_traces(scenario, source, Path.cwd() if base_dir is None else base_dir)
     validate(scenario, source=source)
     return scenario
 
@@ -216,7 +222,54 @@ def load(path: str | Path) -> Scenario:
         data = path.read_bytes()
     except OSError as exc:
         raise ScenarioError(str(path), "(file)", exc.strerror or str(exc)) from None
-    return decode(data, source=str(path))
+    return decode(data, source=str(path), base_dir=path.parent)
+
+
+def _read_traces(scenario: Scenario, source: str, base_dir: Path) -> Scenario:
+    """The scenario with every trace fault's ``file`` read into ``points_ms``."""
+    faults = list(scenario.fault)
+    for k, fault in enumerate(faults):
+        if not isinstance(fault, TraceFault) or fault.file is None:
+            continue
+        field = f"$.fault[{k}].file"
+        if fault.points_ms:
+            raise ScenarioError(source, field, "give either file or points_ms, not both")
+        path = base_dir / fault.file
+        try:
+            points = parse_trace_csv(path.read_text())
+        except OSError as exc:
+            raise ScenarioError(source, field, f"{path}: {exc.strerror or exc}") from None
+        except ValueError as exc:
+            raise ScenarioError(source, field, f"{path}: {exc}") from None
+        faults[k] = msgspec.structs.replace(fault, file=None, points_ms=points)
+    return msgspec.structs.replace(scenario, fault=faults) if faults != list(scenario.fault) else scenario
+
+
+def with_faults(scenario: Scenario, faults: list[EdgeFault], seed: Optional[int] = None) -> Scenario:
+    """The scenario with ``faults`` after its own, and ``seed`` if given (the command line's);
+    raises :class:`ScenarioError` (source "command line") if a fault names no edge of it."""
+    out = msgspec.structs.replace(
+        scenario, fault=[*scenario.fault, *faults], fault_seed=scenario.fault_seed if seed is None else seed
+    )
+    bad = first_problem(faults, {(e.from_, e.to) for e in scenario.edge})
+    if bad is not None:
+        k, field, reason = bad
+        raise ScenarioError("command line", f"fault {k} ({field})", reason)
+    return out
+
+
+def to_toml(scenario: Scenario) -> str:
+    """The scenario as a TOML file that :func:`decode` reads back equal (no comments)."""
+    import tomli_w
+
+    def strip(value: object) -> object:  # TOML has no null: an absent field is its default
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if v is not None}
+        if isinstance(value, list):
+            return [strip(v) for v in value]
+        return value
+
+    return tomli_w.dumps(strip(msgspec.to_builtins(scenario)))
 
 
 def _finite(value: object, field: str, source: str) -> None:
@@ -319,3 +372,7 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
                 source, f"$.edge[{k}]", f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])"
             )
         pairs[e.from_, e.to] = k
+    bad = first_problem(s.fault, set(pairs))
+    if bad is not None:
+        k, field, reason = bad
+        raise ScenarioError(source, f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)

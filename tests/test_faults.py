@@ -1,0 +1,239 @@
+"""Edge faults in simulation time: the specs, the seeded delay line, the scenario entries
+and flags, and paper-sim held to the delayed invariant J (corral.delay_theory).
+
+The theory runs are the product as shipped (paper-sim, its vehicle, rates and governor),
+40 s so that the 1000 ms level has time to converge."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from commands.runner import run
+from corral.config import Refused, apply_edit, initial_config
+from corral.edge_line import EdgeLine, delay_ticks, fault_key, uniform
+from corral.faults import (
+    BurstFault,
+    DelayFault,
+    JitterFault,
+    LossFault,
+    TraceFault,
+    parse_trace_csv,
+    problem,
+    trace_delay_ms,
+)
+from corral.messages import SetFaults
+from corral.prediction import predicted_consensus_beta
+from corral.scenario import ScenarioError, decode, load, to_toml, with_faults
+from tests.conftest import PAPER
+
+H = 0.01  # paper-sim's control period, s
+
+
+def line(*faults, seed=0, first_tick=0):
+    return EdgeLine(1, 2, faults, range(len(faults)), seed=seed, period_s=H, first_tick=first_tick)
+
+
+def newest(edge_line, ticks):
+    return [edge_line.newest_at(k) for k in range(ticks)]
+
+
+# -- the delay line -----------------------------------------------------------------------
+
+
+def test_a_constant_delay_shifts_every_share_by_whole_ticks():
+    got = newest(line(DelayFault(delay_ms=50)), 20)
+    assert got == [-1] * 5 + list(range(15))  # 50 ms = 5 ticks: nothing has arrived before tick 5
+
+
+def test_delays_round_to_the_nearest_tick_half_up():
+    assert [delay_ticks(ms, H) for ms in (0, 4.9, 5.0, 14.9, 15.0, 1000)] == [0, 0, 1, 1, 2, 100]
+    assert delay_ticks(-3.0, H) == 0  # (jitter below zero is clipped)
+
+
+def test_a_window_delays_only_the_shares_sent_inside_it():
+    got = newest(line(DelayFault(delay_ms=30, start_s=0.1, end_s=0.2)), 30)
+    assert got[:10] == list(range(10))  # before the window: at once
+    assert got[10:13] == [9, 9, 9]  # the shares of ticks 10.. arrive 3 ticks late: 9 stays the newest
+    assert got[13:20] == list(range(10, 17))
+    assert got[20:] == list(range(20, 30))  # a share sent after the window arrives at once: the newest again
+
+
+def test_loss_loses_the_given_fraction_and_the_agent_keeps_the_newest_arrived():
+    lost = line(LossFault(probability=0.5))
+    got = newest(lost, 20_000)
+    assert abs(lost.lost / 20_000 - 0.5) < 0.015
+    assert all(b <= k for k, b in enumerate(got)) and got == sorted(got)
+    assert got[-1] >= 20_000 - 10  # (and it is never far behind)
+
+
+def test_jitter_never_lets_an_overtaken_share_back_in():
+    jittery = line(DelayFault(delay_ms=100), JitterFault(jitter_ms=80))
+    got = newest(jittery, 5000)
+    assert got == sorted(got)  # the newest arrived never goes back
+    ages = [k - b for k, b in enumerate(got) if b >= 0]
+    assert min(ages) >= 2 and max(ages) <= 18  # 100 +- 80 ms: 2 .. 18 ticks
+    assert len(set(ages)) > 5  # and it does vary
+
+
+def test_a_burst_lasts_one_over_p_bad_good_ticks_on_average():
+    p_bg = 0.02  # 0.5 s at 100 Hz
+    burst = line(BurstFault(p_good_bad=0.01, p_bad_good=p_bg))
+    arrived = []
+    for k in range(200_000):
+        before = burst.lost
+        burst.newest_at(k)
+        arrived.append(burst.lost == before)
+    runs, n = [], 0
+    for ok in arrived:
+        if not ok:
+            n += 1
+        elif n:
+            runs.append(n)
+            n = 0
+    mean = sum(runs) / len(runs)
+    assert abs(mean - 1 / p_bg) < 0.1 / p_bg, mean
+    assert abs(burst.lost / len(arrived) - 0.01 / (0.01 + p_bg)) < 0.04  # stationary share of the bad state
+
+
+def test_a_trace_replays_its_delays_sample_and_hold():
+    points = ((0.0, 0.0), (0.1, 50.0), (0.3, 0.0))
+    assert [trace_delay_ms(points, t) for t in (-1.0, 0.05, 0.1, 0.29, 0.3, 9.0)] == [0, 0, 50, 50, 0, 0]
+    got = newest(line(TraceFault(points_ms=points)), 40)
+    assert got[:10] == list(range(10)) and got[10:15] == [9] * 5 and got[15] == 10
+
+
+def test_the_draws_are_a_pure_function_of_the_seed_the_edge_and_the_tick():
+    a = newest(line(LossFault(probability=0.3), JitterFault(jitter_ms=40), seed=7), 3000)
+    b = newest(line(LossFault(probability=0.3), JitterFault(jitter_ms=40), seed=7), 3000)
+    c = newest(line(LossFault(probability=0.3), JitterFault(jitter_ms=40), seed=8), 3000)
+    assert a == b and a != c
+    assert fault_key(0, 1, 2, 0) != fault_key(0, 2, 1, 0)  # each edge its own draws
+    assert uniform(5, 10) == uniform(5, 10) and 0.0 <= uniform(5, 10) < 1.0
+
+
+def test_a_line_that_starts_later_passes_earlier_shares_at_once():
+    late = line(DelayFault(delay_ms=50), first_tick=100)
+    assert [late.newest_at(k) for k in (98, 99, 100, 104, 105)] == [98, 99, 99, 99, 100]
+
+
+@settings(max_examples=60, deadline=None)
+@given(delay=st.floats(0, 300), jitter=st.floats(0, 300), loss=st.floats(0, 0.9), seed=st.integers(0, 2**40))
+def test_the_newest_arrived_is_monotone_and_never_from_the_future(delay, jitter, loss, seed):
+    got = newest(
+        line(DelayFault(delay_ms=delay), JitterFault(jitter_ms=jitter), LossFault(probability=loss), seed=seed), 400
+    )
+    assert got == sorted(got)
+    assert all(-1 <= b <= k for k, b in enumerate(got))
+
+
+# -- specs, scenario entries, flags --------------------------------------------------------
+
+
+def test_bad_fault_parameters_are_named():
+    assert problem(DelayFault(delay_ms=-1)) == ("delay_ms", "must be in [0, 10000], got -1")
+    assert problem(LossFault(probability=1.5))[0] == "probability"
+    assert problem(DelayFault(delay_ms=5, start_s=3, end_s=2))[0] == "end_s"
+    assert problem(DelayFault(delay_ms=5, edge=(1, 3)), {(1, 2)}) == ("edge", "no edge 1 -> 3 in the graph")
+    assert problem(BurstFault(p_good_bad=0.1, p_bad_good=0.0))[0] == "p_bad_good"
+    assert problem(TraceFault(points_ms=((1.0, 5.0), (0.5, 5.0))))[0] == "points_ms[1]"
+    assert problem(DelayFault(delay_ms=math.nan))[1] == "every number must be finite"
+
+
+def paper_text():
+    return PAPER.read_text()
+
+
+def test_scenario_fault_entries_load_and_a_bad_one_names_the_file_and_field(tmp_path):
+    (tmp_path / "wifi.csv").write_text("t_s,delay_ms\n0,10\n1.5,200\n")
+    good = tmp_path / "good.toml"
+    good.write_text(
+        paper_text()
+        + '\n[[fault]]\nedge = [1, 2]\nkind = "delay"\ndelay_ms = 200\nstart_s = 5.0\n'
+        + '\n[[fault]]\nkind = "trace"\nfile = "wifi.csv"\n'
+    )
+    s = load(good)
+    assert s.fault[0] == DelayFault(edge=(1, 2), delay_ms=200, start_s=5.0)
+    assert s.fault[1] == TraceFault(points_ms=((0.0, 10.0), (1.5, 200.0)))  # read relative to the scenario
+    assert decode(to_toml(s)) == s  # the run dir's copy flies the same
+    for entry, field in (
+        ('kind = "delay"\ndelay_ms = -5', "$.fault[0].delay_ms"),
+        ('kind = "delay"\nedge = [1, 3]\ndelay_ms = 5', "$.fault[0].edge"),
+        ('kind = "loss"\nprobabilty = 0.5', "$.fault[0]"),
+        ('kind = "wormhole"', "$.fault[0]"),
+        ('kind = "trace"\nfile = "missing.csv"', "$.fault[0].file"),
+    ):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(paper_text() + f"\n[[fault]]\n{entry}\n")
+        with pytest.raises(ScenarioError) as err:
+            load(bad)
+        assert str(bad) in str(err.value) and err.value.field.startswith(field), (entry, str(err.value))
+
+
+def test_parse_trace_csv():
+    assert parse_trace_csv("# a comment\n0 1\n2, 3 # late\n\n") == ((0.0, 1.0), (2.0, 3.0))
+    with pytest.raises(ValueError, match="line 3"):
+        parse_trace_csv("t,d\n0,1\nx,y\n")
+
+
+def test_a_fault_edit_is_validated_like_every_edit():
+    scenario = load(PAPER)
+    config = initial_config(scenario)
+    new = apply_edit(
+        config, SetFaults(faults=(DelayFault(edge=(1, 2), delay_ms=100),)), scenario=scenario, positions_m={}, t_s=0
+    )
+    assert new.version == 1 and new.faults == (DelayFault(edge=(1, 2), delay_ms=100),) and new.edges == config.edges
+    with pytest.raises(Refused, match="no edge 1 -> 3"):
+        apply_edit(
+            config, SetFaults(faults=(DelayFault(edge=(1, 3), delay_ms=100),)), scenario=scenario, positions_m={}, t_s=0
+        )
+    with pytest.raises(Refused, match="probability: must be in"):
+        apply_edit(config, SetFaults(faults=(LossFault(probability=2.0),)), scenario=scenario, positions_m={}, t_s=0)
+
+
+# -- paper-sim against the theory ------------------------------------------------------------
+
+LEVELS_MS = (0, 50, 200, 500, 1000)
+
+
+@pytest.mark.parametrize("plant,tolerance_m", [("ideal", 1e-3), ("mujoco", 1e-2)])
+def test_paper_sim_under_constant_delay_lands_on_the_delayed_invariants_point(plant, tolerance_m):
+    scenario = load(PAPER)
+    shifts = []
+    no_fault = predicted_consensus_beta(scenario)
+    for ms in LEVELS_MS:
+        s = run(with_faults(scenario, [DelayFault(delay_ms=ms)]), plant=plant, duration_s=40.0)
+        theory = s.fault_theory
+        assert theory["applies"], theory
+        assert theory["delay_ticks"] == round(ms / 10) and theory["j_drift"] < 1e-9
+        assert s.final_spread_m < 0.05 and s.violations == 0, (ms, s.final_spread_m, s.violations)
+        final = s.final_consensus_beta_m
+        assert math.dist(final, theory["predicted_consensus_beta_m"]) < tolerance_m, (ms, final, theory)
+        shifts.append(math.dist(final, no_fault))
+    assert shifts == sorted(shifts) and shifts[-1] > 1.0  # the point moves more the longer the delay
+
+
+def test_loss_and_bursty_loss_still_reach_consensus_inside_the_box():
+    scenario = load(PAPER)
+    for fault in (LossFault(probability=0.5), BurstFault(p_good_bad=0.02, p_bad_good=0.02)):  # burst: 0.5 s mean
+        s = run(with_faults(scenario, [fault], seed=11), plant="mujoco")
+        assert s.final_spread_m < 0.05 and s.violations == 0, (fault, s.final_spread_m, s.violations)
+        assert s.fault_theory["applies"] is False and s.lost_shares > 1000
+
+
+def test_lockstep_up_with_delay_and_loss_equals_sim(up_factory):
+    flags = ("--edge-delay-ms", "200", "--edge-loss", "0.2", "--seed", "3")
+    up = up_factory("--clock", "lockstep", "--duration", "5", *flags)
+    code, err = up.finish()
+    assert code == 0, err
+    got = json.loads(up.summary.read_text())
+    scenario = with_faults(load(PAPER), [DelayFault(delay_ms=200), LossFault(probability=0.2)], seed=3)
+    want = run(scenario, plant="mujoco", duration_s=5.0)
+    assert load(up.run_dir / "scenario.toml") == scenario  # what every process flew
+    for uid, uav in want.uav.items():
+        assert max(abs(a - b) for a, b in zip(got["uav"][uid]["final_position_m"], uav.final_position_m)) <= 1e-9
+    assert got["rejected"] == {} and want.lost_shares > 100
