@@ -161,6 +161,7 @@ class Agent:
                             protocol.controller.governor_ticks * self.period_s,
                             protocol.controller.saturated_ticks,
                             self.rejected(),
+                            protocol.share_age_s(),
                         )
                     )
                 )

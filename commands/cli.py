@@ -10,7 +10,7 @@
     corral certs --out DIR [--host H ...]
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
-    corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset ...
+    corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
 
 ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.session`):
@@ -575,6 +575,11 @@ def parser() -> argparse.ArgumentParser:
         metavar="S",
         help="blend time of the offsets (default 2 s)",
     )
+    e = what.add_parser(
+        "fault", help="replace the edge faults in force: --edge-delay-ms [J-I=]MS ... (as corral up), or --clear"
+    )
+    fault_flags.add(e, with_seed=False)
+    e.add_argument("--clear", action="store_true", help="remove every edge fault")
     p.set_defaults(func=_edit)
     return top
 

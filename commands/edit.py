@@ -16,7 +16,7 @@ from typing import Optional
 import zenoh
 
 from commands.args import BadInput
-from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetOffset, SetWeight
+from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetFaults, SetOffset, SetWeight
 from corral.offsets import CircleOffset, ConstantOffset
 from net.edits import TIMEOUT_S, request_edit
 from net.session import client_config
@@ -33,6 +33,15 @@ def edit_of(args: argparse.Namespace) -> Edit:
         return Pause(args.edit == "pause")
     if args.edit == "reset":
         return Reset(transition_s=args.transition)
+    if args.edit == "fault":
+        from commands.fault_flags import FLAGS, faults_of
+
+        faults = faults_of(args, None)  # (the supervisor checks the edges against the graph in force)
+        if not faults and not args.clear:
+            raise BadInput("fault", f"give the faults ({', '.join(FLAGS)}) or --clear")
+        if faults and args.clear:
+            raise BadInput("--clear", "clears every fault: give it alone")
+        return SetFaults(tuple(faults))
     if args.constant is not None:
         offset = ConstantOffset(value=tuple(args.constant))
     elif args.circle is not None:

@@ -164,9 +164,9 @@ def add(parser: argparse.ArgumentParser, *, with_seed: bool = True) -> None:
         g.add_argument("--seed", type=seed, default=None, metavar="N", help="the faults' random draws")
 
 
-def faults_of(args: argparse.Namespace, edges: set[tuple[int, int]]) -> list[EdgeFault]:
+def faults_of(args: argparse.Namespace, edges: Optional[set[tuple[int, int]]]) -> list[EdgeFault]:
     """The faults of ``args``' ``--edge-*`` flags, in flag order per kind; an edge not in
-    ``edges`` (the graph's (from, to)) is :class:`BadInput` naming the flag."""
+    ``edges`` (the graph's (from, to); None: not checked here) is :class:`BadInput` naming the flag."""
     start, end = args.edge_window or (0.0, None)
     when = {"start_s": start, "end_s": end}
     out: list[EdgeFault] = []
@@ -183,7 +183,7 @@ def faults_of(args: argparse.Namespace, edges: set[tuple[int, int]]) -> list[Edg
         ("--edge-trace", lambda e, v: TraceFault(edge=e, points_ms=v, **when)),
     ):
         for edge, value in getattr(args, flag[2:].replace("-", "_")) or ():
-            if edge != EVERY_EDGE and edge not in edges:
+            if edges is not None and edge != EVERY_EDGE and edge not in edges:
                 raise BadInput(flag, f"no edge {edge[0]} -> {edge[1]} in the scenario's graph")
             out.append(make(edge, value))
     return out

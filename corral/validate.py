@@ -235,8 +235,10 @@ def _offset_finite(offset) -> bool:
 
 def check_status(status: Status) -> Optional[str]:
     """A process's status (the dashboard shows it): finite, counts not negative."""
-    if not _finite(status.t_s, status.governor_active_s):
+    if not _finite(status.t_s, status.governor_active_s, *status.share_age_s.values()):
         return NON_FINITE
+    if any(age < 0.0 for age in status.share_age_s.values()):
+        return IMPLAUSIBLE
     if min(status.sent, status.received, status.malformed, status.saturated_ticks, status.config_version) < 0:
         return IMPLAUSIBLE
     if status.role not in ("plant", "agent", "supervisor", "recorder", "dashboard"):

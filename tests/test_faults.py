@@ -237,3 +237,44 @@ def test_lockstep_up_with_delay_and_loss_equals_sim(up_factory):
     for uid, uav in want.uav.items():
         assert max(abs(a - b) for a, b in zip(got["uav"][uid]["final_position_m"], uav.final_position_m)) <= 1e-9
     assert got["rejected"] == {} and want.lost_shares > 100
+
+
+def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_edge(up_factory):
+    import threading
+
+    import zenoh
+
+    from commands.edit import read_run, send
+    from corral import keys
+    from corral.codec import decoder
+    from corral.messages import Status
+    from net.session import client_config
+    from tests.procs import wait_for
+
+    up = up_factory("--clock", "realtime", "--duration", "12")
+    router, swarm = read_run(up.run_dir)
+    ages: list[float] = []
+    lock = threading.Lock()
+    decode = decoder(Status)
+
+    def on_status(sample) -> None:
+        status = decode(sample.payload.to_bytes())
+        with lock:
+            ages.append(status.share_age_s.get(1, -1.0))
+
+    with zenoh.open(client_config(router)) as session:
+        session.declare_subscriber(keys.status(swarm, "agent", 2), on_status)
+        wait_for(lambda: len(ages) >= 2, what="agent 2's statuses")
+        assert max(ages) < 0.1  # no fault: the share of this tick, or the one before
+        refused = send(router, swarm, SetFaults(faults=(DelayFault(edge=(1, 3), delay_ms=500),)))
+        assert refused is not None and not refused.accepted and "no edge 1 -> 3" in refused.reason
+        reply = send(router, swarm, SetFaults(faults=(DelayFault(edge=(1, 2), delay_ms=500),)))
+        assert reply is not None and reply.accepted and reply.version == 1
+        seen = len(ages)
+        wait_for(
+            lambda: any(0.45 <= a <= 0.6 for a in ages[seen:]), timeout_s=10, what="agent 2's share of 1 to age 0.5 s"
+        )
+    code, err = up.finish()
+    assert code == 0, err
+    summary = json.loads(up.summary.read_text())
+    assert summary["violations"] == 0 and summary["config_version"] == 1
