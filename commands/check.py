@@ -13,6 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from corral import graph as g
+from corral.delay_theory import delays_of, held_start_point
+from corral.faults import describe
 from corral.feasibility import initial_demands, warnings_of
 from corral.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
 from corral.scenario import Scenario
@@ -77,7 +79,37 @@ def check(scenario: Scenario) -> dict[str, Any]:
         "governor_expected_to_act": bool(acts) and scenario.control.governor == "on",
         "errors": [],
         "warnings": warnings,
+        "edge_faults": edge_faults(scenario),
     }
+
+
+def edge_faults(scenario: Scenario) -> Any:
+    """What the scenario's edge faults do to the prediction (None without faults): the
+    zero-delay point, and under one constant delay on every edge an estimate of the delayed
+    one, which depends on the first tau of flight (:mod:`corral.delay_theory`)."""
+    if not scenario.fault:
+        return None
+    delays, why = delays_of(scenario)
+    uniform = None if delays is None or len(set(delays.values())) != 1 else next(iter(delays.values()))
+    tau_s = None if uniform is None else uniform * scenario.control_period_s
+    out = {
+        "faults": [describe(f) for f in scenario.fault],
+        "zero_delay_consensus_beta_m": predicted_consensus_beta(scenario),
+        "delay_ticks": uniform,
+        "tau_s": tau_s,
+        "estimate_consensus_beta_m": None if tau_s is None else held_start_point(scenario, tau_s * 1000.0),
+    }
+    if tau_s is not None:
+        out["note"] = (
+            f"the delayed consensus depends on the first tau = {tau_s:g} s of flight (J at onset sums p-bar over "
+            "it): the estimate assumes the UAVs hold still at their start and the governor scales no reference; "
+            "corral sim's summary (fault_theory) has the exact point"
+        )
+    else:
+        out["note"] = (
+            f"no delayed point is predicted ({why or 'the delays differ per edge'}): see corral sim's fault_theory"
+        )
+    return out
 
 
 def error_report(message: str) -> dict[str, Any]:

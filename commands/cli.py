@@ -2,6 +2,8 @@
 
     corral check SCENARIO [--json]
     corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
+    corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
+              [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
     corral plot RECORDING.mcap [--out DIR]
     corral router [--listen tcp/127.0.0.1:7447] [--swarm ID] [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
@@ -80,11 +82,12 @@ def _check(args: argparse.Namespace) -> int:
     from commands.check import check, error_report
 
     try:
-        report = check(load(args.scenario))
+        load(args.scenario)
     except ScenarioError as exc:
         if args.json:
             print(json.dumps(error_report(str(exc))))
         raise BadInput("SCENARIO", str(exc)) from None
+    report = check(_load(args))
     if args.json:
         print(json.dumps(report))
         return 0
@@ -118,6 +121,15 @@ def _check(args: argparse.Namespace) -> int:
         print("  governor: off (the paper's law literally)")
     for warning in report["warnings"]:
         print(f"  warning: {warning}")
+    faults = report["edge_faults"]
+    if faults is not None:
+        print(f"  edge faults: {'; '.join(faults['faults'])}")
+        zero = ", ".join(f"{x:.4f}" for x in faults["zero_delay_consensus_beta_m"] or ())
+        print(f"    without delay the consensus would be at [{zero}] m")
+        if faults["estimate_consensus_beta_m"] is not None:
+            est = ", ".join(f"{x:.4f}" for x in faults["estimate_consensus_beta_m"])
+            print(f"    with {faults['tau_s']:g} s on every edge: about [{est}] m")
+        print(f"    {faults['note']}")
     return 0
 
 
@@ -146,6 +158,25 @@ def _sim(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+def faults_sweep_spec(text: str):
+    from commands.faults_sweep import sweep_spec
+
+    return sweep_spec(text)
+
+
+def _faults(args: argparse.Namespace) -> int:
+    from commands.faults_sweep import levels_of, main
+
+    scenario = _load(args)
+    if not args.sweep and not args.tolerance:
+        raise BadInput("--sweep", "give at least one --sweep NAME=V1,V2,... or --tolerance")
+    try:
+        levels_of(args.sweep or [])
+    except ValueError as exc:
+        raise BadInput("--sweep", str(exc)) from None
+    return main(args, scenario)
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -343,6 +374,7 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="analyse a scenario's graph and predict its consensus point")
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    fault_flags.add(p)
     p.set_defaults(func=_check)
 
     p = sub.add_parser("sim", help="fly a scenario in one process (lockstep)")
@@ -368,6 +400,23 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     fault_flags.add(p)
     p.set_defaults(func=_sim)
+
+    p = sub.add_parser("faults", help="sweep edge-fault levels in lockstep and hold them to the delay theory")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    p.add_argument(
+        "--sweep",
+        action="append",
+        type=faults_sweep_spec,
+        metavar="NAME=V1,V2,...",
+        help="edge-delay-ms, edge-jitter-ms or edge-loss, on every edge (repeatable: every combination)",
+    )
+    p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
+    p.add_argument("--duration", type=valid.positive_number, default=None, metavar="S", help="simulated s per level")
+    p.add_argument("--tolerance", action="store_true", help="bisect the largest delay that still passes")
+    p.add_argument("--plot", type=valid.output_file, default=None, metavar="PATH.png", help="the sweep's figure")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    fault_flags.add(p)
+    p.set_defaults(func=_faults)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a recording")
     p.add_argument("recording", type=valid.mcap_file, metavar="RECORDING.mcap")

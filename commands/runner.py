@@ -64,8 +64,10 @@ def run(
     swarm: Optional[str] = None,
     scenario_text: str = "",
     progress: bool = False,
+    spread_series: Optional[list[tuple[float, float]]] = None,
 ) -> RunSummary:
-    """Fly the scenario in one process; return the summary (see README)."""
+    """Fly the scenario in one process; return the summary (see README). ``spread_series``:
+    a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure)."""
     swarm = swarm or scenario.name
     the_plant = make_plant(scenario, plant)
     ids = scenario.ids
@@ -116,6 +118,8 @@ def run(
         obs = [c.observe(s) for c, s in zip(controllers, states)]
         metrics.observe(states[0].t_s, [o.beta for o in obs], [o.euler[2] for o in obs])
         metrics.observe_attitude(states)
+        if spread_series is not None:
+            spread_series.append((states[0].t_s, metrics.final_spread_m))
         if tick == n_ticks:
             break
         clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits

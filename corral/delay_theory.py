@@ -157,3 +157,38 @@ def fault_theory(
         out["predicted_consensus_yaw_rad"] = float(inv.point("yaw", jy[0])[0])
         out["j_yaw_drift"] = float(np.max(np.abs(jy - jy[0])))
     return out
+
+
+def held_start_point(scenario: Scenario, delay_ms: float) -> Optional[list[float]]:
+    """Before flight: the consensus point (beta, m) under ``delay_ms`` on every edge if the
+    UAVs held still at their initial beta for the first tau (what J at onset is when the
+    references hold and the UAVs start at their references); None without a spanning tree.
+    The true point depends on how they move in that first tau: this is the estimate
+    ``corral check`` and the sweep's theory curve use."""
+    from corral.offsets import offset_at
+    from corral.prediction import initial_reference, scenario_graph
+    from corral.transform import pbar_of
+
+    d = delay_ticks(delay_ms, scenario.control_period_s)
+    k1 = [scenario.gains_of(u).k1 for u in scenario.uav]
+    w = g.omega(scenario_graph(scenario), k1)
+    if w is None:
+        return None
+    bounds = scenario.box.bounds
+    index = {uid: k for k, uid in enumerate(scenario.ids)}
+    ref = np.asarray([initial_reference(scenario, u) for u in scenario.uav])
+    start = np.asarray(
+        [
+            [pbar_of(u.position[a] - offset_at(u.offset, 0.0).value[a], bounds[a]) for a in range(3)]
+            for u in scenario.uav
+        ]
+    )
+    h = scenario.control_period_s
+    j = w @ ref
+    s = 0.0
+    for e in scenario.edge:
+        c = w[index[e.to]] * k1[index[e.to]] * e.weight
+        j = j + h * d * c * start[index[e.from_]]
+        s += c * d
+    point = j / (1.0 + h * s)
+    return [beta_of(float(point[a]), bounds[a]) for a in range(3)]

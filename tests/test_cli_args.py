@@ -148,6 +148,28 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "certs --out {tmp}/certs --days nan", "--days"),
     (IN, "credentials {sc} --swarm a/b --out {tmp}/creds", "--swarm"),
     (IN, "credentials {missing} --swarm x --out {tmp}/creds", "SCENARIO"),
+    # edge faults (commands/fault_flags.py) on sim, up, check, faults and edit fault
+    (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
+    (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim
+    (IN, "sim {sc} --edge-delay-ms 1-x=5", "--edge-delay-ms"),
+    (IN, "sim {sc} --edge-loss 2", "--edge-loss"),
+    (IN, "sim {sc} --edge-burst 0.1", "--edge-burst"),
+    (IN, "sim {sc} --edge-burst 0.1,0", "--edge-burst"),
+    (IN, "sim {sc} --edge-window 5:2", "--edge-window"),
+    (IN, "sim {sc} --edge-trace {missing}", "--edge-trace"),
+    (IN, "sim {sc} --seed -1", "--seed"),
+    (IN, "up {sc} --edge-jitter-ms x", "--edge-jitter-ms"),
+    (IN, "check {sc} --edge-delay-ms 9-1=5", "--edge-delay-ms"),
+    (IN, "faults {sc}", "--sweep"),
+    (IN, "faults {sc} --sweep wind=1", "--sweep"),
+    (IN, "faults {sc} --sweep edge-loss=0,2", "--sweep"),
+    (IN, "faults {sc} --sweep edge-delay-ms=0,0", "--sweep"),
+    (IN, "faults {sc} --sweep edge-delay-ms=1 --sweep edge-delay-ms=2", "--sweep"),
+    (IN, "faults {missing} --tolerance", "SCENARIO"),
+    (IN, "faults {sc} --tolerance --duration 0", "--duration"),
+    (IN, "edit --run-dir {tmp} fault", "fault"),
+    (IN, "edit --run-dir {tmp} fault --clear --edge-loss 0.1", "--clear"),
+    (IN, "edit --run-dir {tmp} fault --edge-delay-ms 1-1=5", "--edge-delay-ms"),
 ]
 
 
@@ -181,6 +203,7 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
 # The subcommands the table covers: all of them (a new one gets rows here, and type= checks in cli.py).
 COVERED = {
     "check",
+    "faults",
     "sim",
     "plot",
     "router",

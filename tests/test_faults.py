@@ -278,3 +278,32 @@ def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_
     assert code == 0, err
     summary = json.loads(up.summary.read_text())
     assert summary["violations"] == 0 and summary["config_version"] == 1
+
+
+def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(tmp_path):
+    import subprocess
+    import sys
+
+    figure = tmp_path / "sweep.png"
+    argv = ["faults", str(PAPER), "--plant", "ideal", "--sweep", "edge-delay-ms=0,200", "--sweep", "edge-loss=0,0.5"]
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", *argv, "--plot", str(figure), "--json", "--tolerance"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    rows = {tuple(r["level"].values()): r for r in out["rows"]}
+    assert list(rows) == [(0.0, 0.0), (0.0, 0.5), (200.0, 0.0), (200.0, 0.5)]
+    for (_, loss), r in rows.items():
+        assert r["violations"] == 0 and r["final_spread_m"] < 0.05
+        if loss == 0.0:  # constant delay alone: the theory applies and holds
+            assert r["theory_distance_m"] < 1e-3
+        else:
+            assert r["theory_beta_m"] is None and "LossFault" in r["theory_why_not"] and r["lost_shares"] > 0
+    assert rows[(200.0, 0.0)]["shift_m"] > rows[(0.0, 0.0)]["shift_m"] + 0.3
+    t = out["tolerance"]
+    assert t["tried_ms"]["0"] and t["tolerance_ms"] >= 500 and not t["tried_ms"][f"{t['first_failing_ms']:g}"]
+    assert t["first_failing_ms"] - t["tolerance_ms"] == pytest.approx(10.0)  # bisected to one tick
+    assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
