@@ -14,12 +14,18 @@ command often goes out in the callback of the last share to arrive). The main th
 does what a callback must not: re-wiring the subscriptions when a state carries a new
 configuration version, the status message, and going on without a neighbour whose share
 does not come within ``SHARE_WAIT_S``. Undecodable messages are counted and dropped.
+
+An agent whose first state is not tick 0 (restarted by the supervisor, or started late)
+joins the flight under way: its reference starts at its UAV's own p-bar
+(:mod:`agents.rejoin`). It asks ``config`` for the version in force and wires its
+in-neighbours as any agent does.
 """
 
 from __future__ import annotations
 
 import json
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -29,6 +35,7 @@ import zenoh
 
 from agents.controller import from_scenario
 from agents.lockstep import AgentProtocol
+from agents.rejoin import joins_under_way, rejoin
 from corral import keys
 from corral.codec import decoder, encode
 from corral.config import initial_config
@@ -67,9 +74,20 @@ class Agent:
         self.decode_state, self.decode_share = decoder(State), decoder(Share)
         self.decode_config = decoder(Config)
         self.subs: dict[int, tuple[zenoh.Subscriber, zenoh.LivelinessToken]] = {}
+        self.first_share = True
 
     # -- sending (called by the protocol, with the lock held) ------------------------------
     def _send_share(self, share: Share) -> None:
+        if self.first_share:  # (the protocol sends a tick's share before it computes the command)
+            self.first_share = False
+            if joins_under_way(share):  # a restarted agent: its reference starts where its UAV is
+                rejoin(self.protocol.controller, share)
+                print(
+                    f"agent {self.uav_id}: joins the flight at tick {share.tick}; its reference starts at its "
+                    f"p-bar {[round(x, 4) for x in share.pbar]}",
+                    file=sys.stderr,
+                    flush=True,
+                )
         self.share_pub.put(encode(share))
         self.counts.sent += 1
 

@@ -15,14 +15,15 @@ router (``ingress``) or receive from it (``egress``) on the listed keys:
   ``alive/plant/0``; subscribes to every ``uav/<i>/cmd``, ``config`` and ``run``, and to the
   agents' ``alive/agent/*`` tokens; declares the ``plant/states`` queryable and replies there;
 - the supervisor puts ``config``, ``run`` and ``status/supervisor/0``; holds
-  ``alive/supervisor/0``; declares the ``config`` and ``config/edit`` queryables and is the
-  only one that may reply on them; queries ``plant/states``;
+  ``alive/supervisor/0``; declares the ``config``, ``config/edit`` and ``fault/process``
+  queryables and is the only one that may reply on them; queries ``plant/states``;
 - the recorder subscribes to ``corral/<swarm>/**`` (it records everything) and holds
   ``alive/recorder/0``;
 - the dashboard subscribes to ``config`` and ``status/*/*``, to the liveliness tokens
-  ``alive/*/*`` and ``wire/*/*``, queries ``config``, ``plant/states`` and ``config/edit``
-  (its edits), puts ``status/dashboard/0`` and holds ``alive/dashboard/0``;
-- ``corral edit`` only queries ``config/edit``.
+  ``alive/*/*`` and ``wire/*/*``, queries ``config``, ``plant/states``, ``config/edit``
+  (its edits) and ``fault/process``, puts ``status/dashboard/0`` and holds ``alive/dashboard/0``;
+- ``corral edit`` and ``corral fault`` (user ``edit-0``) only query ``config/edit`` and
+  ``fault/process``.
 
 Everything else is denied: a put by agent 1 on ``uav/2/cmd`` stops at the router.
 :func:`allows` evaluates the list for one message (the unit tests use it), with Zenoh's
@@ -90,7 +91,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (live, "ingress", (keys.alive(s, "plant", 0),)),
         ]
     if role == "supervisor":
-        served = (keys.config(s), keys.edit(s))
+        served = (keys.config(s), keys.edit(s), keys.process_fault(s))
         return [
             (put, "ingress", (keys.config(s), keys.run_control(s), keys.status(s, "supervisor", 0))),
             (("declare_queryable", "reply"), "ingress", served),
@@ -108,7 +109,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
     if role == "dashboard":
         reads = (keys.config(s), keys.status(s, "*", "*"))
         tokens = (keys.alive(s, "*", "*"), keys.wire(s, "*", "*"))
-        asks = (keys.config(s), keys.plant_states(s), keys.edit(s))
+        asks = (keys.config(s), keys.plant_states(s), keys.edit(s), keys.process_fault(s))
         return [
             (sub, "ingress", reads),
             (put, "egress", reads),
@@ -119,8 +120,9 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (put, "ingress", (keys.status(s, "dashboard", 0),)),
             (live, "ingress", (keys.alive(s, "dashboard", 0),)),
         ]
-    if role == "edit":
-        return [(("query",), "ingress", (keys.edit(s),)), (("reply",), "egress", (keys.edit(s),))]
+    if role == "edit":  # corral edit and corral fault
+        asks = (keys.edit(s), keys.process_fault(s))
+        return [(("query",), "ingress", asks), (("reply",), "egress", asks)]
     return []
 
 

@@ -48,6 +48,13 @@ def edit(swarm: str) -> str:
     return f"{ROOT}/{swarm}/config/edit"
 
 
+def process_fault(swarm: str) -> str:
+    """``corral fault``, the dashboard -> supervisor (a queryable): a fault to inject into one
+    of its processes, JSON :class:`corral.messages.ProcessFault` in,
+    :class:`corral.messages.ProcessFaultReply` out (:mod:`corral.process_faults`)."""
+    return f"{ROOT}/{swarm}/fault/process"
+
+
 def plant_states(swarm: str) -> str:
     """Supervisor -> plant (a queryable): the newest state of every UAV,
     :class:`corral.messages.StateSnapshot`; asked for only when an edit needs positions."""

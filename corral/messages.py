@@ -200,6 +200,23 @@ class EditReply(msgspec.Struct, frozen=True):
     version: int  # the version in force after the edit
 
 
+# -- process faults (queryable ``fault/process``, answered by the supervisor) --------------
+
+
+class ProcessFault(msgspec.Struct, frozen=True):
+    """A fault to inject into one process of the run (:mod:`corral.process_faults`)."""
+
+    action: str  # "kill" (SIGKILL), "stop" (SIGSTOP), "cont" (SIGCONT), "restart"
+    target: str  # "agent/3" (or "agent-3"), "plant", "router", "recorder", "dashboard"
+    for_s: Optional[float] = None  # stop only: the supervisor sends SIGCONT after this long, s
+
+
+class ProcessFaultReply(msgspec.Struct, frozen=True):
+    accepted: bool
+    reason: str  # what was done, or why not
+    pid: Optional[int] = None  # the target's PID after the action (restart: the new process's)
+
+
 MESSAGE_TYPES: dict[str, type] = {
     "state": State,
     "share": Share,

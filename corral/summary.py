@@ -77,6 +77,27 @@ class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realt
     control_latency_us: Optional[Latency] = None  # realtime only
 
 
+class Restart(msgspec.Struct):
+    """A child that ``corral up`` started again (:mod:`corral.process_faults`)."""
+
+    process: str  # as alive tokens spell it: "agent/3", "router/0"
+    at_s: float  # when the new process started: wall time since corral up started, s
+    why: str  # how the old one ended: "killed by signal 9 (injected: kill)", "exit code 1", "requested"
+    old_pid: int
+    pid: Optional[int]  # the new process (None: it could not be started)
+    backoff_s: float = 0.0  # how long the supervisor waited after the death, s
+
+
+class InjectedFault(msgspec.Struct):
+    """A process fault injected on request (``corral fault``, the dashboard)."""
+
+    action: str  # kill, stop, cont, restart
+    process: str  # "agent/3", "router/0", ...
+    at_s: float  # wall time since corral up started, s
+    pid: int  # the process the signal went to
+    for_s: Optional[float] = None  # a stop's length when the supervisor times it, s
+
+
 class RunSummary(msgspec.Struct):
     """A whole run. Fields left UNSET are those of the other runner (or of a plant that did
     not report); they are omitted from the JSON, while a None is written as null."""
@@ -107,6 +128,8 @@ class RunSummary(msgspec.Struct):
     config_version: Maybe[int] = UNSET  # up: the version in force at the end
     processes: Maybe[dict[str, Any]] = UNSET  # up: every process's message counts
     failures: Maybe[list[str]] = UNSET  # up: what went wrong, empty when nothing did
+    restarts: Maybe[list[Restart]] = UNSET  # up: every child started again, in order
+    process_faults: Maybe[list[InjectedFault]] = UNSET  # up: every fault injected on request
     # the vehicle, over the swarm (per UAV in ``uav``): the longest any UAV's governor acted,
     # the largest tilt and thrust fraction, saturated ticks summed, any UAV flipped, and how
     # far the final consensus is from the predicted point (the governor's reference shaping

@@ -12,7 +12,9 @@ receives and opens with ``with zenoh.open(conf) as session``.
 Without a file, every corral session has multicast scouting off (unreliable in
 containers and CI; peers are found through the router): a router listens on its
 endpoint, everything else connects to it. The link lease is short
-(1 s) so a frozen process's liveliness tokens vanish within about a second. Zenoh's
+(1 s) so a frozen process's liveliness tokens vanish within about a second. A session whose
+router went away tries to connect again every 100 ms, up to every 500 ms (:data:`RETRY`),
+and its declarations (subscribers, queryables, tokens) come back with the link. Zenoh's
 shared-memory transport is off (it put a 16 MB pool into every agent of 32 and more UAVs).
 
 The processes in the control loop (plant, agents) are *peers* by default: they connect
@@ -49,6 +51,10 @@ from net.secure import with_credentials, with_tls_ca
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
+# How often a session tries its connect endpoints again once a link is gone (a router
+# killed and restarted): 100 ms, doubling, at most every 500 ms (Zenoh's default, 1 s
+# doubling to 4 s, left a client 1.4 s behind a router that was back; measured 8 ms with these)
+RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}
 LOOP_RUNTIME = (
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), "
     "app: (worker_threads: 1), tx: (worker_threads: 1))"
@@ -70,6 +76,7 @@ def session_config(
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        conf.insert_json5("connect/retry", json.dumps(RETRY))
     if lease_ms is not None:
         conf.insert_json5("transport/link/tx/lease", json.dumps(int(lease_ms)))
     # No shared-memory transport: corral's messages are a few hundred bytes; Zenoh would copy
