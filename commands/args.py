@@ -233,3 +233,14 @@ def output_file(text: str) -> Path:
 def summary_file(text: str) -> Path:
     """Where a summary goes: ``-`` (stdout) or a file as :func:`output_file`."""
     return Path(text) if text == "-" else output_file(text)
+
+
+def process_target(text: str) -> str:
+    """A process of a run to inject a fault into: ``agent/<i>`` (or ``agent-<i>``), ``plant``,
+    ``router``, ``recorder``, ``dashboard`` (whether the run has it, ``corral fault`` checks)."""
+    from corral.process_faults import parse_target
+
+    try:
+        return str(parse_target(text))
+    except ValueError as exc:
+        raise ArgumentTypeError(str(exc)) from None

@@ -13,6 +13,7 @@
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
+    corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
 
 ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.session`):
@@ -280,6 +281,7 @@ def _up(args: argparse.Namespace) -> int:
         print(warning, file=sys.stderr, flush=True)
     swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
     run = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
+    run["restart"] = args.restart
     net = {"router": args.router, "swarm": swarm, "links": args.links, "record": args.record}
     if args.tls and not args.secure:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
@@ -313,6 +315,12 @@ def _edit(args: argparse.Namespace) -> int:
     from commands.edit import main as edit_main
 
     return edit_main(args)
+
+
+def _fault(args: argparse.Namespace) -> int:
+    from commands.fault import main as fault_main
+
+    return fault_main(args)
 
 
 def _swarm_flags(p: argparse.ArgumentParser) -> None:
@@ -563,6 +571,13 @@ def parser() -> argparse.ArgumentParser:
         help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 16 UAVs)",
     )
     p.add_argument(
+        "--restart",
+        choices=("on-failure", "never"),
+        default="on-failure",
+        help="start a child that dies again, after 0.5 s doubling to 8 s, at most 5 times (never the plant); "
+        "default on-failure",
+    )
+    p.add_argument(
         "--secure",
         action="store_true",
         help="user/password on every link, an ACL from the scenario, every process a client of the router "
@@ -630,6 +645,27 @@ def parser() -> argparse.ArgumentParser:
     fault_flags.add(e, with_seed=False)
     e.add_argument("--clear", action="store_true", help="remove every edge fault")
     p.set_defaults(func=_edit)
+
+    p = sub.add_parser("fault", help="inject a process fault into a running swarm (kill, stop, cont, restart)")
+    p.add_argument("run_dir", type=valid.existing_dir, metavar="RUN-DIR", help="the run dir of corral up")
+    p.add_argument(
+        "action", choices=("kill", "stop", "cont", "restart"), metavar="ACTION", help="kill|stop|cont|restart"
+    )
+    p.add_argument(
+        "target",
+        type=valid.process_target,
+        metavar="TARGET",
+        help="agent/<i> (or agent-<i>), plant, router, recorder or dashboard",
+    )
+    p.add_argument(
+        "--for",
+        dest="for_s",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="stop only: the supervisor continues the process after S seconds (needed to stop the router)",
+    )
+    p.set_defaults(func=_fault)
     return top
 
 

@@ -8,7 +8,9 @@ every process's role, id and PID, recording path, dashboard URL once it serves) 
 end, the summary. Stops everything on SIGINT/SIGTERM or when
 the plant finishes ``--duration``: SIGTERM, then SIGKILL after a grace period, and waits
 for every child. Exits nonzero if any process failed (a nonzero exit, or death before
-the end).
+the end, unless injected). A child that dies is started again (``--restart on-failure``,
+the default: with backoff, up to a limit; never the plant), and faults are injected into
+children on request (the ``fault/process`` queryable): :mod:`commands.process_faults`.
 
 It is the single writer of ``config``: it answers edit requests on ``config/edit`` (a
 queryable; JSON in, JSON out), publishes every accepted version, and answers ``config``
@@ -39,12 +41,14 @@ from typing import Any, Optional
 import msgspec
 import zenoh
 
+from commands.process_faults import ProcessFaults
 from commands.runner import write_summary
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
 from corral.prediction import predicted_consensus_beta
+from corral.process_faults import DEFAULT_POLICY
 from corral.scenario import Scenario, load, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
@@ -116,6 +120,7 @@ class Supervisor:
         secure: bool = False,
         tls: bool = False,
         scenario: Optional[Scenario] = None,
+        restart: str = DEFAULT_POLICY,
     ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
@@ -155,6 +160,7 @@ class Supervisor:
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
         self._shut_down = False
+        self.process_faults = ProcessFaults(self, restart)  # fault/process requests, restarts (--restart)
 
     # -- processes ------------------------------------------------------------------
     def _corral(self, *args: str) -> list[str]:
@@ -269,6 +275,8 @@ class Supervisor:
             "processes": [c.as_json() for c in self.children],
             "recording": str(self.record) if self.record else None,
             "failures": self.failures,
+            "restart": self.process_faults.policy,
+            "restarts": msgspec.to_builtins(self.process_faults.restarts),
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
             "secure": self.secure,
             "tls_ca": str(self.certs["ca.pem"]) if self.tls else None,
@@ -288,6 +296,7 @@ class Supervisor:
         threading.Thread(target=self._edit_worker, name="edits", daemon=True).start()
         s.declare_queryable(keys.edit(self.swarm), self._on_edit)
         s.declare_queryable(keys.config(self.swarm), self._on_config_query)
+        self.process_faults.declare(s)
         self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
         self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
 
@@ -358,11 +367,12 @@ class Supervisor:
         while not self.stop.is_set():
             if self.plant.proc.poll() is not None:
                 break
-            for c in self.children:
+            for c in list(self.children):  # (a copy: a restart replaces its child in the list)
                 code = c.proc.poll()
                 if code is not None and not c.expected_exit and c is not self.plant:
-                    self._failed(c, code)
                     c.expected_exit = True
+                    self.process_faults.exited(c, code)  # a failure unless injected; restarted per --restart
+            self.process_faults.restart_due()
             self.stop.wait(0.1)
             self._announce_dashboard()
             if time.monotonic() >= self._next_status:
@@ -403,7 +413,7 @@ class Supervisor:
                     )
         for c in order:
             code = c.proc.returncode
-            stopped_by_us = c.expected_exit and code == -signal.SIGTERM
+            stopped_by_us = c.expected_exit and (code == -signal.SIGTERM or self.process_faults.was_injected(c))
             if (
                 code not in (0, None)
                 and not stopped_by_us
@@ -451,11 +461,14 @@ class Supervisor:
             out = with_outcome(out, plant.outcome)
         processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
         rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
+        faults = self.process_faults
+        out = msgspec.structs.replace(out, restarts=list(faults.restarts), process_faults=list(faults.injected))
         return msgspec.structs.replace(out, processes=processes, failures=list(self.failures), rejected=rejected)
 
     def shutdown(self) -> None:
         if not self._shut_down:
             self._shut_down = True
+            self.process_faults.before_stop()  # no restarts from here on; stopped children continue
             self._stop_children()
 
 
@@ -476,6 +489,7 @@ def main(
     secure: bool = False,
     tls: bool = False,
     scenario: Optional[Scenario] = None,
+    restart: str = DEFAULT_POLICY,
 ) -> int:
     """``scenario``: the scenario as the command line changed it (else ``scenario_path``'s)."""
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
@@ -494,6 +508,7 @@ def main(
         secure=secure,
         tls=tls,
         scenario=scenario,
+        restart=restart,
     )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())

@@ -148,6 +148,18 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "certs --out {tmp}/certs --days nan", "--days"),
     (IN, "credentials {sc} --swarm a/b --out {tmp}/creds", "--swarm"),
     (IN, "credentials {missing} --swarm x --out {tmp}/creds", "SCENARIO"),
+    # process faults: corral up --restart, corral fault's run dir, action, target, --for
+    (IN, "up {sc} --restart always", "--restart"),
+    (SUB, "fault {tmp} kill agent/1", "RUN-DIR"),
+    (SUB, "fault {dead_run} kill agent/1", "RUN-DIR"),
+    (IN, "fault {tmp}/nope kill agent/1", "RUN-DIR"),
+    (IN, "fault {not_json} stop plant", "RUN-DIR"),
+    (IN, "fault {tmp} explode agent/1", "ACTION"),
+    (IN, "fault {tmp} kill agent/x", "TARGET"),
+    (IN, "fault {tmp} kill supervisor", "TARGET"),
+    (IN, "fault {tmp} kill uav/3", "TARGET"),
+    (IN, "fault {tmp} stop agent/1 --for 0", "--for"),
+    (IN, "fault {dead_run} kill agent/1 --for 2", "--for"),
     # edge faults (commands/fault_flags.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim
@@ -215,6 +227,7 @@ COVERED = {
     "record",
     "certs",
     "credentials",
+    "fault",
 }
 
 

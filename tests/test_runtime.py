@@ -137,7 +137,9 @@ def test_duration_end_and_ctrl_c_leave_no_process(up_factory):
 
 
 def test_killed_agent_is_reported(up_factory):
-    up = up_factory("--clock", "realtime", "--duration", "600")
+    """A death nobody injected is a failure; with --restart never the agent stays dead (the
+    restarts: tests/test_process_faults.py)."""
+    up = up_factory("--clock", "realtime", "--duration", "600", "--restart", "never")
     watch = Watcher(up.info["router"], up.info["swarm"])
     try:
         wait_for(lambda: all(watch.has(f"alive/agent/{i}") for i in (1, 2, 3, 4)), what="every agent alive")
