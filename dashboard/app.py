@@ -10,7 +10,12 @@ all of it.
 Edits: every control sends one edit through ``send_edit`` (the process passes
 :func:`net.edits.request_edit` on its own session: the supervisor's ``config/edit``
 request); the reply shows in the feedback line at the top ("Accepted: ..." or
-"Refused: <reason>"), and a refused toggle springs back. The controls follow the
+"Refused: <reason>"), and a refused toggle springs back. The Faults tab
+(:mod:`dashboard.faults_tab`) sends edge faults as edits too, and process faults through
+``send_fault`` (:func:`net.process_faults.request_fault`: the supervisor's
+``fault/process`` request), their replies shown the same way. An edge with an edge fault
+acting on it is drawn apart: a thinner arrow, purple while wired, and a label with what
+acts on it (``1 → 2: 500 ms · loss 20 %``). The controls follow the
 configuration the supervisor publishes, so every browser sees the same. Every edit and
 its answer is logged on stderr. Reads and writes no Zenoh key itself.
 """
@@ -28,16 +33,35 @@ import numpy as np
 import viser
 
 from corral.config import initial_config
-from corral.messages import AddEdge, Config, EdgeWeight, Edit, EditReply, Pause, RemoveEdge, Reset, SetEdges, SetOffset
+from corral.messages import (
+    AddEdge,
+    Config,
+    EdgeWeight,
+    Edit,
+    EditReply,
+    Pause,
+    ProcessFault,
+    ProcessFaultReply,
+    RemoveEdge,
+    Reset,
+    SetEdges,
+    SetOffset,
+)
 from corral.scenario import Scenario
-from dashboard import panels, scene
+from dashboard import fault_panel, panels, scene
+from dashboard.faults_tab import FaultsTab
 from dashboard.panels import Formation
 from dashboard.state import Snapshot
 
 SendEdit = Callable[[Edit], Optional[EditReply]]
+SendFault = Callable[[ProcessFault], Optional[ProcessFaultReply]]
 ARM_M = 0.15  # drawn arm length (a Crazyflie's is 0.046 m: scaled up to be seen in the box)
 BETA_RADIUS_M = 0.05
 CLEARANCE_M = 0.22  # arrows stop this far from the UAV centres
+SHAFT_M, HEAD_M = 0.012, 0.04  # an edge's arrow: shaft and head radius
+FAULTY_SHAFT_M, FAULTY_HEAD_M = 0.006, 0.03  # an edge with an edge fault acting: thinner
+DASH_PX = 4.0  # a faulty edge's dashes: this wide on screen
+FAULT_LABEL_ABOVE_M = 0.06  # a faulty edge's label sits this far above its arrow's middle
 SLOW_EVERY, TEXT_EVERY = 3, 15  # frames between trail/arrow updates, text/plot updates
 
 
@@ -48,17 +72,19 @@ class DashboardApp:
         scenario: Scenario,
         *,
         send_edit: SendEdit,
+        send_fault: SendFault,
         presets: Mapping[str, tuple[EdgeWeight, ...]],
         clock: str,
         swarm: str,
     ) -> None:
-        self.server, self.scenario, self.send_edit = server, scenario, send_edit
+        self.server, self.scenario, self.send_edit, self.send_fault = server, scenario, send_edit, send_fault
         self.ids = list(scenario.ids)
         self.clock, self.swarm = clock, swarm
         self.presets = dict(presets)
         self.colours = {i: scene.uav_colour(k) for k, i in enumerate(self.ids)}
         self.config: Optional[Config] = None  # newest seen by draw()
         self._edit_lock = threading.Lock()
+        self._fault_lock = threading.Lock()  # (a restart's answer may take seconds: edits need not wait)
         self._frame = 0
         self._history_revision = -1
         self._text: dict[str, str] = {}
@@ -111,23 +137,84 @@ class DashboardApp:
         )
         s.add_label("/beta/predicted/label", "predicted β", position=(0.0, 0.0, 0.16), anchor="bottom-center")
         self.arrows: Optional[viser.ArrowsHandle] = None
+        self.faulty_arrows: Optional[viser.ArrowsHandle] = None
+        self.fault_dashes: Optional[viser.LineSegmentsHandle] = None
+        self.fault_labels: dict[tuple[int, int], viser.LabelHandle] = {}
         self.trails: Optional[viser.LineSegmentsHandle] = None
 
     def _draw_arrows(self, snap: Snapshot) -> None:
-        points, colours = scene.edge_arrows(snap.positions_m, snap.edges, clearance_m=CLEARANCE_M)
-        if len(points) == 0:
-            if self.arrows is not None:
-                self.arrows.visible = False
+        """The edges' arrows; those with an edge fault acting apart, dashed and labelled."""
+        acting = fault_panel.acting_on_edges(snap.config.faults, snap.edges, snap.t_s)
+        arrows = scene.edge_arrow_points(snap.positions_m, snap.edges, clearance_m=CLEARANCE_M)
+        points, colours = scene.arrow_arrays(arrows, snap.edges, set(snap.edges) - set(acting))
+        self.arrows = self._arrow_set(self.arrows, "/edges", points, colours, SHAFT_M, HEAD_M)
+        points, colours = scene.arrow_arrays(arrows, snap.edges, set(acting), scene.FAULTY_EDGE_COLOURS)
+        self.faulty_arrows = self._arrow_set(
+            self.faulty_arrows, "/faulty_edges", points, colours, FAULTY_SHAFT_M, FAULTY_HEAD_M
+        )
+        self._draw_fault_dashes(scene.dashes(points) if len(points) else np.zeros((0, 2, 3)))
+        self._draw_fault_labels(arrows, acting)
+
+    def _draw_fault_dashes(self, segments: np.ndarray) -> None:
+        if len(segments) == 0:
+            if self.fault_dashes is not None and self.fault_dashes.visible:
+                self.fault_dashes.visible = False
             return
-        if self.arrows is None or self.arrows.points.shape != points.shape:
-            if self.arrows is not None:
-                self.arrows.remove()
-            self.arrows = self.server.scene.add_arrows(
-                "/edges", points, colours, shaft_radius=0.012, head_radius=0.04, head_length=0.1
+        if self.fault_dashes is None or self.fault_dashes.points.shape != segments.shape:
+            if self.fault_dashes is not None:
+                self.fault_dashes.remove()
+            self.fault_dashes = self.server.scene.add_line_segments(
+                "/fault_dashes", segments, scene.FAULT_COLOUR, thickness=DASH_PX, thickness_units="screen"
             )
         else:
-            self.arrows.points, self.arrows.colors = points, colours
-            self.arrows.visible = True
+            self.fault_dashes.points = segments
+            self.fault_dashes.visible = True
+
+    def _arrow_set(
+        self,
+        handle: Optional[viser.ArrowsHandle],
+        name: str,
+        points: np.ndarray,
+        colours: np.ndarray,
+        shaft_m: float,
+        head_m: float,
+    ) -> Optional[viser.ArrowsHandle]:
+        """``handle`` showing these arrows (a new one if their number changed), hidden if none."""
+        if len(points) == 0:
+            if handle is not None and handle.visible:
+                handle.visible = False
+            return handle
+        if handle is None or handle.points.shape != points.shape:
+            if handle is not None:
+                handle.remove()
+            return self.server.scene.add_arrows(
+                name, points, colours, shaft_radius=shaft_m, head_radius=head_m, head_length=0.1
+            )
+        handle.points, handle.colors = points, colours
+        handle.visible = True
+        return handle
+
+    def _draw_fault_labels(
+        self, arrows: dict[tuple[int, int], np.ndarray], acting: dict[tuple[int, int], fault_panel.Acting]
+    ) -> None:
+        """One label per faulty edge, above its arrow's middle (``/fault_labels/<j>-<i>``)."""
+        for edge in [e for e in self.fault_labels if e not in acting or e not in arrows]:
+            self.fault_labels.pop(edge).remove()
+        for edge, what in acting.items():
+            if edge not in arrows:
+                continue
+            middle = arrows[edge].mean(axis=0) + np.array([0.0, 0.0, FAULT_LABEL_ABOVE_M])
+            text, position = fault_panel.edge_label(edge, what), tuple(float(x) for x in middle)
+            label = self.fault_labels.get(edge)
+            if label is None:
+                name = f"/fault_labels/{edge[0]}-{edge[1]}"
+                self.fault_labels[edge] = self.server.scene.add_label(
+                    name, text, position=position, anchor="bottom-center"
+                )
+            else:
+                if label.text != text:
+                    label.text = text
+                label.position = position
 
     def _draw_trails(self, snap: Snapshot) -> None:
         segments, colours = scene.trail_segments(
@@ -154,12 +241,21 @@ class DashboardApp:
             g.add_markdown(
                 "Markers: small spheres are each UAV's β = p − Δ (inside the box); dark sphere: mean β; "
                 "gold wire sphere: predicted consensus β. Arrows j → i: green wired, red down, "
-                "orange being unwired."
+                "orange being unwired; thin and purple (labelled): an edge fault acts on it."
             )
         with tabs.add_tab("Topology", viser.Icon.TOPOLOGY_STAR_3):
             self._build_topology()
         with tabs.add_tab("Formation", viser.Icon.CIRCLE_DOTTED):
             self._build_formation()
+        with tabs.add_tab("Faults", viser.Icon.BOLT):
+            self.faults_tab = FaultsTab(
+                g,
+                self.ids,
+                initial_config(self.scenario),
+                submit_edit=self._submit,
+                submit_fault=self._submit_fault,
+                refuse=self._refuse,
+            )
         with tabs.add_tab("Run", viser.Icon.PLAYER_PLAY):
             for label, edit in (("Pause", Pause(True)), ("Resume", Pause(False)), ("Reset to scenario", Reset())):
                 g.add_button(label).on_click(lambda ev, e=edit, name=label: self._submit(e, name.lower()))
@@ -244,30 +340,41 @@ class DashboardApp:
     # -- edits (viser's callback threads) ---------------------------------------------------
     def _submit(self, edit: Edit, what: str) -> bool:
         with self._edit_lock:
-            self.feedback.content = f"Sending: {what}…"
-            t0, t_wall = time.monotonic(), time.time()
-            try:
-                reply = self.send_edit(edit)
-            except Exception as exc:  # a broken link must not kill the callback thread
-                reply, error = None, str(exc)
-            else:
-                error = "no answer from the supervisor"
-            answer = (
-                "no answer" if reply is None else ("accepted" if reply.accepted else "refused") + f": {reply.reason}"
-            )
-            print(
-                f"dashboard: edit {what}: {answer} ({(time.monotonic() - t0) * 1e3:.0f} ms, sent at unix {t_wall:.3f})",
-                file=sys.stderr,
-                flush=True,
-            )
-            if reply is None:
-                self.feedback.content = f"Refused: {error} ({what})"
-                return False
-            if not reply.accepted:
-                self.feedback.content = f"Refused: {reply.reason} ({what})"
-                return False
-            self.feedback.content = f"Accepted: {what}: {reply.reason}"
-            return True
+            return self._ask(lambda: self.send_edit(edit), "edit", what)
+
+    def _submit_fault(self, fault: ProcessFault, what: str) -> bool:
+        with self._fault_lock:
+            return self._ask(lambda: self.send_fault(fault), "fault", what)
+
+    def _refuse(self, reason: str) -> None:
+        """A request the page itself refuses (nothing sent)."""
+        print(f"dashboard: refused in the page: {reason}", file=sys.stderr, flush=True)
+        self.feedback.content = f"Refused: {reason}"
+
+    def _ask(self, send: Callable[[], Optional[EditReply | ProcessFaultReply]], kind: str, what: str) -> bool:
+        """Send one request, log and show its reply; True if accepted."""
+        self.feedback.content = f"Sending: {what}…"
+        t0, t_wall = time.monotonic(), time.time()
+        try:
+            reply = send()
+        except Exception as exc:  # a broken link must not kill the callback thread
+            reply, error = None, str(exc)
+        else:
+            error = "no answer from the supervisor"
+        answer = "no answer" if reply is None else ("accepted" if reply.accepted else "refused") + f": {reply.reason}"
+        print(
+            f"dashboard: {kind} {what}: {answer} ({(time.monotonic() - t0) * 1e3:.0f} ms, sent at unix {t_wall:.3f})",
+            file=sys.stderr,
+            flush=True,
+        )
+        if reply is None:
+            self.feedback.content = f"Refused: {error} ({what})"
+            return False
+        if not reply.accepted:
+            self.feedback.content = f"Refused: {reply.reason} ({what})"
+            return False
+        self.feedback.content = f"Accepted: {what}: {reply.reason}"
+        return True
 
     def _on_edge_toggle(self, event: viser.GuiEvent, pair: tuple[int, int]) -> None:
         if event.client is None:  # set by _sync_controls, not by a user
@@ -340,6 +447,7 @@ class DashboardApp:
         if new_version:
             self.config = snap.config
             self._sync_controls(snap)
+            self.faults_tab.sync(snap.config)
             self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
         if snap.processes is not None:
             self._draw_text(snap)
@@ -382,6 +490,7 @@ class DashboardApp:
         self._set_text("uav", self.uav_md, panels.uav_markdown(snap, self.ids))
         self._set_text("process", self.process_md, panels.processes_markdown(snap.processes))
         self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
+        self.faults_tab.draw_text(snap)
 
     def _draw_plots(self, history: np.ndarray, max_points: int = 600) -> None:
         step = max(1, math.ceil(len(history) / max_points))

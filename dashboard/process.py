@@ -9,8 +9,9 @@ Reads   the states by asking the plant's ``plant/states`` once a frame (30 Hz of
         plant one reply). Never ``share`` or ``cmd``.
 Writes  ``status/dashboard/0`` (1 Hz: the counts of what it received and dropped as
         malformed, states included); liveliness ``alive/dashboard/0``; edit requests on
-        ``config/edit`` through :func:`net.edits.request_edit`, on the dashboard's own
-        session, when a user edits in the page.
+        ``config/edit`` through :func:`net.edits.request_edit` and process faults on
+        ``fault/process`` through :func:`net.process_faults.request_fault`, on the
+        dashboard's own session, when a user edits or injects a fault in the page.
 
 Zenoh callbacks (:func:`net.receive.subscribe`) only decode, count and hand the message
 to :class:`dashboard.state.DashboardModel`; the main thread polls the states and draws at
@@ -46,6 +47,7 @@ from dashboard.exposure import exposure_warning
 from dashboard.state import DashboardModel
 from net.edits import request_edit
 from net.plant_states import ask_states
+from net.process_faults import request_fault
 from net.receive import Counts, get, subscribe
 
 DRAW_HZ = 30.0
@@ -125,6 +127,7 @@ def main(
                 server,
                 scenario,
                 send_edit=lambda edit: request_edit(session, swarm, edit),
+                send_fault=lambda fault: request_fault(session, swarm, fault),
                 presets=load_presets(Path(scenario_path).parent, scenario.ids),
                 clock=clock,
                 swarm=swarm,

@@ -8,9 +8,12 @@ the shapes viser's primitives take (line segments and arrows: ``(N, 2, 3)``).
 - :func:`quad_body_segments` / :func:`quad_segments`: a quadrotor's X frame (two arms, a
   rotor ring at each motor, a nose tick along body x), in the body frame or posed by a
   position and a quaternion wxyz (body to world).
-- :func:`edge_state`, :func:`edge_arrows`: the directed edges j -> i coloured by what the
-  liveliness tokens say, as arrows shortened so they stop at the UAV markers, and pushed
-  sideways when both directions exist so the two arrows do not overlap.
+- :func:`edge_state`, :func:`edge_arrows` (:func:`edge_arrow_points`, :func:`arrow_arrays`):
+  the directed edges j -> i coloured by what the liveliness tokens say, as arrows shortened
+  so they stop at the UAV markers, and pushed sideways when both directions exist so the
+  two arrows do not overlap; an edge with an edge fault acting is drawn apart: thinner, in
+  :data:`FAULTY_EDGE_COLOURS` (purple while wired), under purple :func:`dashes`, and
+  labelled at its arrow's middle.
 - :class:`Trail`: the last few seconds of positions of one UAV, as line segments.
 """
 
@@ -18,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from typing import Literal, Optional
 
 import numpy as np
@@ -46,6 +49,10 @@ EDGE_COLOURS: dict[str, Rgb] = {
     "down": (220, 40, 40),  # configured, but not wired or an endpoint is not alive
     "unconfigured": (240, 150, 0),  # wired but no longer (or not yet) in the config
 }
+# an edge with an edge fault acting on it: a thinner arrow, purple while wired, under
+# purple dashes of a fixed width on screen (seen at any distance), and labelled
+FAULT_COLOUR: Rgb = (150, 40, 200)
+FAULTY_EDGE_COLOURS: dict[str, Rgb] = {**EDGE_COLOURS, "wired": FAULT_COLOUR}
 BOX_COLOUR: Rgb = (70, 90, 200)
 
 
@@ -158,6 +165,28 @@ def arrow_points(
     return np.stack([a + u * clearance_m + shift, b - u * clearance_m + shift])
 
 
+def edge_arrow_points(
+    positions_m: Mapping[int, Sequence[float]],
+    edges: Mapping[tuple[int, int], EdgeState],
+    *,
+    clearance_m: float = 0.25,
+    lateral_m: float = 0.06,
+) -> dict[tuple[int, int], np.ndarray]:
+    """Start and end (2, 3) of each edge's arrow, m, by edge, in edge order.
+
+    Edges whose endpoints have no position yet, or are too close, are left out; an edge
+    whose reverse is also in ``edges`` is shifted sideways by ``lateral_m``."""
+    out = {}
+    for j, i in sorted(edges):
+        if j not in positions_m or i not in positions_m:
+            continue
+        lateral = lateral_m if (i, j) in edges else 0.0
+        pts = arrow_points(positions_m[j], positions_m[i], clearance_m=clearance_m, lateral_m=lateral)
+        if pts is not None:
+            out[(j, i)] = pts
+    return out
+
+
 def edge_arrows(
     positions_m: Mapping[int, Sequence[float]],
     edges: Mapping[tuple[int, int], EdgeState],
@@ -165,22 +194,39 @@ def edge_arrows(
     clearance_m: float = 0.25,
     lateral_m: float = 0.06,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Arrows (N, 2, 3) and their colours (N, 3) uint8 for ``{(from, to): state}``.
+    """Arrows (N, 2, 3) and their colours (N, 3) uint8 for ``{(from, to): state}``
+    (:func:`edge_arrow_points`, coloured by :data:`EDGE_COLOURS`)."""
+    arrows = edge_arrow_points(positions_m, edges, clearance_m=clearance_m, lateral_m=lateral_m)
+    return arrow_arrays(arrows, edges, arrows)
 
-    Edges whose endpoints have no position yet, or are too close, are left out; an edge
-    whose reverse is also drawn is shifted sideways by ``lateral_m``."""
-    points, colours = [], []
-    for (j, i), state in sorted(edges.items()):
-        if j not in positions_m or i not in positions_m:
-            continue
-        lateral = lateral_m if (i, j) in edges else 0.0
-        pts = arrow_points(positions_m[j], positions_m[i], clearance_m=clearance_m, lateral_m=lateral)
-        if pts is not None:
-            points.append(pts)
-            colours.append(EDGE_COLOURS[state])
-    if not points:
+
+def arrow_arrays(
+    arrows: Mapping[tuple[int, int], np.ndarray],
+    edges: Mapping[tuple[int, int], EdgeState],
+    chosen: Collection[tuple[int, int]],
+    colours: Mapping[str, Rgb] = EDGE_COLOURS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The arrows of :func:`edge_arrow_points` whose edge is in ``chosen``, (N, 2, 3), and
+    their colours by state from ``colours``, (N, 3) uint8, in edge order."""
+    picked = [e for e in arrows if e in chosen]
+    if not picked:
         return np.zeros((0, 2, 3)), np.zeros((0, 3), dtype=np.uint8)
-    return np.stack(points), np.asarray(colours, dtype=np.uint8)
+    return np.stack([arrows[e] for e in picked]), np.asarray([colours[edges[e]] for e in picked], dtype=np.uint8)
+
+
+def dashes(segments_m: np.ndarray, *, dash_m: float = 0.1, gap_m: float = 0.06) -> np.ndarray:
+    """Each segment of ``segments_m`` (N, 2, 3) cut into dashes of ``dash_m`` with gaps of
+    ``gap_m`` from its start (the last dash may be shorter), shape (M, 2, 3), m."""
+    out = []
+    for a, b in np.asarray(segments_m, dtype=float).reshape(-1, 2, 3):
+        length = float(np.linalg.norm(b - a))
+        if length == 0.0:
+            continue
+        u = (b - a) / length
+        starts = np.arange(0.0, length, dash_m + gap_m)
+        ends = np.minimum(starts + dash_m, length)
+        out.extend(np.stack([a + u * s0, a + u * s1]) for s0, s1 in zip(starts, ends))
+    return np.stack(out) if out else np.zeros((0, 2, 3))
 
 
 class Trail:

@@ -3,217 +3,53 @@ scenario), watched by this test's own Zenoh client.
 
 Part of ``make test``. Every wait is on an event with a timeout; the only fixed window
 is the 2 s the issue allows for the page's edge toggle to rewire the agents. Run alone
-with ``.venv/bin/python -m pytest tests/browser -q``.
+with ``.venv/bin/python -m pytest tests/browser -q``. The swarm, the watcher and the
+page's helpers are in ``swarm_page.py``; the Faults tab's tests in ``test_faults_tab.py``.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import os
-import signal
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import zenoh
 
 from commands.edit import send
-from corral import keys
-from corral.codec import decoder
-from corral.messages import Config, EdgeWeight, SetEdges, State
+from corral.messages import EdgeWeight, SetEdges, State
 from corral.metrics import spread
 from corral.offsets import CircleOffset, offset_at
 from corral.scenario import load
-from net.session import client_config
 
 from conftest import ROOT, TOPOLOGIES
-from procs import CHROMIUM, CHROMIUM_ARGS, free_port, pid_alive, wait_for
+from procs import wait_for
+from swarm_page import (
+    PAGE_TIMEOUT_MS,
+    Swarm,
+    canvas_png,
+    chromium,
+    click_now,
+    close_notices,
+    open_page,
+    pick,
+    running_swarm,
+    tab,
+)
 
-PAPER = TOPOLOGIES / "paper-sim.toml"
 ARTIFACTS = ROOT / "artifacts"
-PAGE_TIMEOUT_MS = 30_000
 RING = {(1, 2), (2, 3), (3, 4), (4, 1)}
-
-
-# ---------------------------------------------------------------------------------------
-# the page, in headless Chromium, against a running swarm
-# ---------------------------------------------------------------------------------------
-class SwarmWatcher:
-    """This test's own Zenoh client: liveliness of the swarm, every UAV's newest state and
-    the supervisor's newest config version."""
-
-    def __init__(self, router: str, swarm: str, ids: list[int]) -> None:
-        self.swarm = swarm
-        self.session = zenoh.open(client_config(router))
-        self.lock = threading.Lock()
-        self.tokens: set[str] = set()
-        self.states: dict[int, State] = {}
-        self.version = 0
-        self.decode_state = decoder(State)
-        self.decode_config = decoder(Config)
-        live = self.session.liveliness()
-        live.declare_subscriber(keys.alive(swarm, "*", "*"), self._on_token, history=True)
-        live.declare_subscriber(keys.wire(swarm, "*", "*"), self._on_token, history=True)
-        for uid in ids:
-            self.session.declare_subscriber(keys.state(swarm, uid), self._state_cb(uid))
-        self.session.declare_subscriber(keys.config(swarm), self._on_config)
-
-    def _on_token(self, sample) -> None:
-        name = keys.relative(self.swarm, str(sample.key_expr))
-        with self.lock:
-            (self.tokens.add if sample.kind == zenoh.SampleKind.PUT else self.tokens.discard)(name)
-
-    def _state_cb(self, uid: int):
-        def on_state(sample) -> None:
-            st = self.decode_state(sample.payload.to_bytes())
-            if isinstance(st, State):  # else a Rejected: skipped
-                with self.lock:
-                    self.states[uid] = st
-
-        return on_state
-
-    def _on_config(self, sample) -> None:
-        config = self.decode_config(sample.payload.to_bytes())
-        if isinstance(config, Config):
-            with self.lock:
-                self.version = max(self.version, config.version)
-
-    def wires(self) -> set[tuple[int, int]]:
-        with self.lock:
-            return {w for t in self.tokens if (w := keys.parse_wire(t)) is not None}
-
-    def latest(self) -> dict[int, State]:
-        with self.lock:
-            return dict(self.states)
-
-    def close(self) -> None:
-        self.session.close()
-
-
-class Swarm:
-    def __init__(self, tmp: Path) -> None:
-        self.run_dir = tmp / "run"
-        self.err_path = tmp / "up.err"
-        self.err = open(self.err_path, "w")  # noqa: SIM115  (the child's stderr, closed by the fixture)
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "corral",
-                "up",
-                str(PAPER),
-                "--clock",
-                "realtime",
-                "--duration",
-                "600",
-                "--dashboard-port",
-                str(free_port()),
-                "--run-dir",
-                str(self.run_dir),
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=self.err,
-            cwd=ROOT,
-        )
-        self.info: dict = {}
-        self.watch: SwarmWatcher | None = None
-
-    def wait_ready(self) -> None:
-        run_json = self.run_dir / "run.json"
-
-        def serving() -> bool:
-            try:
-                return run_json.exists() and json.loads(run_json.read_text()).get("dashboard_url") is not None
-            except json.JSONDecodeError:  # being rewritten
-                return False
-
-        wait_for(serving, timeout_s=60.0, what="the dashboard URL in run.json")
-        self.info = json.loads(run_json.read_text())
-        self.url = self.info["dashboard_url"]
-        self.scenario = load(PAPER)
-        self.watch = SwarmWatcher(self.info["router"], self.info["swarm"], self.scenario.ids)
-
-    def pids(self) -> list[int]:
-        if not self.info and (self.run_dir / "run.json").exists():
-            self.info = json.loads((self.run_dir / "run.json").read_text())
-        return [p["pid"] for p in self.info.get("processes", [])]
-
-    def stop(self) -> int:
-        if self.watch is not None:
-            self.watch.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(60)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        for pid in self.pids():  # only a process of this run (a PID may have been reused)
-            if pid_alive(pid) and self.info.get("swarm", "?") in Path(f"/proc/{pid}/cmdline").read_bytes().decode(
-                errors="replace"
-            ):
-                os.kill(pid, signal.SIGKILL)
-        self.err.close()
-        return self.proc.returncode
 
 
 @pytest.fixture(scope="module")
 def swarm(tmp_path_factory):
-    s = Swarm(tmp_path_factory.mktemp("dashboard"))
-    try:
-        s.wait_ready()
+    with running_swarm(tmp_path_factory.mktemp("dashboard")) as s:
         yield s
-    finally:
-        code = s.stop()
-    assert code == 0, s.err_path.read_text()[-3000:]
-    assert not any(pid_alive(p) for p in s.pids())
 
 
 @pytest.fixture(scope="module")
 def browser(tmp_path_factory):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            str(tmp_path_factory.mktemp("chromium")),
-            executable_path=CHROMIUM,
-            headless=True,
-            args=CHROMIUM_ARGS,
-            viewport={"width": 1400, "height": 900},
-        )
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-
-
-def open_page(browser, url: str):
-    page = browser.new_page()
-    page.goto(url)
-    page.get_by_text("UAV 1", exact=True).first.wait_for(timeout=PAGE_TIMEOUT_MS)
-    return page
-
-
-def tab(page, name: str) -> None:
-    page.get_by_role("tab", name=name).click()
-
-
-def click_now(locator) -> float:
-    """Click at once (once visible) and return the monotonic time just before the click.
-
-    Playwright's own actionability checks wait for animation frames, which a software-
-    rendered page under load delivers slowly; that is the harness's time, not the system's."""
-    from playwright.sync_api import expect
-
-    expect(locator).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-    t0 = time.monotonic()
-    locator.click(force=True)
-    return t0
+    with chromium(tmp_path_factory.mktemp("chromium")) as ctx:
+        yield ctx
 
 
 def betas(sc, states: dict[int, State], offsets: dict[int, object]) -> list[tuple[float, float, float]]:
@@ -236,13 +72,6 @@ def restore_scenario_graph(swarm: Swarm) -> None:
         edges = tuple(EdgeWeight(e.from_, e.to, e.weight) for e in swarm.scenario.edge)
         send(swarm.info["router"], swarm.info["swarm"], SetEdges(edges))
         ring_wired(swarm)
-
-
-def canvas_png(page) -> np.ndarray:
-    from PIL import Image
-
-    shot = page.locator("canvas[data-engine]").screenshot()
-    return np.asarray(Image.open(io.BytesIO(shot)).convert("L"), dtype=float)
 
 
 def test_page_draws_the_swarm_labels_and_plots(swarm, browser):
@@ -283,9 +112,7 @@ def test_screenshot_of_the_running_paper_scenario(swarm, browser):
     )  # the picture worth keeping: the square at one beta
     page = open_page(browser, swarm.url)
     try:
-        close = page.locator(".mantine-Notification-closeButton")  # "software WebGL" notice
-        if close.count():
-            close.first.click()
+        close_notices(page)
         page.get_by_text("sim time").first.wait_for(timeout=PAGE_TIMEOUT_MS)
         ARTIFACTS.mkdir(exist_ok=True)
         path = ARTIFACTS / "dashboard-paper-sim.png"
@@ -466,22 +293,18 @@ def test_an_offset_edit_from_the_page_moves_the_formation_and_keeps_consensus(sw
 def test_any_edge_from_the_dropdowns_and_a_self_loop_refused(swarm, browser):
     from playwright.sync_api import expect
 
-    def pick(label: str, value: str) -> None:
-        page.get_by_label(label, exact=True).click()
-        page.get_by_role("option", name=value, exact=True).click()
-
     ring_wired(swarm)
     page = open_page(browser, swarm.url)
     try:
         tab(page, "Topology")
-        pick("from j", "1")
-        pick("to i", "3")
+        pick(page, "from j", "1")
+        pick(page, "to i", "3")
         page.get_by_role("button", name="Add edge").click()
         wait_for(lambda: swarm.watch.wires() == RING | {(1, 3)}, timeout_s=10.0, what="1 -> 3 wired")
         expect(page.get_by_text("Accepted: add edge 1 → 3").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         page.get_by_role("button", name="Remove edge").click()
         wait_for(lambda: swarm.watch.wires() == RING, timeout_s=10.0, what="1 -> 3 unwired")
-        pick("to i", "1")
+        pick(page, "to i", "1")
         version = swarm.watch.version
         page.get_by_role("button", name="Add edge").click()
         expect(page.get_by_text("Refused: self loop on UAV 1").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
