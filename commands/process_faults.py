@@ -37,7 +37,16 @@ import zenoh
 from corral import keys
 from corral.codec import Rejected, encode_json, json_decoder
 from corral.messages import ProcessFault, ProcessFaultReply
-from corral.process_faults import MAX_RESTARTS, Target, backoff_s, check_request, how_it_ended, parse_target, restarts
+from corral.process_faults import (
+    MAX_RESTARTS,
+    RESTARTED,
+    Target,
+    backoff_s,
+    check_request,
+    how_it_ended,
+    parse_target,
+    restarts,
+)
 from corral.summary import InjectedFault, Restart
 
 if TYPE_CHECKING:
@@ -228,7 +237,7 @@ class ProcessFaults:
                     file=sys.stderr,
                     flush=True,
                 )
-            elif self.policy == "on-failure":
+            elif self.policy == "on-failure" and child.role in RESTARTED:
                 self.sup.failures.append(
                     f"{target.role} {target.ident} (pid {pid}) {why} after {n} restarts: not started again (the limit)"
                 )
@@ -277,10 +286,9 @@ class ProcessFaults:
         target = target_of(old)
         n = 1 + sum(r.process == str(target) for r in self.restarts)
         argv = list(old.argv)
-        if old.role == "recorder":  # a new file: the old one holds the recording so far
-            k = argv.index("--out") + 1
-            out = Path(argv[k])
-            argv[k] = str(out.with_name(f"{out.stem}.{n}{out.suffix}"))
+        if old.role == "recorder":  # a new file (F.<n>.mcap): the old one holds the recording so far
+            out = Path(self.sup.record)
+            argv[argv.index("--out") + 1] = str(out.with_name(f"{out.stem}.{n}{out.suffix}"))
         old.log.close()
         new: Optional[Child] = Child(
             old.role, old.ident, argv, self.sup.run_dir / f"{target.role}-{target.ident}.restart-{n}.log"

@@ -15,7 +15,7 @@ A request (:class:`corral.messages.ProcessFault`, JSON on the supervisor's query
 The restart rule (``corral up --restart on-failure|never``, default ``on-failure``): a
 child that dies before the end is started again after a backoff of ``BACKOFF_S`` doubling
 per restart up to ``BACKOFF_MAX_S``, at most ``MAX_RESTARTS`` times per process; the plant
-never (it holds the physics and the clock: its death ends the run). A requested ``restart``
+never (it holds the physics and the clock: its death ends the run), nor a link proxy. A requested ``restart``
 waits for no backoff and does not count against the limit.
 """
 
@@ -27,7 +27,9 @@ from typing import NamedTuple, Optional
 from corral.messages import ProcessFault
 
 ACTIONS = ("kill", "stop", "cont", "restart")
-ROLES = ("agent", "plant", "router", "recorder", "dashboard")  # the children of corral up
+ROLES = ("agent", "plant", "router", "recorder", "dashboard")  # the children of corral up a fault may target
+RESTARTED = ("agent", "router", "recorder", "dashboard")  # whom a death restarts (a link proxy listens
+# on a port of its own choosing, which its target could not find again; the plant holds the physics)
 POLICIES = ("on-failure", "never")
 DEFAULT_POLICY = "on-failure"
 BACKOFF_S = 0.5  # the first automatic restart waits this long after the death ...
@@ -97,7 +99,7 @@ def backoff_s(restarts_so_far: int) -> float:
 
 def restarts(policy: str, role: str, restarts_so_far: int) -> bool:
     """Whether a ``role`` child that died (not by the supervisor's hand) is started again."""
-    return policy == "on-failure" and role != "plant" and restarts_so_far < MAX_RESTARTS
+    return policy == "on-failure" and role in RESTARTED and restarts_so_far < MAX_RESTARTS
 
 
 def how_it_ended(code: int) -> str:

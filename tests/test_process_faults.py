@@ -36,13 +36,17 @@ from agents.rejoin import joins_under_way, rejoin
 from corral import keys
 from corral.acl import access_control, allows
 from corral.codec import decoder
+from corral.config import initial_config
 from corral.graph import omega
 from corral.messages import ProcessFault, Share, Status
-from corral.prediction import predicted_consensus_beta, scenario_graph
+from corral.prediction import scenario_graph
 from corral.process_faults import BACKOFF_MAX_S, MAX_RESTARTS, Target, backoff_s, check_request, parse_target, restarts
 from corral.scenario import load
+from corral.swarm import SwarmView
 from corral.transform import beta_of, pbar_of
+from net.plant_states import ask_states
 from net.process_faults import request_fault
+from net.receive import Counts
 from net.session import client_config
 
 from conftest import PAPER, ROOT
@@ -125,6 +129,7 @@ def test_the_backoff_doubles_up_to_its_cap_and_the_limit_holds():
     assert all(restarts("on-failure", "agent", n) for n in range(MAX_RESTARTS))
     assert not restarts("on-failure", "agent", MAX_RESTARTS)
     assert not restarts("never", "agent", 0) and not restarts("on-failure", "plant", 0)
+    assert not restarts("on-failure", "proxy", 0)  # (a link proxy: its port would change)
 
 
 def test_the_edit_credentials_and_the_dashboard_may_ask_for_faults_and_only_the_supervisor_answers():
@@ -240,6 +245,8 @@ def test_a_killed_agent_is_restarted_rejoins_and_consensus_comes_back(up_factory
         wait_for(lambda: all(watch.has(f"alive/agent/{i}") for i in (1, 2, 3, 4)), what="every agent alive")
         wait_for(lambda: watch.flying_past(8.0), what="8 s of flight (consensus)")
         old = pid_of(up.run_dir, "agent", 3)
+        at_kill = ask_states(watch.session, up.info["swarm"], timeout_s=5.0, counts=Counts())
+        assert at_kill is not None, "the plant did not answer plant/states"
         t0 = time.monotonic()
         out = fault(up.run_dir, "kill", "agent/3")
         assert out.returncode == 0 and out.stdout.startswith(f"accepted: killed agent/3 (pid {old})"), out
@@ -265,12 +272,13 @@ def test_a_killed_agent_is_restarted_rejoins_and_consensus_comes_back(up_factory
     log = (up.run_dir / "agent-3.restart-1.log").read_text()
     pbar_3 = json.loads(log.split("its reference starts at its p-bar ", 1)[1].split("\n", 1)[0])
     # the consensus point moved by omega_3 (p-bar_3 at the rejoin - p-bar_d,3 before the kill),
-    # and p-bar_d,3 was the consensus (killed after it): the new point, in p-bar space
+    # and p-bar_d,3 was the consensus (killed after it), omega^T p-bar of the states just before
     scenario = load(PAPER)
-    bounds = scenario.box.bounds
-    omega_3 = omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])[2]
-    before = [pbar_of(x, b) for x, b in zip(predicted_consensus_beta(scenario), bounds)]
-    after = [beta_of(c + omega_3 * (p - c), b) for c, p, b in zip(before, pbar_3, bounds)]
+    bounds, view = scenario.box.bounds, SwarmView(scenario.ids, initial_config(scenario))
+    w = omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])
+    pbars = [[pbar_of(x, b) for x, b in zip(view.beta(u, st), bounds)] for u, st in zip(scenario.ids, at_kill)]
+    before = [sum(wj * pj[k] for wj, pj in zip(w, pbars)) for k in range(3)]
+    after = [beta_of(c + w[2] * (p - c), b) for c, p, b in zip(before, pbar_3, bounds)]
     final = s["final_consensus_beta_m"]
     off = math.dist(final, after)
     assert off < 0.025, (final, after)  # (two undisturbed realtime runs end about 1 cm apart)
@@ -280,8 +288,9 @@ def test_a_killed_agent_is_restarted_rejoins_and_consensus_comes_back(up_factory
     )
 
 
-def test_a_stopped_agent_is_seen_down_within_the_lease_and_comes_back_after_cont(up_factory):
-    up = up_factory("--clock", "realtime", "--duration", "20")
+def test_a_stopped_agent_is_seen_down_within_the_lease_and_comes_back_after_cont(up_factory, tmp_path):
+    recording = tmp_path / "rec.mcap"
+    up = up_factory("--clock", "realtime", "--duration", "20", "--record", str(recording))
     swarm = up.info["swarm"]
     watch = Observer(up.info["router"], swarm)
     try:
@@ -316,13 +325,25 @@ def test_a_stopped_agent_is_seen_down_within_the_lease_and_comes_back_after_cont
         back = watch.when("alive/agent/2", True, t_cont)
         assert pid_of(up.run_dir, "agent", 2) == pid  # the same process, not a restart
         print(f"agent 2 stopped: seen down after {gone - t0:.3f} s, back {back - t_cont:.3f} s after SIGCONT")
+        for _ in range(2):  # each new recorder a file of its own: rec.1.mcap, rec.2.mcap
+            t_restart = time.monotonic()
+            reply = request_fault(watch.session, swarm, ProcessFault("restart", "recorder"))
+            assert reply.accepted, reply
+            wait_for(lambda t=t_restart: watch.when("alive/recorder/0", True, t), what="the new recorder recording")
     finally:
         watch.close()
     s = finished(up)
-    assert s["violations"] == 0 and s["failures"] == [] and s["restarts"] == []
+    assert s["violations"] == 0 and s["failures"] == []
+    assert [r["process"] for r in s["restarts"]] == ["recorder/0", "recorder/0"]  # (a stopped agent is not dead)
+    assert all((tmp_path / name).stat().st_size > 0 for name in ("rec.mcap", "rec.1.mcap", "rec.2.mcap"))
     assert s["processes"]["plant"]["failsafe_ticks"] >= 250  # about 3 s of UAV 2 held
     # (the refused requests are not faults that happened)
-    assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("stop", "agent/2"), ("cont", "agent/2")]
+    assert [(f["action"], f["process"]) for f in s["process_faults"]] == [
+        ("stop", "agent/2"),
+        ("cont", "agent/2"),
+        ("restart", "recorder/0"),
+        ("restart", "recorder/0"),
+    ]
     print(f"final spread {s['final_spread_m'] * 100:.3f} cm")
 
 
