@@ -9,6 +9,9 @@
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
               [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--secure [--tls]]
+              [--link-delay-ms|--link-jitter-ms|--link-loss|--link-stall TARGET=V ...]
+    corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear] [--json]
+    corral proxy --upstream EP [--listen EP] [--swarm ID --target T] [--delay-ms MS] ...   (started by up)
     corral certs --out DIR [--host H ...]
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
@@ -287,7 +290,7 @@ def _up(args: argparse.Namespace) -> int:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
     if args.secure and args.router is not None:
         raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
-    net |= {"secure": args.secure, "tls": args.tls}
+    net |= {"secure": args.secure, "tls": args.tls, "link_faults": _link_faults(args, scenario.ids)}
     dashboard = {
         "headless": args.headless,
         "dashboard_host": args.dashboard_host,
@@ -301,6 +304,41 @@ def _has_edge_flags(args: argparse.Namespace) -> bool:
     from commands.fault_flags import FLAGS
 
     return any(getattr(args, f[2:].replace("-", "_")) for f in FLAGS)
+
+
+def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
+    """``corral up``'s ``--link-*`` flags: faulted target -> its link's settings."""
+    from commands.link_flags import UP_FLAGS, settings_of
+
+    faults = settings_of(args, uav_ids, headless=args.headless, record=args.record is not None)
+    if faults and args.secure:
+        flag = next(f for f in UP_FLAGS if getattr(args, f[2:].replace("-", "_")))
+        raise BadInput(flag, "link faults are not built for --secure (the proxies have no user in its ACL)")
+    return faults
+
+
+def _proxy(args: argparse.Namespace) -> int:
+    from commands.proxy import main as proxy_main
+    from corral.link_faults import LinkSettings
+
+    if (args.swarm is None) != (args.target is None):
+        raise BadInput("--target" if args.swarm is not None else "--swarm", "--swarm and --target go together")
+    settings = LinkSettings(args.delay_ms, args.jitter_ms, args.loss, tuple(args.stall or ()))
+    return proxy_main(
+        listen=args.listen,
+        upstream=args.upstream,
+        settings=settings,
+        swarm=args.swarm,
+        target=args.target or "",
+        seed=args.seed,
+        counts_out=args.counts_out,
+    )
+
+
+def _link(args: argparse.Namespace) -> int:
+    from commands.link import main as link_main
+
+    return link_main(args)
 
 
 def _dashboard(args: argparse.Namespace) -> int:
@@ -586,6 +624,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tls", action="store_true", help="with --secure: tls/ links on loopback (a CA and certificate in DIR/certs)"
     )
+    from commands import link_flags
+
+    link_flags.add_up_flags(p)
     p.set_defaults(func=_up)
 
     p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")
@@ -604,6 +645,34 @@ def parser() -> argparse.ArgumentParser:
         help="scene updates per second of wall time (default 30)",
     )
     p.set_defaults(func=_dashboard)
+
+    p = sub.add_parser("proxy", help="a link-fault proxy in front of a router (corral up --link-* starts them)")
+    p.add_argument(
+        "--listen", default="tcp/127.0.0.1:0", type=link_flags.tcp_listen_endpoint, metavar="ENDPOINT", help="tcp/H:P"
+    )
+    p.add_argument("--upstream", required=True, type=link_flags.tcp_endpoint, metavar="ENDPOINT", help="the router")
+    p.add_argument("--swarm", default=None, type=valid.swarm_id, help="with --target: live control and the run's clock")
+    p.add_argument("--target", default=None, type=link_flags.target, metavar="TARGET", help="agent/<id>, plant, ...")
+    p.add_argument("--delay-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="each way (default 0)")
+    p.add_argument("--jitter-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="uniform +-MS (default 0)")
+    p.add_argument("--loss", type=link_flags.loss, default=0.0, metavar="P", help="per chunk, as TCP retransmissions")
+    p.add_argument(
+        "--stall", action="append", type=link_flags.stall, metavar="AT:FOR", help="nothing passes for FOR s from AT s"
+    )
+    p.add_argument("--seed", type=link_flags.seed, default=None, metavar="N", help="the jitter's and losses' draws")
+    p.add_argument("--counts-out", default=None, type=valid.output_file, metavar="PATH", help="counts at exit, JSON")
+    p.set_defaults(func=_proxy)
+
+    p = sub.add_parser("link", help="change a running link-fault proxy's settings, or show them")
+    p.add_argument("run_dir", type=valid.existing_dir, metavar="RUN-DIR", help="the run dir of corral up")
+    p.add_argument("target", type=link_flags.target, metavar="TARGET", help="agent/<id>, plant, recorder, dashboard")
+    p.add_argument("--delay-ms", type=link_flags.delay_ms, default=None, metavar="MS", help="latency each way")
+    p.add_argument("--jitter-ms", type=link_flags.delay_ms, default=None, metavar="MS", help="uniform +-MS")
+    p.add_argument("--loss", type=link_flags.loss, default=None, metavar="P", help="per chunk (<= 0.5)")
+    p.add_argument("--stall-s", type=link_flags.stall_s, default=None, metavar="S", help="stall for S s from now")
+    p.add_argument("--clear", action="store_true", help="first back to a clean link (scheduled stalls too)")
+    p.add_argument("--json", action="store_true", help="print the proxy's reply as JSON")
+    p.set_defaults(func=_link)
 
     p = sub.add_parser("edit", help="send a configuration edit to a running swarm")
     p.add_argument("--run-dir", type=valid.existing_dir, required=True, metavar="DIR", help="the run dir of corral up")

@@ -92,7 +92,7 @@ class Child:
         self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
         self.proc = subprocess.Popen(
             argv,
-            stdout=subprocess.PIPE if role in ("router", "dashboard") else self.log,
+            stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy") else self.log,
             stderr=self.log,
             start_new_session=True,
         )
@@ -119,6 +119,7 @@ class Supervisor:
         links: str = "auto",
         secure: bool = False,
         tls: bool = False,
+        link_faults: Optional[dict[str, Any]] = None,  # target -> corral.link_faults.LinkSettings
         scenario: Optional[Scenario] = None,
         restart: str = DEFAULT_POLICY,
     ) -> None:
@@ -159,6 +160,9 @@ class Supervisor:
             self.router = "tls/" + self.router.partition("/")[2]
         self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
         self._dashboard_announced = False
+        from commands.proxies import Proxies  # (--link-*: the link-fault proxies)
+
+        self.proxies = Proxies(link_faults or {}, swarm=self.swarm, run_dir=self.run_dir)
         self._shut_down = False
         self.process_faults = ProcessFaults(self, restart)  # fault/process requests, restarts (--restart)
 
@@ -230,24 +234,28 @@ class Supervisor:
         if self.routed:  # plant and agents as clients of the router (net/session.py says why)
             common += ["--mode", "client"]
         self._declare()
+        self.proxies.start(self._start, self.router)  # before the processes whose links they carry
         if not self.headless:
             self._start_dashboard(scen)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)
-            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *common, *own, "--counts-out", counts)
+            net = self.proxies.net_args(f"agent/{u.id}", common)
+            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *net, *own, "--counts-out", counts)
         if self.record is not None:
-            net = ["--connect", self.router, "--swarm", self.swarm]
+            net = self.proxies.net_args("recorder", ["--connect", self.router, "--swarm", self.swarm])
             self._start(
                 "recorder", 0, "record", scen, *net, *self.secure_args("recorder", 0), "--out", str(self.record)
             )
         end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
-        self.plant = self._start("plant", 0, "plant", scen, *common, *self.secure_args("plant", 0), *end)
+        net = self.proxies.net_args("plant", common)
+        self.plant = self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
         self.write_run_json()
 
     # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
     def _start_dashboard(self, scen: str) -> None:
         net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
+        net = self.proxies.net_args("dashboard", net)
         page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
         child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
 
@@ -279,6 +287,7 @@ class Supervisor:
             "restarts": msgspec.to_builtins(self.process_faults.restarts),
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
             "secure": self.secure,
+            "link_faults": self.proxies.as_json(),  # target -> its proxy (corral link)
             "tls_ca": str(self.certs["ca.pem"]) if self.tls else None,
             "edit_credentials": str(credential_path(self.run_dir, "edit", 0)) if self.secure else None,
         }
@@ -393,10 +402,11 @@ class Supervisor:
         self.write_run_json()
 
     def _stop_children(self) -> None:
-        """SIGTERM every child still running (plant and agents first, router last), then
-        SIGKILL what is left after the grace period; wait for all."""
-        order = [c for c in self.children if c.role != "router"] + [c for c in self.children if c.role == "router"]
-        for group in ([c for c in order if c.role != "router"], [c for c in order if c.role == "router"]):
+        """SIGTERM every child still running (plant and agents first, the link proxies and the
+        router last), then SIGKILL what is left after the grace period; wait for all."""
+        last = ("router", "proxy")
+        order = [c for c in self.children if c.role not in last] + [c for c in self.children if c.role in last]
+        for group in ([c for c in order if c.role not in last], [c for c in order if c.role in last]):
             for c in group:
                 if c.proc.poll() is None:
                     c.expected_exit = True
@@ -460,6 +470,7 @@ class Supervisor:
             )
             out = with_outcome(out, plant.outcome)
         processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
+        processes.update(self.proxies.counts())
         rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
         faults = self.process_faults
         out = msgspec.structs.replace(out, restarts=list(faults.restarts), process_faults=list(faults.injected))
@@ -488,6 +499,7 @@ def main(
     links: str = "auto",
     secure: bool = False,
     tls: bool = False,
+    link_faults: Optional[dict[str, Any]] = None,
     scenario: Optional[Scenario] = None,
     restart: str = DEFAULT_POLICY,
 ) -> int:
@@ -507,6 +519,7 @@ def main(
         links=links,
         secure=secure,
         tls=tls,
+        link_faults=link_faults,
         scenario=scenario,
         restart=restart,
     )

@@ -66,6 +66,12 @@ def run_control(swarm: str) -> str:
     return f"{ROOT}/{swarm}/run"
 
 
+def link(swarm: str, target: str) -> str:
+    """``corral link`` -> the link-fault proxy of ``target`` (``agent/3``, ``plant``; a
+    queryable): JSON :class:`corral.link_faults.LinkRequest` in, ``LinkReply`` out."""
+    return f"{ROOT}/{swarm}/link/{target}"
+
+
 def status_name(role: str, ident: str | int) -> str:
     """``status/<role>/<id>``, relative to the swarm (rejection counts)."""
     return f"status/{role}/{ident}"

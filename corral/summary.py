@@ -32,6 +32,10 @@ class UavResult(msgspec.Struct):
     max_thrust_fraction: float = 0.0  # largest commanded thrust / the motors' total
     saturated_ticks: int = 0  # ticks whose command hit a bound (thrust, tilt, alpha_z >= 0.2 g)
     governor_active_s: float = 0.0  # simulated time the governor shaped the demand, s
+    # up, realtime: this UAV's own control latency (its state out -> its command back at the
+    # plant, us) and the ticks the plant flew it on the failsafe (its command stale or none)
+    control_latency_us: Maybe[Latency] = UNSET
+    failsafe_ticks: Maybe[int] = UNSET
 
 
 class Latency(msgspec.Struct):

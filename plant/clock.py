@@ -116,8 +116,10 @@ class PlantClock:
         self.latest: dict[int, Command] = {}  # id -> newest command
         self.published_ns: dict[int, int] = {}  # tick -> when its states went out
         self.latency_us = array("d")  # every tick's first answer, 8 bytes each
+        self.latency_us_by_uav = {uid: array("d") for uid in self.ids}  # the same per UAV
         self.late_ticks = 0  # lockstep ticks flown without every command
         self.failsafe_ticks = 0  # realtime ticks with some UAV on the failsafe
+        self.failsafe_ticks_by_uav = dict.fromkeys(self.ids, 0)  # realtime ticks each UAV was on it
 
     # -- events -------------------------------------------------------------------------
     def on_config(self, config: Config) -> None:
@@ -166,6 +168,7 @@ class PlantClock:
             sent = self.published_ns.get(tick)
             if sent is not None:
                 self.latency_us.append((now_ns - sent) / 1e3)
+                self.latency_us_by_uav[uid].append((now_ns - sent) / 1e3)
         elif tick == latest.tick:
             self.latest[uid] = command
         if not self.lockstep:
@@ -226,7 +229,10 @@ class PlantClock:
         out: list[Optional[Command]] = []
         for uid, state in zip(self.ids, states):
             command = self.latest.get(uid)
-            out.append(None if command is None or state.tick - command.tick > self.stale_ticks else command)
+            stale = command is None or state.tick - command.tick > self.stale_ticks
+            out.append(None if stale else command)
+            if stale:
+                self.failsafe_ticks_by_uav[uid] += 1
         if None in out:
             self.failsafe_ticks += 1
         return out

@@ -256,6 +256,13 @@ class PlantNode:
         if not self.lockstep:
             lat = protocol.latency_us
             latency = Latency(percentile(lat, 0.5), percentile(lat, 0.99), len(lat))
+            for uid in self.ids:  # each UAV's own: a faulted link shows in its UAV's figures
+                mine = protocol.latency_us_by_uav[uid]
+                uav[str(uid)] = msgspec.structs.replace(
+                    uav[str(uid)],
+                    control_latency_us=Latency(percentile(mine, 0.5), percentile(mine, 0.99), len(mine)),
+                    failsafe_ticks=protocol.failsafe_ticks_by_uav[uid],
+                )
         return PlantPart(
             sim_s,
             wall_s,

@@ -1,0 +1,441 @@
+"""Link faults in wall time (docs/design.md#link-faults): the pure schedule
+(:mod:`corral.link_faults`), the proxy on plain TCP sockets (:mod:`net.link_proxy`: delay
+measured, order kept, a stall holds then releases, loss as retransmission delay, live
+changes), ``corral proxy`` as a process, and real realtime ``corral up`` runs of paper-sim
+with one agent's links through a proxy: the agent has no TCP connection but to its proxy,
+a delay shows in its UAV's control latency while the swarm converges, and a 2 s stall puts
+its UAV on the plant's failsafe, takes its session down and back, and the swarm recovers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from corral.link_faults import (
+    RTO_MIN_S,
+    DelayLine,
+    LinkRequest,
+    LinkSettings,
+    Stall,
+    Stalls,
+    apply_request,
+    parse_target,
+)
+from net.link_proxy import ProxyThread
+
+from conftest import PAPER, ROOT, Watcher
+from procs import TIMEOUT_S, pid_alive, wait_for
+
+# -- the pure schedule ----------------------------------------------------------------------------
+
+
+def test_a_delay_line_keeps_order_and_adds_the_delay():
+    line = DelayLine(random.Random(1))
+    settings = LinkSettings(delay_ms=50.0)
+    assert [line.due(t, settings) for t in (0.0, 0.001, 0.5)] == pytest.approx([0.05, 0.051, 0.55], abs=1e-12)
+
+
+def test_jitter_is_uniform_around_the_delay_and_never_reorders():
+    line = DelayLine(random.Random(2))
+    settings = LinkSettings(delay_ms=20.0, jitter_ms=10.0)
+    arrivals = [k * 0.1 for k in range(2000)]  # far apart: no chunk waits behind another
+    waits = [line.due(t, settings) - t for t in arrivals]
+    assert 0.010 - 1e-12 <= min(waits) < 0.0105 and 0.0295 < max(waits) <= 0.030 + 1e-12
+    assert abs(sum(waits) / len(waits) - 0.020) < 0.0005
+    dense = DelayLine(random.Random(3))  # chunks 1 ms apart, jitter 10 ms: later ones wait behind
+    dues = [dense.due(k * 0.001, settings) for k in range(2000)]
+    assert dues == sorted(dues) and any(b - a == 0 for a, b in zip(dues, dues[1:]))
+
+
+def test_jitter_wider_than_the_delay_is_floored_at_zero():
+    line = DelayLine(random.Random(4))
+    waits = [line.due(k, LinkSettings(delay_ms=1.0, jitter_ms=5.0)) - k for k in range(1000)]
+    assert min(waits) == 0.0 and max(waits) <= 0.006
+
+
+def test_loss_waits_a_retransmission_timeout_and_backs_off():
+    line = DelayLine(random.Random(5))
+    settings = LinkSettings(delay_ms=25.0, loss=0.2)
+    rto = RTO_MIN_S + 0.050
+    waits = [line.due(k * 10.0, settings) - k * 10.0 for k in range(5000)]
+    once, twice = 0.025 + rto, 0.025 + 3 * rto
+    assert sum(math.isclose(w, 0.025) for w in waits) == pytest.approx(5000 * 0.8, rel=0.05)
+    assert sum(math.isclose(w, once) for w in waits) == pytest.approx(5000 * 0.2 * 0.8, rel=0.1)
+    assert sum(math.isclose(w, twice) for w in waits) == pytest.approx(5000 * 0.04 * 0.8, rel=0.25)
+    assert line.lost == pytest.approx(1000, rel=0.1)
+
+
+def test_stalls_hold_until_their_end_chained_and_anchored_on_the_run_clock():
+    stalls = Stalls((Stall(at_s=10.0, for_s=2.0),))
+    assert stalls.held_until(110.5) is None  # the run's clock is not known yet
+    stalls.anchor(100.0)
+    stalls.anchor(105.0)  # the first anchor stays
+    assert stalls.held_until(109.9) is None and stalls.held_until(110.0) == 112.0
+    assert stalls.held_until(111.9) == 112.0 and stalls.held_until(112.0) is None
+    stalls.now(111.5, 1.0)  # a live stall running into the end of the scheduled one, and past it
+    assert stalls.held_until(110.2) == 112.5
+    assert stalls.on_run_clock(110.0) == (Stall(10.0, 2.0), Stall(11.5, 1.0))
+    stalls.clear()
+    assert stalls.held_until(111.0) is None
+
+
+def test_requests_change_only_what_they_name_and_refuse_what_cannot_fly():
+    start = LinkSettings(delay_ms=50.0, jitter_ms=5.0, stalls=(Stall(1.0, 2.0),))
+    assert apply_request(start, LinkRequest(loss=0.1)) == LinkSettings(50.0, 5.0, 0.1, (Stall(1.0, 2.0),))
+    assert apply_request(start, LinkRequest(clear=True, delay_ms=3.0)) == LinkSettings(delay_ms=3.0)
+    for bad in (LinkRequest(delay_ms=-1.0), LinkRequest(loss=0.9), LinkRequest(jitter_ms=math.inf)):
+        with pytest.raises(ValueError):
+            apply_request(start, bad)
+    with pytest.raises(ValueError, match="stall_s"):
+        apply_request(start, LinkRequest(stall_s=0.0))
+
+
+def test_targets():
+    assert [parse_target(t) for t in ("agent/3", "agent/03", "plant", "recorder", "dashboard")] == [
+        "agent/3",
+        "agent/3",
+        "plant",
+        "recorder",
+        "dashboard",
+    ]
+    for bad in ("agent", "agent/", "agent/-1", "agent/x", "plant/0", "router", "agent/3/4", ""):
+        with pytest.raises(ValueError, match="a target is"):
+            parse_target(bad)
+
+
+# -- the proxy on plain TCP -----------------------------------------------------------------------
+
+
+class Echo:
+    """A TCP server on loopback that sends back what it reads, for each connection."""
+
+    def __init__(self) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.eof_at: list[float] = []  # when each connection's end of stream came
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                conn, _ = self.server.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._echo, args=(conn,), daemon=True).start()
+
+    def _echo(self, conn: socket.socket) -> None:
+        with conn:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            while data := conn.recv(65536):
+                conn.sendall(data)
+            self.eof_at.append(time.monotonic())
+
+    def close(self) -> None:
+        self.server.close()
+
+
+@pytest.fixture
+def echo():
+    server = Echo()
+    yield server
+    server.close()
+
+
+def _connect(port: int) -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", port), timeout=TIMEOUT_S)
+    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return s
+
+
+def _round_trip_s(s: socket.socket, payload: bytes = b"ping") -> float:
+    t0 = time.monotonic()
+    s.sendall(payload)
+    got = b""
+    while len(got) < len(payload):
+        got += s.recv(65536)
+    assert got == payload
+    return time.monotonic() - t0
+
+
+def test_the_proxy_adds_its_delay_each_way_and_changes_it_live(echo):
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), LinkSettings(delay_ms=30.0)) as proxy:
+        with _connect(proxy.port) as s:
+            rtts = sorted(_round_trip_s(s) for _ in range(20))
+            assert rtts[0] >= 0.060 and rtts[10] < 0.080, rtts  # 2 x 30 ms, and what the loops add (a loaded machine)
+            reply = proxy.request(LinkRequest(delay_ms=0.0))
+            assert reply.accepted and reply.settings.delay_ms == 0.0
+            rtts = sorted(_round_trip_s(s) for _ in range(20))
+            assert rtts[10] < 0.020, rtts
+            refused = proxy.request(LinkRequest(loss=2.0))
+            assert not refused.accepted and "loss" in refused.reason and refused.settings.loss == 0.0
+        counts = proxy.snapshot_counts()
+    assert counts["connections"] == 1 and counts["up_chunks"] == counts["down_chunks"] == 40
+    assert counts["up_bytes"] == 160
+
+
+def test_jitter_and_loss_keep_every_byte_in_order(echo):
+    settings = LinkSettings(delay_ms=5.0, jitter_ms=5.0, loss=0.1)
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings, seed=7) as proxy, _connect(proxy.port) as s:
+        sent = b"".join(b"%06d;" % k for k in range(3000))
+        got = bytearray()
+
+        def receive() -> None:
+            while len(got) < len(sent):
+                got.extend(s.recv(65536))
+
+        reader = threading.Thread(target=receive)
+        reader.start()
+        pace = threading.Event()
+        for k in range(0, len(sent), 70):  # 10 numbers a write, a write a millisecond (as chunks of their own)
+            s.sendall(sent[k : k + 70])
+            pace.wait(0.001)
+        reader.join(TIMEOUT_S)
+        counts = proxy.snapshot_counts()
+    assert bytes(got) == sent
+    assert counts["up_chunks"] > 100  # (the way back comes in fewer: the echo reads several chunks at once)
+    assert counts["up_lost"] > 0  # some waited a retransmission, none went missing
+
+
+def test_loss_shows_as_retransmission_delays(echo):
+    settings = LinkSettings(loss=0.1)
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings, seed=3) as proxy, _connect(proxy.port) as s:
+        rtts = [_round_trip_s(s) for _ in range(100)]
+    slow = [r for r in rtts if r >= RTO_MIN_S]
+    assert 8 <= len(slow) <= 35, sorted(rtts)  # about 1 - 0.9^2 of round trips cross a loss, each way
+    assert sorted(rtts)[40] < 0.020
+
+
+def test_a_stall_holds_both_ways_then_releases_in_order(echo):
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port)) as proxy, _connect(proxy.port) as s:
+        assert _round_trip_s(s) < 0.05
+        reply = proxy.request(LinkRequest(stall_s=0.5))
+        stalled_at = time.monotonic()
+        assert reply.accepted
+        s.sendall(b"one;")
+        s.sendall(b"two;")
+        got = b""
+        while len(got) < 8:
+            got += s.recv(65536)
+        released = time.monotonic() - stalled_at
+        assert got == b"one;two;"
+        assert 0.5 <= released < 0.7, released
+        assert _round_trip_s(s) < 0.05  # the link works again
+        counts = proxy.snapshot_counts()
+    assert counts["up_stalled_chunks"] >= 1
+
+
+def test_a_scheduled_stall_starts_on_the_run_clock(echo):
+    settings = LinkSettings(stalls=(Stall(at_s=0.4, for_s=0.3),))
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings) as proxy, _connect(proxy.port) as s:
+        assert _round_trip_s(s) < 0.05  # not anchored yet: nothing is held
+        zero = time.monotonic()
+        proxy.anchor(zero)
+        wait_for(lambda: proxy.run_clock_s() is not None, what="the anchor")
+        assert _round_trip_s(s) < 0.05
+        threading.Event().wait(max(0.0, zero + 0.45 - time.monotonic()))  # (inside the stall, by the clock)
+        rtt = _round_trip_s(s)
+        done = time.monotonic() - zero
+        assert 0.7 <= done < 0.9 and rtt >= 0.2, (done, rtt)
+
+
+def test_an_end_of_stream_follows_the_data_and_a_missing_upstream_is_refused(echo):
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), LinkSettings(delay_ms=100.0)) as proxy:
+        with _connect(proxy.port) as s:
+            s.sendall(b"bye")
+            closed_at = time.monotonic()
+            s.shutdown(socket.SHUT_WR)
+            got = b""
+            while chunk := s.recv(65536):
+                got += chunk
+            assert got == b"bye"
+        wait_for(lambda: echo.eof_at, what="the end of stream at the server")
+        assert echo.eof_at[0] - closed_at >= 0.1
+    nobody = socket.create_server(("127.0.0.1", 0))
+    port = nobody.getsockname()[1]
+    nobody.close()
+    with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", port)) as proxy, _connect(proxy.port) as s:
+        assert s.recv(1) == b""  # closed at once
+        wait_for(lambda: proxy.counts["refused"] == 1, what="the refusal counted")
+
+
+def test_corral_proxy_process_forwards_with_its_delay_and_writes_its_counts(echo, tmp_path):
+    counts = tmp_path / "proxy.json"
+    argv = [sys.executable, "-m", "corral", "proxy", "--upstream", f"tcp/127.0.0.1:{echo.port}"]
+    proc = subprocess.Popen(
+        [*argv, "--delay-ms", "20", "--counts-out", str(counts)], cwd=ROOT, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("corral proxy listening on tcp/127.0.0.1:"), line
+        port = int(line.rsplit(":", 1)[1])
+        with _connect(port) as s:
+            rtts = sorted(_round_trip_s(s) for _ in range(10))
+        assert rtts[0] >= 0.040 and rtts[5] < 0.060, rtts
+    finally:
+        proc.terminate()
+        assert proc.wait(TIMEOUT_S) == 0
+    assert json.loads(counts.read_text())["up_chunks"] == 10
+
+
+# -- real corral up runs --------------------------------------------------------------------------
+
+
+def _tcp_table(pid: int) -> dict[int, tuple[str, tuple[str, int], tuple[str, int]]]:
+    """Every TCP socket of the network namespace ``pid`` is in: inode -> (state, local, remote)."""
+    states = {"01": "ESTABLISHED", "0A": "LISTEN"}
+    out = {}
+    for name in ("tcp", "tcp6"):
+        lines = Path(f"/proc/{pid}/net/{name}").read_text().splitlines()[1:]
+        for line in lines:
+            f = line.split()
+            out[int(f[9])] = (states.get(f[3], f[3]), _address(f[1]), _address(f[2]))
+    return out
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, port = text.split(":")
+    raw = bytes.fromhex(host)
+    words = b"".join(raw[k : k + 4][::-1] for k in range(0, len(raw), 4))  # each 32-bit word is little-endian
+    if len(words) == 16 and words[:12] == b"\0" * 10 + b"\xff\xff":
+        words = words[12:]  # IPv4 mapped into IPv6
+    return socket.inet_ntop(socket.AF_INET if len(words) == 4 else socket.AF_INET6, words), int(port, 16)
+
+
+def tcp_connections(pid: int) -> list[tuple[str, tuple[str, int], tuple[str, int]]]:
+    """The TCP sockets that process ``pid`` holds (its file descriptors' socket inodes looked
+    up in /proc/<pid>/net/tcp and tcp6): (state, local, remote)."""
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except FileNotFoundError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(int(target[8:-1]))
+    table = _tcp_table(pid)
+    return [table[i] for i in inodes if i in table]
+
+
+def _run_json(up) -> dict:
+    return json.loads((up.run_dir / "run.json").read_text())
+
+
+def _pid(up, role: str, ident) -> int:
+    return next(p["pid"] for p in _run_json(up)["processes"] if p["role"] == role and p["id"] == ident)
+
+
+def _link(up, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "corral", "link", str(up.run_dir), *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+
+
+def _attitude_mode(tmp_path: Path) -> Path:
+    """paper-sim with attitude commands: the plant's onboard attitude loop closes at the
+    vehicle, the network carries set-points (as a Crazyflie's offboard position loop does)."""
+    text = PAPER.read_text()
+    assert 'mode = "torque"' in text
+    path = tmp_path / "paper-sim-attitude.toml"
+    path.write_text(text.replace('mode = "torque"', 'mode = "attitude"'))
+    return path
+
+
+def test_a_delayed_agent_talks_only_through_its_proxy_and_its_latency_rises(up_factory, tmp_path):
+    """20 ms each way on agent 3, attitude mode (paper-sim's torque mode, whose attitude loop
+    crosses the network, flipped the delayed UAV at 15 ms each way: docs/design.md#link-faults)."""
+    scenario = _attitude_mode(tmp_path)
+    up = up_factory("--clock", "realtime", "--duration", "15", "--link-delay-ms", "agent/3=20", scenario=scenario)
+    info = _run_json(up)
+    proxy_port = int(info["link_faults"]["agent/3"]["endpoint"].rsplit(":", 1)[1])
+    watch = Watcher(info["router"], info["swarm"], scenario)
+    try:
+        wait_for(lambda: watch.tick > 300, what="3 s of flight (every peer link made)")
+        faulted = tcp_connections(_pid(up, "agent", 3))
+        assert faulted and all(
+            state == "ESTABLISHED" and remote == ("127.0.0.1", proxy_port) for state, _, remote in faulted
+        ), faulted
+        peer = tcp_connections(_pid(up, "agent", 2))  # the check can fail: a peer listens and links to others
+        router_port = int(info["router"].rsplit(":", 1)[1])
+        assert any(state == "LISTEN" for state, _, _ in peer)
+        assert any(state == "ESTABLISHED" and remote[1] != router_port for state, _, remote in peer), peer
+        mine = {local for _, local, _ in faulted}
+        for role, ident in (("plant", 0), ("agent", 1), ("agent", 2), ("agent", 4)):
+            assert not any(remote in mine for _, _, remote in tcp_connections(_pid(up, role, ident)))
+        shown = _link(up, "agent/3", "--json")
+        assert shown.returncode == 0, shown.stderr
+        reply = json.loads(shown.stdout)
+        assert reply["settings"]["delay_ms"] == 20.0 and reply["counts"]["connections"] == 1
+        assert 2.0 < reply["run_clock_s"] < 20.0  # on the plant's clock, about watch.tick / 100
+        other = _link(up, "agent/2")
+        assert other.returncode == 2 and "no link proxy for agent/2" in other.stderr
+    finally:
+        watch.close()
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    assert s["violations"] == 0 and s["final_spread_m"] < 0.05 and not s["flipped"]
+    latency = {uid: u["control_latency_us"]["p50"] for uid, u in s["uav"].items()}
+    assert latency["3"] >= 40_000, latency  # its state out and its command back, 20 ms each
+    assert all(latency[u] < 10_000 for u in ("1", "2", "4")), latency
+    assert s["processes"]["proxy-agent-3"]["up_chunks"] > 1000
+    assert not any(pid_alive(p) for p in up.pids())
+
+
+def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(up_factory):
+    up = up_factory("--clock", "realtime", "--duration", "17", "--link-stall", "agent/3=5:2")
+    info = _run_json(up)
+    watch = Watcher(info["router"], info["swarm"])
+    try:
+        wait_for(lambda: watch.has("alive/agent/3") and watch.tick > 400, what="4 s of flight")
+        assert "5.0 s for 2 s" in _link(up, "agent/3").stdout
+        # the stall outlasts the 1 s link lease: the router drops the agent's session, which
+        # comes back through the proxy when the stall ends
+        wait_for(lambda: not watch.has("alive/agent/3"), timeout_s=5.0, what="agent 3's session to drop")
+        gone_at = watch.tick
+        wait_for(lambda: watch.has("alive/agent/3"), timeout_s=5.0, what="agent 3 back")
+        assert 500 < gone_at < 700 and watch.tick >= 650, (gone_at, watch.tick)  # (the plant may lag the wall)
+    finally:
+        watch.close()
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    failsafe = {uid: u["failsafe_ticks"] for uid, u in s["uav"].items()}
+    # 2 s less the 0.1 s before a command is stale; the others only where a loaded machine's
+    # latency spikes pass 0.1 s (none on an idle one), and UAV 3 has those too
+    others = max(failsafe[u] for u in ("1", "2", "4"))
+    assert failsafe["3"] - others >= 170 and failsafe["3"] <= 260 + others, failsafe
+    assert s["violations"] == 0 and s["final_spread_m"] < 0.05 and not s["flipped"]
+    proxy = s["processes"]["proxy-agent-3"]
+    assert proxy["connections"] == 2 and proxy["up_stalled_chunks"] > 0 and proxy["down_stalled_chunks"] > 0
+
+
+def test_corral_link_says_when_no_proxy_answers(tmp_path):
+    nobody = socket.create_server(("127.0.0.1", 0))
+    port = nobody.getsockname()[1]
+    nobody.close()
+    run = {"router": f"tcp/127.0.0.1:{port}", "swarm": "gone", "link_faults": {"agent/1": {"endpoint": None}}}
+    (tmp_path / "run.json").write_text(json.dumps(run))
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "link", str(tmp_path), "agent/1", "--delay-ms", "5"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "corral link: error: argument RUN-DIR: no link proxy answered" in done.stderr, done.stderr
