@@ -5,6 +5,7 @@
     corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
               [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
     corral plot RECORDING.mcap [--out DIR]
+    corral export RUN.mcap --foxglove OUT.mcap
     corral router [--listen tcp/127.0.0.1:7447] [--swarm ID] [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
@@ -15,6 +16,7 @@
     corral certs --out DIR [--host H ...]
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
+    corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
@@ -291,6 +293,9 @@ def _up(args: argparse.Namespace) -> int:
     if args.secure and args.router is not None:
         raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
     net |= {"secure": args.secure, "tls": args.tls, "link_faults": _link_faults(args, scenario.ids)}
+    if args.foxglove is not None and args.secure:
+        raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
+    run["foxglove_port"] = args.foxglove
     dashboard = {
         "headless": args.headless,
         "dashboard_host": args.dashboard_host,
@@ -339,6 +344,32 @@ def _link(args: argparse.Namespace) -> int:
     from commands.link import main as link_main
 
     return link_main(args)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from commands.export import export
+
+    if args.foxglove.resolve() == args.recording.resolve():
+        raise BadInput("--foxglove", f"is the recording itself: {str(args.foxglove)!r}")
+    try:
+        result = export(args.recording, args.foxglove)
+    except ScenarioError as exc:
+        raise BadInput("RUN.mcap", str(exc)) from None
+    rejected = f"; left out as invalid: {result.rejected}" if result.rejected else ""
+    print(
+        f"{args.foxglove}: {result.messages} messages on {len(result.by_topic)} channels "
+        f"from {args.recording} in {result.wall_s:.2f} s{rejected}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _foxglove(args: argparse.Namespace) -> int:
+    from commands.foxglove_live import main
+
+    _load(args)
+    conf, a = _zenoh(args, loop=False), args
+    return main(conf, str(a.scenario), swarm=a.swarm, host=a.host, port=a.port, rate_hz=a.rate_hz)
 
 
 def _dashboard(args: argparse.Namespace) -> int:
@@ -627,6 +658,16 @@ def parser() -> argparse.ArgumentParser:
     from commands import link_flags
 
     link_flags.add_up_flags(p)
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=8765,
+        default=None,
+        type=valid.port,
+        metavar="PORT",
+        help="also stream the swarm to the Foxglove app over its WebSocket protocol, on 127.0.0.1:PORT "
+        "(default 8765; the next free one if busy)",
+    )
     p.set_defaults(func=_up)
 
     p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")
@@ -645,6 +686,27 @@ def parser() -> argparse.ArgumentParser:
         help="scene updates per second of wall time (default 30)",
     )
     p.set_defaults(func=_dashboard)
+
+    p = sub.add_parser("foxglove", help="stream a running swarm to the Foxglove app (corral up --foxglove starts it)")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    _swarm_flags(p)
+    p.add_argument("--host", default="127.0.0.1", type=valid.host, help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=valid.port, default=8765, help="port (default 8765; the next free one if busy)")
+    p.add_argument(
+        "--rate-hz",
+        type=valid.positive_number,
+        default=30.0,
+        metavar="HZ",
+        help="plant/states queries per second of wall time (default 30)",
+    )
+    p.set_defaults(func=_foxglove)
+
+    p = sub.add_parser("export", help="write a recording as Foxglove reads it (well-known encodings, named fields)")
+    p.add_argument("recording", type=valid.mcap_file, metavar="RUN.mcap")
+    p.add_argument(
+        "--foxglove", type=valid.output_file, required=True, metavar="OUT.mcap", help="the MCAP file to write"
+    )
+    p.set_defaults(func=_export)
 
     p = sub.add_parser("proxy", help="a link-fault proxy in front of a router (corral up --link-* starts them)")
     p.add_argument(

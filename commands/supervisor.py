@@ -2,8 +2,9 @@
 
 Starts (each a ``python -m corral ...`` child in its own session, so a terminal's Ctrl-C
 reaches only the supervisor, which then stops them in order):
-router (unless ``--router`` names one), the dashboard (unless ``--headless``), plant, one
-agent per UAV, recorder (``--record``). Writes ``DIR/run.json`` (swarm id, router endpoint,
+router (unless ``--router`` names one), the dashboard (unless ``--headless``), the Foxglove
+bridge (``--foxglove``), plant, one agent per UAV, recorder (``--record``). Writes
+``DIR/run.json`` (swarm id, router endpoint,
 every process's role, id and PID, recording path, dashboard URL once it serves) and, at the
 end, the summary. Stops everything on SIGINT/SIGTERM or when
 the plant finishes ``--duration``: SIGTERM, then SIGKILL after a grace period, and waits
@@ -92,7 +93,7 @@ class Child:
         self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
         self.proc = subprocess.Popen(
             argv,
-            stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy") else self.log,
+            stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy", "foxglove") else self.log,
             stderr=self.log,
             start_new_session=True,
         )
@@ -122,6 +123,7 @@ class Supervisor:
         link_faults: Optional[dict[str, Any]] = None,  # target -> corral.link_faults.LinkSettings
         scenario: Optional[Scenario] = None,
         restart: str = DEFAULT_POLICY,
+        foxglove_port: Optional[int] = None,  # corral up --foxglove: the Foxglove bridge's port
     ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
@@ -165,6 +167,7 @@ class Supervisor:
         self.proxies = Proxies(link_faults or {}, swarm=self.swarm, run_dir=self.run_dir)
         self._shut_down = False
         self.process_faults = ProcessFaults(self, restart)  # fault/process requests, restarts (--restart)
+        self.foxglove_port = foxglove_port
 
     # -- processes ------------------------------------------------------------------
     def _corral(self, *args: str) -> list[str]:
@@ -237,6 +240,10 @@ class Supervisor:
         self.proxies.start(self._start, self.router)  # before the processes whose links they carry
         if not self.headless:
             self._start_dashboard(scen)
+        if self.foxglove_port is not None:  # the Foxglove bridge: a client off the loop, like the dashboard
+            from commands.foxglove_child import start_foxglove
+
+            start_foxglove(self, scen, self.foxglove_port)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)
@@ -502,6 +509,7 @@ def main(
     link_faults: Optional[dict[str, Any]] = None,
     scenario: Optional[Scenario] = None,
     restart: str = DEFAULT_POLICY,
+    foxglove_port: Optional[int] = None,
 ) -> int:
     """``scenario``: the scenario as the command line changed it (else ``scenario_path``'s)."""
     run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
@@ -522,6 +530,7 @@ def main(
         link_faults=link_faults,
         scenario=scenario,
         restart=restart,
+        foxglove_port=foxglove_port,
     )
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())

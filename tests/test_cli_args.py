@@ -217,6 +217,23 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} fault", "fault"),
     (IN, "edit --run-dir {tmp} fault --clear --edge-loss 0.1", "--clear"),
     (IN, "edit --run-dir {tmp} fault --edge-delay-ms 1-1=5", "--edge-delay-ms"),
+    # Foxglove: corral export, corral foxglove, corral up --foxglove
+    (SUB, "export {sc} --foxglove {tmp}/out.mcap", "RUN.mcap"),  # not MCAP
+    (IN, "export {fake_mcap} --foxglove {tmp}/out.mcap", "RUN.mcap"),  # MCAP without a scenario
+    (IN, "export {fake_mcap}", "--foxglove"),
+    (IN, "export {fake_mcap} --foxglove {tmp}", "--foxglove"),
+    (IN, "export {fake_mcap} --foxglove {fake_mcap}", "--foxglove"),  # the recording itself
+    (IN, "export {tmp}/missing.mcap --foxglove {tmp}/out.mcap", "RUN.mcap"),
+    (SUB, "foxglove {sc} --swarm x --port 0", "--port"),
+    (IN, "foxglove {sc} --swarm x --port 65536", "--port"),
+    (IN, "foxglove {sc} --swarm x --host 999.1.1.1", "--host"),
+    (IN, "foxglove {sc} --swarm x --rate-hz 0", "--rate-hz"),
+    (IN, "foxglove {sc} --swarm a/b", "--swarm"),
+    (IN, "foxglove {missing} --swarm x", "SCENARIO"),
+    (IN, "foxglove {sc} --swarm x --connect tcp/127.0.0.1", "--connect"),
+    (IN, "up {sc} --foxglove 0", "--foxglove"),
+    (IN, "up {sc} --foxglove port", "--foxglove"),
+    (IN, "up {sc} --secure --foxglove", "--foxglove"),
 ]
 
 
@@ -265,6 +282,8 @@ COVERED = {
     "certs",
     "credentials",
     "fault",
+    "export",
+    "foxglove",
 }
 
 
