@@ -40,7 +40,7 @@ from commands.recording import McapRecorder
 from corral import keys
 from corral.codec import encode
 from corral.faults import DelayFault, LossFault
-from corral.messages import Config, EdgeWeight, OffsetTransition, State
+from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 
@@ -298,9 +298,25 @@ def test_broken_messages_are_left_out_and_counted(tmp_path):
         later = msgspec.structs.replace(good, tick=3, t_s=0.03)
         rec.write(keys.state("s", 1), encode(later), log_time_ns=30_000_000)
         rec.write(keys.state("s", 1), encode(msgspec.structs.replace(good, tick=2, t_s=0.02)), log_time_ns=40_000_000)
-    result = export(src, tmp_path / "out.mcap")
-    assert result.rejected == {"uav/1/state": {"non-finite": 1, "out-of-order": 1}, "uav/2/state": {"malformed": 1}}
-    assert result.by_topic == {"/config": 1, "/uav/1/state": 2, "/uav/1/transform": 2}
+        status = Status("agent", 2, 10, 11, 0, t_s=0.5, governor_active_s=0.25, share_age_s={1: 0.2})
+        rec.write(keys.status("s", "agent", 2), encode(status), log_time_ns=50_000_000)
+        stale = msgspec.structs.replace(status, share_age_s={1: -1.0})
+        rec.write(keys.status("s", "agent", 2), encode(stale), log_time_ns=60_000_000)
+    out = tmp_path / "out.mcap"
+    result = export(src, out)
+    assert result.rejected == {
+        "uav/1/state": {"non-finite": 1, "out-of-order": 1},
+        "uav/2/state": {"malformed": 1},
+        "status/agent/2": {"implausible": 1},
+    }
+    assert result.by_topic == {"/config": 1, "/uav/1/state": 2, "/uav/1/transform": 2, "/uav/2/status": 1}
+    with open(out, "rb") as f:
+        ((_, _, m),) = make_reader(f).iter_messages(topics=["/uav/2/status"])
+    assert m.log_time == 50_000_000
+    assert json.loads(m.data) == {
+        "t_s": 0.5, "config_version": 0, "share_age_s": [{"from_id": 1, "age_s": 0.2}], "max_share_age_s": 0.2,
+        "governor_active_s": 0.25, "saturated_ticks": 0, "sent": 10, "received": 11, "malformed": 0,
+    }  # fmt: skip
 
 
 def test_a_recording_without_a_scenario_is_refused_naming_it(tmp_path):
