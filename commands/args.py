@@ -67,15 +67,24 @@ def non_negative_number(text: str) -> float:
     return value
 
 
-def uav_id(text: str) -> int:
-    """A UAV id: an integer >= 0 (whether the scenario has it, the command checks)."""
+def _whole(text: str, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise ArgumentTypeError(f"must be a UAV id (an integer >= 0), got {text!r}") from None
+        raise ArgumentTypeError(f"must be {what}, got {text!r}") from None
     if value < 0:
-        raise ArgumentTypeError(f"must be a UAV id (an integer >= 0), got {text!r}")
+        raise ArgumentTypeError(f"must be {what}, got {text!r}")
     return value
+
+
+def uav_id(text: str) -> int:
+    """A UAV id: an integer >= 0 (whether the scenario has it, the command checks)."""
+    return _whole(text, "a UAV id (an integer >= 0)")
+
+
+def whole_number(text: str) -> int:
+    """An integer >= 0 (a seed)."""
+    return _whole(text, "an integer >= 0")
 
 
 def _port_number(text: str, lowest: int) -> int:

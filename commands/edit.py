@@ -94,15 +94,24 @@ def secure_files(run_dir: Path) -> dict[str, Optional[str]]:
     return {"credentials": run.get("edit_credentials"), "tls_ca": run.get("tls_ca")} if run.get("secure") else {}
 
 
+def answer(run_dir: Path, argument: str, router: str, swarm: str, ask) -> int:
+    """Open a session to the run's router (its edit credentials in a secure run), ``ask``
+    it (a function of the session returning the supervisor's reply or None), print
+    "accepted: ..." or "refused: ..." and return the exit code; nobody answering is a
+    :class:`BadInput` of ``argument``."""
+    try:
+        with zenoh.open(client_config(router, **secure_files(run_dir))) as session:
+            reply = ask(session)
+    except zenoh.ZError as exc:
+        first = str(exc).split("  at ", 1)[0].strip()
+        raise BadInput(argument, f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
+    if reply is None:
+        raise BadInput(argument, f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")
+    print(("accepted: " if reply.accepted else "refused: ") + reply.reason)
+    return 0 if reply.accepted else 1
+
+
 def main(args: argparse.Namespace) -> int:
     edit = edit_of(args)
     router, swarm = read_run(args.run_dir)
-    try:
-        reply = send(router, swarm, edit, **secure_files(args.run_dir))
-    except zenoh.ZError as exc:
-        first = str(exc).split("  at ", 1)[0].strip()
-        raise BadInput("--run-dir", f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
-    if reply is None:
-        raise BadInput("--run-dir", f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")
-    print(("accepted: " if reply.accepted else "refused: ") + reply.reason)
-    return 0 if reply.accepted else 1
+    return answer(args.run_dir, "--run-dir", router, swarm, lambda session: request_edit(session, swarm, edit))

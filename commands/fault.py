@@ -15,14 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 
-import zenoh
-
 from commands.args import BadInput
-from commands.edit import read_run, secure_files
+from commands.edit import answer, read_run
 from corral.messages import ProcessFault
 from corral.process_faults import parse_target
 from net.process_faults import request_fault
-from net.session import client_config
 
 
 def _run_processes(run_dir) -> set[str]:
@@ -47,13 +44,4 @@ def main(args: argparse.Namespace) -> int:
     if args.for_s is not None and args.action != "stop":
         raise BadInput("--for", f"goes with stop only, not {args.action}")
     fault = ProcessFault(args.action, target, args.for_s)
-    try:
-        with zenoh.open(client_config(router, **secure_files(args.run_dir))) as session:
-            reply = request_fault(session, swarm, fault)
-    except zenoh.ZError as exc:
-        first = str(exc).split("  at ", 1)[0].strip()
-        raise BadInput("RUN-DIR", f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
-    if reply is None:
-        raise BadInput("RUN-DIR", f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")
-    print(("accepted: " if reply.accepted else "refused: ") + reply.reason)
-    return 0 if reply.accepted else 1
+    return answer(args.run_dir, "RUN-DIR", router, swarm, lambda session: request_fault(session, swarm, fault))

@@ -24,7 +24,7 @@ from argparse import ArgumentTypeError
 from pathlib import Path
 from typing import Optional, Union
 
-from commands.args import BadInput
+from commands.args import BadInput, whole_number
 from corral.faults import (
     EVERY_EDGE,
     MAX_DELAY_MS,
@@ -118,17 +118,6 @@ def window_spec(text: str) -> tuple[float, Optional[float]]:
     return first, last
 
 
-def seed(text: str) -> int:
-    """An integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
-
-
 FLAGS = ("--edge-delay-ms", "--edge-jitter-ms", "--edge-loss", "--edge-burst", "--edge-trace")
 
 
@@ -161,7 +150,7 @@ def add(parser: argparse.ArgumentParser, *, with_seed: bool = True) -> None:
         "--edge-window", type=window_spec, default=None, metavar="START:END", help="when these flags' faults act, s"
     )
     if with_seed:
-        g.add_argument("--seed", type=seed, default=None, metavar="N", help="the faults' random draws")
+        g.add_argument("--seed", type=whole_number, default=None, metavar="N", help="the faults' random draws")
 
 
 def faults_of(args: argparse.Namespace, edges: Optional[set[tuple[int, int]]]) -> list[EdgeFault]:

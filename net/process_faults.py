@@ -9,9 +9,9 @@ from typing import Optional
 import zenoh
 
 from corral import keys
-from corral.codec import encode_json, json_decoder
+from corral.codec import json_decoder
 from corral.messages import ProcessFault, ProcessFaultReply
-from net.receive import get
+from net.edits import ask
 
 # a restart is answered once the new process runs, and the old one may take the supervisor's
 # 5 s grace period to stop
@@ -23,6 +23,4 @@ def request_fault(
     session: zenoh.Session, swarm: str, fault: ProcessFault, *, timeout_s: float = TIMEOUT_S
 ) -> Optional[ProcessFaultReply]:
     """Ask the supervisor of ``swarm`` to inject ``fault``; its reply, or None if none came."""
-    for reply in get(session, keys.process_fault(swarm), _DECODE, timeout_s=timeout_s, payload=encode_json(fault)):
-        return reply
-    return None
+    return ask(session, keys.process_fault(swarm), fault, _DECODE, timeout_s)
