@@ -206,6 +206,7 @@ class Agent:
             "governor_active_s": p.controller.governor_ticks * self.period_s,
             "saturated_ticks": p.controller.saturated_ticks,
             "max_thrust_fraction": p.controller.max_thrust_fraction,
+            "lost_shares": p.lost_shares(),  # by the edge faults
             "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 

@@ -47,6 +47,7 @@ from commands.runner import write_summary
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
+from corral.faults import describe
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
 from corral.prediction import predicted_consensus_beta
 from corral.process_faults import DEFAULT_POLICY
@@ -481,6 +482,19 @@ class Supervisor:
         rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
         faults = self.process_faults
         out = msgspec.structs.replace(out, restarts=list(faults.restarts), process_faults=list(faults.injected))
+        edge_faults = self.scenario.fault or self.config.faults
+        if edge_faults:  # (the agents' references are not on the wire: J is corral sim's)
+            why = "corral up does not see the agents' references: corral sim and corral faults compute J"
+            if self.clock == "lockstep":
+                why += " (lockstep corral up flies the same floats)"
+            out = msgspec.structs.replace(
+                out,
+                faults=[describe(f) for f in self.config.faults],
+                fault_theory={"applies": False, "why_not": why},
+                lost_shares=sum(
+                    (p or {}).get("lost_shares", 0) for k, p in processes.items() if k.startswith("agent-")
+                ),
+            )
         return msgspec.structs.replace(out, processes=processes, failures=list(self.failures), rejected=rejected)
 
     def shutdown(self) -> None:

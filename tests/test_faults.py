@@ -237,6 +237,8 @@ def test_lockstep_up_with_delay_and_loss_equals_sim(up_factory):
     for uid, uav in want.uav.items():
         assert max(abs(a - b) for a, b in zip(got["uav"][uid]["final_position_m"], uav.final_position_m)) <= 1e-9
     assert got["rejected"] == {} and want.lost_shares > 100
+    assert got["lost_shares"] == want.lost_shares and got["faults"] == want.faults  # the same draws
+    assert got["fault_theory"]["applies"] is False and "corral sim" in got["fault_theory"]["why_not"]
 
 
 def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_edge(up_factory):
