@@ -4,11 +4,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 CHROMIUM := /usr/bin/chromium
+DOCKER_COMPOSE := /usr/bin/docker-compose
 PYTEST_ARGS ?=
 
 .PHONY: setup demo lint test bench clean
 
-setup: $(STAMP) $(CHROMIUM)
+setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 
 # Re-install only when the project's metadata changed (idempotent and quick otherwise).
 $(STAMP): pyproject.toml
@@ -22,6 +23,12 @@ $(STAMP): pyproject.toml
 $(CHROMIUM):
 	DEBIAN_FRONTEND=noninteractive apt-get update
 	DEBIAN_FRONTEND=noninteractive apt-get install -y chromium
+
+# tests/test_multihost.py validates the compose files with `docker-compose config`, which
+# needs no engine: Debian's 1.29 (PyPI's does not build on Python 3.11). Needs root, as on CI.
+$(DOCKER_COMPOSE):
+	DEBIAN_FRONTEND=noninteractive apt-get update
+	DEBIAN_FRONTEND=noninteractive apt-get install -y docker-compose
 
 # The paper's scenario as processes in real time with the dashboard; corral up prints its
 # URL ("dashboard: http://127.0.0.1:8080"). Runs for an hour; Ctrl-C stops every process.

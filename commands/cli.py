@@ -11,6 +11,7 @@
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
               [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--secure [--tls]]
               [--link-delay-ms|--link-jitter-ms|--link-loss|--link-stall TARGET=V ...]
+    corral compose SCENARIO [--out FILE] [--swarm ID] [--clock realtime|lockstep] [--duration S] [--links ...]
     corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear] [--json]
     corral proxy --upstream EP [--listen EP] [--swarm ID --target T] [--delay-ms MS] ...   (started by up)
     corral certs --out DIR [--host H ...]
@@ -228,6 +229,15 @@ def _credentials(args: argparse.Namespace) -> int:
     write_secrets(args.out, args.swarm, _load(args).ids)
     print(args.out)
     return 0
+
+
+def _compose(args: argparse.Namespace) -> int:
+    from commands.compose import main as compose_main
+
+    scenario = _load(args)
+    swarm = args.swarm or valid.swarm_id_of(scenario.name, "compose")
+    opts = {"swarm": swarm, "clock": args.clock, "duration_s": args.duration, "links": args.links}
+    return compose_main(scenario, args.scenario, out=args.out, **opts)
 
 
 def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
@@ -551,6 +561,23 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--swarm", required=True, type=valid.swarm_id)
     p.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
     p.set_defaults(func=_credentials)
+
+    p = sub.add_parser("compose", help="write a docker-compose file of a scenario's swarm, one container per process")
+    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    p.add_argument("--out", type=valid.output_file, default=None, metavar="FILE", help="default: stdout")
+    p.add_argument("--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + -compose)")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
+    p.add_argument(
+        "--duration",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="the plant's (default: the scenario's)",
+    )
+    p.add_argument(
+        "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 16 UAVs)"
+    )
+    p.set_defaults(func=_compose)
 
     p = sub.add_parser("agent", help="run UAV I's controller as a process (started by corral up)")
     p.add_argument("scenario", type=Path, metavar="SCENARIO")

@@ -9,10 +9,22 @@ Secure mode (docs/security.md): ``users`` (a dictionary file of ``user:password`
 makes every link authenticate, ``acl`` (a JSON file, the ``access_control`` object of
 :func:`corral.acl.access_control`) filters every message by its user, and ``tls_cert`` /
 ``tls_key`` serve a ``tls/`` listen endpoint (:mod:`net.secure`).
+
+Its Zenoh runtime (:data:`ROUTER_RUNTIME`, unless ``ZENOH_RUNTIME`` is set) is the loop
+processes' two threads (:data:`net.session.LOOP_RUNTIME`) plus one of its own for
+reception. A router forwards inside its reception task, and a forward to a client that
+reads slower than the swarm writes (the recorder in a lockstep burst) blocks there until
+the client's queue drains; with reception handed over to the thread that also polls the
+sockets, that thread stopped polling the very socket that would drain the queue, so the
+router stood still until Zenoh closed the client's link after 5 s and the recorder lost
+the rest of the run (measured: 4 of 8 lockstep runs of paper-sim over network namespaces,
+tests/test_multihost.py; 0 of 10 with reception on its own thread, the same speed
+routed on one machine within the noise).
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -22,7 +34,12 @@ import zenoh
 
 from corral import keys
 from net.secure import secure_router_config
-from net.session import session_config, use_loop_runtime
+from net.session import session_config
+
+ROUTER_RUNTIME = (
+    "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app), "
+    "app: (worker_threads: 1), tx: (worker_threads: 1))"
+)
 
 
 def main(
@@ -38,7 +55,7 @@ def main(
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    use_loop_runtime()
+    os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)  # before the session opens (the docstring says why)
     conf = secure_router_config(
         session_config(mode="router", listen=[listen]), users=users, acl=acl, tls_cert=tls_cert, tls_key=tls_key
     )

@@ -217,6 +217,15 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} fault", "fault"),
     (IN, "edit --run-dir {tmp} fault --clear --edge-loss 0.1", "--clear"),
     (IN, "edit --run-dir {tmp} fault --edge-delay-ms 1-1=5", "--edge-delay-ms"),
+    # compose: the scenario, where the file goes, the swarm id, the run's flags
+    (SUB, "compose {missing}", "SCENARIO"),
+    (IN, "compose {bad}", "SCENARIO"),
+    (IN, "compose {sc} --out {tmp}", "--out"),
+    (IN, "compose {sc} --out {file}/docker-compose.yml", "--out"),
+    (IN, "compose {sc} --swarm a/b", "--swarm"),
+    (IN, "compose {sc} --duration 0", "--duration"),
+    (IN, "compose {sc} --clock fast", "--clock"),
+    (IN, "compose {sc} --links mesh", "--links"),
     # Foxglove: corral export, corral foxglove, corral up --foxglove
     (SUB, "export {sc} --foxglove {tmp}/out.mcap", "RUN.mcap"),  # not MCAP
     (IN, "export {fake_mcap} --foxglove {tmp}/out.mcap", "RUN.mcap"),  # MCAP without a scenario
@@ -282,6 +291,7 @@ COVERED = {
     "certs",
     "credentials",
     "fault",
+    "compose",
     "export",
     "foxglove",
 }
