@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from typing import Optional
 
 from agents import law
-from agents.governor import HEADING_BAND_RAD, Governor
+from agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.envelope import envelope
 from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
@@ -38,6 +38,7 @@ from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
 
 Vec3 = tuple[float, float, float]
 PI, NEG_PI = math.pi, -math.pi
+PI2 = PI * PI
 
 
 class Observation:
@@ -114,27 +115,31 @@ class Controller:
             if control.governor == "on"
             else None
         )
-        if self.governor is not None:  # its bounds as plain floats in one tuple, loaded once a tick
+        if self.governor is not None:  # its bounds as plain floats in two tuples
             gov, inf = self.governor, math.inf
             walls = tuple(  # per axis L, U, 2 a_b towards U, 2 a_b towards L (an unbounded axis: -inf, inf)
                 x
                 for k, span in enumerate(self._spans)
                 for x in ((-inf, inf) if span is None else span[:2]) + (gov.brake_upper[k], gov.brake_lower[k])
             )
-            self._gov = (
-                gov.cruise2,
-                gov.accel2,
+            self._gov = (gov.cruise2, gov.accel2, *walls)  # (1.), (2.) exactly: loaded when the idle test fails
+            a_h = gov.horizontal_m_s2
+            self._idle = (  # loaded once a tick
+                *gov.idle_bounds(),  # (1.), (2.): the idle test's r2_max, a2_max, k_x, k_y, k_z, c_sum_max
                 gains.lambda_p,
-                *walls,
-                *gov.alpha_z_m_s2,
-                -gov.horizontal_m_s2,
-                gov.horizontal_m_s2,
-                1.0 / vehicle.arm_m,
-                vehicle.yaw_torque_per_thrust_m,
+                -HEADING_BAND_RAD,  # (4.)
+                HEADING_BAND_RAD,
+                *gov.alpha_z_m_s2,  # (3.)
+                # (3.)'s idle test: alpha_x^2 + alpha_y^2 <= this (< a_h^2) proves |alpha_x|, |alpha_y| <= a_h
+                a_h * a_h * (1.0 - IDLE_MARGIN) if a_h > 1e-100 else -1.0,  # (-1: never, a_h^2 not normal)
+                gov.yaw_torque_idle(),  # (5.)'s idle test
             )
+            self._gov_horizontal = (-a_h, a_h)  # (3.) exactly
+            self._gov_yaw = (1.0 / vehicle.arm_m, vehicle.yaw_torque_per_thrust_m)  # (5.) exactly
         self._frozen = tuple(f is not None for f in self.fixed)  # axes with a fixed reference
         # (3a) freezes an axis while sum_j a_ij |..| <= dead band; -inf: never
         self._dead_band_m = control.dead_band_m if control.dead_band_m > 0.0 else -math.inf
+        self._freezing = any(self._frozen) or self._dead_band_m > 0.0  # else (3a) never freezes an axis
         self._attitude_mode = control.mode == "attitude"
         # "auto": the rigid body unless the caller says it flies the paper's model (1)
         self._rigid = control.torque_map == "rigid" or (control.torque_map == "auto" and rigid_body)
@@ -191,6 +196,12 @@ class Controller:
         with the same arithmetic except in two places where the result can only differ by
         rounding: angle differences already in [-pi, pi) skip wrap_angle (which would move
         them by up to an ulp of pi), and the tilt bound compares squares.
+
+        The governor's checks (agents.governor (1.)-(5.)) first go through idle tests: cheap
+        sufficient conditions, with the proofs in :meth:`Governor.idle_bounds` and
+        :meth:`Governor.yaw_torque_idle`, that the exact check would leave the tick alone.
+        Where one holds its exact check is skipped; where it fails the exact check runs, as it
+        would without the test. They decide nothing, so they change no float.
         """
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
@@ -237,47 +248,77 @@ class Controller:
             yr += a * (dyaw_j if NEG_PI <= dyaw_j < PI else wrap_angle(dyaw_j))
             ya += a * (n.yaw_rate_rad_s - dyaw)
         k1 = g.k1
-        rx, ry, rz, ax, ay, az = k1 * rx, k1 * ry, k1 * rz, k1 * ax, k1 * ay, k1 * az
-        if frozen[0] or sx <= band:
-            rx = ax = 0.0
-        if frozen[1] or sy <= band:
-            ry = ay = 0.0
-        if frozen[2] or sz <= band:
-            rz = az = 0.0
+        rx, ry, rz = k1 * rx, k1 * ry, k1 * rz  # (two triples: CPython builds no tuple for these)
+        ax, ay, az = k1 * ax, k1 * ay, k1 * az
+        if self._freezing:  # (no fixed axis and no dead band: sx <= -inf is never true)
+            if frozen[0] or sx <= band:
+                rx = ax = 0.0
+            if frozen[1] or sy <= band:
+                ry = ay = 0.0
+            if frozen[2] or sz <= band:
+                rz = az = 0.0
         cx, cy, cz = obs.c
+        erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         governor = self.governor
         shaped = False
-        if governor is not None:  # agents.governor (1.): the reference's speed and acceleration
+        heading = yaw_d  # the yaw (8) resolves alpha with
+        if governor is not None:  # agents.governor (1.), (2.), (4.)
             (
-                cruise2,
-                accel2,
+                r2_max,
+                a2_max,
+                kx,
+                ky,
+                kz,
+                c_sum_max,
                 lam,
-                lx,
-                ux,
-                upx,
-                dnx,
-                ly,
-                uy,
-                upy,
-                dny,
-                lz,
-                uz,
-                upz,
-                dnz,
+                neg_heading_band,
+                heading_band,
                 z_low,
                 z_high,
-                neg_a_h,
-                a_h,
-                inv_arm,
-                yaw_k,
-            ) = self._gov
-            icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
-            qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
-            if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
-                speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
-                shaped = True
-                self.reference_shaped_ticks += 1
-                rx, ry, rz, ax, ay, az = speed * rx, speed * ry, speed * rz, accel * ax, accel * ay, accel * az
+                h2_idle,
+                tau2_idle,
+            ) = self._idle
+            # The idle test (Governor.idle_bounds): true proves that (1.) would scale by 1 and
+            # that every axis of (2.) is within its bound (so the exact checks below would find
+            # nothing to do); false says nothing, the exact checks decide.
+            nx, ny, nz = rx - lam * erx, ry - lam * ery, rz - lam * erz  # v = n / c of (2.)
+            if not (
+                rx * rx + ry * ry + rz * rz <= r2_max
+                and ax * ax + ay * ay + az * az <= a2_max
+                and nx * nx * kx + ny * ny * ky + nz * nz * kz <= 1.0
+                and cx + cy + cz < c_sum_max
+            ):
+                cruise2, accel2, lx, ux, upx, dnx, ly, uy, upy, dny, lz, uz, upz, dnz = self._gov
+                # (1.): the reference's speed and acceleration
+                icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
+                qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
+                if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
+                    speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
+                    shaped = True
+                    self.reference_shaped_ticks += 1
+                    rx, ry, rz = speed * rx, speed * ry, speed * rz
+                    ax, ay, az = accel * ax, accel * ay, accel * az
+                # (2.): the speed the loop asks for, per axis
+                bx, by, bz = obs.beta
+                v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
+                v2 = v * v
+                if v2 > cruise2 or v2 > (dnx * (bx - lx) if v < 0.0 else upx * (ux - bx)):
+                    e = governor.error(0, erx, rx, cx, bx)
+                    shaped, erx = shaped or e != erx, e
+                v = (ry - lam * ery) * icy  # y
+                v2 = v * v
+                if v2 > cruise2 or v2 > (dny * (by - ly) if v < 0.0 else upy * (uy - by)):
+                    e = governor.error(1, ery, ry, cy, by)
+                    shaped, ery = shaped or e != ery, e
+                v = (rz - lam * erz) * icz  # z
+                v2 = v * v
+                if v2 > cruise2 or v2 > (dnz * (bz - lz) if v < 0.0 else upz * (uz - bz)):
+                    e = governor.error(2, erz, rz, cz, bz)
+                    shaped, erz = shaped or e != erz, e
+            if not neg_heading_band <= yaw - yaw_d <= heading_band:  # (4.): governor.heading, inlined within the band
+                turned = governor.heading(yaw, yaw_d)  # (wraps the difference; psi_d if within the band)
+                if turned != yaw_d:
+                    heading, shaped = turned, True
         self.pbar_d_rate = [rx, ry, rz]
         if self._yaw_consensus:
             yaw_rate, yaw_accel = g.k2 * yr, g.k2 * ya
@@ -288,29 +329,15 @@ class Controller:
         # (6): law.virtual_control
         lpq, lq = self._lpq, self._lq
         ex, ey, ez = obs.eta
-        erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
-        if governor is not None:  # agents.governor (2.): the speed the loop asks for, per axis
-            bx, by, bz = obs.beta
-            v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
-            v2 = v * v
-            if v2 > cruise2 or v2 > (dnx * (bx - lx) if v < 0.0 else upx * (ux - bx)):
-                e = governor.error(0, erx, rx, cx, bx)
-                shaped, erx = shaped or e != erx, e
-            v = (ry - lam * ery) * icy  # y
-            v2 = v * v
-            if v2 > cruise2 or v2 > (dny * (by - ly) if v < 0.0 else upy * (uy - by)):
-                e = governor.error(1, ery, ry, cy, by)
-                shaped, ery = shaped or e != ery, e
-            v = (rz - lam * erz) * icz  # z
-            v2 = v * v
-            if v2 > cruise2 or v2 > (dnz * (bz - lz) if v < 0.0 else upz * (uz - bz)):
-                e = governor.error(2, erz, rz, cz, bz)
-                shaped, erz = shaped or e != erz, e
         alx = (ax - ex - lpq * erx - lq * (vx - rx)) / cx
         aly = (ay - ey - lpq * ery - lq * (vy - ry)) / cy
         alz = GRAVITY_M_S2 + (az - ez - lpq * erz - lq * (vz - rz)) / cz
         saturated = False
-        if governor is not None:  # agents.governor (3.): alpha within the planned accelerations
+        h2 = alx * alx + aly * aly
+        # agents.governor (3.): alpha within the planned accelerations. The idle test: alpha_z within
+        # the range and alpha_x^2 + alpha_y^2 <= h2_idle < a_h^2 (so |alpha_x|, |alpha_y| <= a_h)
+        if governor is not None and not (z_low <= alz <= z_high and h2 <= h2_idle):
+            neg_a_h, a_h = self._gov_horizontal
             if alz < z_low:
                 alz, shaped = z_low, True
             elif alz > z_high:
@@ -319,10 +346,10 @@ class Controller:
                 alx, shaped = (a_h if alx > 0.0 else neg_a_h), True
             if not neg_a_h <= aly <= a_h:
                 aly, shaped = (a_h if aly > 0.0 else neg_a_h), True
+            h2 = alx * alx + aly * aly
         if alz < self._alpha_z_min_m_s2:
             alz = self._alpha_z_min_m_s2
             saturated = True
-        h2 = alx * alx + aly * aly
         limit = alz * self.tan_max_tilt
         if h2 > limit * limit:  # |horizontal| > limit, without a square root when not
             horizontal = math.sqrt(h2)
@@ -333,11 +360,6 @@ class Controller:
 
         # (7), (8): law.thrust_and_tilt
         norm = math.sqrt(h2 + alz * alz)
-        heading = yaw_d  # the yaw (8) resolves alpha with
-        if governor is not None and not -HEADING_BAND_RAD <= yaw - yaw_d <= HEADING_BAND_RAD:  # (4.)
-            turned = governor.heading(yaw, yaw_d)  # (wraps the difference; psi_d if within the band)
-            if turned != yaw_d:
-                heading, shaped = turned, True
         if shaped:
             self.governor_ticks += 1
         trig = self._yaw_trig
@@ -399,7 +421,11 @@ class Controller:
         lam = g.lambda_gamma
         kl, kla = gain + lam, gain * lam
         e_roll, e_pitch, e_yaw = roll - roll_d, pitch - pitch_d, yaw - yaw_d
-        if not (NEG_PI <= e_roll < PI and NEG_PI <= e_pitch < PI and NEG_PI <= e_yaw < PI):
+        # (the sum of squares below PI^2 proves all three in [-pi, pi): an angle outside has a
+        # square >= PI^2, and rounding keeps that order; else the exact test decides)
+        if not e_roll * e_roll + e_pitch * e_pitch + e_yaw * e_yaw < PI2 and not (
+            NEG_PI <= e_roll < PI and NEG_PI <= e_pitch < PI and NEG_PI <= e_yaw < PI
+        ):
             e_roll, e_pitch, e_yaw = wrap_angle(e_roll), wrap_angle(e_pitch), wrap_angle(e_yaw)
         if self._rigid:  # law.rigid_body_torque: (10)'s Euler accelerations on a rigid body
             a1 = ddroll_d - kla * e_roll - kl * (droll - droll_d)
@@ -417,7 +443,10 @@ class Controller:
             tx = ix * (ddroll_d - kla * e_roll - kl * (droll - droll_d)) - iyz * dpitch * dyaw
             ty = iy * (ddpitch_d - kla * e_pitch - kl * (dpitch - dpitch_d)) - izx * droll * dyaw
             tz = iz * (yaw_accel - kla * e_yaw - kl * (dyaw - yaw_rate)) - ixy * dpitch * droll
-        if governor is not None:  # agents.governor (5.), governor.yaw_torque_n_m: yaw gives way
+        # agents.governor (5.), governor.yaw_torque_n_m: yaw gives way. The idle test
+        # (Governor.yaw_torque_idle): |tau|^2 <= tau2_idle T^2 proves |tau_z| within the bound.
+        if governor is not None and not tx * tx + ty * ty + tz * tz <= tau2_idle * thrust * thrust:
+            inv_arm, yaw_k = self._gov_yaw
             room = thrust - ((tx if tx > 0.0 else -tx) + (ty if ty > 0.0 else -ty)) * inv_arm
             bound = yaw_k * room if room > 0.0 else 0.0
             if tz > bound or tz < -bound:

@@ -34,7 +34,9 @@ and a tilt limit cannot fly that, nor brake from it before a wall. Five shapings
    the thrust, roll and pitch intact; yaw is the least urgent.
 
 Where none acts the controller computes exactly what the paper's law does (the same
-floats: it takes the unshaped values unchanged). With a positive factor on (3a) per UAV
+floats: it takes the unshaped values unchanged). Per tick it first runs idle tests, cheap
+sufficient conditions that a check would not act (:meth:`Governor.idle_bounds`,
+:meth:`Governor.yaw_torque_idle`), and the exact checks only where one fails. With a positive factor on (3a) per UAV
 consensus still holds on a digraph with a spanning tree, but omega^T p-bar_d is conserved
 only while no reference is scaled, so the consensus point moves while (1.) acts; (2.)-(5.)
 do not touch (3a), so omega^T p-bar_d stays conserved whatever the tracking does. The
@@ -48,9 +50,13 @@ from typing import Optional
 
 from corral.envelope import Envelope
 from corral.rotation import wrap_angle
+from corral.transform import CLAMP_FRACTION
 from corral.vehicle import yaw_torque_bound_n_m
 
 HEADING_BAND_RAD = 0.1  # (4.): how far the yaw (8) uses may be from the measured yaw
+# How much tighter the idle tests' bounds are than the inequalities they come from: room for
+# the rounding of both sides (a few ulps, ~1e-15 relative), many times over.
+IDLE_MARGIN = 1e-6
 
 Span = Optional[tuple[float, float, float]]  # (L, U, U - L) of an axis, or None (see corral.transform)
 
@@ -107,10 +113,59 @@ class Governor:
         a2 = ax * ax + ay * ay + az * az
         return speed, (speed if a2 <= self.accel2 else speed * self.accel_m_s2 / math.sqrt(a2))
 
+    def idle_bounds(self) -> tuple[float, float, float, float, float, float]:
+        """(r2_max, a2_max, k_x, k_y, k_z, c_sum_max): a cheap test that (1.) and (2.) leave a
+        tick alone, for the controller's fast path (where it fails the controller runs the
+        exact checks, so it decides nothing, it only skips them):
+
+        - |p-bar-dot_d|^2 <= r2_max and |p-bar-ddot_d|^2 <= a2_max: :meth:`reference` gives
+          (1, 1);
+        - sum_k n_k^2 k_k <= 1 and c_x + c_y + c_z < c_sum_max, with n_k = p-bar-dot_d,k -
+          lambda_p e_k: :meth:`error` gives e itself on every axis.
+
+        Why: the speed (2.) bounds is v = n / c. On a bounded axis of width w, a = beta - L
+        and b = U - beta, a + b = w, so 1/c = a b / w <= w / 4 and |v| <= |n| w / 4; towards
+        the upper wall (room b), v^2 = n^2 a^2 b^2 / w^2 <= n^2 (4 w / 27) b, as a^2 b <=
+        4 w^3 / 27 (towards the lower wall a b^2, the same). So n^2 <= min(16 cruise^2 / w^2,
+        6.75 B / w), B the smaller of the axis' 2 a_brake, keeps v within both of (2.)'s
+        bounds; on an unbounded axis c = 1 and v = n. (1.) likewise, with c >= 4 / w on every
+        bounded axis and 1 on an unbounded one. A beta outside the box is taken as
+        ``CLAMP_FRACTION`` w inside (:func:`corral.transform.kinematics_xyz`), where c >
+        1 / (CLAMP_FRACTION w) and (2.)'s room is not a or b: the bound on the sum of c
+        (all positive) excludes it. Every bound is ``IDLE_MARGIN`` tighter than the
+        inequality (rounding moves either side by a few ulps)."""
+        tight = 1.0 - IDLE_MARGIN
+        c_min, widest, k = math.inf, 0.0, []
+        for axis, span in enumerate(self.spans):
+            if span is None:
+                c_min, bound = min(c_min, 1.0), self.cruise2
+            else:
+                w = span[2]
+                c_min, widest = min(c_min, 4.0 / w), max(widest, w)
+                brake = min(self.brake_upper[axis], self.brake_lower[axis])
+                bound = min(16.0 * self.cruise2 / (w * w), 6.75 * brake / w)
+            k.append(1.0 / (tight * bound) if bound > 0.0 else math.inf)  # inf: the test never passes
+        c_sum_max = 0.5 / (CLAMP_FRACTION * widest) if widest > 0.0 else math.inf
+        c2 = tight * c_min * c_min
+        return self.cruise2 * c2, self.accel2 * c2, k[0], k[1], k[2], c_sum_max
+
     def yaw_torque_n_m(self, thrust_n: float, torque_x_n_m: float, torque_y_n_m: float) -> float:
         """(5.) The largest |tau_z| the X mixer gives with ``thrust_n`` and the roll and
         pitch torques intact (:func:`corral.vehicle.yaw_torque_bound_n_m`)."""
         return yaw_torque_bound_n_m(thrust_n, torque_x_n_m, torque_y_n_m, self.arm_m, self.yaw_per_thrust_m)
+
+    def yaw_torque_idle(self) -> float:
+        """k such that tau_x^2 + tau_y^2 + tau_z^2 <= k T^2 proves |tau_z| within
+        :meth:`yaw_torque_n_m` (the controller's fast path; where it fails the controller
+        runs the exact check). That bound is k_yaw (T - (|tau_x| + |tau_y|) / arm); with
+        m = max(1 / arm, 1 / k_yaw), |tau_z| / k_yaw + (|tau_x| + |tau_y|) / arm <=
+        m (|tau_x| + |tau_y| + |tau_z|) <= m sqrt(3 |tau|^2) (Cauchy-Schwarz), so
+        |tau|^2 <= T^2 / (3 m^2) keeps |tau_z| within it; ``IDLE_MARGIN`` tighter. -inf
+        (never passes) for a mixer without arm or yaw."""
+        if not (self.arm_m > 0.0 and self.yaw_per_thrust_m > 0.0):
+            return -math.inf
+        m = max(1.0 / self.arm_m, 1.0 / self.yaw_per_thrust_m)
+        return (1.0 - IDLE_MARGIN) / (3.0 * m * m)
 
     def heading(self, yaw_rad: float, yaw_d_rad: float) -> float:
         """The yaw that (8) resolves alpha with: psi_d, unless the measured yaw psi is more
