@@ -12,7 +12,7 @@ Rows (``--rows``, all by default):
 - ``cyclonedds``: Cyclone DDS's Python binding (PyPI ``cyclonedds``), the middleware under
   ROS 2: reliable, volatile, keep-all (every message arrives and a writer waits for its
   reader, as corral's block congestion control does; rclpy's default, keep-last 10, lost
-  75-85 % of the one-way run here to a Python reader, variant ``keep-last-10``), the
+  35-80 % of the one-way run here to a Python reader, variant ``keep-last-10``), the
   encoded Share in an IDL ``uint8[120]`` with its length (``bench/transport_dds.py``),
   unicast discovery on loopback, a wait set on each reader;
 - ``dora``: two dora-rs Python nodes (PyPI ``dora-rs``, ``dora-rs-cli``), ``dora run`` of
@@ -467,7 +467,8 @@ def dds_end(role: str, domain: int, variant: str, params: dict) -> None:
             return codec.decode(sample.data[: sample.size])
 
     history = Policy.History.KeepAll if v.history == 0 else Policy.History.KeepLast(v.history)
-    qos = Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.Durability.Volatile, history)
+    # a keep-all writer waits for its reader up to max_blocking_time, then fails: as long as a round trip may take
+    qos = Qos(Policy.Reliability.Reliable(duration(seconds=WAIT_S)), Policy.Durability.Volatile, history)
     participant = DomainParticipant(domain)
     out_name, in_name = (
         ("corral_bench_pong", "corral_bench_ping") if role == "pong" else ("corral_bench_ping", "corral_bench_pong")
@@ -746,10 +747,14 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp_name:
         for k in range(args.repeats):
             for row, variant in runs:  # interleaved: a drift of the machine hits every row alike
-                result = run_row(row, variant, params, Path(tmp_name))
+                line = {"bench": "transport", "repeat": k, "row": row, "variant": variant}
+                try:
+                    result = run_row(row, variant, params, Path(tmp_name))
+                except (RuntimeError, json.JSONDecodeError) as exc:  # the run is left out, and said so
+                    print(json.dumps({**line, "error": str(exc)[-1500:]}), flush=True)
+                    continue
                 runs[(row, variant)].append(result)
-                line = {"bench": "transport", "repeat": k, "row": row, "variant": variant, **result}
-                print(json.dumps(line), flush=True)
+                print(json.dumps({**line, **result}), flush=True)
     ours1 = os.times()
     ours_s = sum(ours1[:4]) - sum(ours0[:4])
     load = what_else_ran(start, cpu_seconds(), time.monotonic() - t0, ours_s)
@@ -760,7 +765,7 @@ def main() -> int:
             entry.update(status="not installed", p50_us=None, p99_us=None, mean_us=None, msg_per_s=None)
             entry.update(send_msg_per_s=None, loss=None)
         else:
-            entry.update(status="ok", **median_row(runs[(row, variant)]))
+            entry.update(status="ok" if entry["runs"] else "failed", **median_row(runs[(row, variant)]))
         table.append(entry)
     summary = {
         "bench": "transport",
@@ -775,10 +780,11 @@ def main() -> int:
     }
     print(json.dumps(summary))
     if not args.json_only:
+        table.sort(key=lambda e: (ROWS.index(e["row"]), e["variant"] != default.get(e["row"], "-")))  # stable
         for e in table:
             e["what"] = e["label"] if e["variant"] in ("-", default.get(e["row"])) else f"  {e['variant']}"
             if e["status"] != "ok":
-                e["what"] += ": not installed"
+                e["what"] += f": {e['status']}"
         columns = "transport=what:<34 | p50 us=p50_us:.0f | p99 us=p99_us:.0f | msg/s=msg_per_s:,.0f"
         columns += " | sent msg/s=send_msg_per_s:,.0f | loss=loss:.1%"
         title = (
