@@ -641,7 +641,11 @@ def run_dora(params: dict, tmp: Path) -> dict:
     out = tmp / f"dora-{time.monotonic_ns()}.json"
     env = dict(os.environ, CORRAL_BENCH_PARAMS=json.dumps(params), CORRAL_BENCH_OUT=str(out))
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"  # the nodes' python
-    flow = Child([dora_cli(), "run", str(DORA_FLOW)], env=env)
+    here = DORA_FLOW.parent  # dora run keeps its logs in out/ beside the dataflow: a copy of it in tmp
+    text = DORA_FLOW.read_text().replace("path: ping.py", f"path: {here / 'ping.py'}")
+    flow_file = tmp / "dataflow.yml"
+    flow_file.write_text(text.replace("path: pong.py", f"path: {here / 'pong.py'}"))
+    flow = Child([dora_cli(), "run", str(flow_file)], env=env)
     try:
         flow.end(timeout_s=600)
     finally:
