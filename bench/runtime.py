@@ -117,7 +117,7 @@ def main() -> int:
                     "sim_final_spread_m": sim["final_spread_m"],
                 }
             )
-        for n in [int(x) for x in args.latency_sizes.split(",")]:
+        for n in [int(x) for x in args.latency_sizes.split(",") if x]:  # "": none
             up, _ = run_up(scenario_path(n, tmp), "realtime", REALTIME_S, tmp)
             lat = up["control_latency_us"]
             latency.append(
