@@ -19,8 +19,8 @@ shared-memory transport is off (it put a 16 MB pool into every agent of 32 and m
 
 The processes in the control loop (plant, agents) are *peers* by default: they connect
 to the router, learn about each other through its gossip, and then talk over direct
-links, which saves the router's hop (ping-pong on loopback measured here: 215 us p50
-peer-to-peer against 353 us through the Python router). Peers link all to all, N^2
+links, which saves the router's hop (ping-pong of a share on loopback, bench/transport.py on
+an idle machine: 159 us p50 peer-to-peer against 327 us through corral's router). Peers link all to all, N^2
 links, which at 64 UAVs cost 7x more than routing (measured 0.018x against 0.129x real
 time), so ``corral up`` makes them clients of the router (``--mode client``) above 16
 UAVs. Tools off the loop (supervisor, recorder, dashboard, ``corral edit``) are clients.
