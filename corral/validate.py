@@ -17,7 +17,8 @@ A message that decodes (:mod:`corral.codec`) is taken only if it is also *valid*
   tick must equal the first (:data:`CONFLICT`); a state far ahead of the newest is taken only
   once the next tick confirms it (:data:`FUTURE` until then);
 - a configuration only of a newer version (:data:`OLD_VERSION`) and well formed (UAVs of the
-  scenario, finite positive weights, finite offsets, a spanning tree unless forced).
+  scenario, finite positive weights, finite offsets, a spanning tree unless forced, edge
+  faults on its edges with values in range).
 
 Each check returns None (take it) or the reason, one of :data:`REASONS`;
 :class:`Rejections` counts them per key and reason. What an open network cannot tell
@@ -30,6 +31,7 @@ import math
 from typing import NamedTuple, Optional
 
 from corral import graph
+from corral.faults import first_problem
 from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, Share, State, Status, TorqueCommand
 from corral.offsets import CircleOffset, ConstantOffset
 from corral.scenario import Scenario
@@ -216,6 +218,8 @@ def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> O
         if not _offset_finite(offset):
             return BAD_CONFIG
     if not config.forced and not graph.has_spanning_tree(graph.Graph.of(ids, edges)):
+        return BAD_CONFIG
+    if first_problem(config.faults, {(j, i) for j, i, _ in edges}) is not None:  # (an agent builds its lines of them)
         return BAD_CONFIG
     return None
 
