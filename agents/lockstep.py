@@ -114,6 +114,8 @@ class AgentProtocol:
         self.lines: dict[int, EdgeLine] = {}  # j -> the faults on edge j -> i (faulted edges only)
         self.need: dict[int, int] = {}  # with faults: j -> the share tick the waiting command uses
         self.held: dict[int, Share] = {}  # with faults: j -> the share last used (kept past the buffer)
+        self.wired_at: dict[int, int] = {}  # j -> the first own tick after j was wired: its shares from there are sure
+        self.first_tick: Optional[int] = None  # of the first state taken (0, unless the agent joined late)
         self.keep_ticks = KEEP_TICKS
         self.used: tuple[int, dict[int, Share]] = (-1, {})  # the last command's tick and shares
         self._set_lines(view.configs[self.version], first_tick=0)
@@ -230,6 +232,13 @@ class AgentProtocol:
             if j not in neighbours:
                 del self.shares[j]
                 self.latest.pop(j, None)
+        for j in list(self.wired_at):
+            if j not in neighbours:
+                del self.wired_at[j]
+                self.held.pop(j, None)
+        if self.first_tick is not None:  # an edge this version adds: heard from the version's first tick
+            for j in neighbours:
+                self.wired_at.setdefault(j, self.parked[0].tick)
         self.controller.neighbours = dict(neighbours)
         self.view.adopt(version, self.parked[0].t_s)
         self.controller.offset = self.view.offset(self.uav_id, version)
@@ -240,7 +249,7 @@ class AgentProtocol:
             shares = self.shares
             if self.lines:
                 need = self.need = self._needed(current.tick)
-                self.missing = {j for j, m in need.items() if m >= 0 and self._share(j, m) is None}
+                self.missing = {j for j, m in need.items() if self._awaited(j, m)}
             else:
                 self.missing = {j for j in neighbours if current.tick not in shares.get(j, ())}
             if not self.missing:
@@ -265,7 +274,8 @@ class AgentProtocol:
                 line.set_faults(faults, indices)
             lines[j] = line
         self.lines = lines
-        self.keep_ticks = max([KEEP_TICKS] + [line.max_delay_ticks + 2 for line in lines.values()])
+        # (j's shares may run SHARE_AHEAD_TICKS ahead of the own state; one more for the tick itself)
+        self.keep_ticks = max([KEEP_TICKS] + [line.max_delay_ticks + SHARE_AHEAD_TICKS + 2 for line in lines.values()])
 
     def share_age_s(self) -> dict[int, float]:
         """Per in-neighbour, how old the share the last command used was, s (its state's
@@ -286,6 +296,9 @@ class AgentProtocol:
             if command is not None:
                 self.send_command(command)
             return
+        if self.first_tick is None:
+            self.first_tick = state.tick
+            self.wired_at = dict.fromkeys(self.controller.neighbours, state.tick)
         if self.current is not None:  # a newer state overtakes one still waiting
             self._command(self._available(self.current.tick))
         share = self.controller.share(state)
@@ -300,7 +313,7 @@ class AgentProtocol:
         tick, shares = state.tick, self.shares  # wait for the in-neighbours' shares of this tick
         if self.lines:  # with faults: of the tick each edge's newest arrival has (none: -1)
             need = self.need = self._needed(tick)
-            self.missing = {j for j, m in need.items() if m >= 0 and self._share(j, m) is None}
+            self.missing = {j for j, m in need.items() if self._awaited(j, m)}
         elif tick > self.newest_share_tick:  # none of them is here yet (the usual case in corral sim)
             self.missing = set(self.controller.neighbours)
         else:
@@ -314,6 +327,8 @@ class AgentProtocol:
             out = {}
             for j, m in self.need.items():
                 share = self._share(j, m) if m >= 0 else None
+                if share is None and 0 <= m < self.wired_at.get(j, 0):
+                    share = self._newest_up_to(j, m)  # sent before this agent heard j: never coming
                 if share is not None:
                     out[j] = self.held[j] = share
             return out
@@ -324,6 +339,21 @@ class AgentProtocol:
         of loss can keep the newest arrived share in use longer than the buffer keeps it)."""
         share = self.shares.get(j, {}).get(tick)
         if share is None and (held := self.held.get(j)) is not None and held.tick == tick:
+            return held
+        return share
+
+    def _awaited(self, j: int, m: int) -> bool:
+        """Lockstep with faults: wait for j's share of tick ``m``? Not for none (-1), one that
+        is here, or one j sent before this agent heard it (a restarted agent, an edge added
+        by an edit: that share never comes; the newest received before it is used, if any)."""
+        return m >= self.wired_at.get(j, 0) and self._share(j, m) is None
+
+    def _newest_up_to(self, j: int, m: int) -> Optional[Share]:
+        """The newest share of j received at or before tick ``m`` (the buffer, or the one last used)."""
+        ticks = self.shares.get(j, {})
+        share = next((ticks[t] for t in reversed(ticks) if t <= m), None)
+        held = self.held.get(j)
+        if held is not None and held.tick <= m and (share is None or held.tick > share.tick):
             return held
         return share
 
@@ -339,10 +369,9 @@ class AgentProtocol:
         out = dict(self.latest)
         for j, line in self.lines.items():
             newest = line.newest_at(tick)
-            ticks = self.shares.get(j, {})
             share = self._share(j, newest)
             if share is None:
-                share = next((ticks[m] for m in reversed(ticks) if m <= newest), self.held.get(j))
+                share = self._newest_up_to(j, newest)
             if share is None:
                 out.pop(j, None)
             else:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 
+import msgspec
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -309,3 +310,56 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
     assert t["tried_ms"]["0"] and t["tolerance_ms"] >= 500 and not t["tried_ms"][f"{t['first_failing_ms']:g}"]
     assert t["first_failing_ms"] - t["tolerance_ms"] == pytest.approx(10.0)  # bisected to one tick
     assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# -- the protocol's fault path: what it must never do -----------------------------------------
+
+
+def _protocol(scenario, uav_index=1):
+    from agents.controller import from_scenario
+    from agents.lockstep import AgentProtocol
+    from corral.swarm import SwarmView
+    from corral.validate import limits_of
+
+    sent: list = []
+    config = initial_config(scenario)
+    p = AgentProtocol(
+        from_scenario(scenario, uav_index),
+        SwarmView(scenario.ids, config),
+        limits=limits_of(scenario),
+        lockstep=True,
+        send_share=lambda share: None,
+        send_command=sent.append,
+    )
+    return p, sent
+
+
+def _state(scenario, uav_index, tick):
+    from corral.messages import State
+
+    u = scenario.uav[uav_index]
+    return State(tick, tick * H, tuple(u.position), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_a_config_with_a_bad_fault_is_refused_not_built():
+    from corral.validate import BAD_CONFIG, check_config
+
+    scenario = load(PAPER)
+    good = initial_config(scenario)
+    p, _ = _protocol(with_faults(scenario, [DelayFault(delay_ms=100)]))
+    for fault in (JitterFault(jitter_ms=math.nan), TraceFault(points_ms=()), DelayFault(edge=(1, 3), delay_ms=5)):
+        bad = msgspec.structs.replace(good, version=1, faults=(fault,))
+        assert check_config(bad, tuple(scenario.ids), 0) == BAD_CONFIG
+        assert p.on_config(bad) is False  # counted and dropped: no delay line is built of it
+    assert p.rejected.by_key["config"][BAD_CONFIG] == 3
+
+
+def test_lockstep_waits_for_a_delayed_share_from_the_start_but_not_for_one_sent_before_it_listened():
+    scenario = with_faults(load(PAPER), [DelayFault(delay_ms=100)])  # 10 ticks
+    fresh, sent = _protocol(scenario)  # UAV 2, which hears UAV 1
+    for k in range(11):
+        fresh.on_state(_state(scenario, 1, k))
+    assert len(sent) == 10  # ticks 0-9 heard nobody yet; tick 10 waits for UAV 1's share of tick 0
+    late, sent = _protocol(scenario)
+    late.on_state(_state(scenario, 1, 500))  # a restarted agent: UAV 1's share of 490 went out before it listened
+    assert len(sent) == 1 and late.missing == set()
