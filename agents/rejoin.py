@@ -1,6 +1,6 @@
 """Where the reference of an agent that joins a flight under way starts (a restarted agent).
 
-An agent whose first state is not tick 0 joins a flight under way: the supervisor started
+An agent whose first state is later than :data:`JOIN_AFTER_S` joins a flight under way: the supervisor started
 it again after its process died (``corral up --restart on-failure``), or it was started by
 hand late. Its UAV has been flying on the plant's failsafe, holding the point where its
 commands stopped. Its reference p-bar_d starts at the UAV's own p-bar of that first state
@@ -23,10 +23,15 @@ from __future__ import annotations
 from agents.controller import Controller
 from corral.messages import Share
 
+JOIN_AFTER_S = 0.5  # a first state later than this (simulated) is a flight under way
+
 
 def joins_under_way(first_share: Share) -> bool:
-    """Whether the agent whose first share is ``first_share`` joins a flight already under way."""
-    return first_share.tick > 0
+    """Whether the agent whose first share is ``first_share`` joins a flight already under
+    way: its first state is later than :data:`JOIN_AFTER_S` (a restarted agent takes a
+    second or more to start; a fresh one in realtime may miss the first tick or two, and
+    must still take the scenario's reference)."""
+    return first_share.t_s > JOIN_AFTER_S
 
 
 def rejoin(controller: Controller, share: Share) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import signal
 import sys
 import time
@@ -101,7 +102,7 @@ def _control_session(proxy: LinkProxy, router: str, swarm: str, target: str):
     def on_status(sample: zenoh.Sample) -> None:
         arrived = time.monotonic()
         status = decode_status(sample.payload.to_bytes())
-        if isinstance(status, Status) and status.role == "plant" and status.t_s >= 0.0:
+        if isinstance(status, Status) and status.role == "plant" and math.isfinite(status.t_s) and status.t_s >= 0.0:
             proxy.anchor(arrived - status.t_s)
 
     session.declare_queryable(keys.link(swarm, target), on_request)

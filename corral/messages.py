@@ -87,7 +87,8 @@ class Status(msgspec.Struct, frozen=True):
     # messages this process dropped, per key relative to the swarm and reason (corral.validate)
     rejected: dict[str, dict[str, int]] = msgspec.field(default_factory=dict)
     # an agent: per in-neighbour id, how old the share it last used was (its tick's time
-    # minus the share's), s; 0 without faults; absent for a neighbour not heard from yet
+    # minus the share's), s; 0 in lockstep without faults (realtime: the newest share may be
+    # a tick or two old); absent for a neighbour not heard from yet
     share_age_s: dict[int, float] = msgspec.field(default_factory=dict)
 
 

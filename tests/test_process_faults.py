@@ -146,7 +146,8 @@ def test_an_agent_that_joins_a_flight_under_way_starts_its_reference_where_its_u
     scenario = load(PAPER)
     controller = from_scenario(scenario, 2)
     share = Share(tick=900, t_s=9.0, pbar=(0.3, -0.2, 1.1), pbar_dot=(0.0, 0.0, 0.0), yaw_rad=0.4, yaw_rate_rad_s=0.0)
-    assert joins_under_way(share) and not joins_under_way(msgspec.structs.replace(share, tick=0))
+    assert joins_under_way(share) and not joins_under_way(msgspec.structs.replace(share, tick=0, t_s=0.0))
+    assert not joins_under_way(msgspec.structs.replace(share, tick=3, t_s=0.03))  # a fresh start that missed tick 0
     assert controller.pbar_d != list(share.pbar)
     rejoin(controller, share)
     assert controller.pbar_d == list(share.pbar) and controller.pbar_d_rate == [0.0, 0.0, 0.0]
