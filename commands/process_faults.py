@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Optional
 
 import zenoh
 
+from commands.child_output import first_line
 from corral import keys
 from corral.codec import Rejected, encode_json, json_decoder
 from corral.messages import ProcessFault, ProcessFaultReply
@@ -312,15 +313,8 @@ class ProcessFaults:
         return new
 
     def _router_ready(self, router: Child) -> bool:
-        line: list[bytes] = []
-        ready = threading.Event()
-
-        def read() -> None:
-            line.append(router.proc.stdout.readline())
-            ready.set()
-
-        threading.Thread(target=read, daemon=True).start()
-        return ready.wait(ROUTER_READY_S) and line[0].startswith(b"corral router listening")
+        line = first_line(router.proc.stdout, ROUTER_READY_S)
+        return line is not None and line.startswith(b"corral router listening")
 
     def _read_dashboard(self, child: Child) -> None:
         for raw in child.proc.stdout:

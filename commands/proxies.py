@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import json
 import sys
-import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Optional
 
 import msgspec
 
+from commands.child_output import first_line
 from corral.link_faults import LinkSettings, file_name
 
 START_TIMEOUT_S = 30.0
@@ -90,15 +90,8 @@ class Proxies:
 
 
 def _first_line(stream, timeout_s: float) -> bytes:
-    line: list[bytes] = []
-    done = threading.Event()
-
-    def read() -> None:
-        line.append(stream.readline())
-        done.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    if not done.wait(timeout_s):
+    line = first_line(stream, timeout_s)
+    if line is None:
         print(f"corral up: a link proxy said nothing within {timeout_s:g} s", file=sys.stderr, flush=True)
         return b""
-    return line[0]
+    return line

@@ -42,6 +42,7 @@ from typing import Any, Optional
 import msgspec
 import zenoh
 
+from commands.child_output import first_line
 from commands.process_faults import ProcessFaults
 from commands.runner import write_summary
 from corral import keys
@@ -81,11 +82,6 @@ def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
             except OSError:
                 pass
     return f"tcp/127.0.0.1:{free_port()}"
-
-
-def _read_line(stream, into: list[bytes], done: threading.Event) -> None:
-    into.append(stream.readline())
-    done.set()
 
 
 class Child:
@@ -211,12 +207,10 @@ class Supervisor:
             router = self._start(
                 "router", 0, "router", "--listen", self.router, "--swarm", self.swarm, *self._router_args()
             )
-            line: list[bytes] = []
-            ready = threading.Event()
-            threading.Thread(target=_read_line, args=(router.proc.stdout, line, ready), daemon=True).start()
-            if not ready.wait(START_TIMEOUT_S):
+            line = first_line(router.proc.stdout, START_TIMEOUT_S)
+            if line is None:
                 raise RuntimeError(f"the router did not start on {self.router}")
-            if line[0].startswith(b"corral router listening"):
+            if line.startswith(b"corral router listening"):
                 return
             router.proc.wait(START_TIMEOUT_S)
             self.children.remove(router)
