@@ -36,6 +36,10 @@ from corral import keys
 from net.secure import secure_router_config
 from net.session import session_config
 
+# The main thread wakes this often, so that a SIGTERM the kernel delivered to one of Zenoh's
+# threads gets its Python handler run: an untimed wait is never woken by it (measured: 1 in 6
+# routers never saw the SIGTERM of a supervisor's lifeline and were SIGKILLed 2 s later)
+SIGNAL_POLL_S = 0.1
 ROUTER_RUNTIME = (
     "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app), "
     "app: (worker_threads: 1), tx: (worker_threads: 1))"
@@ -62,7 +66,8 @@ def main(
     with zenoh.open(conf) as session:
         token = session.liveliness().declare_token(keys.alive(swarm, "router", 0)) if swarm else None
         print(f"corral router listening on {listen}", file=ready_stream, flush=True)
-        stop.wait()
+        while not stop.wait(SIGNAL_POLL_S):  # (not one untimed wait: see SIGNAL_POLL_S)
+            pass
         if token is not None:
             token.undeclare()
     return 0

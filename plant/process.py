@@ -144,10 +144,10 @@ class PlantNode:
         s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
         s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
         alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
-        with self.cond:  # every agent must be listening before tick 0
-            self.cond.wait_for(
-                lambda: self.alive_agents >= set(self.ids) or self.stop.is_set(), timeout=START_TIMEOUT_S
-            )
+        deadline = time.monotonic() + START_TIMEOUT_S
+        with self.cond:  # every agent must be listening before tick 0 (woken every 0.1 s: SIGTERM)
+            while not (self.alive_agents >= set(self.ids) or self.stop.is_set()) and time.monotonic() < deadline:
+                self.cond.wait(0.1)
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
         metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids))
