@@ -837,6 +837,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     resort: an unexpected exception is one line (its traceback with ``CORRAL_DEBUG=1``)."""
     args = parser().parse_args(argv)
     prog = f"corral {args.command}"
+    from commands import lifeline
+
+    lifeline.hold(prog)  # a child of corral up: it ends when its supervisor does
     try:
         return args.func(args)
     except BadInput as exc:

@@ -1,7 +1,9 @@
 """``corral up``: start the swarm as separate processes, hold the configuration, stop cleanly.
 
 Starts (each a ``python -m corral ...`` child in its own session, so a terminal's Ctrl-C
-reaches only the supervisor, which then stops them in order):
+reaches only the supervisor, which then stops them in order; each holds the supervisor's
+lifeline, :mod:`commands.lifeline`, and ends by itself within about 2 s if the supervisor
+dies, SIGKILL included):
 router (unless ``--router`` names one), the dashboard (unless ``--headless``), the Foxglove
 bridge (``--foxglove``), plant, one agent per UAV, recorder (``--record``). Writes
 ``DIR/run.json`` (swarm id, router endpoint,
@@ -42,6 +44,7 @@ from typing import Any, Optional
 import msgspec
 import zenoh
 
+from commands import lifeline
 from commands.child_output import first_line
 from commands.process_faults import ProcessFaults
 from commands.runner import write_summary
@@ -93,6 +96,7 @@ class Child:
             stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy", "foxglove") else self.log,
             stderr=self.log,
             start_new_session=True,
+            **lifeline.child_options(),  # it ends when this process ends, by any signal
         )
         self.expected_exit = False
 
