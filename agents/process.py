@@ -5,6 +5,9 @@ Reads   ``uav/<i>/state`` (its own state), ``uav/<j>/share`` for each in-neighbo
         query at start, for the version in force).
 Writes  ``uav/<i>/share``, ``uav/<i>/cmd``, ``status/agent/<i>`` (1 Hz); liveliness
         ``alive/agent/<i>`` and ``wire/<j>/<i>`` for every neighbour subscription it holds.
+Started by hand (not by ``corral up``) it also reads ``plant/end``, ``status/plant/0`` and
+the liveliness token ``alive/plant/0``, and leaves at the plant's end of run or after
+``--plant-silence-s`` without a plant (:mod:`net.plant_watch`).
 
 The protocol itself (share of tick k, wait for the in-neighbours' shares of tick k,
 command; re-answer a re-sent state; adopt a configuration version at the tick the plant
@@ -43,6 +46,7 @@ from corral.messages import Command, Config, Share, State, Status
 from corral.scenario import load
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
+from net.plant_watch import PlantWatch
 from net.receive import Counts, get, subscribe
 
 SHARE_WAIT_S = 10.0  # lockstep: longest wait for a neighbour's share of the same tick
@@ -75,6 +79,7 @@ class Agent:
         self.decode_config = decoder(Config)
         self.subs: dict[int, tuple[zenoh.Subscriber, zenoh.LivelinessToken]] = {}
         self.first_share = True
+        self.watch: Optional[PlantWatch] = None  # started by hand: leaves with the plant
 
     # -- sending (called by the protocol, with the lock held) ------------------------------
     def _send_share(self, share: Share) -> None:
@@ -189,8 +194,9 @@ class Agent:
 
     def rejected(self) -> dict[str, dict[str, int]]:
         """Every message this agent dropped: undecodable (``counts``) or not valid (the protocol)."""
+        watched = self.watch.rejected() if self.watch is not None else {}
         with self.lock:
-            return combined(self.counts.rejections.by_key, self.protocol.rejected.by_key)
+            return combined(self.counts.rejections.by_key, self.protocol.rejected.by_key, watched)
 
     def counts_report(self) -> dict:
         """What ``--counts-out`` writes at exit."""
@@ -219,14 +225,28 @@ def main(
     swarm: str,
     clock: str = "lockstep",
     counts_out: Optional[str] = None,
+    plant_silence_s: Optional[float] = None,
 ) -> int:
+    """``plant_silence_s``: started by hand, leave at the plant's end of run or after this
+    long without it (:mod:`net.plant_watch`; exit 1 after the silence); None: a child of
+    ``corral up``, which leaves with its supervisor."""
     with zenoh.open(conf) as session:
         agent = Agent(session, scenario_path, uav_id=uav_id, swarm=swarm, clock=clock)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: agent.stop.set())
+        if plant_silence_s is not None:
+            agent.watch = PlantWatch(
+                session,
+                swarm,
+                period_s=agent.period_s,
+                silence_s=plant_silence_s,
+                on_leave=lambda _: agent.stop.set(),
+                who=f"agent {uav_id}",
+                counts=agent.counts,
+            )
         try:
             agent.run()
         finally:
             if counts_out:
                 Path(counts_out).write_text(json.dumps(agent.counts_report()))
-    return 0
+    return agent.watch.exit_code() if agent.watch is not None else 0

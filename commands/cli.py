@@ -16,11 +16,17 @@
     corral proxy --upstream EP [--listen EP] [--swarm ID --target T] [--delay-ms MS] ...   (started by up)
     corral certs --out DIR [--host H ...]
     corral credentials SCENARIO --swarm ID --out DIR
-    corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080]
-    corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30]
+    corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--plant-silence-s 10]
+    corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
+              agent, record: [--plant-silence-s 10]
+
+A child of ``corral up`` ends with it, however it ends (:mod:`commands.lifeline`, set up in
+:func:`main`); an agent, recorder, dashboard or Foxglove bridge started by hand leaves with
+the plant instead: at its end of run, or after ``--plant-silence-s`` without it
+(:mod:`corral.plant_presence`).
 
 ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`net.session`):
 ``--connect EP`` (repeatable; ``--router EP`` is the same), ``--listen EP`` (repeatable),
@@ -266,7 +272,13 @@ def _agent(args: argparse.Namespace) -> int:
         raise BadInput("--id", f"UAV {args.id} is not in {args.scenario} (its UAVs: {scenario.ids})")
     conf = _zenoh(args, loop=True)
     return main(
-        conf, str(args.scenario), uav_id=args.id, swarm=args.swarm, clock=args.clock, counts_out=args.counts_out
+        conf,
+        str(args.scenario),
+        uav_id=args.id,
+        swarm=args.swarm,
+        clock=args.clock,
+        counts_out=args.counts_out,
+        plant_silence_s=args.plant_silence_s,
     )
 
 
@@ -282,7 +294,8 @@ def _record(args: argparse.Namespace) -> int:
     from commands.recorder import main
 
     _load(args)
-    return main(_zenoh(args, loop=False), str(args.scenario), swarm=args.swarm, out=str(args.out))
+    conf = _zenoh(args, loop=False)
+    return main(conf, str(args.scenario), swarm=args.swarm, out=str(args.out), plant_silence_s=args.plant_silence_s)
 
 
 def _up(args: argparse.Namespace) -> int:
@@ -379,7 +392,8 @@ def _foxglove(args: argparse.Namespace) -> int:
 
     _load(args)
     conf, a = _zenoh(args, loop=False), args
-    return main(conf, str(a.scenario), swarm=a.swarm, host=a.host, port=a.port, rate_hz=a.rate_hz)
+    serve = {"host": a.host, "port": a.port, "rate_hz": a.rate_hz}
+    return main(conf, str(a.scenario), swarm=a.swarm, **serve, plant_silence_s=a.plant_silence_s)
 
 
 def _dashboard(args: argparse.Namespace) -> int:
@@ -387,7 +401,8 @@ def _dashboard(args: argparse.Namespace) -> int:
 
     _load(args)
     conf, a = _zenoh(args, loop=False), args
-    return main(conf, str(a.scenario), swarm=a.swarm, host=a.host, port=a.port, clock=a.clock, draw_hz=a.draw_hz)
+    view = {"host": a.host, "port": a.port, "clock": a.clock, "draw_hz": a.draw_hz}
+    return main(conf, str(a.scenario), swarm=a.swarm, **view, plant_silence_s=a.plant_silence_s)
 
 
 def _edit(args: argparse.Namespace) -> int:
@@ -400,6 +415,22 @@ def _fault(args: argparse.Namespace) -> int:
     from commands.fault import main as fault_main
 
     return fault_main(args)
+
+
+def _plant_silence_flag(p: argparse.ArgumentParser) -> None:
+    """``--plant-silence-s``: a process started by hand leaves at the plant's end of run, or
+    after this long without a plant (:mod:`corral.plant_presence`); a child of corral up
+    leaves with its supervisor instead (:mod:`commands.lifeline`)."""
+    from corral.plant_presence import DEFAULT_SILENCE_S, FIRST_CONTACT_S
+
+    p.add_argument(
+        "--plant-silence-s",
+        type=valid.positive_number,
+        default=DEFAULT_SILENCE_S,
+        metavar="S",
+        help=f"started by hand: leave after S s without the plant (default {DEFAULT_SILENCE_S:g}; at least "
+        f"{FIRST_CONTACT_S:g} s before it is first heard), and at its end of run at once",
+    )
 
 
 def _swarm_flags(p: argparse.ArgumentParser) -> None:
@@ -587,6 +618,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--counts-out", default=None, type=valid.output_file, metavar="PATH", help="write message counts here at exit"
     )
+    _plant_silence_flag(p)
     p.set_defaults(func=_agent)
 
     p = sub.add_parser("plant", help="run the MuJoCo plant as a process (started by corral up)")
@@ -607,6 +639,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
     _swarm_flags(p)
     p.add_argument("--out", type=valid.output_file, required=True, metavar="FILE.mcap")
+    _plant_silence_flag(p)
     p.set_defaults(func=_record)
 
     p = sub.add_parser("up", help="start the whole swarm as processes: router, plant, agents, recorder")
@@ -712,6 +745,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="HZ",
         help="scene updates per second of wall time (default 30)",
     )
+    _plant_silence_flag(p)
     p.set_defaults(func=_dashboard)
 
     p = sub.add_parser("foxglove", help="stream a running swarm to the Foxglove app (corral up --foxglove starts it)")
@@ -726,6 +760,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="HZ",
         help="plant/states queries per second of wall time (default 30)",
     )
+    _plant_silence_flag(p)
     p.set_defaults(func=_foxglove)
 
     p = sub.add_parser("export", help="write a recording as Foxglove reads it (well-known encodings, named fields)")
@@ -839,7 +874,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     prog = f"corral {args.command}"
     from commands import lifeline
 
-    lifeline.hold(prog)  # a child of corral up: it ends when its supervisor does
+    if lifeline.hold(prog) and hasattr(args, "plant_silence_s"):
+        args.plant_silence_s = None  # a child of corral up leaves with its supervisor, not its plant
     try:
         return args.func(args)
     except BadInput as exc:

@@ -21,7 +21,8 @@ in each JSON message's ``t_s``. Everything decoded is validated first
 printed on stderr. The first line on stdout is ``foxglove: ws://HOST:PORT`` once the
 server listens (the next free port if PORT is busy); everything later goes to stderr.
 The server only sends: it offers no services, parameters or client publishing.
-SIGINT / SIGTERM stop it.
+SIGINT / SIGTERM stop it; started by hand (not by ``corral up``) it also stops at the plant's
+end of run or after ``--plant-silence-s`` without a plant (:mod:`net.plant_watch`).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, Optional
 
 import foxglove
 import msgspec
@@ -46,6 +47,7 @@ from corral.codec import decoder
 from corral.messages import Command, Config, Share, Status
 from corral.scenario import load
 from net.plant_states import ask_states
+from net.plant_watch import PlantWatch
 from net.receive import Counts, get, subscribe
 
 RATE_HZ = 30.0  # plant/states queries per second of wall time
@@ -189,7 +191,18 @@ def start_server(bridge: Bridge, context: foxglove.Context, name: str, host: str
     raise RuntimeError(f"no free port in {port}..{port + PORT_TRIES - 1} on {host}")
 
 
-def main(conf: zenoh.Config, scenario_path: str, *, swarm: str, host: str, port: int, rate_hz: float = RATE_HZ) -> int:
+def main(
+    conf: zenoh.Config,
+    scenario_path: str,
+    *,
+    swarm: str,
+    host: str,
+    port: int,
+    rate_hz: float = RATE_HZ,
+    plant_silence_s: Optional[float] = None,
+) -> int:
+    """``plant_silence_s``: started by hand, stop at the plant's end of run or after this
+    long without it (exit 1); None: a child of ``corral up``, which stops it."""
     url_out = os.fdopen(os.dup(sys.stdout.fileno()), "w")  # the URL line goes here ...
     sys.stdout.flush()
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever libraries print, to stderr
@@ -201,6 +214,17 @@ def main(conf: zenoh.Config, scenario_path: str, *, swarm: str, host: str, port:
     with zenoh.open(conf) as session:
         bridge = Bridge(session, swarm, scenario, context)
         handles = bridge.start()
+        watch = None
+        if plant_silence_s is not None:
+            watch = PlantWatch(
+                session,
+                swarm,
+                period_s=scenario.control_period_s,
+                silence_s=plant_silence_s,
+                on_leave=lambda _: stop.set(),
+                who="foxglove",
+                counts=bridge.counts,
+            )
         server = start_server(bridge, context, f"corral {scenario.name} ({swarm})", host, port)
         token = session.liveliness().declare_token(keys.alive(swarm, "foxglove", 0))
         print(f"foxglove: ws://{host}:{server.port}", file=url_out, flush=True)
@@ -224,4 +248,4 @@ def main(conf: zenoh.Config, scenario_path: str, *, swarm: str, host: str, port:
     if rejected or bridge.counts.malformed:
         print(f"corral foxglove: rejected {rejected}, malformed {bridge.counts.malformed}", file=sys.stderr)
     url_out.close()
-    return 0
+    return watch.exit_code() if watch is not None else 0

@@ -9,17 +9,20 @@ router (``ingress``) or receive from it (``egress``) on the listed keys:
 
 - agent i puts only ``uav/<i>/share``, ``uav/<i>/cmd`` and ``status/agent/<i>``; holds only
   ``alive/agent/<i>`` and ``wire/<j>/<i>`` (any UAV j: an edit can give it any in-neighbour);
-  subscribes to (and receives) its state ``uav/<i>/state``, the others' ``uav/<j>/share``
-  and ``config``; queries ``config``;
-- the plant puts only ``uav/<i>/state`` (every UAV) and ``status/plant/0``; holds
+  subscribes to (and receives) its state ``uav/<i>/state``, the others' ``uav/<j>/share``,
+  ``config``, and the plant's ``plant/end`` and ``status/plant/0`` and its token
+  ``alive/plant/0`` (started by hand it leaves with the plant, :mod:`corral.plant_presence`);
+  queries ``config``;
+- the plant puts only ``uav/<i>/state`` (every UAV), ``status/plant/0`` and ``plant/end``
+  (the one process that may end the run for those started by hand); holds
   ``alive/plant/0``; subscribes to every ``uav/<i>/cmd``, ``config`` and ``run``, and to the
   agents' ``alive/agent/*`` tokens; declares the ``plant/states`` queryable and replies there;
 - the supervisor puts ``config``, ``run`` and ``status/supervisor/0``; holds
   ``alive/supervisor/0``; declares the ``config``, ``config/edit`` and ``fault/process``
   queryables and is the only one that may reply on them; queries ``plant/states``;
-- the recorder subscribes to ``corral/<swarm>/**`` (it records everything) and holds
-  ``alive/recorder/0``;
-- the dashboard subscribes to ``config`` and ``status/*/*``, to the liveliness tokens
+- the recorder subscribes to ``corral/<swarm>/**`` (it records everything) and to the
+  plant's token ``alive/plant/0``, and holds ``alive/recorder/0``;
+- the dashboard subscribes to ``config``, ``status/*/*`` and ``plant/end``, to the liveliness tokens
   ``alive/*/*`` and ``wire/*/*``, queries ``config``, ``plant/states``, ``config/edit``
   (its edits) and ``fault/process``, puts ``status/dashboard/0`` and holds ``alive/dashboard/0``;
 - ``corral edit`` and ``corral fault`` (user ``edit-0``) only query ``config/edit`` and
@@ -65,10 +68,21 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
     docstring); an unknown role may do nothing."""
     s = swarm
     put, sub, live = ("put",), ("declare_subscriber",), ("liveliness_token",)
+    plant_alive = (keys.alive(s, "plant", 0),)
+    watch_plant = [  # a process by hand leaves with the plant (corral.plant_presence): its token
+        (("declare_liveliness_subscriber", "liveliness_query"), "ingress", plant_alive),
+        (live, "egress", plant_alive),
+    ]
     if role == "agent":
         i = int(ident)
         others = [j for j in ids if j != i]
-        reads = (keys.state(s, i), *(keys.share(s, j) for j in others), keys.config(s))
+        reads = (
+            keys.state(s, i),
+            *(keys.share(s, j) for j in others),
+            keys.config(s),
+            keys.plant_end(s),
+            keys.status(s, "plant", 0),
+        )
         return [
             (put, "ingress", (keys.share(s, i), keys.cmd(s, i), keys.status(s, "agent", i))),
             (sub, "ingress", reads),
@@ -76,12 +90,13 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (("query",), "ingress", (keys.config(s),)),
             (("reply",), "egress", (keys.config(s),)),
             (live, "ingress", (keys.alive(s, "agent", i), *(keys.wire(s, j, i) for j in others))),
+            *watch_plant,
         ]
     if role == "plant":
         reads = (*(keys.cmd(s, i) for i in ids), keys.config(s), keys.run_control(s))
         agents_alive = (keys.alive(s, "agent", "*"),)
         return [
-            (put, "ingress", (*(keys.state(s, i) for i in ids), keys.status(s, "plant", 0))),
+            (put, "ingress", (*(keys.state(s, i) for i in ids), keys.status(s, "plant", 0), keys.plant_end(s))),
             (sub, "ingress", reads),
             (put, "egress", reads),
             (("declare_queryable", "reply"), "ingress", (keys.plant_states(s),)),
@@ -105,9 +120,10 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (sub, "ingress", (keys.everything(s),)),
             (put, "egress", (keys.everything(s),)),
             (live, "ingress", (keys.alive(s, "recorder", 0),)),
+            *watch_plant,
         ]
     if role == "dashboard":
-        reads = (keys.config(s), keys.status(s, "*", "*"))
+        reads = (keys.config(s), keys.status(s, "*", "*"), keys.plant_end(s))
         tokens = (keys.alive(s, "*", "*"), keys.wire(s, "*", "*"))
         asks = (keys.config(s), keys.plant_states(s), keys.edit(s), keys.process_fault(s))
         return [

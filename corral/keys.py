@@ -61,6 +61,15 @@ def plant_states(swarm: str) -> str:
     return f"{ROOT}/{swarm}/plant/states"
 
 
+PLANT_END = "plant/end"  # the end-of-run key relative to the swarm (rejection counts)
+
+
+def plant_end(swarm: str) -> str:
+    """Plant -> everyone, once at the normal end of its run: :class:`corral.messages.PlantEnd`
+    (in secure mode only the plant may put it, :mod:`corral.acl`)."""
+    return f"{ROOT}/{swarm}/{PLANT_END}"
+
+
 def run_control(swarm: str) -> str:
     """Supervisor -> plant: :class:`corral.messages.RunControl` (pause / resume)."""
     return f"{ROOT}/{swarm}/run"

@@ -9,6 +9,7 @@ Keys (see :mod:`corral.keys`):
 - ``uav/<i>/share``  ``Share``   written by agent i, read by its out-neighbours
 - ``uav/<i>/cmd``    ``Command`` written by agent i, read by the plant
 - ``plant/states``   ``StateSnapshot`` the plant's reply when the supervisor asks
+- ``plant/end``      ``PlantEnd`` written by the plant, once, at the normal end of its run
 
 Frames and conventions: world frame is ENU-like with z up (gravity along -z); the body
 frame is x forward, y left, z up (thrust along +z body). Euler angles are Z-Y-X
@@ -96,6 +97,17 @@ class StateSnapshot(msgspec.Struct, frozen=True):
     """The plant's answer to a ``plant/states`` query: every UAV's state of one tick."""
 
     states: list[State]
+
+
+class PlantEnd(msgspec.Struct, frozen=True):
+    """Plant -> everyone on ``plant/end``, once: its run has ended normally (its ``--duration``
+    flown, or SIGINT / SIGTERM), put just before it undeclares ``alive/plant/0``. A process
+    started by hand leaves when it hears this and sees that token go (:mod:`corral.plant_presence`);
+    a plant that dies sends nothing, and its silence is what they leave on."""
+
+    tick: int  # the tick the run ended at (the last states published are of the tick before)
+    t_s: float  # that tick's time, s
+    reason: str = "duration"  # "duration" (flown to the end) or "stopped" (SIGINT / SIGTERM)
 
 
 class RunControl(msgspec.Struct, frozen=True):

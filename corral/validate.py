@@ -18,7 +18,10 @@ A message that decodes (:mod:`corral.codec`) is taken only if it is also *valid*
   once the next tick confirms it (:data:`FUTURE` until then);
 - a configuration only of a newer version (:data:`OLD_VERSION`) and well formed (UAVs of the
   scenario, finite positive weights, finite offsets, a spanning tree unless forced, edge
-  faults on its edges with values in range).
+  faults on its edges with values in range);
+- the plant's end of run (:func:`check_end`) only on time for its tick, of a known reason and
+  not before the plant time already heard; and it is taken only if the plant's liveliness
+  token goes with it (:data:`UNCONFIRMED` otherwise; :mod:`corral.plant_presence`).
 
 Each check returns None (take it) or the reason, one of :data:`REASONS`;
 :class:`Rejections` counts them per key and reason. What an open network cannot tell
@@ -32,7 +35,17 @@ from typing import NamedTuple, Optional
 
 from corral import graph
 from corral.faults import first_problem
-from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, Share, State, Status, TorqueCommand
+from corral.messages import (
+    AttitudeCommand,
+    Command,
+    Config,
+    OffsetTransition,
+    PlantEnd,
+    Share,
+    State,
+    Status,
+    TorqueCommand,
+)
 from corral.offsets import CircleOffset, ConstantOffset
 from corral.scenario import Scenario
 from corral.transform import CLAMP_FRACTION
@@ -48,6 +61,7 @@ CONFLICT = "conflicting-duplicate"
 WRONG_MODE = "wrong-mode"
 OLD_VERSION = "old-version"
 BAD_CONFIG = "bad-config"
+UNCONFIRMED = "unconfirmed"  # an end of run that the plant's liveliness token did not confirm
 REASONS = (
     MALFORMED,
     NON_FINITE,
@@ -59,7 +73,9 @@ REASONS = (
     WRONG_MODE,
     OLD_VERSION,
     BAD_CONFIG,
+    UNCONFIRMED,
 )
+END_REASONS = ("duration", "stopped")  # PlantEnd.reason
 
 SHARE_AHEAD_TICKS = 2  # a neighbour's share may be this many ticks ahead of the own state
 SHARE_BEHIND_S = 2.0  # ... and this much older (realtime uses the newest share it has)
@@ -247,6 +263,18 @@ def check_status(status: Status) -> Optional[str]:
         return IMPLAUSIBLE
     if status.role not in ("plant", "agent", "supervisor", "recorder", "dashboard"):
         return IMPLAUSIBLE
+    return None
+
+
+def check_end(end: PlantEnd, period_s: float, newest_t_s: float) -> Optional[str]:
+    """The plant's end of run: finite, its time that of its tick, a known reason, and not
+    before ``newest_t_s``, the newest plant time the receiver has heard (its status)."""
+    if not _finite(end.t_s):
+        return NON_FINITE
+    if end.tick < 0 or not _on_time(end.tick, end.t_s, period_s) or end.reason not in END_REASONS:
+        return IMPLAUSIBLE
+    if end.t_s < newest_t_s - 0.5 * period_s:
+        return STALE
     return None
 
 

@@ -21,7 +21,9 @@ the drawing). The first line on stdout is
 ``dashboard: http://HOST:PORT`` once the server listens (viser takes the next free port if
 PORT is busy); everything printed later goes to stderr. Bound to anything but loopback
 (127.0.0.1, the default), it first warns on stderr that whoever reaches the page can edit
-the swarm (:mod:`dashboard.exposure`). SIGINT / SIGTERM stop it cleanly.
+the swarm (:mod:`dashboard.exposure`). SIGINT / SIGTERM stop it cleanly. Started by hand
+(not by ``corral up``) it also stops at the plant's end of run or after
+``--plant-silence-s`` without a plant (:mod:`net.plant_watch`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Optional
 
 import viser
 import zenoh
@@ -47,6 +50,7 @@ from dashboard.exposure import exposure_warning
 from dashboard.state import DashboardModel
 from net.edits import request_edit
 from net.plant_states import ask_states
+from net.plant_watch import PlantWatch
 from net.process_faults import request_fault
 from net.receive import Counts, get, subscribe
 
@@ -107,7 +111,10 @@ def main(
     port: int = 8080,
     clock: str = "unknown",
     draw_hz: float = DRAW_HZ,
+    plant_silence_s: Optional[float] = None,
 ) -> int:
+    """``plant_silence_s``: started by hand, stop at the plant's end of run or after this
+    long without it (exit 1); None: a child of ``corral up``, which stops it."""
     url_out = os.fdopen(os.dup(sys.stdout.fileno()), "w")  # the URL line goes here ...
     sys.stdout.flush()
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever libraries print, to stderr
@@ -121,6 +128,18 @@ def main(
         signal.signal(sig, lambda *_: stop.set())
     with zenoh.open(conf) as session:
         subscriptions = subscribe_model(session, swarm, model, counts)
+        watch = None
+        if plant_silence_s is not None:
+            watch = PlantWatch(
+                session,
+                swarm,
+                period_s=scenario.control_period_s,
+                silence_s=plant_silence_s,
+                on_leave=lambda _: stop.set(),
+                who="dashboard",
+                counts=counts,
+            )
+        watched = watch.rejected if watch is not None else dict
         server = viser.ViserServer(host=host, port=port, label=f"corral · {scenario.name}", verbose=False)
         try:
             app = DashboardApp(
@@ -148,7 +167,7 @@ def main(
                             counts.malformed,
                             model.latest_t_s(),
                             model.latest_version(),
-                            rejected=combined(counts.rejections.by_key, model.rejected_by_key()),
+                            rejected=combined(counts.rejections.by_key, model.rejected_by_key(), watched()),
                         )
                     )
                 )
@@ -163,7 +182,7 @@ def main(
             stopper.join(SERVER_STOP_WAIT_S)
         del subscriptions
     url_out.close()
-    return 0
+    return watch.exit_code() if watch is not None else 0
 
 
 class StatePoller:

@@ -2,7 +2,10 @@
 
 Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume); liveliness
         ``alive/agent/*``.
-Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``.
+Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``;
+        at the normal end of its run (``--duration`` flown, or SIGINT / SIGTERM) one
+        ``plant/end`` (:class:`corral.messages.PlantEnd`), just before it undeclares that
+        token: processes started by hand leave on the two (:mod:`corral.plant_presence`).
 Answers ``plant/states`` (a queryable): the current state of every UAV (its tick's, paused or not).
 
 The protocol (which commands fly at each tick, the failsafe, the configuration version
@@ -37,7 +40,7 @@ import zenoh
 from corral import keys
 from corral.codec import decoder, encode
 from corral.config import initial_config
-from corral.messages import Command, Config, RunControl, State, StateSnapshot, Status
+from corral.messages import Command, Config, PlantEnd, RunControl, State, StateSnapshot, Status
 from corral.metrics import SwarmMetrics
 from corral.rotation import euler_from_quat
 from corral.scenario import load
@@ -143,6 +146,7 @@ class PlantNode:
         subscribe(s, keys.run_control(swarm), decoder(RunControl), self._on_run_control, counts)
         s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
         s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
+        end_pub = s.declare_publisher(keys.plant_end(swarm), congestion_control=block)
         alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
         deadline = time.monotonic() + START_TIMEOUT_S
         with self.cond:  # every agent must be listening before tick 0 (woken every 0.1 s: SIGTERM)
@@ -161,6 +165,7 @@ class PlantNode:
             self.newest_states = states
             if tick == n_ticks or self.stop.is_set():
                 self._observe(metrics, states)
+                end = PlantEnd(states[0].tick, states[0].t_s, "duration" if tick == n_ticks else "stopped")
                 break
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + STATUS_S
@@ -191,6 +196,7 @@ class PlantNode:
                 if delay > 0:
                     self.stop.wait(delay / 1e9)
         self.final_states = self.plant.states()
+        end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
         alive.undeclare()
         return metrics
 
