@@ -7,7 +7,7 @@ CHROMIUM := /usr/bin/chromium
 DOCKER_COMPOSE := /usr/bin/docker-compose
 PYTEST_ARGS ?=
 
-.PHONY: setup demo lint test bench clean
+.PHONY: setup demo lint test test-fast bench clean
 
 setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 
@@ -42,8 +42,16 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/lint-imports
 
+# Every test, in two runs that together are the whole suite (tests/conftest.py, tiers): the
+# unit tier on both cores, then the process and browser tiers one at a time (they fly in real
+# time and must not share the cores). Either run failing, or collecting nothing (exit 5), fails.
 test: lint
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -m unit -n 2 $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not unit" $(PYTEST_ARGS)
+
+# A contributor's quick answer: the pure tests without the long sweeps (no process, no socket).
+test-fast: setup
+	$(PY) -m pytest -m "unit and not slow" -n 2 $(PYTEST_ARGS)
 
 bench: setup
 	$(PY) bench/sim_speed.py

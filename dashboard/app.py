@@ -117,9 +117,7 @@ class DashboardApp:
         if any(b is not None for b in bounds):  # its 12 edges (a wireframe add_box also draws face diagonals)
             s.add_line_segments("/box", scene.box_edges(lo, hi), scene.BOX_COLOUR, thickness=0.015)
         cam = self.server.initial_camera
-        cam.position = tuple(float(x) for x in centre + np.array([0.6, -1.0, 0.5]) * max(dims[0], dims[1]) * 1.1)
-        cam.look_at = tuple(float(x) for x in centre + np.array([0.0, 0.0, 0.2 * dims[2]]))
-        cam.up = (0.0, 0.0, 1.0)
+        cam.position, cam.look_at, cam.up = scene.initial_camera(lo, hi)
         body = scene.quad_body_segments(ARM_M)
         self.uav_frames, self.uav_bodies, self.beta_markers = {}, {}, {}
         for i in self.ids:

@@ -4,7 +4,8 @@ World frame as everywhere in corral: z up, metres. Every function returns numpy 
 the shapes viser's primitives take (line segments and arrows: ``(N, 2, 3)``).
 
 - :func:`box_extent` / :func:`box_edges`: the constraint box on beta = p - Delta (an
-  unbounded axis is drawn over a display extent around the UAVs).
+  unbounded axis is drawn over a display extent around the UAVs); :func:`initial_camera`,
+  where the page's camera starts, looking at it.
 - :func:`quad_body_segments` / :func:`quad_segments`: a quadrotor's X frame (two arms, a
   rotor ring at each motor, a nose tick along body x), in the body frame or posed by a
   position and a quaternion wxyz (body to world).
@@ -83,6 +84,17 @@ def box_extent(
         else:
             lower[k], upper[k] = -margin_m, margin_m
     return lower, upper
+
+
+def initial_camera(lower_m: Sequence[float], upper_m: Sequence[float]) -> tuple[Vec3, Vec3, Vec3]:
+    """(position, look-at point, up vector) of the page's first camera, world frame, m: from
+    the front right and above the drawn box ``lower_m``..``upper_m``, far enough to see all of
+    it, aimed a little above its centre; z up."""
+    lo, hi = np.asarray(lower_m, dtype=float), np.asarray(upper_m, dtype=float)
+    centre, dims = (lo + hi) / 2.0, hi - lo
+    position = centre + np.array([0.6, -1.0, 0.5]) * max(dims[0], dims[1]) * 1.1
+    look_at = centre + np.array([0.0, 0.0, 0.2 * dims[2]])
+    return tuple(float(x) for x in position), tuple(float(x) for x in look_at), (0.0, 0.0, 1.0)  # type: ignore[return-value]
 
 
 def box_edges(lower_m: Sequence[float], upper_m: Sequence[float]) -> np.ndarray:

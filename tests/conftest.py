@@ -1,16 +1,30 @@
 """Shared fixtures: paths, a scenario from inline TOML, ``corral up`` as a child process
-(:class:`Up`, the ``up_factory`` fixture) and a Zenoh client that watches a swarm (:class:`Watcher`)."""
+(:class:`Up`, the ``up_factory`` fixture) and a Zenoh client that watches a swarm (:class:`Watcher`).
+
+The tiers (docs/testing.md): every test is exactly one of ``unit`` (no child process, no
+socket, no Zenoh session), ``process`` (real children, sockets, Zenoh) or ``browser``
+(headless Chromium, everything under ``tests/browser``); ``slow`` marks the long sweeps of
+any tier. A test's tier is found here, not written by hand where it can be derived: under
+``tests/browser`` it is ``browser``; a test that uses a fixture marked
+:func:`process_fixture` (``up_factory``, the routers', proxies' and namespaces' fixtures),
+even through another fixture, or carries ``@pytest.mark.process``, is ``process``; every
+other test is ``unit``, and while a unit test runs (its fixtures' set-up included) starting
+a process, opening a socket or a Zenoh session fails it with :class:`TierError`, so a new
+test cannot forget its tier.
+"""
 
 from __future__ import annotations
 
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
 from pathlib import Path
 
+import mujoco  # noqa: F401  (its import probes glfw's version in a child process: once, before any unit test)
 import pytest
 import zenoh
 
@@ -27,6 +41,70 @@ ROOT = Path(__file__).resolve().parent.parent
 TOPOLOGIES = ROOT / "topologies"
 SCENARIO_FILES = sorted(TOPOLOGIES.glob("*.toml"))
 PAPER = TOPOLOGIES / "paper-sim.toml"
+
+TIERS = ("unit", "process", "browser")
+# pyproject.toml's timeout (120 s) is four times the slowest test that is not slow (a browser
+# test, 35 s on 2 cores); a slow sweep gets this instead (the fuzz test: 245 s there).
+SLOW_TIMEOUT_S = 900
+PROCESS_FIXTURES: set[str] = set()  # a test that uses one of these (directly or not) is a process test
+
+
+def process_fixture(fn):
+    """Put under ``@pytest.fixture``: every test that uses this fixture, even through another
+    fixture, is in the process tier."""
+    PROCESS_FIXTURES.add(fn.__name__)
+    return fn
+
+
+class TierError(AssertionError):
+    """A test of the unit tier did something only a process test may do."""
+
+
+def tier_of(item: pytest.Item) -> str:
+    if "browser" in item.path.relative_to(ROOT / "tests").parts[:-1]:
+        return "browser"
+    if item.get_closest_marker("process") or PROCESS_FIXTURES & set(getattr(item, "fixturenames", ())):
+        return "process"
+    return "unit"
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        declared = [t for t in TIERS if item.get_closest_marker(t)]
+        tier = tier_of(item)
+        if tier == "browser" and "process" in declared:
+            declared.remove("process")  # a browser test runs processes too: its tier is browser
+        if declared and declared != [tier]:
+            raise pytest.UsageError(f"{item.nodeid}: marked {declared} but its tier is {tier!r}")
+        item.add_marker(getattr(pytest.mark, tier))
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
+
+
+def _refuse(what: str, nodeid: str):
+    def refuse(*_args, **_kw):
+        raise TierError(
+            f"{nodeid} is in the unit tier but {what}: mark it @pytest.mark.process (tests/conftest.py, tiers)"
+        )
+
+    return refuse
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """While a unit test runs (set-up, call, tear-down), no child process, socket or Zenoh session."""
+    if tier_of(item) != "unit":
+        return (yield)
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(subprocess.Popen, "__init__", _refuse("started a process", item.nodeid))
+        mp.setattr(os, "fork", _refuse("forked", item.nodeid))
+        mp.setattr(socket.socket, "bind", _refuse("bound a socket", item.nodeid))
+        mp.setattr(socket.socket, "connect", _refuse("connected a socket", item.nodeid))
+        mp.setattr(zenoh, "open", _refuse("opened a Zenoh session", item.nodeid))
+        return (yield)
+    finally:
+        mp.undo()
 
 
 @pytest.fixture
@@ -85,6 +163,7 @@ class Up:
 
 
 @pytest.fixture
+@process_fixture
 def up_factory(tmp_path):
     started: list[Up] = []
 

@@ -30,31 +30,40 @@ TIMEOUT_S = 60.0
 EDIT_TIMEOUT_S = 30.0  # corral edit may wait 5 s for a supervisor that does not answer
 
 
+class Places(dict):
+    """The paths a row's ``{name}`` stands for, each made when a row first names it (so that
+    a row of the unit tier binds no socket: only ``{dead_run}`` needs a free port)."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        super().__init__(sc=SCENARIO, tmp=str(tmp_path), missing=str(tmp_path / "missing.toml"))
+        self.tmp_path = tmp_path
+
+    def __missing__(self, name: str) -> str:
+        tmp = self.tmp_path
+        path = tmp / name.replace("_", "-")
+        if name == "file":
+            path.write_text("not a directory")
+        elif name == "bad":
+            path = tmp / "bad.toml"
+            path.write_text('name = "x"\nnot toml [[[\n')
+        elif name == "fake_mcap":
+            path = tmp / "fake.mcap"
+            path.write_bytes(valid.MCAP_MAGIC)
+        elif name == "dead_run":  # a run whose router is gone: nothing listens on its port
+            path.mkdir()
+            (path / "run.json").write_text(json.dumps({"router": f"tcp/127.0.0.1:{free_port()}", "swarm": "gone"}))
+        elif name == "not_json":
+            path.mkdir()
+            (path / "run.json").write_text("{ half")
+        else:
+            raise KeyError(name)
+        self[name] = str(path)
+        return self[name]
+
+
 @pytest.fixture
-def places(tmp_path: Path) -> dict[str, str]:
-    """The paths a row's ``{name}`` stands for."""
-    a_file = tmp_path / "a-file"
-    a_file.write_text("not a directory")
-    bad_scenario = tmp_path / "bad.toml"
-    bad_scenario.write_text('name = "x"\nnot toml [[[\n')
-    fake_mcap = tmp_path / "fake.mcap"
-    fake_mcap.write_bytes(valid.MCAP_MAGIC)
-    dead_run = tmp_path / "dead-run"  # a run whose router is gone: nothing listens on its port
-    dead_run.mkdir()
-    (dead_run / "run.json").write_text(json.dumps({"router": f"tcp/127.0.0.1:{free_port()}", "swarm": "gone"}))
-    not_json = tmp_path / "not-json"
-    not_json.mkdir()
-    (not_json / "run.json").write_text("{ half")
-    return {
-        "sc": SCENARIO,
-        "tmp": str(tmp_path),
-        "file": str(a_file),
-        "missing": str(tmp_path / "missing.toml"),
-        "bad": str(bad_scenario),
-        "fake_mcap": str(fake_mcap),
-        "dead_run": str(dead_run),
-        "not_json": str(not_json),
-    }
+def places(tmp_path: Path) -> Places:
+    return Places(tmp_path)
 
 
 IN, SUB = "in-process", "subprocess"
@@ -248,7 +257,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
 
 def _argv(template: str | list[str], places: dict[str, str]) -> list[str]:
     words = template.split(" ") if isinstance(template, str) else template
-    return [w.format(**places) for w in words]
+    return [w.format_map(places) for w in words]
 
 
 def _run_in_process(argv: list[str], capsys) -> tuple[int, str, str]:
@@ -304,7 +313,14 @@ def test_the_table_covers_every_subcommand_and_enough_processes():
     assert len(BAD) >= 30 and sum(row[0] == SUB for row in BAD) >= 5
 
 
-@pytest.mark.parametrize(("how", "template", "name"), BAD, ids=[f"{r[0]}: {r[1]}" for r in BAD])
+def _row(how: str, template: str | list[str], name: str):
+    """A row as a test case: a real process, or a run dir whose router is gone (a socket),
+    makes it a process test (tests/conftest.py, tiers)."""
+    process = how == SUB or "{dead_run}" in str(template)
+    return pytest.param(how, template, name, id=f"{how}: {template}", marks=[pytest.mark.process] if process else [])
+
+
+@pytest.mark.parametrize(("how", "template", "name"), [_row(*r) for r in BAD])
 def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, places, capsys):
     argv = _argv(template, places)
     code, out, err = _run_in_process(argv, capsys) if how == IN else _run_process(argv)
@@ -318,11 +334,13 @@ def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, pl
     assert f"argument {name}" in errors[0] or f"arguments are required: {name}" in errors[0], errors[0]
 
 
+@pytest.mark.process
 def test_corral_edit_says_no_supervisor_answered_naming_the_run_dir(places):
     code, _out, err = _run_process(_argv("edit --run-dir {dead_run} pause", places))
     assert code == 2 and "argument --run-dir: no supervisor answered" in err, err
 
 
+@pytest.mark.process
 def test_corral_edit_with_a_router_but_no_supervisor_waits_then_says_so(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = subprocess.Popen(
@@ -477,6 +495,7 @@ BOOM = (
 
 
 @pytest.mark.parametrize("debug", [False, True])
+@pytest.mark.process
 def test_the_guard_in_a_real_process(debug):
     env = {k: v for k, v in os.environ.items() if k != cli.DEBUG_ENV}
     if debug:
@@ -540,6 +559,7 @@ DASHBOARD = (
 
 
 @pytest.mark.parametrize(("host", "warned"), [("0.0.0.0", True), ("127.0.0.1", False)])
+@pytest.mark.process
 def test_the_dashboard_process_warns_when_bound_off_loopback(host, warned):
     done = subprocess.run(
         [sys.executable, "-c", DASHBOARD, SCENARIO, "--host", host],

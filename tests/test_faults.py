@@ -202,6 +202,7 @@ LEVELS_MS = (0, 50, 200, 500, 1000)
 
 
 @pytest.mark.parametrize("plant,tolerance_m", [("ideal", 1e-3), ("mujoco", 1e-2)])
+@pytest.mark.slow
 def test_paper_sim_under_constant_delay_lands_on_the_delayed_invariants_point(plant, tolerance_m):
     scenario = load(PAPER)
     shifts = []
@@ -283,6 +284,7 @@ def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_
     assert summary["violations"] == 0 and summary["config_version"] == 1
 
 
+@pytest.mark.process
 def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(tmp_path):
     import subprocess
     import sys

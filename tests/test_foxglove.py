@@ -44,7 +44,7 @@ from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 
-from conftest import PAPER, ROOT
+from conftest import PAPER, ROOT, process_fixture
 from procs import free_port, pid_alive
 
 DURATION_S = 2.0
@@ -78,6 +78,7 @@ def _protobuf_class(name: str, data: bytes):
 
 
 @pytest.fixture(scope="module")
+@process_fixture
 def exported(tmp_path_factory):
     """(source recording, export, stderr of corral export) of a short paper-sim run."""
     d = tmp_path_factory.mktemp("foxglove")
@@ -112,6 +113,7 @@ def decoded(exported):
     return messages, kinds
 
 
+@pytest.mark.process
 def test_every_channel_has_a_foxglove_schema_and_a_well_known_encoding(exported, decoded):
     _, kinds = decoded
     assert set(kinds) == set(PROTOBUF) | set(JSON)  # (no agent status in a corral sim recording)
@@ -319,6 +321,7 @@ def test_broken_messages_are_left_out_and_counted(tmp_path):
     }  # fmt: skip
 
 
+@pytest.mark.process
 def test_a_recording_without_a_scenario_is_refused_naming_it(tmp_path):
     src = tmp_path / "bare.mcap"
     with McapRecorder(src) as rec:
@@ -378,6 +381,7 @@ class FoxgloveClient:
         self.ws.close()
 
 
+@pytest.mark.process
 def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp_path):
     port = free_port()
     run_dir = tmp_path / "run"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from fuzzing import Fuzzer, Payloads
 
 from commands.runner import run
@@ -26,6 +27,7 @@ PER_KEY = 10_000
 DURATION_S = 900.0  # simulated; the fuzz must end before the run does (asserted)
 
 
+@pytest.mark.slow
 def test_fuzz_on_every_key_changes_nothing(up_factory):
     scenario = load(PAPER)
     up = up_factory("--clock", "lockstep", "--duration", str(DURATION_S))

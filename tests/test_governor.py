@@ -80,6 +80,7 @@ def test_the_reference_shaping_keeps_the_direction_and_bounds_the_speed():
 
 
 @pytest.mark.parametrize("seed", range(N_SWEEP))
+@pytest.mark.slow
 def test_random_scenarios_of_the_new_user_class_stay_in_the_box_on_the_shipped_vehicle(seed):
     """The class of bench/vehicle_class.py on MuJoCo, default vehicle and rates: no
     violation, no flip, and consensus whenever the run is long enough to judge it."""
@@ -129,6 +130,7 @@ def test_paper_sim_keeps_its_consensus_point_while_the_governor_shapes_the_climb
     assert not s.flipped and s.max_tilt_deg < 60.0
 
 
+@pytest.mark.process
 def test_check_warns_on_a_scenario_that_needs_the_governor_and_is_quiet_on_paper_sim(tmp_path):
     report = check(governed(FAILING_SEED))
     assert report["verdict"].startswith("needs the governor") and report["governor_expected_to_act"]

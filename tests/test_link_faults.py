@@ -34,7 +34,7 @@ from corral.link_faults import (
 )
 from net.link_proxy import ProxyThread
 
-from conftest import PAPER, ROOT, Watcher
+from conftest import PAPER, ROOT, Watcher, process_fixture
 from procs import TIMEOUT_S, pid_alive, wait_for
 
 # -- the pure schedule ----------------------------------------------------------------------------
@@ -146,6 +146,7 @@ class Echo:
 
 
 @pytest.fixture
+@process_fixture
 def echo():
     server = Echo()
     yield server
@@ -168,6 +169,7 @@ def _round_trip_s(s: socket.socket, payload: bytes = b"ping") -> float:
     return time.monotonic() - t0
 
 
+@pytest.mark.process
 def test_the_proxy_adds_its_delay_each_way_and_changes_it_live(echo):
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), LinkSettings(delay_ms=30.0)) as proxy:
         with _connect(proxy.port) as s:
@@ -184,6 +186,7 @@ def test_the_proxy_adds_its_delay_each_way_and_changes_it_live(echo):
     assert counts["up_bytes"] == 160
 
 
+@pytest.mark.process
 def test_jitter_and_loss_keep_every_byte_in_order(echo):
     settings = LinkSettings(delay_ms=5.0, jitter_ms=5.0, loss=0.1)
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings, seed=7) as proxy, _connect(proxy.port) as s:
@@ -207,6 +210,7 @@ def test_jitter_and_loss_keep_every_byte_in_order(echo):
     assert counts["up_lost"] > 0  # some waited a retransmission, none went missing
 
 
+@pytest.mark.process
 def test_loss_shows_as_retransmission_delays(echo):
     settings = LinkSettings(loss=0.1)
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings, seed=3) as proxy, _connect(proxy.port) as s:
@@ -216,6 +220,7 @@ def test_loss_shows_as_retransmission_delays(echo):
     assert sorted(rtts)[40] < 0.020
 
 
+@pytest.mark.process
 def test_a_stall_holds_both_ways_then_releases_in_order(echo):
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port)) as proxy, _connect(proxy.port) as s:
         assert _round_trip_s(s) < 0.05
@@ -235,6 +240,7 @@ def test_a_stall_holds_both_ways_then_releases_in_order(echo):
     assert counts["up_stalled_chunks"] >= 1
 
 
+@pytest.mark.process
 def test_a_scheduled_stall_starts_on_the_run_clock(echo):
     settings = LinkSettings(stalls=(Stall(at_s=0.4, for_s=0.3),))
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), settings) as proxy, _connect(proxy.port) as s:
@@ -249,6 +255,7 @@ def test_a_scheduled_stall_starts_on_the_run_clock(echo):
         assert 0.7 <= done < 0.9 and rtt >= 0.2, (done, rtt)
 
 
+@pytest.mark.process
 def test_an_end_of_stream_follows_the_data_and_a_missing_upstream_is_refused(echo):
     with ProxyThread(("127.0.0.1", 0), ("127.0.0.1", echo.port), LinkSettings(delay_ms=100.0)) as proxy:
         with _connect(proxy.port) as s:
@@ -269,6 +276,7 @@ def test_an_end_of_stream_follows_the_data_and_a_missing_upstream_is_refused(ech
         wait_for(lambda: proxy.counts["refused"] == 1, what="the refusal counted")
 
 
+@pytest.mark.process
 def test_corral_proxy_process_forwards_with_its_delay_and_writes_its_counts(echo, tmp_path):
     counts = tmp_path / "proxy.json"
     argv = [sys.executable, "-m", "corral", "proxy", "--upstream", f"tcp/127.0.0.1:{echo.port}"]
@@ -424,6 +432,7 @@ def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(
     assert proxy["connections"] == 2 and proxy["up_stalled_chunks"] > 0 and proxy["down_stalled_chunks"] > 0
 
 
+@pytest.mark.process
 def test_corral_link_says_when_no_proxy_answers(tmp_path):
     nobody = socket.create_server(("127.0.0.1", 0))
     port = nobody.getsockname()[1]

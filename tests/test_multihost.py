@@ -14,7 +14,7 @@ router is in the first, the plant and the recorder in the second, agents 1, 2 in
 Once with the README's commands by hand (peers listening on their namespace's address),
 once with the compose file's commands but the dashboard's (the router's name resolved
 through the namespace's ``/etc/hosts``, peers on ``tcp/0.0.0.0:0``, ``corral router`` for
-zenohd). Lockstep equals ``corral sim`` to 1e-9, the agents' peers link across namespaces,
+zenohd). Lockstep equals ``corral sim`` bit for bit (one machine, one run), the agents' peers link across namespaces,
 and the recorder has every message. Needs root, ``ip`` and ``ss``; skips, saying why,
 where namespaces cannot be made.
 """
@@ -38,7 +38,7 @@ from commands import recording as rec
 from commands.runner import run
 from corral.scenario import load
 
-from conftest import PAPER, ROOT, TOPOLOGIES
+from conftest import PAPER, ROOT, TOPOLOGIES, process_fixture
 from procs import pid_alive, wait_for
 
 TOP_LEVEL = ROOT / "docker-compose.yml"
@@ -106,6 +106,7 @@ def _on_host(argv: list[str], scenarios: Path, runs: Path) -> list[str]:
     ("scenario", "flags"),
     [("paper-sim.toml", []), ("swarm-12-weighted.toml", ["--links", "routed", "--clock", "lockstep"])],
 )
+@pytest.mark.process
 def test_both_compose_files_validate_and_every_command_parses(scenario, flags, tmp_path, capsys):
     path = TOP_LEVEL if not flags else tmp_path / "compose" / "docker-compose.yml"
     if flags:
@@ -140,6 +141,7 @@ def test_both_compose_files_validate_and_every_command_parses(scenario, flags, t
     assert config["networks"]["swarm"]["internal"] is True
 
 
+@pytest.mark.process
 def test_docker_compose_config_refuses_an_unknown_key(tmp_path):
     """The check above could fail: ``config`` rejects what compose would not run."""
     bad = tmp_path / "docker-compose.yml"
@@ -244,6 +246,7 @@ def _why_no_namespaces() -> str | None:
 
 
 @pytest.fixture
+@process_fixture
 def hosts():
     why = _why_no_namespaces()
     if why is not None:
@@ -375,6 +378,7 @@ def _assert_isolated(hosts: Hosts) -> None:
 
 
 @pytest.mark.parametrize("how", ["by-hand", "compose"])
+@pytest.mark.process
 def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs, tmp_path):
     _assert_isolated(hosts)
     runs = tmp_path / "runs"
@@ -402,7 +406,7 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
         for x, y in zip(distributed["uav"][uid]["final_position_m"], uav.final_position_m)
     )
     print(f"{how}: {FLIGHT_S} s of lockstep flight over namespaces in {wall_s:.2f} s wall; worst |dp| {worst:.3g} m")
-    assert worst <= 1e-9
+    assert worst == 0.0  # one machine, one run: bit for bit
     assert distributed["sim_time_s"] == pytest.approx(FLIGHT_S)
 
     procs.stop_all()  # the recorder writes its summary on SIGTERM

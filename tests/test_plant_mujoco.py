@@ -293,6 +293,7 @@ def test_onboard_equals_rotation_helpers_and_wraps_yaw() -> None:
     assert torque_body_n_m((1.0, 0.0, 0.0, 0.0), ZERO3, 0.0, 0.0, 0.0, j) == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.process
 def test_pure_modules_do_not_import_mujoco() -> None:
     import subprocess
     import sys

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from commands import plot, recording
 from commands.runner import run
@@ -18,6 +19,7 @@ from conftest import TOPOLOGIES
 PAPER = TOPOLOGIES / "paper-sim.toml"
 
 
+@pytest.mark.process
 def test_a_sim_recording_is_plotted_with_the_scenario_offsets(tmp_path):
     scenario = load(PAPER)
     path = tmp_path / "r.mcap"

@@ -110,6 +110,7 @@ def test_most_random_scenarios_are_long_enough_to_judge_consensus():
 
 
 @pytest.mark.parametrize("seed", range(N_SCENARIOS))
+@pytest.mark.slow
 def test_random_scenario_stays_in_the_box_and_reaches_consensus(seed):
     s = random_scenario(seed)
     graph = g.Graph.of(s.ids, [(e.from_, e.to, e.weight) for e in s.edge])

@@ -13,10 +13,13 @@ import zenoh
 from corral import keys
 from net.session import client_config, free_port
 
+from conftest import process_fixture
+
 TIMEOUT_S = 10.0
 
 
 @pytest.fixture
+@process_fixture
 def router():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
@@ -33,6 +36,7 @@ def router():
         proc.wait(TIMEOUT_S)
 
 
+@pytest.mark.process
 def test_two_clients_meet_through_the_router(router):
     proc, endpoint = router
     with zenoh.open(client_config(endpoint)) as a, zenoh.open(client_config(endpoint)) as b:

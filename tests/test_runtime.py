@@ -38,7 +38,7 @@ def test_lockstep_up_reproduces_sim(up_factory):
     assert distributed["runner"] == "up" and distributed["clock"] == "lockstep"
     for uid, uav in local.uav.items():
         got = distributed["uav"][uid]["final_position_m"]
-        assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9
+        assert got == list(uav.final_position_m)  # one machine, one run: bit for bit
         # the vehicle's figures: the governor's time and saturation from the agents, the tilt from the plant
         mine = distributed["uav"][uid]
         assert mine["governor_active_s"] == pytest.approx(uav.governor_active_s) and uav.governor_active_s > 0
@@ -62,7 +62,7 @@ def test_lockstep_up_through_the_router_reproduces_sim(up_factory):
     local = run(load(PAPER), plant="mujoco", duration_s=5.0)
     for uid, uav in local.uav.items():
         got = distributed["uav"][uid]["final_position_m"]
-        assert max(abs(a - b) for a, b in zip(got, uav.final_position_m)) <= 1e-9
+        assert got == list(uav.final_position_m)  # one machine, one run: bit for bit
 
 
 def test_realtime_reaches_consensus(up_factory):
@@ -264,6 +264,7 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
     assert code == 0, err
 
 
+@pytest.mark.process
 def test_agent_process_does_not_load_numpy_or_openssl():
     """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL
     (hashlib, which ``secrets`` loads) 4.5 MB; the command line is imported as ``corral agent`` does."""
@@ -279,6 +280,7 @@ def test_agent_process_does_not_load_numpy_or_openssl():
     assert out.stdout.strip() == "False"
 
 
+@pytest.mark.process
 def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
     """Two ``corral up`` starting together can both see 7447 free; the one whose router
     then fails to bind starts it again on another port instead of joining the other swarm."""

@@ -35,6 +35,7 @@ def test_shipped_scenarios_exist():
 
 
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
+@pytest.mark.process
 def test_every_shipped_scenario_loads_and_checks(path):
     scenario = load(path)
     out = subprocess.run(
@@ -172,6 +173,7 @@ def test_bad_input_names_file_and_field(case, text, field, reason):
 
 
 @pytest.mark.parametrize("command", ["check", "sim"])
+@pytest.mark.process
 def test_cli_rejects_a_bad_file_with_its_name_and_field(tmp_path, command):
     path = tmp_path / "broken.toml"
     path.write_text(_edit(MINIMAL, "to = 2", "to = 7"))
@@ -180,6 +182,7 @@ def test_cli_rejects_a_bad_file_with_its_name_and_field(tmp_path, command):
     assert str(path) in out.stderr and "$.edge[0].to" in out.stderr and "unknown UAV id 7" in out.stderr
 
 
+@pytest.mark.process
 def test_cli_json_reports_errors(tmp_path):
     path = tmp_path / "broken.toml"
     path.write_text(_edit(MINIMAL, "z = [0.0, 4.0]", "z = [5.0, 4.0]"))

@@ -21,7 +21,6 @@ import threading
 import time
 from pathlib import Path
 
-import msgspec
 import pytest
 import zenoh
 
@@ -29,10 +28,10 @@ from corral import keys
 from corral.acl import access_control, allows
 from corral.codec import decoder, encode
 from corral.messages import Share, State, TorqueCommand
-from net.secure import ACL_FILE, USERS_FILE, credential_path
+from net.secure import ACL_FILE, USERS_FILE, credential_path, secure_router_config, write_secrets
 from net.session import client_config, free_port, session_config
 
-from conftest import TOPOLOGIES
+from conftest import TOPOLOGIES, process_fixture
 from procs import TIMEOUT_S, wait_for
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
@@ -69,6 +68,7 @@ def private(path: Path) -> bool:
 
 
 @pytest.fixture(scope="module")
+@process_fixture
 def secure_router(tmp_path_factory):
     """A router with the users and ACL that ``corral credentials`` writes for paper-sim."""
     d = tmp_path_factory.mktemp("secure")
@@ -86,6 +86,7 @@ def secure_router(tmp_path_factory):
     stop(proc)
 
 
+@pytest.mark.process
 def test_no_credentials_or_a_wrong_password_is_refused(secure_router):
     endpoint, d = secure_router
     with pytest.raises(zenoh.ZError):
@@ -238,6 +239,7 @@ def assert_same(a: dict, b: dict) -> None:
         assert max(abs(x - y) for x, y in zip(fa[uid], fb[uid])) <= 1e-9, uid
 
 
+@pytest.mark.process
 def test_an_impostor_with_agent_1_credentials_changes_nothing_and_secure_flies_as_insecure(tmp_path):
     for name in ("calm", "attacked", "plain"):
         (tmp_path / name).mkdir()
@@ -256,6 +258,7 @@ def test_an_impostor_with_agent_1_credentials_changes_nothing_and_secure_flies_a
     assert sent > 0
 
 
+@pytest.mark.process
 def test_tls_with_the_ca_connects_and_without_it_fails(tmp_path):
     out = tmp_path / "certs"
     assert (
@@ -288,6 +291,7 @@ def test_tls_with_the_ca_connects_and_without_it_fails(tmp_path):
         stop(router)
 
 
+@pytest.mark.process
 def test_secure_tls_swarm_flies(tmp_path):
     summary, run_dir, _ = fly(tmp_path, "--secure", "--tls")
     info = json.loads((run_dir / "run.json").read_text())
@@ -340,5 +344,20 @@ def test_only_the_supervisor_answers_edits_and_tools_only_read():
     assert not allows(ACL, "agent-1", "put", "ingress", keys.cmd("another-swarm", 1))
 
 
-def test_the_acl_is_plain_json():
-    assert msgspec.json.decode(msgspec.json.encode(ACL)) == ACL
+def test_the_router_s_config_holds_the_generated_acl_unchanged(tmp_path):
+    """What ``corral credentials`` writes is what Zenoh's router parses: the ``access_control``
+    read back from its ``zenoh.Config`` equals the generated ACL, rule for rule and subject
+    for subject (Zenoh adds unset subject fields as null); a rule Zenoh does not know is
+    refused rather than dropped, so a typo in the generator cannot silently open a key."""
+    write_secrets(tmp_path, SWARM, IDS)
+    conf = secure_router_config(zenoh.Config(), acl=tmp_path / ACL_FILE)
+    parsed = json.loads(conf.get_json("access_control"))
+    subjects = [{k: v for k, v in subject.items() if v is not None} for subject in parsed.pop("subjects")]
+    assert subjects == ACL["subjects"]
+    assert parsed == {k: v for k, v in ACL.items() if k != "subjects"}
+    assert parsed["default_permission"] == "deny" and parsed["enabled"] is True
+    wrong = json.loads((tmp_path / ACL_FILE).read_text())
+    wrong["rules"][0]["permision"] = wrong["rules"][0].pop("permission")
+    (tmp_path / "wrong.json").write_text(json.dumps(wrong))
+    with pytest.raises(zenoh.ZError):
+        secure_router_config(zenoh.Config(), acl=tmp_path / "wrong.json")

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 
+import pytest
 import zenoh
 
 from commands.cli import parser
@@ -71,6 +72,7 @@ def test_a_config_file_is_the_base_and_the_flags_override_it(tmp_path):
     assert json.loads(conf.get_json("mode")) == "client"
 
 
+@pytest.mark.process
 def test_a_peer_s_listen_endpoint_is_reachable_without_any_router():
     """What another machine needs: a peer bound where told, that a session connecting to
     that endpoint (and nothing else) exchanges messages with."""
@@ -82,6 +84,7 @@ def test_a_peer_s_listen_endpoint_is_reachable_without_any_router():
         wait_for(lambda: (peer.put("corral/t/x", b"1"), got.is_set())[1], what="a message across the listen endpoint")
 
 
+@pytest.mark.process
 def test_corral_agent_binds_its_listen_endpoint(tmp_path):
     router_ep, agent_ep = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
     router = subprocess.Popen(

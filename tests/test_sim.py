@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import subprocess
@@ -88,6 +89,7 @@ def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
     assert recording.metadata(path)["scenario"] == "text of the scenario"
 
 
+@pytest.mark.process
 def test_cli_sim_writes_the_summary(tmp_path):
     out = tmp_path / "s.json"
     rec = tmp_path / "r.mcap"
@@ -139,10 +141,19 @@ def test_cli_sim_writes_the_summary(tmp_path):
     assert rec.stat().st_size > 0 and "2.0 s simulated" in proc.stderr
 
 
-def test_sim_is_deterministic(paper_sim):
-    a = run(paper_sim, plant="mujoco", duration_s=1.0)
-    b = run(paper_sim, plant="mujoco", duration_s=1.0)
-    assert [u.final_position_m for u in a.uav.values()] == [u.final_position_m for u in b.uav.values()]
+def test_sim_is_deterministic(paper_sim, tmp_path):
+    """Two flights of one scenario in one process: the whole summary equal (but the wall
+    clock's figures and the recording's path) and the recordings equal byte for byte. Exact
+    equality holds here, within one run on one machine (across CPUs see test_unchanged.py)."""
+    summaries, digests = [], []
+    for name in ("a", "b"):
+        rec = tmp_path / f"{name}.mcap"
+        s = msgspec.to_builtins(run(paper_sim, plant="mujoco", duration_s=1.0, record=rec))
+        assert s["recorded_messages"] > 0 and s["final_spread_m"] > 0
+        summaries.append({k: v for k, v in s.items() if k not in ("wall_time_s", "real_time_factor", "recording")})
+        digests.append(hashlib.sha256(rec.read_bytes()).hexdigest())
+    assert summaries[0] == summaries[1]
+    assert digests[0] == digests[1]
 
 
 @pytest.mark.parametrize("path", sorted(TOPOLOGIES.glob("*.toml")), ids=lambda p: p.stem)

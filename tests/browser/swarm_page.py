@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -28,6 +30,7 @@ from corral import keys
 from corral.codec import decoder
 from corral.messages import Config, State, Status
 from corral.scenario import load
+from dashboard import scene
 from net.session import client_config
 
 from conftest import ROOT, TOPOLOGIES
@@ -35,6 +38,7 @@ from procs import CHROMIUM, CHROMIUM_ARGS, free_port, pid_alive, wait_for
 
 PAPER = TOPOLOGIES / "paper-sim.toml"
 PAGE_TIMEOUT_MS = 30_000
+HISTORY_STATES = 1000  # per UAV: 10 s at paper-sim's 100 Hz
 
 
 class SwarmWatcher:
@@ -49,6 +53,7 @@ class SwarmWatcher:
         self.tokens: set[str] = set()
         self.events: list[tuple[str, bool]] = []  # (token name, present), as they came
         self.states: dict[int, State] = {}
+        self.history: dict[int, deque[State]] = {uid: deque(maxlen=HISTORY_STATES) for uid in ids}
         self.version = 0
         self.config: Optional[Config] = None
         self.statuses: dict[tuple[str, int], Status] = {}
@@ -76,6 +81,7 @@ class SwarmWatcher:
             if isinstance(st, State):  # else a Rejected: skipped
                 with self.lock:
                     self.states[uid] = st
+                    self.history[uid].append(st)
 
         return on_state
 
@@ -99,6 +105,11 @@ class SwarmWatcher:
     def latest(self) -> dict[int, State]:
         with self.lock:
             return dict(self.states)
+
+    def path(self, uid: int, t0_s: float, t1_s: float) -> np.ndarray:
+        """UAV ``uid``'s positions (N, 3), m, of the states stamped ``t0_s``..``t1_s``."""
+        with self.lock:
+            return np.array([s.pos_world_m for s in self.history[uid] if t0_s <= s.t_s <= t1_s]).reshape(-1, 3)
 
     def status(self, role: str, ident: int) -> Optional[Status]:
         with self.lock:
@@ -280,3 +291,92 @@ def canvas_png(page) -> np.ndarray:
 
     shot = page.locator("canvas[data-engine]").screenshot()
     return np.asarray(Image.open(io.BytesIO(shot)).convert("L"), dtype=float)
+
+
+# -- where the scene's parts must be on the canvas -------------------------------------------
+FOV_RAD = math.radians(75.0)  # viser's camera: a vertical field of view of 75 degrees
+BOX_RGB_NEAR = 2  # px: a box edge is drawn within this of its projected line
+DRAW_LAG_S = 3.0  # the page may show a state this old (drawn at 30 Hz, software-rendered under load)
+LABEL_ABOVE_M = 0.12  # the dashboard anchors "UAV i" at its bottom centre this far above the UAV
+LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX = 24, 16  # where its text is, about that anchor
+
+
+def camera_of(scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The page's first camera for ``scenario`` (position, look-at, up): the dashboard's own
+    rule (:func:`dashboard.scene.initial_camera` of the box it draws)."""
+    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    return tuple(np.asarray(v, dtype=float) for v in scene.initial_camera(lo, hi))  # type: ignore[return-value]
+
+
+def project(points_m, scenario, size_px: tuple[int, int]) -> np.ndarray:
+    """World points (N, 3), m, to canvas pixels (N, 2) as (x right, y down), for the page's
+    first camera (a pinhole of :data:`FOV_RAD` vertically) on a canvas ``size_px`` = (W, H)."""
+    position, look_at, up = camera_of(scenario)
+    forward = (look_at - position) / np.linalg.norm(look_at - position)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    d = np.atleast_2d(np.asarray(points_m, dtype=float)) - position
+    depth, t = d @ forward, math.tan(FOV_RAD / 2.0)
+    w, h = size_px
+    x = ((d @ right) / (depth * t * w / h) + 1.0) / 2.0 * w
+    y = (1.0 - (d @ true_up) / (depth * t)) / 2.0 * h
+    return np.stack([x, y], axis=1)
+
+
+def box_edge_coverage(rgb: np.ndarray, scenario, shift_px: tuple[float, float] = (0.0, 0.0)) -> float:
+    """Of points sampled along the projected box edges (moved by ``shift_px``) inside the
+    canvas, the fraction with a pixel of the box's blue within :data:`BOX_RGB_NEAR`."""
+    h, w = rgb.shape[:2]
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    blue = (b > r + 50) & (b > g + 40)  # the box's (70, 90, 200), anti-aliased on white or grey
+    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    hits = total = 0
+    for a, z in scene.box_edges(lo, hi):
+        for f in np.linspace(0.05, 0.95, 25):
+            x, y = project(a + f * (z - a), scenario, (w, h))[0] + np.asarray(shift_px)
+            if not (BOX_RGB_NEAR <= x < w - BOX_RGB_NEAR and BOX_RGB_NEAR <= y < h - BOX_RGB_NEAR):
+                continue
+            total += 1
+            xi, yi, n = int(round(x)), int(round(y)), BOX_RGB_NEAR
+            hits += bool(blue[yi - n : yi + n + 1, xi - n : xi + n + 1].any())
+    assert total >= 100, total  # most of the box is in view
+    return hits / total
+
+
+def text_pixels_above(rgb: np.ndarray, anchors_px: np.ndarray) -> int:
+    """Dark pixels (a label's text) where a label anchored at its bottom centre at any of
+    ``anchors_px`` (N, 2) writes: :data:`LABEL_HALF_WIDTH_PX` either side, :data:`LABEL_HEIGHT_PX` up."""
+    h, w = rgb.shape[:2]
+    where = np.zeros((h, w), dtype=bool)
+    for x, y in np.atleast_2d(anchors_px):
+        xi, yi = int(round(x)), int(round(y))
+        where[
+            max(0, yi - LABEL_HEIGHT_PX) : max(0, yi + 3),
+            max(0, xi - LABEL_HALF_WIDTH_PX) : max(0, xi + LABEL_HALF_WIDTH_PX),
+        ] = True
+    return int((where & (rgb.max(axis=2) < 120)).sum())
+
+
+def assert_scene_drawn(page, swarm: Swarm) -> None:
+    """The canvas shows the box's 12 edges where the camera projects them (and not 25 px
+    off), and each UAV's label just above where the camera projects the UAV, with no text in
+    the sky above the box (so dark pixels are not everywhere)."""
+    sc = swarm.scenario
+    rgb = canvas_rgb(page)
+    after = swarm.watch.latest()
+    h, w = rgb.shape[:2]
+    on_edges = box_edge_coverage(rgb, sc)
+    assert on_edges >= 0.85, f"only {on_edges:.0%} of the box's projected edges are drawn"
+    for shift in ((0.0, 25.0), (25.0, 0.0)):
+        off = box_edge_coverage(rgb, sc, shift)
+        assert off < 0.4, f"{off:.0%} of the box's edges moved by {shift} px are blue too"
+    assert set(after) == set(sc.ids)
+    t1 = max(x.t_s for x in after.values())
+    for uid in sc.ids:  # along its path over the last DRAW_LAG_S: the page draws what it got a moment ago
+        anchors = project(swarm.watch.path(uid, t1 - DRAW_LAG_S, t1) + [0.0, 0.0, LABEL_ABOVE_M], sc, (w, h))
+        assert len(anchors) and text_pixels_above(rgb, anchors) >= 10, f"no label's text above UAV {uid}"
+    lo, hi = scene.box_extent(sc.box.bounds, [u.position for u in sc.uav], margin_m=1.5)
+    top_px = project(scene.box_edges(lo, hi).reshape(-1, 3), sc, (w, h))[:, 1].min()  # the box's highest corner
+    sky = rgb[: max(0, int(top_px) - 20)]
+    assert sky.size and (sky.max(axis=2) < 120).sum() == 0, "dark pixels in the sky above the box"

@@ -26,7 +26,8 @@ from procs import wait_for
 from swarm_page import (
     PAGE_TIMEOUT_MS,
     Swarm,
-    canvas_png,
+    assert_scene_drawn,
+    box_edge_coverage,
     chromium,
     click_now,
     close_notices,
@@ -85,8 +86,8 @@ def test_page_draws_the_swarm_labels_and_plots(swarm, browser):
             expect(page.get_by_text(f"UAV {uid}", exact=True).first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         expect(page.get_by_text("sim time").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         expect(page.get_by_text("plant 0").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-        pixels = canvas_png(page)
-        assert pixels.std() > 5.0, pixels.std()  # grid, box, quadrotors: not a blank canvas
+        close_notices(page)  # the "software WebGL" notice covers a corner of the canvas
+        assert_scene_drawn(page, swarm)  # the box and every UAV with its label where the camera puts them
         # every plot has data: hovering its middle puts numbers in its legend
         overs = page.locator(".u-over")
         assert overs.count() == 4
@@ -116,11 +117,17 @@ def test_screenshot_of_the_running_paper_scenario(swarm, browser):
         page.get_by_text("sim time").first.wait_for(timeout=PAGE_TIMEOUT_MS)
         ARTIFACTS.mkdir(exist_ok=True)
         path = ARTIFACTS / "dashboard-paper-sim.png"
+        page_box = page.locator("canvas[data-engine]").bounding_box()
+        assert_scene_drawn(page, swarm)
         page.screenshot(path=str(path))
     finally:
         page.close()
-    image = np.asarray(Image.open(path).convert("L"), dtype=float)
-    assert image.shape == (900, 1400) and image.std() > 10.0
+    image = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+    assert image.shape == (900, 1400, 3)
+    box = page_box  # the canvas inside the page: the scene must be drawn there, as on the canvas itself
+    canvas = image[round(box["y"]) : round(box["y"] + box["height"]), round(box["x"]) : round(box["x"] + box["width"])]
+    on_edges = box_edge_coverage(canvas, sc)
+    assert on_edges >= 0.85, f"the screenshot shows only {on_edges:.0%} of the box's projected edges"
 
 
 def test_turning_an_edge_off_and_on_in_the_page_rewires_the_agents(swarm, browser):
@@ -191,14 +198,22 @@ def test_presets_weights_and_run_controls_from_the_page(swarm, browser):
         page.get_by_role("button", name="Apply weights").click()
         expect(page.get_by_role("cell", name="1 (2.5)")).to_be_visible(timeout=PAGE_TIMEOUT_MS)  # 2 hears 1, a = 2.5
         wait_for(lambda: swarm.watch.version == version + 1, timeout_s=10.0, what="one new version for the weights")
+        weights = {(e.from_id, e.to_id): e.weight for e in swarm.watch.config.edges}
+        assert set(weights) == leader and weights[(1, 2)] == 2.5, weights  # only that weight changed
+        assert all(w == 1.0 for e, w in weights.items() if e != (1, 2)), weights
         page.get_by_label("preset", exact=True).click()
         page.get_by_role("option", name="paper-sim", exact=True).click()
         page.get_by_role("button", name="Apply preset").click()
         wait_for(lambda: swarm.watch.wires() == RING, timeout_s=10.0, what="the ring preset wired")
         expect(page.get_by_role("cell", name="1 (1)")).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        wait_for(lambda: {(e.from_id, e.to_id) for e in swarm.watch.config.edges} == RING, what="the ring in the config")
+        assert all(e.weight == 1.0 for e in swarm.watch.config.edges)  # the preset's weights, not 2.5
         tab(page, "Run")
+        version, t_s = swarm.watch.version, swarm.watch.latest()[1].t_s
         page.get_by_role("button", name="Pause").click()  # a realtime plant follows the wall clock
         expect(page.get_by_text("Refused: pause works in lockstep only").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        wait_for(lambda: swarm.watch.latest()[1].t_s > t_s + 1.0, what="the flight going on after the refusal")
+        assert swarm.watch.version == version  # a refused edit changes no configuration
     finally:
         page.close()
         restore_scenario_graph(swarm)
@@ -224,7 +239,8 @@ def test_two_pages_see_the_same_and_a_late_one_sees_it_all(swarm, browser):
         expect(late.get_by_label("2 → 3", exact=True)).not_to_be_checked(timeout=PAGE_TIMEOUT_MS)
         expect(late.get_by_label("1 → 2", exact=True)).to_be_checked(timeout=PAGE_TIMEOUT_MS)
         expect(late.get_by_role("cell", name="nobody")).to_be_visible(timeout=PAGE_TIMEOUT_MS)  # 3 hears nobody
-        assert canvas_png(late).std() > 5.0  # the late page draws the scene too
+        close_notices(late)
+        assert_scene_drawn(late, swarm)  # the late page draws the scene too
         second.get_by_label("2 → 3", exact=True).click()
         wait_for(lambda: swarm.watch.wires() == RING, timeout_s=10.0, what="the ring back")
         for page in (first, late):

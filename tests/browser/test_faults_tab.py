@@ -20,6 +20,8 @@ Every wait is on a condition with a timeout. Run alone with
 from __future__ import annotations
 
 import re
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -173,14 +175,31 @@ def test_a_stop_for_two_seconds_from_the_page_is_seen_and_continued(swarm, brows
         pick(page, "process", "agent/2")
         page.get_by_label("stop for (s; 0: until Continue)", exact=True).fill("2")
         seen = len(swarm.watch.events_since(0))
+        pid = swarm.pid_of("agent", 2)
+        assert pid is not None and pid_alive(pid)
         page.get_by_role("button", name="Stop").click()
+        wait_for(lambda: process_state(pid) == "T", timeout_s=10.0, what="agent 2's process stopped (state T)")
+        t_stopped = time.monotonic()
         expect(page.get_by_text("Accepted: stop agent/2 for 2 s: stopped agent/2").first).to_be_visible(
             timeout=PAGE_TIMEOUT_MS
         )
+        wait_for(lambda: process_state(pid) not in ("T", None), timeout_s=10.0, what="agent 2's process continued")
+        assert time.monotonic() - t_stopped >= 1.5  # stopped for the 2 s asked (less the time to see it)
         wait_for(
             lambda: gone_then_back(swarm.watch.events_since(seen), "alive/agent/2"),
             timeout_s=20.0,
             what="agent 2's alive token gone and back after the supervisor's SIGCONT",
         )
+        assert swarm.pid_of("agent", 2) == pid and pid_alive(pid)  # continued, not restarted
+        sent = swarm.watch.status("agent", 2).sent
+        wait_for(lambda: swarm.watch.status("agent", 2).sent > sent, timeout_s=10.0, what="agent 2 sending again")
     finally:
         page.close()
+
+
+def process_state(pid: int) -> str | None:
+    """The kernel's one-letter state of ``pid`` (R, S, T for stopped ...), None once gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return None
