@@ -206,7 +206,7 @@ def test_presets_weights_and_run_controls_from_the_page(swarm, browser):
         page.get_by_role("button", name="Apply preset").click()
         wait_for(lambda: swarm.watch.wires() == RING, timeout_s=10.0, what="the ring preset wired")
         expect(page.get_by_role("cell", name="1 (1)")).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-        wait_for(lambda: {(e.from_id, e.to_id) for e in swarm.watch.config.edges} == RING, what="the ring in the config")
+        wait_for(lambda: {(e.from_id, e.to_id) for e in swarm.watch.config.edges} == RING, what="the ring in config")
         assert all(e.weight == 1.0 for e in swarm.watch.config.edges)  # the preset's weights, not 2.5
         tab(page, "Run")
         version, t_s = swarm.watch.version, swarm.watch.latest()[1].t_s
