@@ -28,8 +28,11 @@ clients of the router, as the tools always are. A peer retries its router until 
 a client exits at once if the router is not listening yet, so every corral container but
 the plant restarts on failure (a restarted agent joins the flight under way, as with
 ``corral up --restart on-failure``). The plant is never restarted: a new plant would start
-the flight again from tick 0. The loop's network is ``internal`` (no route off the host's
-compose network); the dashboard alone is also on a second network, for its published port.
+the flight again from tick 0. When the plant ends its run the others leave with exit 0 and
+stay down; if it dies they leave after ``--plant-silence-s`` with exit 1, and are started
+again to wait (60 s each time) for a plant that is not coming (:mod:`corral.plant_presence`).
+The loop's network is ``internal`` (no route off the host's compose network); the
+dashboard alone is also on a second network, for its published port.
 
 There is no supervisor: the swarm flies the scenario's graph and offsets (configuration
 version 0), and edits from the dashboard are not answered. Paths in the file are relative
