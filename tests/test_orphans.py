@@ -46,7 +46,7 @@ from net.process_faults import request_fault
 from net.secure import ACL_FILE, USERS_FILE, credential_path
 from net.session import client_config, free_port
 
-from conftest import PAPER, ROOT
+from conftest import PAPER, ROOT, process_fixture
 from procs import TIMEOUT_S, pid_alive, wait_for
 
 GONE_S = 3.0  # the requirement: every child gone this long after its supervisor's SIGKILL
@@ -368,6 +368,7 @@ class ByHand:
 
 
 @pytest.fixture
+@process_fixture
 def by_hand(tmp_path):
     started: list[ByHand] = []
 
@@ -396,7 +397,6 @@ def _left(procs: dict[str, subprocess.Popen], t0: float, timeout_s: float, what:
     return at
 
 
-@pytest.mark.process
 def test_processes_by_hand_leave_within_3_s_of_the_plants_end(by_hand):
     swarm = by_hand("byhand-end", silence_s=10.0, tools=True)
     watch = Listener(swarm.endpoint, swarm.swarm)
@@ -422,7 +422,6 @@ def test_processes_by_hand_leave_within_3_s_of_the_plants_end(by_hand):
     assert "plant/end" not in counts["rejected"]  # the real end is no rejection
 
 
-@pytest.mark.process
 def test_an_agent_by_hand_leaves_once_the_plant_has_been_silent_for_its_time(by_hand):
     silence_s = 2.0
     swarm = by_hand("byhand-silent", silence_s=silence_s)
@@ -445,7 +444,6 @@ def test_an_agent_by_hand_leaves_once_the_plant_has_been_silent_for_its_time(by_
         assert "no plant for 2." in swarm.log(name) and "leaving" in swarm.log(name), name
 
 
-@pytest.mark.process
 def test_a_foreign_or_malformed_end_does_not_stop_an_agent_and_the_real_one_does(by_hand):
     swarm = by_hand("byhand-foreign", silence_s=10.0)
     watch = Listener(swarm.endpoint, swarm.swarm)
@@ -485,7 +483,6 @@ def test_a_foreign_or_malformed_end_does_not_stop_an_agent_and_the_real_one_does
         assert proc.returncode == 0 and "the plant ended its run (stopped)" in swarm.log(name), (name, swarm.log(name))
 
 
-@pytest.mark.process
 def test_in_secure_mode_only_the_plant_ends_the_run_for_processes_by_hand(tmp_path, by_hand):
     creds = tmp_path / "creds"
     out = subprocess.run(
