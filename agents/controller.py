@@ -453,7 +453,7 @@ class Controller:
                 tz = bound if tz > 0.0 else -bound
                 if not shaped:
                     self.governor_ticks += 1
-        return TorqueCommand(obs.tick, thrust, (tx, ty, tz))
+        return TorqueCommand(obs.tick, thrust, (tx, ty, tz), roll_d, pitch_d, heading)  # (and its set-point (8))
 
 
 def from_scenario(scenario: Scenario, index: int, *, rigid_body: bool = True) -> Controller:

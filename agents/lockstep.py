@@ -41,7 +41,11 @@ taken; a rejected one changes nothing and is counted in ``rejected`` (key -> rea
 count). States: valid values, ticks in order, a re-sent tick equal to the first, at most
 ``STATE_AHEAD_TICKS`` ahead of the newest unless the next tick confirms the jump. Shares:
 valid and plausible values, ticks in order per neighbour and within
-``SHARE_AHEAD_TICKS`` ahead and ``SHARE_BEHIND_S`` behind the own newest state.
+``SHARE_AHEAD_TICKS`` (realtime: ``SHARE_AHEAD_S``) ahead and ``SHARE_BEHIND_S`` behind the
+own newest state.
+
+Realtime: the command answering a state is computed for that state predicted over the
+plant's measured command delay (:mod:`agents.predictor`); lockstep has none to predict over.
 Configurations: newer versions only, well formed.
 """
 
@@ -51,6 +55,7 @@ from collections.abc import Callable
 from typing import Optional
 
 from agents.controller import Controller
+from agents.predictor import Predictor
 from corral import keys
 from corral.config import neighbours_of
 from corral.edge_line import EdgeLine
@@ -58,6 +63,7 @@ from corral.messages import Command, Config, Share, State
 from corral.swarm import SwarmView
 from corral.validate import (
     CONFLICT,
+    SHARE_AHEAD_S,
     SHARE_AHEAD_TICKS,
     SHARE_BEHIND_S,
     Limits,
@@ -99,6 +105,16 @@ class AgentProtocol:
         self.last_share: dict[int, Share] = {}  # j -> the newest share taken
         self.share_behind_ticks = max(KEEP_TICKS, round(SHARE_BEHIND_S / controller.control_period_s))
         self.lockstep = lockstep
+        # realtime: shares may run ahead of the own state by SHARE_AHEAD_S (lockstep: 2 ticks)
+        self.share_ahead_ticks = (
+            SHARE_AHEAD_TICKS
+            if lockstep
+            else max(SHARE_AHEAD_TICKS, round(SHARE_AHEAD_S / controller.control_period_s))
+        )
+        # realtime: the command is for the state predicted over the plant's measured delay
+        self.predictor = (
+            None if lockstep else Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s)
+        )
         self.send_share, self.send_command = send_share, send_command
         self.version = min(view.configs)
         self.shares: dict[int, dict[int, Share]] = {}  # j -> tick -> share (lockstep)
@@ -158,7 +174,7 @@ class AgentProtocol:
                 if gate is None:
                     gate = self.share_gates[j] = TickGate()
                 own = -1 if self.newest_state is None else self.newest_state.tick
-                reason = gate.admit(tick, own - self.share_behind_ticks, own + SHARE_AHEAD_TICKS)
+                reason = gate.admit(tick, own - self.share_behind_ticks, own + self.share_ahead_ticks)
         if reason is not None:
             self.rejected.add(keys.uav(j, "share"), reason)
             return
@@ -382,7 +398,12 @@ class AgentProtocol:
         state = self.current
         self.current = None
         self.missing = set()
-        command = self.controller.command(state, shares)
+        predictor = self.predictor
+        if predictor is None:
+            command = self.controller.command(state, shares)
+        else:  # realtime: for the state when the command will act (agents.predictor)
+            command = self.controller.command(predictor.ahead(state), shares)
+            predictor.command_sent(command)
         self.used = (state.tick, shares)
         self.answered[state.tick] = (self.answered[state.tick][0], command)
         self.send_command(command)

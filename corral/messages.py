@@ -39,6 +39,10 @@ class State(msgspec.Struct, frozen=True, array_like=True):
     quat_wxyz: Quat  # attitude, body to world, scalar first
     rate_body_rad_s: Vec3  # angular velocity in the body frame, rad/s
     config_version: int = 0  # the configuration version the plant adopted at this tick
+    # realtime: this UAV's control round trip as the plant measures it on its own clock (a
+    # state's publication to the arrival of the command answering it, smoothed), s; 0 in
+    # lockstep. The agent predicts its state over it (agents.predictor).
+    command_delay_s: float = 0.0
 
 
 class Share(msgspec.Struct, frozen=True, array_like=True):
@@ -58,6 +62,12 @@ class TorqueCommand(msgspec.Struct, frozen=True, array_like=True, tag="torque"):
     tick: int  # tick of the state this command answers
     thrust_n: float  # collective thrust along body z, N
     torque_body_n_m: Vec3  # moment about body x, y, z, N*m
+    # the attitude set-point (8) the torque drives towards, rad: what the vehicle's onboard
+    # attitude controller holds when the torque arrives too late to fly (plant.clock's
+    # watchdog); None from a sender that does not give it
+    roll_d_rad: Optional[float] = None
+    pitch_d_rad: Optional[float] = None
+    yaw_d_rad: Optional[float] = None
 
 
 class AttitudeCommand(msgspec.Struct, frozen=True, array_like=True, tag="attitude"):
@@ -91,6 +101,9 @@ class Status(msgspec.Struct, frozen=True):
     # minus the share's), s; 0 in lockstep without faults (realtime: the newest share may be
     # a tick or two old); absent for a neighbour not heard from yet
     share_age_s: dict[int, float] = msgspec.field(default_factory=dict)
+    # the plant, realtime: per UAV id, the step of the watchdog's ladder it is flown on now
+    # (plant.clock.STEPS: "waiting", "fly", "onboard", "hold-setpoint", "hold-position", "land")
+    watchdog: dict[int, str] = msgspec.field(default_factory=dict)
 
 
 class StateSnapshot(msgspec.Struct, frozen=True):

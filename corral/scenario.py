@@ -126,6 +126,33 @@ class Control(_Strict):
     envelope_fraction: float = 0.5
 
 
+class Failsafe(_Strict):
+    """The vehicle's watchdog in realtime (plant/clock.py, docs/design.md#the-watchdog): what
+    the plant flies a UAV on as its commands fall silent or arrive late, one step down a
+    ladder at a time, back up as soon as fresh commands come. Silence is the time since the
+    newest valid command *arrived*, on the plant's clock; a command's age is how old the state
+    it answers is. Lockstep waits for every command and uses none of this."""
+
+    # fly the newest command while one arrived within this, s (10 control periods at 100 Hz:
+    # a Crazyflie's radio link delivers set-points every 10 ms)
+    fresh_s: float = 0.1
+    # silent longer: hold the newest command's thrust and attitude set-point on the onboard
+    # attitude controller; longer than this: hold position (a Crazyflie's commander levels
+    # after 0.5 s without set-points; PX4 offboard wants them at 2 Hz or more), s
+    hold_position_s: float = 0.5
+    # silent longer: descend at land_speed_m_s to the box's floor and stay there; 0: never
+    # (a position hold until commands come again, what the process faults' rejoin needs), s
+    land_s: float = 0.0
+    land_speed_m_s: float = 0.3
+    # torque mode: a torque answering a state older than this is not flown (the attitude loop
+    # (10) cannot close over a link); the onboard attitude controller holds the thrust and
+    # attitude set-point the same command carries instead, s (2 control periods at 100 Hz)
+    torque_age_s: float = 0.02
+    # a command answering a state older than this is never flown, however fresh its arrival:
+    # hold position (the agents predict over the round trip, docs/theory.md#delay), s
+    max_age_s: float = 0.5
+
+
 class Vehicle(_Strict):
     """The quadrotor: a preset plus optional overrides (see plant/README.md)."""
 
@@ -172,6 +199,7 @@ class Scenario(_Strict):
     gains: Gains = Gains()
     control: Control = Control()
     vehicle: Vehicle = Vehicle()
+    failsafe: Failsafe = Failsafe()
     edge: list[Edge] = []
     fault: list[EdgeFault] = []  # edge faults (corral.faults), as [[fault]] tables
     fault_seed: int = 0  # keys the faults' random draws: same seed, same run
@@ -319,6 +347,15 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
         )
     if not 0.0 < s.control.max_tilt_deg < 90.0:
         raise ScenarioError(source, "$.control.max_tilt_deg", f"must be in (0, 90), got {s.control.max_tilt_deg}")
+    f = s.failsafe
+    for name in ("fresh_s", "hold_position_s", "land_speed_m_s", "torque_age_s", "max_age_s"):
+        _positive(getattr(f, name), f"$.failsafe.{name}", source)
+    if not f.fresh_s <= f.hold_position_s:
+        raise ScenarioError(
+            source, "$.failsafe.hold_position_s", f"must be >= fresh_s ({f.fresh_s}), got {f.hold_position_s}"
+        )
+    if f.land_s != 0.0 and not f.land_s >= f.hold_position_s:
+        raise ScenarioError(source, "$.failsafe.land_s", f"must be 0 (never) or >= hold_position_s, got {f.land_s}")
     v = s.vehicle
     for name in ("mass_kg", "arm_m", "max_thrust_per_motor_n", "yaw_torque_per_thrust_m"):
         if getattr(v, name) is not None:

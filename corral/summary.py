@@ -36,6 +36,11 @@ class UavResult(msgspec.Struct):
     # plant, us) and the ticks the plant flew it on the failsafe (its command stale or none)
     control_latency_us: Maybe[Latency] = UNSET
     failsafe_ticks: Maybe[int] = UNSET
+    # up, realtime: the ticks flown on each step of the vehicle's watchdog (corral.watchdog:
+    # fly, onboard, hold-setpoint, hold-position, land, waiting; steps never taken left out),
+    # and the age of the state its commands answered when flown, smoothed, at the end, s
+    watchdog_ticks: Maybe[dict[str, int]] = UNSET
+    command_delay_s: Maybe[float] = UNSET
 
 
 class Latency(msgspec.Struct):

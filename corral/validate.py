@@ -50,6 +50,7 @@ from corral.offsets import CircleOffset, ConstantOffset
 from corral.scenario import Scenario
 from corral.transform import CLAMP_FRACTION
 from corral.vehicle import GRAVITY_M_S2, vehicle_params
+from corral.watchdog import STEPS
 
 MALFORMED = "malformed"  # does not decode (corral.codec)
 NON_FINITE = "non-finite"
@@ -77,7 +78,12 @@ REASONS = (
 )
 END_REASONS = ("duration", "stopped")  # PlantEnd.reason
 
-SHARE_AHEAD_TICKS = 2  # a neighbour's share may be this many ticks ahead of the own state
+SHARE_AHEAD_TICKS = 2  # lockstep: a neighbour's share may be this many ticks ahead of the own state
+# realtime: ... this much (the plant does not wait: under load an agent may take its own state
+# a few ticks after a neighbour has shared it; 2 ticks refused legitimate shares there)
+SHARE_AHEAD_S = 0.5
+COMMAND_BEHIND_S = 10.0  # realtime: a command may answer a state this old (the watchdog decides what flies)
+COMMAND_DELAY_MAX_S = 60.0  # a state's command_delay_s
 SHARE_BEHIND_S = 2.0  # ... and this much older (realtime uses the newest share it has)
 UNBOUNDED_REACH_M = 1000.0  # on an axis without walls: farther from 0 is not plausible
 TORQUE_MARGIN = 1000.0  # a command's torque may exceed what the motors give by this factor
@@ -171,7 +177,19 @@ def check_command(command: Command, limits: Limits) -> Optional[str]:
         tx, ty, tz = torque = command.torque_body_n_m
         mx, my, mz = limits.torque_max_n_m
         if thrust_ok and -mx <= tx <= mx and -my <= ty <= my and -mz <= tz <= mz:
-            return None
+            roll, pitch, yaw = command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad
+            if roll is None and pitch is None and yaw is None:
+                return None  # (a sender that gives no set-point: the watchdog holds position instead)
+            if (
+                roll is not None
+                and pitch is not None
+                and yaw is not None
+                and -HALF_PI <= roll <= HALF_PI
+                and -HALF_PI <= pitch <= HALF_PI
+                and -1e6 <= yaw <= 1e6
+            ):
+                return None
+            return _why(*(x if x is not None else math.nan for x in (roll, pitch, yaw)))
         return _why(thrust, *torque)
     if type(command) is AttitudeCommand:
         if limits.mode != "attitude":
@@ -210,10 +228,11 @@ def check_state(state: State, limits: Limits) -> Optional[str]:
         and abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) <= 1e-6
         and state.tick >= 0
         and state.config_version >= 0
+        and 0.0 <= state.command_delay_s <= COMMAND_DELAY_MAX_S
         and _on_time(state.tick, state.t_s, limits.period_s)
     ):
         return None
-    return _why(state.t_s, *pos, *vel, *quat, *rate)
+    return _why(state.t_s, state.command_delay_s, *pos, *vel, *quat, *rate)
 
 
 def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> Optional[str]:
@@ -262,6 +281,8 @@ def check_status(status: Status) -> Optional[str]:
     if min(status.sent, status.received, status.malformed, status.saturated_ticks, status.config_version) < 0:
         return IMPLAUSIBLE
     if status.role not in ("plant", "agent", "supervisor", "recorder", "dashboard"):
+        return IMPLAUSIBLE
+    if any(step not in STEPS for step in status.watchdog.values()):
         return IMPLAUSIBLE
     return None
 

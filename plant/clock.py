@@ -9,8 +9,13 @@ holds one command per UAV over the control period:
   waits until :meth:`PlantClock.complete` (re-sending the states while some are missing)
   and, after giving up, flies a UAV without one on :func:`failsafe` (:meth:`PlantClock.fly`:
   it holds the point where the UAV's commands stopped);
-- realtime: each UAV's newest command (zero-order hold), unless it answers a state more
-  than ``stale_ticks`` old: then :func:`failsafe` (:meth:`PlantClock.held`).
+- realtime: each UAV's newest command (zero-order hold), as the vehicle's watchdog allows
+  (:meth:`PlantClock.held`, the ladder of :mod:`corral.watchdog`): fresh, it flies (a torque
+  answering a state older than ``torque_age_s`` is flown as the attitude set-point it carries,
+  by the onboard attitude controller); silent, the newest set-point is held, then the
+  position (:func:`failsafe`), then, if the scenario asks, the UAV lands. Each UAV's ticks
+  per step are counted (``step_ticks``), and the age of the state its commands answer when
+  first flown, smoothed, is stamped on its states (``delay_s``): the agent predicts over it.
 
 It also measures the control latency: from publishing a tick's states to the first
 command answering that tick, on the caller's clock (nanoseconds passed in). The same
@@ -34,16 +39,21 @@ from collections.abc import Sequence
 from typing import Optional
 
 from corral import keys
-from corral.messages import AttitudeCommand, Command, Config, State
+from corral.messages import AttitudeCommand, Command, Config, State, TorqueCommand
 from corral.rotation import euler_from_quat, thrust_and_tilt
+from corral.scenario import Failsafe
 from corral.swarm import SwarmView
 from corral.transform import Bounds
 from corral.validate import CONFLICT, Limits, Rejections, TickGate, check_command, check_config
 from corral.vehicle import GRAVITY_M_S2
+from corral.watchdog import FLOWN, HOLD_SETPOINT, LAND, ONBOARD, STEPS, WAITING, step_of
 
 Vec3 = tuple[float, float, float]
 
 KEEP_PUBLISHED = 1000  # ticks whose publication time is kept for the latency
+DELAY_SMOOTHING = 0.2  # weight of the newest sample in a UAV's smoothed command delay
+DEFAULT_FAILSAFE = Failsafe()
+LAND_GROUND_M = 0.05  # where a landing ends in a box without a floor: the ground (z = 0) plus the body
 
 
 HOLD_KP_PER_S2 = 4.0  # the failsafe's position hold: (2 rad/s)^2 ...
@@ -97,8 +107,16 @@ class PlantClock:
         lockstep: bool,
         stale_ticks: int,
         bounds: Sequence[Bounds] = (None, None, None),
+        failsafe: Failsafe = DEFAULT_FAILSAFE,
+        period_s: float = 0.01,
     ) -> None:
         self.ids = list(ids)
+        self.failsafe, self.period_s = failsafe, period_s
+        self.arrived_ns: dict[int, int] = {}  # id -> when its newest command arrived
+        self.step = dict.fromkeys(self.ids, WAITING)  # id -> its step on the watchdog's ladder now
+        self.step_ticks = {uid: dict.fromkeys(STEPS, 0) for uid in self.ids}  # realtime ticks per step
+        self.delay_s = dict.fromkeys(self.ids, 0.0)  # id -> smoothed age of its commands when first flown
+        self.flown_tick = dict.fromkeys(self.ids, -1)  # id -> the tick of the newest command flown
         self.bounds = tuple(bounds)  # the box per axis: the failsafe holds inside it
         self.holds: dict[int, Vec3] = {}  # UAVs on the failsafe -> the point it holds
         self.limits = limits
@@ -165,6 +183,7 @@ class PlantClock:
             return False
         if latest is None or tick > latest.tick:  # the first answer to its tick
             self.latest[uid] = command
+            self.arrived_ns[uid] = now_ns
             sent = self.published_ns.get(tick)
             if sent is not None:
                 self.latency_us.append((now_ns - sent) / 1e3)
@@ -209,7 +228,8 @@ class PlantClock:
     ) -> list[Command]:
         """What each UAV flies this tick: its command, or, where there is none, the
         :func:`failsafe` holding the point where its commands stopped (:func:`hold_point`),
-        until they come again."""
+        until they come again; a UAV on the watchdog's ``land`` step has that point lowered at
+        ``land_speed_m_s``, to the box's floor."""
         out: list[Command] = []
         for uid, state, command in zip(self.ids, states, commands):
             if command is not None:
@@ -220,19 +240,56 @@ class PlantClock:
             hold = self.holds.get(uid)
             if hold is None:
                 hold = self.holds[uid] = hold_point(state.pos_world_m, self.bounds)
+            if self.step[uid] == LAND:
+                floor = hold_point((hold[0], hold[1], -math.inf), self.bounds)[2]
+                if not math.isfinite(floor):  # no floor in the box: the ground's
+                    floor = LAND_GROUND_M
+                hold = self.holds[uid] = (
+                    hold[0],
+                    hold[1],
+                    max(floor, hold[2] - self.failsafe.land_speed_m_s * self.period_s),
+                )
             out.append(failsafe(state, hover_thrust_n, hold))
         return out
 
-    def held(self, states: Sequence[State]) -> list[Optional[Command]]:
-        """Realtime: each UAV's newest command, None where there is none or it answers a
-        state more than ``stale_ticks`` older than ``states`` (fly the failsafe)."""
+    def held(self, states: Sequence[State], now_ns: int) -> list[Optional[Command]]:
+        """Realtime: what the watchdog (:func:`corral.watchdog.step_of`) lets each UAV fly at
+        ``now_ns``: its newest command, the attitude set-point it carries (``onboard``,
+        ``hold-setpoint``), or None (a position hold or landing, :meth:`fly`)."""
         out: list[Optional[Command]] = []
+        fs, period = self.failsafe, self.period_s
         for uid, state in zip(self.ids, states):
             command = self.latest.get(uid)
-            stale = command is None or state.tick - command.tick > self.stale_ticks
-            out.append(None if stale else command)
-            if stale:
+            if command is None:
+                step, age_s = WAITING, 0.0
+            else:
+                age_s = (state.tick - command.tick) * period
+                torque = type(command) is TorqueCommand
+                setpoint = not torque or command.roll_d_rad is not None
+                silence_s = (now_ns - self.arrived_ns[uid]) / 1e9
+                step = step_of(fs, silence_s=silence_s, age_s=age_s, torque=torque, has_setpoint=setpoint)
+            self.step[uid] = step
+            self.step_ticks[uid][step] += 1
+            if step in FLOWN and command.tick != self.flown_tick[uid]:  # a new command: its age, smoothed
+                self.flown_tick[uid] = command.tick
+                old = self.delay_s[uid]
+                self.delay_s[uid] = age_s if old == 0.0 else old + DELAY_SMOOTHING * (age_s - old)
+            if step not in FLOWN:
                 self.failsafe_ticks_by_uav[uid] += 1
-        if None in out:
+            if step in (ONBOARD, HOLD_SETPOINT):
+                out.append(setpoint_of(command))
+            elif step in FLOWN:
+                out.append(command)
+            else:
+                out.append(None)
+        if any(step not in FLOWN for step in self.step.values()):
             self.failsafe_ticks += 1
         return out
+
+
+def setpoint_of(command: Command) -> AttitudeCommand:
+    """The thrust and attitude set-point a command carries (an attitude command is one)."""
+    if type(command) is AttitudeCommand:
+        return command
+    assert command.roll_d_rad is not None and command.pitch_d_rad is not None and command.yaw_d_rad is not None
+    return AttitudeCommand(command.tick, command.thrust_n, command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad)

@@ -17,9 +17,10 @@ lockstep: publish every state of tick k, wait for every command answering tick k
   start-up cannot stall the run), then step. After ``GIVE_UP_S`` a UAV without a command
   gets the failsafe and the tick is counted as late. Reproduces ``corral sim`` exactly.
 realtime: paced on the wall clock; each tick applies the latest command of each UAV
-  (zero-order hold); a UAV whose newest command answers a state older than
-  ``STALE_S`` holds its position (the failsafe, :func:`plant.clock.failsafe`) until commands
-  come again.
+  (zero-order hold) as the vehicle's watchdog allows (:mod:`corral.watchdog`: the time since
+  the newest command *arrived*, on this process's clock, and the age of the state it answers,
+  step a UAV down to its set-point, a position hold, a landing, and back up). Each state
+  carries its UAV's smoothed command delay (``command_delay_s``), which the agent predicts over.
 
 The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
 part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
@@ -46,7 +47,7 @@ from corral.rotation import euler_from_quat
 from corral.scenario import load
 from corral.summary import Latency, Outcome, PlantPart, UavResult
 from corral.swarm import SwarmView
-from corral.validate import combined, limits_of
+from corral.validate import COMMAND_BEHIND_S, combined, limits_of
 from net.receive import Counts, subscribe
 from plant.clock import PlantClock
 from plant.mujoco_plant import MujocoPlant
@@ -76,7 +77,8 @@ class PlantNode:
         self.lockstep = clock == "lockstep"
         self.plant = MujocoPlant(self.scenario)
         self.view = SwarmView(self.ids, initial_config(self.scenario))
-        stale_ticks = max(1, round(STALE_S / self.scenario.control_period_s))
+        period_s = self.scenario.control_period_s
+        stale_ticks = max(1, round((STALE_S if self.lockstep else COMMAND_BEHIND_S) / period_s))
         self.protocol = PlantClock(
             self.ids,
             self.view,
@@ -84,6 +86,8 @@ class PlantNode:
             lockstep=self.lockstep,
             stale_ticks=stale_ticks,
             bounds=self.scenario.box.bounds,
+            failsafe=self.scenario.failsafe,
+            period_s=period_s,
         )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
@@ -161,7 +165,15 @@ class PlantNode:
         for tick in range(n_ticks + 1):
             with self.cond:
                 version = self.protocol.adopt_newest(self.plant.t_s)
-            states = [msgspec.structs.replace(x, config_version=version) for x in self.plant.states()]
+            if self.lockstep:
+                states = [msgspec.structs.replace(x, config_version=version) for x in self.plant.states()]
+            else:  # each UAV's command delay, for its agent to predict over
+                with self.cond:
+                    delays = [self.protocol.delay_s[uid] for uid in self.ids]
+                states = [
+                    msgspec.structs.replace(x, config_version=version, command_delay_s=d)
+                    for x, d in zip(self.plant.states(), delays)
+                ]
             self.newest_states = states
             if tick == n_ticks or self.stop.is_set():
                 self._observe(metrics, states)
@@ -178,6 +190,7 @@ class PlantNode:
                     states[0].t_s,
                     version,
                     rejected=self.rejected(),
+                    watchdog={} if self.lockstep else self.watchdog(),
                 )
                 status_pub.put(encode(status))
             while self.lockstep and not self.running.is_set() and not self.stop.is_set():
@@ -189,7 +202,7 @@ class PlantNode:
                 self.plant.step()
             else:
                 with self.cond:
-                    commands = self.protocol.held(states)
+                    commands = self.protocol.held(states, time.monotonic_ns())
                 self._apply(states, commands)
                 self.plant.step()
                 delay = t0 + (tick + 1) * period_ns - time.monotonic_ns()
@@ -199,6 +212,11 @@ class PlantNode:
         end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
         alive.undeclare()
         return metrics
+
+    def watchdog(self) -> dict[int, str]:
+        """Each UAV's step on the watchdog's ladder now (realtime)."""
+        with self.cond:
+            return dict(self.protocol.step)
 
     def rejected(self) -> dict[str, dict[str, int]]:
         """Every message the plant dropped: undecodable (``counts``) or not valid (the clock)."""
@@ -268,6 +286,8 @@ class PlantNode:
                     uav[str(uid)],
                     control_latency_us=Latency(percentile(mine, 0.5), percentile(mine, 0.99), len(mine)),
                     failsafe_ticks=protocol.failsafe_ticks_by_uav[uid],
+                    watchdog_ticks={k: n for k, n in protocol.step_ticks[uid].items() if n},
+                    command_delay_s=protocol.delay_s[uid],
                 )
         return PlantPart(
             sim_s,

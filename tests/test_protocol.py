@@ -12,9 +12,9 @@ import pytest
 from agents.controller import from_scenario
 from agents.lockstep import KEEP_TICKS, AgentProtocol
 from corral.config import initial_config
-from corral.messages import Config, EdgeWeight, OffsetTransition, State, TorqueCommand
+from corral.messages import AttitudeCommand, Config, EdgeWeight, OffsetTransition, State, TorqueCommand
 from corral.offsets import ConstantOffset, offset_at
-from corral.scenario import load
+from corral.scenario import Failsafe, load
 from corral.swarm import SwarmView
 from corral.validate import limits_of
 from plant.clock import PlantClock, failsafe, hold_point
@@ -170,14 +170,89 @@ def test_lockstep_clock_gives_none_for_a_missing_command_counts_the_late_tick_an
     assert all(not by_tick for by_tick in c.commands.values()) and not c.answered
 
 
-def test_realtime_clock_holds_the_newest_command_until_it_is_stale():
-    c = clock(lockstep=False, stale_ticks=10)
-    c.published(5, 0)
-    c.on_command(1, cmd(5), 0)
-    c.on_command(1, cmd(3), 0)  # older: does not replace the newest
-    held = c.held(states(15))
-    assert held[0] == cmd(5) and held[1:] == [None, None, None] and c.failsafe_ticks == 1
-    assert c.held(states(16))[0] is None  # 11 ticks old
+MS = 1_000_000  # ns
+
+
+def aimed(tick: int) -> TorqueCommand:
+    """A torque command carrying its attitude set-point, as the controller sends them."""
+    return TorqueCommand(tick, 0.3, (0.0, 0.0, 0.0), 0.1, -0.05, 0.2)
+
+
+def realtime_clock(failsafe: Failsafe | None = None) -> PlantClock:
+    return PlantClock(
+        IDS,
+        SwarmView(IDS, initial_config(PAPER)),
+        limits=limits_of(PAPER),
+        lockstep=False,
+        stale_ticks=1000,
+        bounds=PAPER.box.bounds,
+        failsafe=failsafe or PAPER.failsafe,
+        period_s=PAPER.control_period_s,
+    )
+
+
+def test_the_watchdog_counts_silence_from_arrival_not_the_age_of_the_answered_state():
+    """A command answering a state 80 ms old that arrived just now is flown (onboard: a late
+    torque is flown as its set-point); the same command silent for 0.2 s holds its set-point,
+    for 0.6 s the position; a fresh command answers again at once."""
+    c = realtime_clock()
+    c.published(20, 0)
+    c.on_command(1, aimed(12), 100 * MS)
+    c.on_command(1, aimed(11), 100 * MS)  # older: does not replace the newest
+    assert c.step_ticks[2]["waiting"] == 0
+    flown = c.held(states(20), 101 * MS)
+    assert flown[0] == AttitudeCommand(12, 0.3, 0.1, -0.05, 0.2) and flown[1:] == [None, None, None]
+    assert c.step == {1: "onboard", 2: "waiting", 3: "waiting", 4: "waiting"}
+    c.on_command(1, aimed(20), 102 * MS)
+    assert c.held(states(21), 103 * MS)[0] == aimed(20) and c.step[1] == "fly"  # one tick old: the torque
+    assert c.held(states(30), 302 * MS)[0] == AttitudeCommand(20, 0.3, 0.1, -0.05, 0.2)
+    assert c.step[1] == "hold-setpoint"
+    assert c.held(states(70), 602 * MS + 1)[0] is None and c.step[1] == "hold-position"
+    c.published(70, 0)
+    c.on_command(1, aimed(70), 610 * MS)
+    assert c.held(states(71), 611 * MS)[0] == aimed(70) and c.step[1] == "fly"
+    assert c.step_ticks[1] == {"waiting": 0, "fly": 2, "onboard": 1, "hold-setpoint": 1, "hold-position": 1, "land": 0}
+    assert c.failsafe_ticks_by_uav[1] == 2 and c.failsafe_ticks_by_uav[2] == 5 and c.failsafe_ticks == 5
+
+
+def test_a_command_answering_a_state_older_than_max_age_is_never_flown_and_one_without_a_setpoint_is_not_held():
+    c = realtime_clock()
+    c.published(100, 0)
+    c.on_command(1, aimed(40), 0)  # 0.6 s old on arrival
+    c.on_command(2, cmd(95), 0)  # a torque without its set-point, 50 ms old
+    flown = c.held(states(100), 1 * MS)
+    assert flown[:2] == [None, None] and c.step[1] == "hold-position" and c.step[2] == "hold-position"
+    c.on_command(2, cmd(100), 2 * MS)
+    assert c.held(states(101), 3 * MS)[1] == cmd(100) and c.step[2] == "fly"
+    assert c.held(states(120), 200 * MS)[1] is None and c.step[2] == "hold-position"  # silent, nothing to hold
+
+
+def test_after_long_silence_a_uav_lands_to_the_floor_if_the_scenario_asks():
+    c = realtime_clock(Failsafe(land_s=1.0, land_speed_m_s=0.5))
+    c.published(0, 0)
+    c.on_command(1, aimed(0), 0)
+    hover = 0.027 * 9.81
+    z0 = states(0)[0].pos_world_m[2]
+    c.fly(states(1), c.held(states(1), 900 * MS), hover)  # holding position
+    assert c.step[1] == "hold-position" and c.holds[1][2] == pytest.approx(max(z0, 0.2))
+    for k in range(2, 400):
+        c.fly(states(k), c.held(states(k), 1000 * MS + k * 10 * MS), hover)
+    floor = PAPER.box.bounds[2][0] + 0.05 * (PAPER.box.bounds[2][1] - PAPER.box.bounds[2][0])
+    assert c.step[1] == "land" and c.holds[1][2] == pytest.approx(floor)  # lowered to the floor, not below
+    assert c.step_ticks[1]["land"] == 398
+
+
+def test_the_delay_stamped_for_the_agent_is_the_smoothed_age_of_new_commands_when_flown():
+    c = realtime_clock()
+    c.published(50, 0)
+    c.on_command(1, aimed(40), 0)
+    c.held(states(50), 1 * MS)  # 0.1 s old: the first sample taken as it is
+    assert c.delay_s[1] == pytest.approx(0.1)
+    c.held(states(51), 2 * MS)  # the same command again: no new sample
+    assert c.delay_s[1] == pytest.approx(0.1)
+    c.on_command(1, aimed(50), 3 * MS)
+    c.held(states(52), 4 * MS)  # 20 ms old
+    assert c.delay_s[1] == pytest.approx(0.1 + 0.2 * (0.02 - 0.1)) and c.delay_s[2] == 0.0
 
 
 def test_latency_is_from_publication_to_the_first_answer_of_the_tick():
