@@ -388,7 +388,14 @@ class Telemetry:
                 "pitch_d_rad": command.pitch_d_rad,
                 "yaw_d_rad": command.yaw_d_rad,
             }
-        return out | {"torque_body_n_m": xyz(command.torque_body_n_m)}
+        out["torque_body_n_m"] = xyz(command.torque_body_n_m)
+        if command.roll_d_rad is not None:  # the set-point it carries (the watchdog's onboard step flies it)
+            out |= {
+                "roll_d_rad": command.roll_d_rad,
+                "pitch_d_rad": command.pitch_d_rad,
+                "yaw_d_rad": command.yaw_d_rad,
+            }
+        return out
 
     def status(self, status: Status) -> Optional[tuple[int, dict[str, Any]]]:
         """(UAV id, the ``/uav/<i>/status`` value) of a valid agent's status, else None."""

@@ -17,6 +17,7 @@ from typing import Literal, Optional
 from corral.config import offset_for_time
 from corral.messages import Config, EdgeWeight
 from corral.offsets import CircleOffset, ConstantOffset, Offset, offset_at, settled
+from corral.watchdog import FLOWN
 from dashboard.scene import EdgeState
 from dashboard.state import ProcessRow, Snapshot
 
@@ -80,11 +81,20 @@ def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int =
 
 
 def uav_markdown(snap: Snapshot, ids: Sequence[int]) -> str:
-    """Per UAV: alive, position and beta (m)."""
-    out = ["| UAV | agent | p (m) | β (m) |", "|---|---|---|---|"]
+    """Per UAV: alive, position and beta (m), and in realtime the step of the vehicle's
+    watchdog it is flown on (corral.watchdog; anything but fly or onboard in bold)."""
+    watchdog = snap.watchdog
+    out = [
+        "| UAV | agent | p (m) | β (m) |" + (" watchdog |" if watchdog else ""),
+        "|---|---|---|---|" + ("---|" if watchdog else ""),
+    ]
     for i in ids:
         alive = "up" if f"agent/{i}" in snap.alive else "**down**"
-        out.append(f"| UAV {i} | {alive} | {_vec(snap.positions_m.get(i))} | {_vec(snap.betas_m.get(i))} |")
+        row = f"| UAV {i} | {alive} | {_vec(snap.positions_m.get(i))} | {_vec(snap.betas_m.get(i))} |"
+        if watchdog:
+            step = watchdog.get(i, "–")
+            row += f" {step if step in FLOWN or step == '–' else f'**{step}**'} |"
+        out.append(row)
     return "\n".join(out)
 
 

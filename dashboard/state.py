@@ -78,6 +78,7 @@ class Snapshot:
     trails: Optional[dict[int, np.ndarray]] = None  # id -> (M, 3), oldest first, m (if asked)
     processes: Optional[tuple[ProcessRow, ...]] = None  # (if asked: with_text)
     history: Optional[np.ndarray] = None  # (M, 3 + 2N): t, spread, margin, beta_x.., beta_y.. (with_text)
+    watchdog: Optional[dict[int, str]] = None  # realtime: UAV id -> its watchdog step (the plant's status)
 
 
 class DashboardModel:
@@ -285,4 +286,5 @@ class DashboardModel:
                 trails={i: t.points() for i, t in self._trails.items()} if with_trails else None,
                 processes=self._processes(wall_s) if with_text else None,
                 history=np.array(self._history, dtype=float) if with_text and self._history else None,
+                watchdog=dict(plant[0].watchdog) if (plant := self._statuses.get(("plant", "0"))) else None,
             )

@@ -187,6 +187,20 @@ def test_model_edges_processes_and_prediction_follow_tokens_and_configs():
     )  # 2 -> 1: its sender is gone
 
 
+def test_the_uav_table_shows_each_uav_s_watchdog_step_from_the_plant_s_status():
+    sc = load(PAPER)
+    model = DashboardModel(sc)
+    assert "watchdog" not in panels.uav_markdown(model.snapshot(1.0), sc.ids)  # lockstep, or no status yet
+    steps = {1: "fly", 2: "onboard", 3: "hold-position", 4: "hold-setpoint"}
+    model.on_status(Status("plant", 0, 10, 20, 0, watchdog=steps), 0.0)
+    table = panels.uav_markdown(model.snapshot(1.0), sc.ids)
+    assert "| watchdog |" in table.splitlines()[0]
+    rows = {line.split("|")[1].strip(): line.split("|")[-2].strip() for line in table.splitlines()[2:]}
+    assert rows == {"UAV 1": "fly", "UAV 2": "onboard", "UAV 3": "**hold-position**", "UAV 4": "**hold-setpoint**"}
+    model.on_status(Status("plant", 0, 11, 21, 0, watchdog={1: "nonsense"}), 0.5)  # not a step: refused
+    assert model.snapshot(1.0).watchdog == steps and model.rejected.by_key
+
+
 def test_model_history_real_time_factor_and_stall():
     sc = load(PAPER)
     model = DashboardModel(sc, sample_dt_s=0.05)

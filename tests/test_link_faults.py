@@ -404,6 +404,27 @@ def test_a_delayed_agent_talks_only_through_its_proxy_and_its_latency_rises(up_f
     assert not any(pid_alive(p) for p in up.pids())
 
 
+@pytest.mark.parametrize("delay_ms", [20, 50])
+def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_and_converges(up_factory, delay_ms):
+    """paper-sim as shipped (torque mode): 20 and 50 ms each way on agent 3 once flipped UAV 3
+    or held it on the failsafe throughout (docs/design.md#link-faults). Now the plant flies
+    its late torques as the attitude set-points they carry (the watchdog's onboard step), the
+    agent commands for its state predicted over the measured delay, and the swarm converges."""
+    up = up_factory("--clock", "realtime", "--duration", "15", "--link-delay-ms", f"agent/3={delay_ms}")
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    assert s["violations"] == 0 and not s["flipped"] and s["final_spread_m"] < 0.05, s["final_spread_m"]
+    steps = s["uav"]["3"]["watchdog_ticks"]
+    assert steps.get("onboard", 0) > 1200 and steps.get("fly", 0) == 0, steps  # every late torque flown onboard
+    assert not {"hold-setpoint", "hold-position", "land"} & set(steps), steps
+    assert s["uav"]["3"]["command_delay_s"] >= 2 * delay_ms / 1e3  # the round trip the agent predicts over
+    for uid in ("1", "2", "4"):
+        others = s["uav"][uid]["watchdog_ticks"]
+        assert others.get("fly", 0) > 1400 and s["uav"][uid]["command_delay_s"] < 0.03, (uid, others)
+    assert s["processes"]["plant"]["rejected"] == {}
+
+
 def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(up_factory):
     up = up_factory("--clock", "realtime", "--duration", "17", "--link-stall", "agent/3=5:2")
     info = _run_json(up)

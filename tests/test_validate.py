@@ -110,6 +110,11 @@ def test_any_speed_up_to_the_limit_passes_at_any_p_bar(pbar_x, fraction):
         (TorqueCommand(5, 0.3, (0.0, 0.0, 1e3)), v.IMPLAUSIBLE),
         (TorqueCommand(-5, 0.3, (0.0, 0.0, 0.0)), v.IMPLAUSIBLE),
         (AttitudeCommand(5, 0.3, 0.0, 0.0, 0.0), v.WRONG_MODE),  # paper-sim flies torque
+        # the attitude set-point a torque carries (the watchdog's onboard step flies it): all or none, in range
+        (TorqueCommand(5, 0.3, (0.0, 0.0, 0.0), 0.1, -0.1, 2.0), None),
+        (TorqueCommand(5, 0.3, (0.0, 0.0, 0.0), 0.1, None, 2.0), v.NON_FINITE),
+        (TorqueCommand(5, 0.3, (0.0, 0.0, 0.0), 2.0, 0.0, 0.0), v.IMPLAUSIBLE),  # past asin's range
+        (TorqueCommand(5, 0.3, (0.0, 0.0, 0.0), 0.0, math.inf, 0.0), v.NON_FINITE),
     ],
 )
 def test_a_bad_command_is_refused_with_its_reason(command, reason):
@@ -124,6 +129,9 @@ def test_a_bad_state_is_refused_with_its_reason():
         ({"quat_wxyz": (2.0, 0.0, 0.0, 0.0)}, v.IMPLAUSIBLE),
         ({"tick": 7}, v.IMPLAUSIBLE),  # t_s is tick 0's
         ({"config_version": -1}, v.IMPLAUSIBLE),
+        ({"command_delay_s": -0.01}, v.IMPLAUSIBLE),  # the plant's measured command delay
+        ({"command_delay_s": 1e3}, v.IMPLAUSIBLE),
+        ({"command_delay_s": math.nan}, v.NON_FINITE),
     ]:
         assert v.check_state(msgspec.structs.replace(state, **change), LIMITS) == reason, change
 
@@ -169,6 +177,8 @@ def test_a_status_must_be_finite_with_counts_not_negative():
     assert v.check_status(Status("agent", 1, 3, 4, 0, math.nan)) == v.NON_FINITE
     assert v.check_status(Status("agent", 1, -3, 4, 0, 1.0)) == v.IMPLAUSIBLE
     assert v.check_status(Status("admin", 1, 3, 4, 0, 1.0)) == v.IMPLAUSIBLE
+    assert v.check_status(Status("plant", 0, 3, 4, 0, 1.0, watchdog={1: "onboard", 2: "land"})) is None
+    assert v.check_status(Status("plant", 0, 3, 4, 0, 1.0, watchdog={1: "take over"})) == v.IMPLAUSIBLE
 
 
 def test_rejections_count_per_key_and_reason_and_add_up():
