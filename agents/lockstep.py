@@ -112,8 +112,9 @@ class AgentProtocol:
             else max(SHARE_AHEAD_TICKS, round(SHARE_AHEAD_S / controller.control_period_s))
         )
         # realtime: the command is for the state predicted over the plant's measured delay
+        predict = not lockstep and controller.control.delay_prediction == "on"
         self.predictor = (
-            None if lockstep else Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s)
+            Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s) if predict else None
         )
         self.send_share, self.send_command = send_share, send_command
         self.version = min(view.configs)

@@ -55,7 +55,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Optional
 
 from commands import args as valid
-from commands import fault_flags
+from commands import fault_flags, link_flags
 from commands.args import BadInput
 from corral.scenario import Scenario, ScenarioError, load, with_faults
 
@@ -93,6 +93,7 @@ def _load(args: argparse.Namespace) -> Scenario:
 
 def _check(args: argparse.Namespace) -> int:
     from commands.check import check, error_report
+    from corral.delay_margin import link_delay_report
 
     try:
         load(args.scenario)
@@ -100,8 +101,11 @@ def _check(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(error_report(str(exc))))
         raise BadInput("SCENARIO", str(exc)) from None
-    report = check(_load(args))
+    scenario = _load(args)
+    report = check(scenario)
     if args.json:
+        if args.link_delay_ms is not None:
+            report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
         print(json.dumps(report))
         return 0
     print(f"scenario {report['scenario']}: {report['n_uav']} UAVs, {report['n_edge']} edges")
@@ -143,6 +147,19 @@ def _check(args: argparse.Namespace) -> int:
             est = ", ".join(f"{x:.4f}" for x in faults["estimate_consensus_beta_m"])
             print(f"    with {faults['tau_s']:g} s on every edge: about [{est}] m")
         print(f"    {faults['note']}")
+    if args.link_delay_ms is not None:
+        margin = report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
+        each = margin["margin_each_way_ms"]
+        loop = min(margin["uav"], key=lambda r: r["link_margin_s"])
+        without, with_it = each["without_prediction"], each["with_prediction"]
+        print(
+            f"  link delay: the position loop (UAV {loop['uav_id']}) crosses over at "
+            f"{loop['crossover_rad_s']:.1f} rad/s with {loop['phase_margin_deg']:.0f} deg of phase margin after its "
+            f"own lags: a margin of {without:.0f} ms each way without prediction, {with_it:.0f} ms with "
+            f"it (the watchdog's max_age_s); prediction {margin['prediction']}"
+        )
+        inside = margin["inside_with_prediction" if margin["prediction"] == "on" else "inside_without_prediction"]
+        print(f"    {args.link_delay_ms:g} ms each way: {'inside' if inside else 'OUTSIDE'} the margin")
     return 0
 
 
@@ -492,6 +509,13 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="analyse a scenario's graph and predict its consensus point")
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument(
+        "--link-delay-ms",
+        type=link_flags.delay_ms,
+        default=None,
+        metavar="MS",
+        help="the position loop's delay margin, and whether MS each way on every link is inside it",
+    )
     fault_flags.add(p)
     p.set_defaults(func=_check)
 
@@ -715,7 +739,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tls", action="store_true", help="with --secure: tls/ links on loopback (a CA and certificate in DIR/certs)"
     )
-    from commands import link_flags
 
     link_flags.add_up_flags(p)
     p.add_argument(

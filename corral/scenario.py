@@ -124,6 +124,10 @@ class Control(_Strict):
     # Fraction of the vehicle's accelerations the governor plans with (the rest is margin
     # for tracking errors and the attitude's lag).
     envelope_fraction: float = 0.5
+    # realtime: "on": each agent commands for its state predicted over the plant's measured
+    # command delay (agents/predictor.py); "off": for the state as measured (to measure what the
+    # prediction buys). Lockstep has no delay to predict over.
+    delay_prediction: Literal["on", "off"] = "on"
 
 
 class Failsafe(_Strict):

@@ -82,6 +82,8 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     # check: a scenario that does not exist or does not load (also with --json)
     (SUB, "check {missing}", "SCENARIO"),
     (IN, "check {bad} --json", "SCENARIO"),
+    (IN, "check {sc} --link-delay-ms -5", "--link-delay-ms"),
+    (IN, "check {sc} --link-delay-ms agent/3=5", "--link-delay-ms"),  # a delay on every link, not a target's
     # plot: a recording that is not MCAP, an output folder that cannot be made
     (IN, "plot {sc}", "RECORDING.mcap"),
     (IN, "plot {tmp}/missing.mcap", "RECORDING.mcap"),
