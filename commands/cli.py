@@ -197,16 +197,23 @@ def faults_sweep_spec(text: str):
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from commands.faults_sweep import levels_of, main
+    from commands import faults_realtime, faults_sweep
 
     scenario = _load(args)
     if not args.sweep and not args.tolerance:
         raise BadInput("--sweep", "give at least one --sweep NAME=V1,V2,... or --tolerance")
+    family = faults_realtime if args.realtime else faults_sweep
+    wrong = [name for name, _ in args.sweep or [] if name not in family.PARAMETERS]
+    if wrong:
+        kind = "link faults (link-*) with --realtime" if args.realtime else "edge faults (edge-*) without --realtime"
+        raise BadInput("--sweep", f"{wrong[0]}: sweeps {kind}")
+    if args.realtime and args.plant != "mujoco":
+        raise BadInput("--plant", "a realtime run flies the MuJoCo plant")
     try:
-        levels_of(args.sweep or [])
+        family.levels_of(args.sweep or [])
     except ValueError as exc:
         raise BadInput("--sweep", str(exc)) from None
-    return main(args, scenario)
+    return family.main(args, scenario)
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -543,14 +550,22 @@ def parser() -> argparse.ArgumentParser:
     fault_flags.add(p)
     p.set_defaults(func=_sim)
 
-    p = sub.add_parser("faults", help="sweep edge-fault levels in lockstep and hold them to the delay theory")
+    p = sub.add_parser(
+        "faults", help="sweep edge-fault levels in lockstep (or link faults in realtime) and hold them to the theory"
+    )
     p.add_argument("scenario", type=Path, metavar="SCENARIO")
     p.add_argument(
         "--sweep",
         action="append",
         type=faults_sweep_spec,
         metavar="NAME=V1,V2,...",
-        help="edge-delay-ms, edge-jitter-ms or edge-loss, on every edge (repeatable: every combination)",
+        help="edge-delay-ms, edge-jitter-ms or edge-loss on every edge; with --realtime link-delay-ms, "
+        "link-jitter-ms or link-loss on every agent's link (repeatable: every combination)",
+    )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="fly each level as a realtime corral up (headless) with link faults, against corral check's margins",
     )
     p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
     p.add_argument("--duration", type=valid.positive_number, default=None, metavar="S", help="simulated s per level")

@@ -47,11 +47,15 @@ PARAMETERS = {  # --sweep name -> (fault type, field, highest value)
 
 
 def sweep_spec(text: str) -> tuple[str, tuple[float, ...]]:
-    """``NAME=V1,V2,...`` with NAME one of :data:`PARAMETERS` (argparse type)."""
+    """``NAME=V1,V2,...`` with NAME one of :data:`PARAMETERS` (lockstep, edge faults) or of
+    :data:`commands.faults_realtime.PARAMETERS` (``--realtime``, link faults) (argparse type)."""
+    from commands.faults_realtime import PARAMETERS as LINK
+
+    highs = {**{n: p[2] for n, p in PARAMETERS.items()}, **LINK}
     name, sep, values = text.partition("=")
-    if not sep or name not in PARAMETERS:
-        raise ArgumentTypeError(f"must be NAME=V1,V2,... with NAME one of {', '.join(PARAMETERS)}, got {text!r}")
-    high = PARAMETERS[name][2]
+    if not sep or name not in highs:
+        raise ArgumentTypeError(f"must be NAME=V1,V2,... with NAME one of {', '.join(highs)}, got {text!r}")
+    high = highs[name]
     out = []
     for cell in values.split(","):
         try:

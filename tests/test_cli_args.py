@@ -224,6 +224,10 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "faults {sc} --sweep edge-delay-ms=0,0", "--sweep"),
     (IN, "faults {sc} --sweep edge-delay-ms=1 --sweep edge-delay-ms=2", "--sweep"),
     (IN, "faults {missing} --tolerance", "SCENARIO"),
+    (IN, "faults {sc} --realtime --sweep edge-delay-ms=5", "--sweep"),  # realtime sweeps link faults
+    (IN, "faults {sc} --sweep link-delay-ms=5", "--sweep"),  # lockstep sweeps edge faults
+    (IN, "faults {sc} --realtime --sweep link-loss=0.9", "--sweep"),
+    (IN, "faults {sc} --realtime --plant ideal --sweep link-delay-ms=0", "--plant"),
     (IN, "faults {sc} --tolerance --duration 0", "--duration"),
     (IN, "edit --run-dir {tmp} fault", "fault"),
     (IN, "edit --run-dir {tmp} fault --clear --edge-loss 0.1", "--clear"),

@@ -425,6 +425,29 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
     assert s["processes"]["plant"]["rejected"] == {}
 
 
+@pytest.mark.process
+def test_corral_faults_realtime_sweeps_link_delay_against_the_margins(tmp_path):
+    """Two levels of a realtime link sweep, short: a row each from its own corral up, the
+    watchdog's steps, the margins of corral check beside them, and the figure."""
+    figure = tmp_path / "sweep.png"
+    argv = [sys.executable, "-m", "corral", "faults", str(PAPER), "--realtime", "--sweep", "link-delay-ms=0,50"]
+    done = subprocess.run(
+        [*argv, "--duration", "6", "--json", "--plot", str(figure)], capture_output=True, text=True, timeout=240
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert [r["level"] for r in out["rows"]] == [{"link-delay-ms": 0.0}, {"link-delay-ms": 50.0}]
+    fast, slow = out["rows"]
+    assert all(r["violations"] == 0 and r["flipped"] == [] and r["error"] is None for r in out["rows"])
+    assert fast["watchdog_ticks"].get("fly", 0) > slow["watchdog_ticks"].get("fly", 0)
+    assert slow["watchdog_ticks"]["onboard"] > 2000 and slow["command_delay_s"] >= 0.1  # 4 UAVs, 6 s
+    assert slow["latency_p50_ms"] >= 100.0 > fast["latency_p50_ms"]
+    assert out["margin_each_way_ms"]["without_prediction"] < 100.0 < out["margin_each_way_ms"]["with_prediction"]
+    from PIL import Image
+
+    assert Image.open(figure).size == (1320, 495)
+
+
 def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(up_factory):
     up = up_factory("--clock", "realtime", "--duration", "17", "--link-stall", "agent/3=5:2")
     info = _run_json(up)
