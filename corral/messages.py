@@ -39,9 +39,9 @@ class State(msgspec.Struct, frozen=True, array_like=True):
     quat_wxyz: Quat  # attitude, body to world, scalar first
     rate_body_rad_s: Vec3  # angular velocity in the body frame, rad/s
     config_version: int = 0  # the configuration version the plant adopted at this tick
-    # realtime: this UAV's control round trip as the plant measures it on its own clock (a
-    # state's publication to the arrival of the command answering it, smoothed), s; 0 in
-    # lockstep. The agent predicts its state over it (agents.predictor).
+    # realtime: this UAV's control round trip as the plant measures it on its own clock: the
+    # age of the states its commands answer when first flown (the median of the last 15), s;
+    # 0 in lockstep. The agent predicts its state over it (agents.predictor).
     command_delay_s: float = 0.0
 
 

@@ -38,7 +38,7 @@ class UavResult(msgspec.Struct):
     failsafe_ticks: Maybe[int] = UNSET
     # up, realtime: the ticks flown on each step of the vehicle's watchdog (corral.watchdog:
     # fly, onboard, hold-setpoint, hold-position, land, waiting; steps never taken left out),
-    # and the age of the state its commands answered when flown, smoothed, at the end, s
+    # and the age of the state its commands answered when flown (the median of the last 15) at the end, s
     watchdog_ticks: Maybe[dict[str, int]] = UNSET
     command_delay_s: Maybe[float] = UNSET
 

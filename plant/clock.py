@@ -14,8 +14,8 @@ holds one command per UAV over the control period:
   answering a state older than ``torque_age_s`` is flown as the attitude set-point it carries,
   by the onboard attitude controller); silent, the newest set-point is held, then the
   position (:func:`failsafe`), then, if the scenario asks, the UAV lands. Each UAV's ticks
-  per step are counted (``step_ticks``), and the age of the state its commands answer when
-  first flown, smoothed, is stamped on its states (``delay_s``): the agent predicts over it.
+  per step are counted (``step_ticks``), and the median age of the state its last commands
+  answer when first flown is stamped on its states (``delay_s``): the agent predicts over it.
 
 It also measures the control latency: from publishing a tick's states to the first
 command answering that tick, on the caller's clock (nanoseconds passed in). The same
@@ -34,7 +34,9 @@ versions only, well formed.
 from __future__ import annotations
 
 import math
+import statistics
 from array import array
+from collections import deque
 from collections.abc import Sequence
 from typing import Optional
 
@@ -51,7 +53,7 @@ from corral.watchdog import FLOWN, HOLD_SETPOINT, LAND, ONBOARD, STEPS, WAITING,
 Vec3 = tuple[float, float, float]
 
 KEEP_PUBLISHED = 1000  # ticks whose publication time is kept for the latency
-DELAY_SMOOTHING = 0.2  # weight of the newest sample in a UAV's smoothed command delay
+DELAY_WINDOW = 15  # a UAV's command delay is the median age of its last this many new commands flown
 DEFAULT_FAILSAFE = Failsafe()
 LAND_GROUND_M = 0.05  # where a landing ends in a box without a floor: the ground (z = 0) plus the body
 
@@ -115,7 +117,8 @@ class PlantClock:
         self.arrived_ns: dict[int, int] = {}  # id -> when its newest command arrived
         self.step = dict.fromkeys(self.ids, WAITING)  # id -> its step on the watchdog's ladder now
         self.step_ticks = {uid: dict.fromkeys(STEPS, 0) for uid in self.ids}  # realtime ticks per step
-        self.delay_s = dict.fromkeys(self.ids, 0.0)  # id -> smoothed age of its commands when first flown
+        self.delay_s = dict.fromkeys(self.ids, 0.0)  # id -> median age of its recent commands when first flown
+        self.ages_s: dict[int, deque[float]] = {uid: deque(maxlen=DELAY_WINDOW) for uid in self.ids}
         self.flown_tick = dict.fromkeys(self.ids, -1)  # id -> the tick of the newest command flown
         self.bounds = tuple(bounds)  # the box per axis: the failsafe holds inside it
         self.holds: dict[int, Vec3] = {}  # UAVs on the failsafe -> the point it holds
@@ -270,10 +273,11 @@ class PlantClock:
                 step = step_of(fs, silence_s=silence_s, age_s=age_s, torque=torque, has_setpoint=setpoint)
             self.step[uid] = step
             self.step_ticks[uid][step] += 1
-            if step in FLOWN and command.tick != self.flown_tick[uid]:  # a new command: its age, smoothed
+            if step in FLOWN and command.tick != self.flown_tick[uid]:  # a new command: its age, in the window
                 self.flown_tick[uid] = command.tick
-                old = self.delay_s[uid]
-                self.delay_s[uid] = age_s if old == 0.0 else old + DELAY_SMOOTHING * (age_s - old)
+                ages = self.ages_s[uid]
+                ages.append(age_s)
+                self.delay_s[uid] = statistics.median(ages)  # (a stall's backlog of old answers moves it little)
             if step not in FLOWN:
                 self.failsafe_ticks_by_uav[uid] += 1
             if step in (ONBOARD, HOLD_SETPOINT):

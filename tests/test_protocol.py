@@ -242,17 +242,18 @@ def test_after_long_silence_a_uav_lands_to_the_floor_if_the_scenario_asks():
     assert c.step_ticks[1]["land"] == 398
 
 
-def test_the_delay_stamped_for_the_agent_is_the_smoothed_age_of_new_commands_when_flown():
+def test_the_delay_stamped_for_the_agent_is_the_median_age_of_new_commands_when_flown():
     c = realtime_clock()
-    c.published(50, 0)
+    c.published(60, 0)
     c.on_command(1, aimed(40), 0)
-    c.held(states(50), 1 * MS)  # 0.1 s old: the first sample taken as it is
+    c.held(states(50), 1 * MS)  # 0.1 s old
     assert c.delay_s[1] == pytest.approx(0.1)
     c.held(states(51), 2 * MS)  # the same command again: no new sample
     assert c.delay_s[1] == pytest.approx(0.1)
-    c.on_command(1, aimed(50), 3 * MS)
-    c.held(states(52), 4 * MS)  # 20 ms old
-    assert c.delay_s[1] == pytest.approx(0.1 + 0.2 * (0.02 - 0.1)) and c.delay_s[2] == 0.0
+    for tick in (49, 50):
+        c.on_command(1, aimed(tick), 3 * MS)
+        c.held(states(52), 4 * MS)  # 30 and 20 ms old
+    assert c.delay_s[1] == pytest.approx(0.03) and c.delay_s[2] == 0.0  # the median of 0.1, 0.03, 0.02
 
 
 def test_latency_is_from_publication_to_the_first_answer_of_the_tick():
