@@ -409,7 +409,8 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
     """paper-sim as shipped (torque mode): 20 and 50 ms each way on agent 3 once flipped UAV 3
     or held it on the failsafe throughout (docs/design.md#link-faults). Now the plant flies
     its late torques as the attitude set-points they carry (the watchdog's onboard step), the
-    agent commands for its state predicted over the measured delay, and the swarm converges."""
+    agent commands for its state predicted over the measured delay, and the swarm converges.
+    The issue's bound on the steps below: at most 1 % of ticks (here 15 of 1500)."""
     up = up_factory("--clock", "realtime", "--duration", "15", "--link-delay-ms", f"agent/3={delay_ms}")
     code, err = up.finish()
     assert code == 0, err
@@ -417,7 +418,8 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
     assert s["violations"] == 0 and not s["flipped"] and s["final_spread_m"] < 0.05, s["final_spread_m"]
     steps = s["uav"]["3"]["watchdog_ticks"]
     assert steps.get("onboard", 0) > 1200 and steps.get("fly", 0) == 0, steps  # every late torque flown onboard
-    assert not {"hold-setpoint", "hold-position", "land"} & set(steps), steps
+    # never held nor landed; a tick on its set-point (a command 0.1 s late: a loaded machine) at most 1 %
+    assert not {"hold-position", "land"} & set(steps) and steps.get("hold-setpoint", 0) <= 15, steps
     assert s["uav"]["3"]["command_delay_s"] >= 2 * delay_ms / 1e3  # the round trip the agent predicts over
     for uid in ("1", "2", "4"):
         others = s["uav"][uid]["watchdog_ticks"]

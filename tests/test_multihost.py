@@ -341,9 +341,11 @@ def _compose_commands(swarm: str, runs: Path) -> dict[str, tuple[str, list[str]]
     return out
 
 
-def _fly(procs: Procs, commands: dict[str, tuple[str, list[str]]], recording: Path) -> float:
+def _fly(procs: Procs, commands: dict[str, tuple[str, list[str]]], recording: Path, before_plant) -> float:
     """Start every process in its namespace, the router first, the plant once the recorder
-    has opened its file; wait for the plant's end. The wall time from the router's start."""
+    has opened its file and ``before_plant()`` holds; wait for the plant's end, after which
+    every process but the router leaves by itself (the plant ended the run; exit 0). The
+    wall time from the router's start."""
     t0 = time.perf_counter()
     host, argv = commands["router"]
     router = procs.start("router", host, argv)
@@ -353,6 +355,7 @@ def _fly(procs: Procs, commands: dict[str, tuple[str, list[str]]], recording: Pa
         if name not in ("router", "plant"):
             procs.start(name, host, argv)
     wait_for(lambda: recording.exists() or any(p.poll() is not None for p in procs.started.values()))
+    before_plant()
     host, argv = commands["plant"]
     plant = procs.start("plant", host, argv)
     try:
@@ -361,8 +364,11 @@ def _fly(procs: Procs, commands: dict[str, tuple[str, list[str]]], recording: Pa
         raise AssertionError("the plant did not finish\n" + procs.logs_text()) from None
     wall_s = time.perf_counter() - t0
     assert code == 0, procs.logs_text()
-    died = {n: p.returncode for n, p in procs.started.items() if n != "plant" and p.poll() is not None}
-    assert not died, (died, procs.logs_text())
+    others = {n: p for n, p in procs.started.items() if n not in ("plant", "router")}
+    wait_for(lambda: all(p.poll() is not None for p in others.values()), timeout_s=3.0, what="all gone after the plant")
+    ended = "the plant ended its run (duration)"
+    left = {n: p.returncode for n, p in others.items() if p.returncode != 0 or ended not in procs.log(n)}
+    assert not left, (left, procs.logs_text())
     return wall_s
 
 
@@ -391,12 +397,16 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
         )
     recorder = commands["recorder"][1]
     recording = Path(recorder[recorder.index("--out") + 1])
-    wall_s = _fly(procs, commands, recording)
-
-    # the agents' peers linked directly across the namespaces (the plant's links ended with it)
+    # the agents' peers link directly across the namespaces, before the plant (which joins them) starts
     a, b, router = hosts.addr["agents-a"], hosts.addr["agents-b"], hosts.addr["router"]
-    assert hosts.peers_of("agents-a") == {a, b, router}, hosts.peers_of("agents-a")  # a: agents 1 and 2 link
-    assert hosts.peers_of("agents-b") == {a, b, router}, hosts.peers_of("agents-b")
+
+    def linked() -> None:  # a: agents 1 and 2 link to each other, to 3 and 4 in b, and to the router
+        wait_for(
+            lambda: hosts.peers_of("agents-a") == {a, b, router} == hosts.peers_of("agents-b"),
+            what="the agents linked across the namespaces",
+        )
+
+    wall_s = _fly(procs, commands, recording, linked)
 
     distributed = json.loads((runs / "plant.json").read_text())
     local = run(load(PAPER), plant="mujoco", duration_s=FLIGHT_S)
@@ -409,7 +419,7 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
     assert worst == 0.0  # one machine, one run: bit for bit
     assert distributed["sim_time_s"] == pytest.approx(FLIGHT_S)
 
-    procs.stop_all()  # the recorder writes its summary on SIGTERM
+    procs.stop_all()  # (the recorder closed its file when the plant ended the run)
     records = list(rec.read(recording))
     ticks = range(round(FLIGHT_S * load(PAPER).clock.control_rate_hz))
     for kind in ("state", "share", "cmd"):  # every UAV's every tick, through the router to a client
