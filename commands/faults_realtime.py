@@ -34,6 +34,7 @@ from typing import Any, Optional
 
 import msgspec
 
+from commands.text_table import columns, number
 from corral.delay_margin import link_delay_report
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.scenario import Scenario
@@ -153,9 +154,6 @@ def _level_name(level: dict[str, float]) -> str:
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
-    def f(x: Optional[float], scale: float = 1.0, digits: int = 3) -> str:
-        return "-" if x is None else f"{x * scale:.{digits}f}"
-
     head = [
         "level",
         "spread cm",
@@ -174,21 +172,18 @@ def table(rows: list[Row]) -> str:
         lines.append(
             [
                 _level_name(r.level),
-                f(r.final_spread_m, 100.0),
-                f(r.time_to_consensus_s, digits=2),
+                number(r.final_spread_m, 100.0),
+                number(r.time_to_consensus_s, digits=2),
                 "-" if r.violations is None else str(r.violations),
                 ",".join(r.flipped) or "0",
                 steps,
-                f(r.latency_p50_ms, digits=1),
-                f(r.latency_p99_ms, digits=1),
-                f(r.command_delay_s),
+                number(r.latency_p50_ms, digits=1),
+                number(r.latency_p99_ms, digits=1),
+                number(r.command_delay_s),
                 "yes" if passes(r) else ("no" if r.error is None else f"no: {r.error}"),
             ]
         )
-    widths = [max(len(h), *(len(line[k]) for line in lines)) for k, h in enumerate(head)]
-    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
-    out += ["  ".join(c.ljust(w) for c, w in zip(line, widths)) for line in lines]
-    return "\n".join(out)
+    return columns(head, lines)
 
 
 def plot(rows: list[Row], margins: dict[str, float], scenario: Scenario, path: Path) -> None:

@@ -33,6 +33,7 @@ import msgspec
 
 from commands.progress import Progress
 from commands.runner import run
+from commands.text_table import columns, number
 from corral.delay_theory import held_start_point
 from corral.faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault, LossFault
 from corral.metrics import CONSENSUS_SPREAD_M
@@ -176,9 +177,6 @@ def _level_name(level: dict[str, float]) -> str:
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
-    def f(x: Optional[float], scale: float = 1.0, digits: int = 3) -> str:
-        return "-" if x is None else f"{x * scale:.{digits}f}"
-
     head = [
         "level",
         "spread cm",
@@ -195,19 +193,16 @@ def table(rows: list[Row]) -> str:
         lines.append(
             [
                 _level_name(r.level),
-                f(r.final_spread_m, 100.0),
-                f(r.time_to_consensus_s, digits=2),
-                f(r.shift_m),
+                number(r.final_spread_m, 100.0),
+                number(r.time_to_consensus_s, digits=2),
+                number(r.shift_m),
                 point,
-                f(r.theory_distance_m, 1000.0, 4),
-                f(r.min_margin_m),
+                number(r.theory_distance_m, 1000.0, 4),
+                number(r.min_margin_m),
                 str(r.violations),
             ]
         )
-    widths = [max(len(h), *(len(line[k]) for line in lines)) for k, h in enumerate(head)]
-    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
-    out += ["  ".join(c.ljust(w) for c, w in zip(line, widths)) for line in lines]
-    return "\n".join(out)
+    return columns(head, lines)
 
 
 def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:

@@ -141,9 +141,11 @@ class Failsafe(_Strict):
     # a Crazyflie's radio link delivers set-points every 10 ms)
     fresh_s: float = 0.1
     # silent longer: hold the newest command's thrust and attitude set-point on the onboard
-    # attitude controller; longer than this: hold position (a Crazyflie's commander levels
-    # after 0.5 s without set-points; PX4 offboard wants them at 2 Hz or more), s
-    hold_position_s: float = 0.5
+    # attitude controller; longer than this: hold position, s. A Crazyflie's commander levels
+    # after 0.5 s without set-points, but a tilted set-point held that long drifted: 50 +- 20 ms
+    # with 2 % loss (stalls of 0.3 s, in order) gave 384 violating ticks in 30 s with 0.5 s,
+    # none with 0.2 s (docs/design.md#the-watchdog)
+    hold_position_s: float = 0.2
     # silent longer: descend at land_speed_m_s to the box's floor and stay there; 0: never
     # (a position hold until commands come again, what the process faults' rejoin needs), s
     land_s: float = 0.0

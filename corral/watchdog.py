@@ -1,7 +1,8 @@
 """The vehicle's watchdog in realtime: which step of its ladder a UAV is flown on.
 
 A real vehicle counts silence, not the age of the state a set-point answers: a Crazyflie's
-commander holds the last set-point, levels after 0.5 s without one and stops; PX4's
+commander holds the last set-point, levels after 0.5 s without one and stops (corral holds
+position after 0.2 s: a tilted set-point held 0.5 s drifted into a wall under link loss); PX4's
 offboard mode wants set-points at 2 Hz or more and takes its failsafe (hold, land) past
 ``COM_OF_LOSS_T``. corral's plant (:class:`plant.clock.PlantClock`) does the same per UAV and
 per tick, with the times of the scenario's ``[failsafe]`` table

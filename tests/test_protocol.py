@@ -193,7 +193,7 @@ def realtime_clock(failsafe: Failsafe | None = None) -> PlantClock:
 
 def test_the_watchdog_counts_silence_from_arrival_not_the_age_of_the_answered_state():
     """A command answering a state 80 ms old that arrived just now is flown (onboard: a late
-    torque is flown as its set-point); the same command silent for 0.2 s holds its set-point,
+    torque is flown as its set-point); the same command silent for 0.15 s holds its set-point,
     for 0.6 s the position; a fresh command answers again at once."""
     c = realtime_clock()
     c.published(20, 0)
@@ -205,7 +205,7 @@ def test_the_watchdog_counts_silence_from_arrival_not_the_age_of_the_answered_st
     assert c.step == {1: "onboard", 2: "waiting", 3: "waiting", 4: "waiting"}
     c.on_command(1, aimed(20), 102 * MS)
     assert c.held(states(21), 103 * MS)[0] == aimed(20) and c.step[1] == "fly"  # one tick old: the torque
-    assert c.held(states(30), 302 * MS)[0] == AttitudeCommand(20, 0.3, 0.1, -0.05, 0.2)
+    assert c.held(states(30), 252 * MS)[0] == AttitudeCommand(20, 0.3, 0.1, -0.05, 0.2)  # silent 0.15 s
     assert c.step[1] == "hold-setpoint"
     assert c.held(states(70), 602 * MS + 1)[0] is None and c.step[1] == "hold-position"
     c.published(70, 0)
