@@ -45,9 +45,10 @@ lint: setup
 # Every test, in two runs that together are the whole suite (tests/conftest.py, tiers): the
 # unit tier on both cores, then the process and browser tiers one at a time (they fly in real
 # time and must not share the cores). Either run failing, or collecting nothing (exit 5), fails.
+# Each prints its ten slowest tests, so CI's log shows where the suite's time goes.
 test: lint
-	$(PY) -m pytest -m unit -n 2 $(PYTEST_ARGS)
-	$(PY) -m pytest -m "not unit" $(PYTEST_ARGS)
+	$(PY) -m pytest -m unit -n 2 --durations=10 $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not unit" --durations=10 $(PYTEST_ARGS)
 
 # A contributor's quick answer: the pure tests without the long sweeps (no process, no socket).
 test-fast: setup
