@@ -27,7 +27,9 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from corral.messages import AttitudeCommand, Command, State
+import msgspec
+
+from corral.messages import Command, State
 from corral.vehicle import GRAVITY_M_S2
 
 Vec3 = tuple[float, float, float]
@@ -39,12 +41,9 @@ def acceleration_of(command: Command, mass_kg: float) -> Vec3 | None:
     """The world-frame acceleration a command asks for, m/s^2: thrust along the body z axis
     of its attitude set-point (Z-Y-X Euler angles, as (8) gives them), less gravity; None
     for a torque command without its set-point."""
-    if type(command) is AttitudeCommand:
-        roll, pitch, yaw = command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad
-    else:
-        roll, pitch, yaw = command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad  # type: ignore[union-attr]
-        if roll is None or pitch is None or yaw is None:
-            return None
+    roll, pitch, yaw = command.roll_d_rad, command.pitch_d_rad, command.yaw_d_rad  # (both kinds carry them)
+    if roll is None or pitch is None or yaw is None:
+        return None
     f = command.thrust_n / mass_kg
     sr, cr, sp, cp, sy, cy = (
         math.sin(roll),
@@ -86,13 +85,6 @@ class Predictor:
         rest = delay_s - n * h
         if rest > 0.0:
             x, y, z = x + rest * vx, y + rest * vy, z + rest * vz
-        return State(
-            state.tick,
-            state.t_s + delay_s,
-            (x, y, z),
-            (vx, vy, vz),
-            state.quat_wxyz,
-            state.rate_body_rad_s,
-            state.config_version,
-            state.command_delay_s,
+        return msgspec.structs.replace(
+            state, t_s=state.t_s + delay_s, pos_world_m=(x, y, z), vel_world_m_s=(vx, vy, vz)
         )

@@ -23,7 +23,6 @@ non-zero exit is reported as failing, with its stderr's last line.
 
 from __future__ import annotations
 
-import itertools
 import json
 import subprocess
 import sys
@@ -34,6 +33,7 @@ from typing import Any, Optional
 
 import msgspec
 
+from commands.faults_sweep import level_name, levels_of
 from commands.text_table import columns, number
 from corral.delay_margin import link_delay_report
 from corral.metrics import CONSENSUS_SPREAD_M
@@ -57,14 +57,6 @@ class Row(msgspec.Struct):
     latency_p99_ms: Optional[float]
     command_delay_s: Optional[float]  # the largest UAV's, at the end
     error: Optional[str] = None
-
-
-def levels_of(sweeps: list[tuple[str, tuple[float, ...]]]) -> list[dict[str, float]]:
-    """Every combination of the sweeps' values, the first sweep varying slowest."""
-    names = [n for n, _ in sweeps]
-    if len(set(names)) != len(names):
-        raise ValueError("each parameter may be swept once")
-    return [dict(zip(names, combo)) for combo in itertools.product(*(v for _, v in sweeps))]
 
 
 def link_flags(scenario: Scenario, level: dict[str, float]) -> list[str]:
@@ -147,10 +139,6 @@ def _named(tried: dict[float, bool]) -> dict[str, bool]:
     return {f"{ms:g}": v for ms, v in sorted(tried.items())}
 
 
-def _level_name(level: dict[str, float]) -> str:
-    return ", ".join(f"{k}={v:g}" for k, v in level.items()) or "none"
-
-
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
@@ -171,7 +159,7 @@ def table(rows: list[Row]) -> str:
         steps = ", ".join(f"{k} {n}" for k, n in r.watchdog_ticks.items()) or "-"
         lines.append(
             [
-                _level_name(r.level),
+                level_name(r.level),
                 number(r.final_spread_m, 100.0),
                 number(r.time_to_consensus_s, digits=2),
                 "-" if r.violations is None else str(r.violations),
@@ -214,7 +202,7 @@ def plot(rows: list[Row], margins: dict[str, float], scenario: Scenario, path: P
         title=f"{scenario.name}, realtime: final spread against link delay",
     )
     ax1.legend(fontsize=7)
-    names = [_level_name(r.level) for r in rows]
+    names = [level_name(r.level) for r in rows]
     bottom = np.zeros(len(rows))
     for step in STEPS:
         counts = np.array([r.watchdog_ticks.get(step, 0) for r in rows], dtype=float)
@@ -239,7 +227,7 @@ def main(args: Namespace, scenario: Scenario) -> int:
     with tempfile.TemporaryDirectory(prefix="corral-faults-") as tmp:
         folder = Path(tmp)
         for k, level in enumerate(levels_of(args.sweep or [])):
-            print(f"corral faults: level {k + 1}: {_level_name(level)}", file=sys.stderr, flush=True)
+            print(f"corral faults: level {k + 1}: {level_name(level)}", file=sys.stderr, flush=True)
             rows.append(fly(Path(args.scenario), scenario, level, duration_s=duration_s, folder=folder))
         out["rows"] = [msgspec.to_builtins(r) for r in rows]
         if args.tolerance:

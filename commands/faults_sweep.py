@@ -170,7 +170,8 @@ def _ms(tried: dict[int, bool], h_ms: float) -> dict[str, bool]:
     return {f"{t * h_ms:g}": v for t, v in sorted(tried.items())}
 
 
-def _level_name(level: dict[str, float]) -> str:
+def level_name(level: dict[str, float]) -> str:
+    """A level as its row names it: ``edge-delay-ms=50 edge-loss=0.2``."""
     return " ".join(f"{k}={v:g}" for k, v in level.items())
 
 
@@ -192,7 +193,7 @@ def table(rows: list[Row]) -> str:
         point = "-" if r.theory_beta_m is None else "(" + ", ".join(f"{x:.3f}" for x in r.theory_beta_m) + ")"
         lines.append(
             [
-                _level_name(r.level),
+                level_name(r.level),
                 number(r.final_spread_m, 100.0),
                 number(r.time_to_consensus_s, digits=2),
                 number(r.shift_m),
@@ -216,7 +217,7 @@ def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Sce
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
     for r, s in zip(rows, series):
         t, spread = np.asarray(s).T
-        ax1.semilogy(t, np.maximum(spread, 1e-9), label=_level_name(r.level))
+        ax1.semilogy(t, np.maximum(spread, 1e-9), label=level_name(r.level))
     ax1.axhline(CONSENSUS_SPREAD_M, color="k", linestyle=":", linewidth=1)
     ax1.set(xlabel="t (s)", ylabel="spread of beta (m)", title=f"{scenario.name}: spread per level")
     ax1.legend(fontsize=7)

@@ -20,7 +20,8 @@ realtime: paced on the wall clock; each tick applies the latest command of each 
   (zero-order hold) as the vehicle's watchdog allows (:mod:`corral.watchdog`: the time since
   the newest command *arrived*, on this process's clock, and the age of the state it answers,
   step a UAV down to its set-point, a position hold, a landing, and back up). Each state
-  carries its UAV's smoothed command delay (``command_delay_s``), which the agent predicts over.
+  carries its UAV's measured command delay (``command_delay_s``, the median age of the states
+  its recent commands answer), which the agent predicts over.
 
 The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
 part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
