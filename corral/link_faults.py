@@ -15,12 +15,25 @@ so order within a direction is kept (TCP's), and jitter is uniform on
 which skews the realised delays late when chunks come faster than the jitter's width.
 
 **Loss** is modelled as TCP turns it into latency, never as missing bytes: with
-probability ``loss`` a chunk is "lost" and arrives one retransmission timeout later,
-RTO = :data:`RTO_MIN_S` + the round trip (2 x delay), doubling at every further loss of
-the same chunk (Linux: srtt + max(4 rttvar, 200 ms), backing off exponentially), and
-everything behind it in that direction waits (head-of-line blocking). Dropping whole
-Zenoh batches instead keeps a session alive but loses declarations for good (measured,
-docs/design.md#link-faults).
+probability ``loss`` a chunk is "lost", its retransmission leaves when the loss is found
+plus one way, and everything behind it in that direction waits (head-of-line blocking).
+As Linux finds a loss (RACK, tail loss probes; ``bench/tcp_loss.py`` measures the kernel
+against this model):
+
+* the next chunk that gets through finds it: its acknowledgement is back one way after it
+  arrives; then RACK waits a quarter of a round trip (:data:`RACK_WINDOW`), or less: the
+  acknowledgement of the :data:`DUPTHRESH`-th chunk after the loss ends the wait, and the
+  model takes the next ones to follow at the same pace. On a busy line (a control stream at
+  100 Hz) a loss costs a round trip and a little more;
+* else the tail loss probe, two round trips (+ 200 ms for the peer's delayed ACK when the
+  chunk was alone in flight), or the retransmission timeout, RTO = :data:`RTO_MIN_S` + the
+  round trip, whichever comes first;
+* a retransmission lost too is found the same way a round trip later on a busy line (in
+  recovery RACK does not wait its window), or by the doubled timeout on an idle one.
+
+The proxy learns that a later chunk found a loss from :attr:`DelayLine.revised_s` and moves
+the lost chunks' departures earlier. Dropping whole Zenoh batches instead keeps a session
+alive but loses declarations for good (measured, docs/design.md#link-faults).
 
 A **stall** stops both directions: nothing leaves between its start and its end; what
 arrived meanwhile leaves after it, in order (:class:`Stalls`). A stall is set either on
@@ -36,7 +49,10 @@ from typing import Optional
 
 import msgspec
 
-RTO_MIN_S = 0.2  # Linux's TCP_RTO_MIN
+RTO_MIN_S = 0.2  # Linux's TCP_RTO_MIN (and TCP_DELACK_MAX, the same 200 ms)
+TIMEOUT_MIN_S = 0.002  # Linux's TCP_TIMEOUT_MIN, 2 jiffies at HZ=1000
+RACK_WINDOW = 0.25  # RACK's reordering window, in round trips (Linux: min_rtt / 4)
+DUPTHRESH = 3  # chunks acknowledged after a lost one that find it at once (Linux: tcp_reordering)
 AGENT = "agent"
 ROLES = ("plant", "recorder", "dashboard")  # the targets without an id (agents have one)
 LOSS_MAX = 0.5  # above, exponential backoff makes delays of many seconds: no longer a link that works
@@ -138,27 +154,86 @@ def retransmission_timeout_s(settings: LinkSettings) -> float:
     return RTO_MIN_S + 2.0 * settings.delay_ms / 1e3
 
 
+def probe_timeout_s(settings: LinkSettings, alone: bool) -> float:
+    """Linux's tail loss probe timeout: two round trips, + 200 ms (the peer's delayed ACK)
+    when the lost chunk is ``alone`` in flight (no chunk before it within a round trip)."""
+    return 2.0 * 2.0 * settings.delay_ms / 1e3 + (RTO_MIN_S if alone else TIMEOUT_MIN_S)
+
+
+class _Lost(msgspec.Struct):
+    """A lost chunk not yet found lost: when its timers find it if no later chunk does
+    sooner, and what its retransmission takes after it is found."""
+
+    found_s: float
+    after_found_s: float  # the retransmission's one way, and the recoveries of its own losses
+
+
 class DelayLine:
-    """One direction's departure times (module docstring); ``rng`` draws the jitter and losses."""
+    """One direction's departure times (module docstring); ``rng`` draws the jitter and
+    losses. After each :meth:`due`, :attr:`revised_s` holds the new departures of the
+    chunks just before it, oldest first, when this one found their loss sooner than their
+    timers would (empty otherwise): the caller moves those chunks' departures earlier."""
 
     def __init__(self, rng: random.Random) -> None:
         self.rng = rng
         self.last_due_s = -math.inf
+        self.last_read_s = -math.inf
         self.lost = 0  # chunks that waited for at least one retransmission
+        self.before_pending_s = -math.inf  # the line's last departure before the pending losses
+        self.pending: list[_Lost] = []  # the newest chunks, lost and not yet found
+        self.revised_s: list[float] = []
 
-    def due(self, arrival_s: float, settings: LinkSettings) -> float:
-        """When the chunk read at ``arrival_s`` leaves (before any stall)."""
+    def _one_way_s(self, settings: LinkSettings) -> float:
         wait_s = settings.delay_ms / 1e3
         if settings.jitter_ms > 0.0:
             wait_s = max(0.0, wait_s + self.rng.uniform(-settings.jitter_ms, settings.jitter_ms) / 1e3)
+        return wait_s
+
+    def _recovery_s(self, settings: LinkSettings, gap_s: float) -> float:
+        """A lost chunk's retransmission's way, and the recoveries of its own losses."""
+        after_s = self._one_way_s(settings)
+        rto_s = retransmission_timeout_s(settings)
+        while self.rng.random() < settings.loss:  # the retransmission lost too
+            if gap_s < RTO_MIN_S:  # a busy line: the next chunk's acknowledgement finds it
+                after_s += gap_s + 2.0 * settings.delay_ms / 1e3
+            else:  # found by the timeout, which backs off
+                rto_s *= 2.0
+                after_s += rto_s
+        return after_s
+
+    def _find(self, found_s: float) -> None:
+        """A chunk acknowledged at ``found_s`` shows the pending ones lost: each leaves after
+        its retransmission, or sooner if its timers found it first."""
+        due = self.before_pending_s
+        for lost in self.pending:
+            due = max(due, min(found_s, lost.found_s) + lost.after_found_s)
+            self.revised_s.append(due)
+        self.last_due_s = due
+        self.pending = []
+
+    def due(self, arrival_s: float, settings: LinkSettings) -> float:
+        """When the chunk read at ``arrival_s`` leaves (before any stall)."""
+        one_way_s = self._one_way_s(settings)
+        round_trip_s = 2.0 * settings.delay_ms / 1e3
+        gap_s, self.last_read_s = arrival_s - self.last_read_s, arrival_s
+        self.revised_s = []
+        while self.pending and self.pending[0].found_s <= arrival_s:  # found by its timers by now
+            lost = self.pending.pop(0)
+            self.before_pending_s = max(self.before_pending_s, lost.found_s + lost.after_found_s)
         if settings.loss > 0.0 and self.rng.random() < settings.loss:
             self.lost += 1
-            rto_s = retransmission_timeout_s(settings)
-            wait_s += rto_s
-            while self.rng.random() < settings.loss:  # the retransmission lost too: back off
-                rto_s *= 2.0
-                wait_s += rto_s
-        due = max(self.last_due_s, arrival_s + wait_s)
+            if not self.pending:
+                self.before_pending_s = self.last_due_s
+            alone = gap_s > round_trip_s and not self.pending
+            timers_s = min(probe_timeout_s(settings, alone), retransmission_timeout_s(settings))
+            lost = _Lost(arrival_s + timers_s, self._recovery_s(settings, gap_s))
+            self.pending.append(lost)
+            due = max(self.last_due_s, lost.found_s + lost.after_found_s)
+        else:
+            if self.pending:  # its acknowledgement comes back one way after it arrives
+                acked_s = arrival_s + one_way_s + self._one_way_s(settings)
+                self._find(acked_s + min(RACK_WINDOW * round_trip_s, (DUPTHRESH - 1) * gap_s))
+            due = max(self.last_due_s, arrival_s + one_way_s)
         self.last_due_s = due
         return due
 

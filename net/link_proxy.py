@@ -54,6 +54,7 @@ class _Direction:
                 data = await self.reader.read(READ_BYTES)
                 now = loop.time()
                 due = self.line.due(now, self.proxy.settings)
+                self._revise(self.line.revised_s)
                 self.queue.append((due, data or None))
                 self.wake.set()
                 if not data:
@@ -68,6 +69,14 @@ class _Direction:
             self.queue.append((loop.time(), None))
             self.wake.set()
 
+    def _revise(self, dues_s: list[float]) -> None:
+        """Move the newest queued chunks' departures to ``dues_s`` (oldest first): a later
+        chunk found their loss. Those already sent keep theirs."""
+        for back, due_s in enumerate(reversed(dues_s), start=1):
+            if back > len(self.queue):
+                return
+            self.queue[-back] = (due_s, self.queue[-back][1])
+
     async def write(self) -> None:
         loop = asyncio.get_running_loop()
         proxy = self.proxy
@@ -75,9 +84,9 @@ class _Direction:
             while not self.queue:
                 self.wake.clear()
                 await self.wake.wait()
-            due, data = self.queue[0]
             held = False
             while True:
+                due, data = self.queue[0]  # (its due moves earlier when a later chunk finds its loss)
                 now = loop.time()
                 until = max(due, proxy.stalls.held_until(max(now, due)) or due)
                 if until <= now:

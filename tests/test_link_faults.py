@@ -76,6 +76,60 @@ def test_loss_waits_a_retransmission_timeout_and_backs_off():
     assert line.lost == pytest.approx(1000, rel=0.1)
 
 
+def _departures(line: DelayLine, arrivals: list[float], settings: LinkSettings) -> list[float]:
+    """Each chunk's departure, with the revisions later chunks make (as the proxy applies them)."""
+    out: list[float] = []
+    for t in arrivals:
+        due = line.due(t, settings)
+        for back, revised in enumerate(reversed(line.revised_s), start=1):
+            assert revised <= out[-back]  # a later chunk only ever moves a departure earlier
+            out[-back] = revised
+        out.append(due)
+    return out
+
+
+def test_on_a_busy_line_the_next_chunk_finds_a_loss_within_a_round_trip():
+    # A chunk read 5 ms after a lost one is acknowledged one round trip after it was sent;
+    # two chunks later (10 ms, sooner than RACK's window of 25 ms) the loss is found, and the
+    # retransmission arrives one way after: at 5 + 100 + 10 + 50 = 165 ms, not after a 300 ms
+    # timeout.
+    settings = LinkSettings(delay_ms=50.0, loss=0.02)
+    line = DelayLine(random.Random(6))
+    arrivals = [k * 0.005 for k in range(20000)]
+    departures = _departures(line, arrivals, settings)
+    assert departures == sorted(departures)  # order kept
+    waits = [d - t for d, t in zip(departures, arrivals)]
+    assert line.lost == pytest.approx(400, rel=0.15)
+    found = sum(math.isclose(w, 0.165) for w in waits)
+    assert found == pytest.approx(line.lost * 0.96, rel=0.1)  # (the rest: a loss behind a loss)
+    assert max(waits) < 0.5
+    assert sum(w > 0.2 for w in waits) < 0.01 * len(waits)  # (a loss behind a loss)
+
+
+class _Scripted(random.Random):
+    """Loss draws as scripted (0.0: lost, 0.9: not), for the timers' cases."""
+
+    def __init__(self, draws: list[float]) -> None:
+        super().__init__(0)
+        self.draws = list(draws)
+
+    def random(self) -> float:
+        return self.draws.pop(0)
+
+
+def test_a_loss_nothing_follows_waits_for_the_probe_or_the_timeout():
+    settings = LinkSettings(delay_ms=50.0, loss=0.02)
+    # the last of a burst, others in flight: the tail loss probe, two round trips + 2 ms
+    burst = DelayLine(_Scripted([0.9] * 10 + [0.0, 0.9]))
+    waits = [burst.due(k * 0.005, settings) - k * 0.005 for k in range(11)]
+    assert waits[:10] == pytest.approx([0.050] * 10, abs=1e-12)
+    assert waits[10] == pytest.approx(0.202 + 0.050, abs=1e-12)
+    # alone on the line: the probe would wait 200 ms more (the peer's delayed ACK), so the
+    # retransmission timeout, 200 ms + a round trip, comes first
+    alone = DelayLine(_Scripted([0.0, 0.9]))
+    assert alone.due(0.0, settings) == pytest.approx(0.300 + 0.050, abs=1e-12)
+
+
 def test_stalls_hold_until_their_end_chained_and_anchored_on_the_run_clock():
     stalls = Stalls((Stall(at_s=10.0, for_s=2.0),))
     assert stalls.held_until(110.5) is None  # the run's clock is not known yet
