@@ -1,5 +1,5 @@
 # corral's image: every corral process of docker-compose.yml runs from it (`corral compose`
-# writes the services; commands/compose.py says why each setting). The router is the
+# writes the services; corral/commands/compose.py says why each setting). The router is the
 # official eclipse/zenoh image, at the ZENOH_VERSION this image pins for its Python package.
 FROM python:3.11-slim
 
@@ -9,11 +9,6 @@ ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY corral corral
-COPY net net
-COPY agents agents
-COPY plant plant
-COPY dashboard dashboard
-COPY commands commands
 # Everything is installed at build time: a container needs no network but the compose one.
 RUN test -n "$ZENOH_VERSION" || { echo "build with --build-arg ZENOH_VERSION=<eclipse-zenoh's version>" >&2; exit 1; } \
  && pip install . "eclipse-zenoh==${ZENOH_VERSION}" \

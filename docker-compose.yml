@@ -1,5 +1,5 @@
 # paper-sim as containers, one per corral process: written by `corral compose topologies/paper-sim.toml`
-# (commands/compose.py says why each setting; generate it again rather than edit it).
+# (corral/commands/compose.py says why each setting; generate it again rather than edit it).
 # docker-compose up --build   (the dashboard: http://127.0.0.1:8080)
 x-corral: &corral
   build:

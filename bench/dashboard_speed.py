@@ -38,11 +38,11 @@ sys.path.insert(0, str(ROOT))
 import zenoh  # noqa: E402
 
 from bench.swarm import start_up  # noqa: E402
-from commands.edit import send  # noqa: E402
 from corral import keys  # noqa: E402
 from corral.codec import decoder  # noqa: E402
+from corral.commands.edit import send  # noqa: E402
 from corral.messages import Pause, State  # noqa: E402
-from net.session import client_config, free_port  # noqa: E402
+from corral.net.session import client_config, free_port  # noqa: E402
 from tests.procs import CHROMIUM, CHROMIUM_ARGS  # noqa: E402  (the flags the browser tests use)
 
 SCENARIO = ROOT / "topologies" / "paper-sim.toml"

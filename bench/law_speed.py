@@ -1,7 +1,7 @@
 """Benchmark: wall-clock cost of the per-UAV control law, microseconds per UAV per tick.
 
 What is timed is what a runner does per control tick for every UAV, in the lockstep order
-of :mod:`agents.controller`: ``share(state)`` for all UAVs, then ``command(state, shares)``
+of :mod:`corral.agents.controller`: ``share(state)`` for all UAVs, then ``command(state, shares)``
 for all UAVs (this includes the observation of each state: offset, transformation (2),
 Euler angles and rates). The plant is not timed.
 
@@ -34,11 +34,11 @@ from pathlib import Path
 import msgspec
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from agents.controller import from_scenario  # noqa: E402
 from bench.table import print_table  # noqa: E402
+from corral.agents.controller import from_scenario  # noqa: E402
 from corral.messages import State  # noqa: E402
+from corral.plant.ideal import IdealPlant  # noqa: E402
 from corral.scenario import load  # noqa: E402
-from plant.ideal import IdealPlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SCENARIOS = ["topologies/paper-sim.toml", "topologies/paper-experiment.toml"]

@@ -1,4 +1,4 @@
-"""What the link-fault proxy (net/link_proxy.py) does to a round trip, against its setting:
+"""What the link-fault proxy (corral/net/link_proxy.py) does to a round trip, against its setting:
 an echo server on loopback, a client sending 64 bytes and waiting for them, one round trip
 every 5 ms (a control loop's pace), directly and through a proxy per setting.
 
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
 from corral.link_faults import LinkSettings  # noqa: E402
-from net.link_proxy import ProxyThread  # noqa: E402
+from corral.net.link_proxy import ProxyThread  # noqa: E402
 
 SETTINGS = [  # delay_ms, jitter_ms, loss
     (0.0, 0.0, 0.0),

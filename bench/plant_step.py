@@ -24,8 +24,8 @@ import mujoco
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.table import print_table  # noqa: E402
 from corral.messages import AttitudeCommand, TorqueCommand  # noqa: E402
+from corral.plant.mujoco_plant import MujocoPlant  # noqa: E402
 from corral.scenario import decode  # noqa: E402
-from plant.mujoco_plant import MujocoPlant  # noqa: E402
 
 
 def scenario_text(n_uav: int, mode: str) -> str:

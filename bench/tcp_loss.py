@@ -19,7 +19,7 @@ that keeps order) and is dropped with probability ``loss``, each way, ACKs inclu
 Both ends are the kernel's own TCP (RACK, tail loss probes, SACK, whatever it runs), so
 the rows show what it recovers and how fast. No packet leaves the two namespaces: their
 only interfaces are the tun devices and the relay writes each packet to the other one.
-**Proxy** rows: the same stream on loopback through :class:`net.link_proxy.ProxyThread`
+**Proxy** rows: the same stream on loopback through :class:`corral.net.link_proxy.ProxyThread`
 with the same settings. Both clocks are this machine's monotonic clock (not per namespace).
 
 Prints one JSON line per row, then a table of the latency's p50 / p90 / p99 / max and the
@@ -49,7 +49,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
 from corral.link_faults import LinkSettings  # noqa: E402
-from net.link_proxy import ProxyThread  # noqa: E402
+from corral.net.link_proxy import ProxyThread  # noqa: E402
 
 SETTINGS = [(50.0, 0.0, 0.02), (50.0, 20.0, 0.02), (25.0, 0.0, 0.05), (10.0, 0.0, 0.02)]  # delay_ms, jitter_ms, loss
 PACE_S = 0.005

@@ -4,10 +4,10 @@ over corral's wire and four others, in one run, each end its own OS process on 1
 Rows (``--rows``, all by default):
 
 - ``zenoh-peer``: corral's wire, zenoh-python and msgspec, peer to peer, with corral's own
-  session options (:mod:`net.session`: a peer that listens, one that connects, multicast
+  session options (:mod:`corral.net.session`: a peer that listens, one that connects, multicast
   and shared memory off, the two-thread ``LOOP_RUNTIME``), its publishers' QoS (block,
   express, as the agents and the plant declare them) and its receivers
-  (:func:`net.receive.subscribe`: decode in the Zenoh callback, drop the malformed);
+  (:func:`corral.net.receive.subscribe`: decode in the Zenoh callback, drop the malformed);
 - ``zenoh-routed``: the same with both ends clients of a ``corral router`` process;
 - ``cyclonedds``: Cyclone DDS's Python binding (PyPI ``cyclonedds``), the middleware under
   ROS 2: reliable, volatile, keep-all (every message arrives and a writer waits for its
@@ -278,7 +278,7 @@ ONE_THREAD = (
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), app: (worker_threads: 1))"
 )
 ZENOH_VARIANTS = {
-    "corral": ZenohVariant("corral's options (net/session.py), block + express puts, decode in the callback"),
+    "corral": ZenohVariant("corral's options (corral/net/session.py), block + express puts, decode in the callback"),
     "no-express": ZenohVariant("puts not express (Zenoh may batch them)", express=False),
     "drop": ZenohVariant("congestion control drop instead of block", congestion="DROP"),
     "real-time": ZenohVariant("puts at priority REAL_TIME", priority="REAL_TIME"),
@@ -307,13 +307,13 @@ ZENOH_VARIANTS = {
 
 
 def zenoh_router(addr: str, variant: str) -> None:
-    """What ``corral router --listen addr`` runs (commands/router.py), the variant's config on
+    """What ``corral router --listen addr`` runs (corral/commands/router.py), the variant's config on
     top; until SIGTERM."""
     import signal
 
     import zenoh
 
-    from net.session import session_config, use_loop_runtime
+    from corral.net.session import session_config, use_loop_runtime
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -329,8 +329,8 @@ def zenoh_router(addr: str, variant: str) -> None:
 def zenoh_end(role: str, row: str, addr: str, variant: str, params: dict) -> None:
     import zenoh
 
-    from net.receive import Counts, subscribe
-    from net.session import ZenohOptions, use_loop_runtime, zenoh_config
+    from corral.net.receive import Counts, subscribe
+    from corral.net.session import ZenohOptions, use_loop_runtime, zenoh_config
 
     v = ZENOH_VARIANTS[variant]
     if v.runtime is not None:
@@ -600,7 +600,7 @@ def run_row(row: str, variant: str, params: dict, tmp: Path) -> dict:
     """One run of one row: its ping end's result."""
     if row == "dora":
         return run_dora(params, tmp)
-    from net.session import free_port
+    from corral.net.session import free_port
 
     children: list[Child] = []
     try:

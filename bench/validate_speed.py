@@ -22,13 +22,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from agents.controller import from_scenario  # noqa: E402
 from bench.table import print_table  # noqa: E402
 from corral import validate as v  # noqa: E402
+from corral.agents.controller import from_scenario  # noqa: E402
 from corral.codec import decoder, encode  # noqa: E402
 from corral.messages import Command, Share, State  # noqa: E402
+from corral.plant.ideal import IdealPlant  # noqa: E402
 from corral.scenario import load  # noqa: E402
-from plant.ideal import IdealPlant  # noqa: E402
 
 
 def flown(path: str, n_ticks: int) -> tuple[list, list, list]:

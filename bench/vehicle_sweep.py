@@ -1,4 +1,4 @@
-"""Fly N random scenarios of the new-user class (``bench/vehicle_class.py``) with ``corral sim``
+"""Fly N random scenarios of the new-user class (``corral/random_scenario.py``) with ``corral sim``
 on the shipped vehicle and rates; count the runs that violate the box, flip a UAV, or do not
 reach consensus although long enough; time the sweep.
 
@@ -20,9 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.table import print_table  # noqa: E402
-from bench.vehicle_class import duration_s, long_enough, scenario_text  # noqa: E402
-from commands.runner import run  # noqa: E402
+from corral.commands.runner import run  # noqa: E402
 from corral.metrics import CONSENSUS_SPREAD_M  # noqa: E402
+from corral.random_scenario import duration_s, long_enough, scenario_text  # noqa: E402
 from corral.scenario import decode  # noqa: E402
 
 

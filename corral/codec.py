@@ -2,7 +2,7 @@
 
 Every receiver decodes through a decoder made here: it returns the message, or a
 :class:`Rejected` with the reason, and never raises, so that a malformed message is
-counted and dropped and nothing else happens (the receivers in :mod:`net.receive` do the
+counted and dropped and nothing else happens (the receivers in :mod:`corral.net.receive` do the
 counting). Encoders and decoders are built once per process, as msgspec recommends.
 Pure: no I/O.
 """

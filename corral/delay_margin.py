@@ -21,14 +21,14 @@ margin is the smallest over the nonzero eigenvalues mu (a directed ring of 4: mu
 Between the measurement and the acceleration the vehicle gives lie the link's round trip
 tau, the loop's own tick (a command flies from the next tick and is held one period: 1.5
 periods) and the onboard attitude controller, whose tilt follows its set-point through
-A(s) = R A' / (s^2 + R s + R A') (plant/onboard.py: R = 100, A' = 20 1/s; poles at 27.6 and
+A(s) = R A' / (s^2 + R s + R A') (corral/plant/onboard.py: R = 100, A' = 20 1/s; poles at 27.6 and
 72.4 rad/s). The loop gain is L(s) = C(s) A(s) e^(-s (1.5 h + tau)) / s^2.
 
 At its crossover w_c (|L| = 1, found by bisection) the phase margin without the link is
 PM = arg C(j w_c) + arg A(j w_c) - 1.5 h w_c, and the loop stays stable while the round trip
 tau < PM / w_c: the link's delay margin, half of it each way.
 
-With the agents' prediction (agents/predictor.py) the link's delay leaves the loop, to the
+With the agents' prediction (corral/agents/predictor.py) the link's delay leaves the loop, to the
 accuracy of the prediction; what bounds it then is the watchdog, which flies no command
 answering a state older than ``[failsafe] max_age_s``: a round trip of at most max_age_s less
 one period. Measured against both in docs/design.md#the-watchdog.
@@ -45,7 +45,7 @@ import numpy as np
 from corral import graph as G
 from corral.scenario import Scenario
 
-# plant/onboard.py's attitude controller (tests/test_predictor.py holds them equal)
+# corral/plant/onboard.py's attitude controller (tests/test_predictor.py holds them equal)
 ANGLE_GAIN_1_S = 20.0
 RATE_GAIN_1_S = 100.0
 OWN_PERIODS = 1.5  # a command flies from the next tick and is held one period

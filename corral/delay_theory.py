@@ -18,7 +18,7 @@ h omega^T K (A - D) p-bar[k] = 0. At consensus p-bar = p-bar_d = c on every UAV,
 per axis in p-bar space (the issue's J / (1 + tau sum_i omega_i k1_i d_i) when every
 d_ij = d, tau = d h). The yaw reference (3b) works the same way with k2 (no transform).
 
-Start-up (corral's convention, :mod:`agents.lockstep`): before the first share of j has
+Start-up (corral's convention, :mod:`corral.agents.lockstep`): before the first share of j has
 arrived at i, i leaves j out of its sum. With one delay d on every edge, every reference
 therefore holds still for the first d ticks and J at onset is omega^T p-bar_d(0) plus h
 omega^T K A times the sum of p-bar over the first d ticks of flight: the delayed point

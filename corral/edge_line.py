@@ -1,7 +1,7 @@
 """When each of UAV j's shares reaches UAV i under the edge's faults: a seeded delay line.
 
 One :class:`EdgeLine` per faulted edge j -> i, inside agent i's protocol
-(:mod:`agents.lockstep`). Time is the plant's: tick m is at t = m h (h the control period).
+(:mod:`corral.agents.lockstep`). Time is the plant's: tick m is at t = m h (h the control period).
 For every share tick m, in order, the line draws what the faults (:mod:`corral.faults`)
 do to that share:
 

@@ -9,7 +9,7 @@ frame that the law can get out of the vehicle, holding altitude where it matters
 - horizontal: g tan(theta), theta = min(the law's tilt limit, acos(m g / T_max))
               (the tilt at which full thrust still holds altitude)
 
-The governor (:mod:`agents.governor`) plans with ``envelope_fraction`` of each (default
+The governor (:mod:`corral.agents.governor`) plans with ``envelope_fraction`` of each (default
 one half); the rest is the margin for tracking errors, the attitude's lag (the attitude
 loop needs about 0.2 s to reach a new tilt) and the mixer's moment reserve. It bounds the
 speed of the consensus reference at ``cruise_speed_m_s``, from which the planned braking

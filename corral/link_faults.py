@@ -1,4 +1,4 @@
-"""Link faults in wall time: what the link-fault proxy (:mod:`net.link_proxy`) does to the
+"""Link faults in wall time: what the link-fault proxy (:mod:`corral.net.link_proxy`) does to the
 bytes of one process's TCP links, as pure functions of the settings, a clock and a random
 stream. No I/O; the proxy calls these with its event loop's monotonic time in seconds.
 

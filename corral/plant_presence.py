@@ -1,8 +1,8 @@
 """When a process started by hand leaves: at the plant's end of run, or once the plant has
 been silent for a while. Pure: the events and the clock are the caller's
-(:mod:`net.plant_watch` feeds it from Zenoh).
+(:mod:`corral.net.plant_watch` feeds it from Zenoh).
 
-A child of ``corral up`` leaves with its supervisor (:mod:`commands.lifeline`); an agent,
+A child of ``corral up`` leaves with its supervisor (:mod:`corral.commands.lifeline`); an agent,
 recorder, dashboard or Foxglove bridge started by hand (README, "Several machines") has no
 supervisor, and without this it would wait for a plant forever. It leaves
 
@@ -18,7 +18,7 @@ supervisor, and without this it would wait for a plant forever. It leaves
   ``silence_s`` (``--plant-silence-s``, :data:`DEFAULT_SILENCE_S`). While the token is held
   the plant is not silent, so a plant that waits for its agents before tick 0 or is paused
   keeps everyone; a frozen plant loses its token within the 1 s link lease
-  (:mod:`net.session`), a killed one at once. Before the plant has been heard at all, the
+  (:mod:`corral.net.session`), a killed one at once. Before the plant has been heard at all, the
   allowance is at least :data:`FIRST_CONTACT_S`, as long as the plant waits for its agents,
   so that processes may be started in either order.
 

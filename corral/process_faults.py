@@ -1,6 +1,6 @@
 """Process faults of a ``corral up`` run: what may be asked, and the supervisor's restart rule.
 
-Pure (no signals, no processes): :mod:`commands.process_faults` does what this says.
+Pure (no signals, no processes): :mod:`corral.commands.process_faults` does what this says.
 
 A request (:class:`corral.messages.ProcessFault`, JSON on the supervisor's queryable
 ``fault/process``; ``corral fault`` and the dashboard send it) names an action and a target:

@@ -125,13 +125,13 @@ class Control(_Strict):
     # for tracking errors and the attitude's lag).
     envelope_fraction: float = 0.5
     # realtime: "on": each agent commands for its state predicted over the plant's measured
-    # command delay (agents/predictor.py); "off": for the state as measured (to measure what the
+    # command delay (corral/agents/predictor.py); "off": for the state as measured (to measure what the
     # prediction buys). Lockstep has no delay to predict over.
     delay_prediction: Literal["on", "off"] = "on"
 
 
 class Failsafe(_Strict):
-    """The vehicle's watchdog in realtime (plant/clock.py, docs/design.md#the-watchdog): what
+    """The vehicle's watchdog in realtime (corral/plant/clock.py, docs/design.md#the-watchdog): what
     the plant flies a UAV on as its commands fall silent or arrive late, one step down a
     ladder at a time, back up as soon as fresh commands come. Silence is the time since the
     newest valid command *arrived*, on the plant's clock; a command's age is how old the state
@@ -160,7 +160,7 @@ class Failsafe(_Strict):
 
 
 class Vehicle(_Strict):
-    """The quadrotor: a preset plus optional overrides (see plant/README.md)."""
+    """The quadrotor: a preset plus optional overrides (see corral/plant/README.md)."""
 
     preset: Literal["crazyflie2"] = "crazyflie2"
     mass_kg: Optional[float] = None
@@ -168,7 +168,7 @@ class Vehicle(_Strict):
     arm_m: Optional[float] = None  # centre to motor, per axis of the X (motor at (+-a, +-a))
     max_thrust_per_motor_n: Optional[float] = None
     yaw_torque_per_thrust_m: Optional[float] = None
-    # The vehicle's own attitude controller in attitude mode (plant/onboard.py): "tilt-first"
+    # The vehicle's own attitude controller in attitude mode (corral/plant/onboard.py): "tilt-first"
     # on the attitude quaternion, tilt before yaw; "euler": the cascade on Euler angles.
     attitude_controller: Literal["tilt-first", "euler"] = "tilt-first"
 

@@ -1,6 +1,6 @@
 """What every receiver checks before a message may steer anything: pure, and the same in
-``corral sim`` and in the processes (the protocols in :mod:`agents.lockstep` and
-:mod:`plant.clock` call it).
+``corral sim`` and in the processes (the protocols in :mod:`corral.agents.lockstep` and
+:mod:`corral.plant.clock` call it).
 
 A message that decodes (:mod:`corral.codec`) is taken only if it is also *valid*:
 

@@ -1,6 +1,6 @@
 """Quadrotor parameters: the Crazyflie 2.x preset and a scenario's overrides.
 
-Sources of each value are in ``plant/README.md``. Pure: no MuJoCo here, so the agents
+Sources of each value are in ``corral/plant/README.md``. Pure: no MuJoCo here, so the agents
 (which need mass, inertia and the thrust limit for the law) can import it too.
 """
 

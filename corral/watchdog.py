@@ -4,7 +4,7 @@ A real vehicle counts silence, not the age of the state a set-point answers: a C
 commander holds the last set-point, levels after 0.5 s without one and stops (corral holds
 position after 0.2 s: a tilted set-point held 0.5 s drifted into a wall under link loss); PX4's
 offboard mode wants set-points at 2 Hz or more and takes its failsafe (hold, land) past
-``COM_OF_LOSS_T``. corral's plant (:class:`plant.clock.PlantClock`) does the same per UAV and
+``COM_OF_LOSS_T``. corral's plant (:class:`corral.plant.clock.PlantClock`) does the same per UAV and
 per tick, with the times of the scenario's ``[failsafe]`` table
 (:class:`corral.scenario.Failsafe`):
 
@@ -22,7 +22,7 @@ step                flown while
                     set-point, held by the onboard attitude controller
 ``hold-position``   silent for more than ``hold_position_s``, or the newest command answers a
                     state older than ``max_age_s``: the plant's position hold
-                    (:func:`plant.clock.failsafe`)
+                    (:func:`corral.plant.clock.failsafe`)
 ``land``            silent for more than ``land_s`` (0: never): descend to the box's floor
 ==================  =========================================================================
 

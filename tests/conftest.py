@@ -31,9 +31,9 @@ import zenoh
 from corral import keys
 from corral.codec import decoder
 from corral.messages import State
+from corral.net.session import client_config
 from corral.scenario import Scenario, decode, load
 from corral.validate import check_state, limits_of
-from net.session import client_config
 
 from procs import TIMEOUT_S, pid_alive, wait_for
 

@@ -31,8 +31,8 @@ from corral import keys
 from corral.codec import encode
 from corral.config import initial_config
 from corral.messages import AttitudeCommand, Config, EdgeWeight, Share, State, Status, TorqueCommand
+from corral.net.session import client_config
 from corral.scenario import Scenario
-from net.session import client_config
 
 BAD_FLOATS = (math.nan, math.inf, -math.inf, 1e300, -1e300)
 PAST_MARGIN_TICKS = 50  # past ticks are this far behind the current tick, at least

@@ -8,7 +8,7 @@ import os
 import threading
 import time
 
-from net.session import free_port  # noqa: F401  (the tests take it from here)
+from corral.net.session import free_port  # noqa: F401  (the tests take it from here)
 
 TIMEOUT_S = 30.0
 CHROMIUM = "/usr/bin/chromium"

@@ -1,7 +1,7 @@
 """Every ``corral`` subcommand refuses a bad argument with one line naming it and exit 2.
 
-A table of bad invocations (most run in-process through :func:`commands.cli.main`, some
-as real ``python -m corral`` processes), the pure validators of :mod:`commands.args` on
+A table of bad invocations (most run in-process through :func:`corral.commands.cli.main`, some
+as real ``python -m corral`` processes), the pure validators of :mod:`corral.commands.args` on
 good and bad values, the entry point's last-resort guard (exit 1, or 130 on Ctrl-C) and
 the dashboard's warning when it binds anything but loopback.
 """
@@ -18,10 +18,10 @@ from pathlib import Path
 
 import pytest
 
-from commands import args as valid
-from commands import cli
-from dashboard.exposure import exposure_warning, is_loopback
-from net.session import free_port
+from corral.commands import args as valid
+from corral.commands import cli
+from corral.dashboard.exposure import exposure_warning, is_loopback
+from corral.net.session import free_port
 
 from conftest import ROOT, TOPOLOGIES
 
@@ -149,7 +149,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} reset --transition nan", "--transition"),
     (IN, "edit --run-dir {tmp} frobnicate", "EDIT"),
     (IN, "fly {sc}", "COMMAND"),
-    # link faults (commands/link_flags.py): corral up --link-*, corral proxy, corral link
+    # link faults (corral/commands/link_flags.py): corral up --link-*, corral proxy, corral link
     (IN, "up {sc} --link-delay-ms agent/3", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/x=50", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/9=50", "--link-delay-ms"),  # no UAV 9 in paper-sim
@@ -206,7 +206,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "fault {tmp} kill uav/3", "TARGET"),
     (IN, "fault {tmp} stop agent/1 --for 0", "--for"),
     (IN, "fault {dead_run} kill agent/1 --for 2", "--for"),
-    # edge faults (commands/fault_flags.py) on sim, up, check, faults and edit fault
+    # edge faults (corral/commands/fault_flags.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim
     (IN, "sim {sc} --edge-delay-ms 1-x=5", "--edge-delay-ms"),
@@ -494,7 +494,7 @@ def test_corral_debug_shows_the_traceback(monkeypatch):
 
 
 BOOM = (
-    "import sys\nfrom commands import cli\n"
+    "import sys\nfrom corral.commands import cli\n"
     "def boom(args):\n    raise ZeroDivisionError('deliberately')\n"
     "cli._check = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
 )
@@ -544,10 +544,10 @@ def test_the_dashboard_defaults_to_loopback():
     [([], False), (["--dashboard-host", "0.0.0.0"], True), (["--dashboard-host", "0.0.0.0", "--headless"], False)],
 )
 def test_corral_up_warns_before_it_starts_a_dashboard_off_loopback(flags, warned, monkeypatch, capsys):
-    import commands.supervisor
+    import corral.commands.supervisor
 
     seen = {}
-    monkeypatch.setattr(commands.supervisor, "main", lambda path, **kw: seen.update(kw) or 0)
+    monkeypatch.setattr(corral.commands.supervisor, "main", lambda path, **kw: seen.update(kw) or 0)
     code, _out, err = _run_in_process(["up", SCENARIO, *flags], capsys)
     assert code == 0 and seen["dashboard_host"] == (flags[1] if flags else "127.0.0.1")
     assert seen["swarm"].startswith("paper-sim-") and valid.swarm_id(seen["swarm"])
@@ -558,7 +558,7 @@ def test_corral_up_warns_before_it_starts_a_dashboard_off_loopback(flags, warned
 # The real dashboard process up to the bind: zenoh.open is replaced by an exit, so nothing
 # listens and no packet leaves; the warning comes before it.
 DASHBOARD = (
-    "import sys, zenoh\nfrom commands import cli\n"
+    "import sys, zenoh\nfrom corral.commands import cli\n"
     "def stop(conf):\n    sys.exit(3)\n"
     "zenoh.open = stop\nsys.exit(cli.main(['dashboard', sys.argv[1], '--swarm', 'x', *sys.argv[2:]]))\n"
 )

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from corral.config import initial_config
+from corral.dashboard import panels, scene
+from corral.dashboard.state import DashboardModel
 from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
-from dashboard import panels, scene
-from dashboard.state import DashboardModel
 
 from conftest import TOPOLOGIES
 

@@ -9,8 +9,8 @@ from collections import deque
 import pytest
 
 from corral import delay_margin as dm
+from corral.plant import onboard
 from corral.scenario import load
-from plant import onboard
 
 from conftest import TOPOLOGIES
 

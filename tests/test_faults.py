@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from commands.runner import run
+from corral.commands.runner import run
 from corral.config import Refused, apply_edit, initial_config
 from corral.edge_line import EdgeLine, delay_ticks, fault_key, uniform
 from corral.faults import (
@@ -248,11 +248,11 @@ def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_
 
     import zenoh
 
-    from commands.edit import read_run, send
     from corral import keys
     from corral.codec import decoder
+    from corral.commands.edit import read_run, send
     from corral.messages import Status
-    from net.session import client_config
+    from corral.net.session import client_config
     from tests.procs import wait_for
 
     up = up_factory("--clock", "realtime", "--duration", "12")
@@ -318,8 +318,8 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
 
 
 def _protocol(scenario, uav_index=1):
-    from agents.controller import from_scenario
-    from agents.lockstep import AgentProtocol
+    from corral.agents.controller import from_scenario
+    from corral.agents.lockstep import AgentProtocol
     from corral.swarm import SwarmView
     from corral.validate import limits_of
 

@@ -33,12 +33,12 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from websockets.sync.client import connect
 
-from commands import recording
-from commands.export import export
-from commands.foxglove_model import SCHEMAS, Telemetry
-from commands.recording import McapRecorder
 from corral import keys
 from corral.codec import encode
+from corral.commands import recording
+from corral.commands.export import export
+from corral.commands.foxglove_model import SCHEMAS, Telemetry
+from corral.commands.recording import McapRecorder
 from corral.faults import DelayFault, LossFault
 from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at

@@ -16,8 +16,8 @@ import json
 import pytest
 from fuzzing import Fuzzer, Payloads
 
-from commands.runner import run
 from corral import keys
+from corral.commands.runner import run
 from corral.scenario import load
 
 from conftest import PAPER, Watcher

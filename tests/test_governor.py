@@ -11,12 +11,12 @@ import sys
 
 import pytest
 
-from agents.governor import Governor
-from bench.vehicle_class import duration_s, long_enough, scenario_text
-from commands.check import check
-from commands.runner import run
+from corral.agents.governor import Governor
+from corral.commands.check import check
+from corral.commands.runner import run
 from corral.envelope import envelope
 from corral.metrics import CONSENSUS_SPREAD_M
+from corral.random_scenario import duration_s, long_enough, scenario_text
 from corral.scenario import decode, load
 from corral.transform import span_of
 from corral.vehicle import CRAZYFLIE2, GRAVITY_M_S2
@@ -82,7 +82,7 @@ def test_the_reference_shaping_keeps_the_direction_and_bounds_the_speed():
 @pytest.mark.parametrize("seed", range(N_SWEEP))
 @pytest.mark.slow
 def test_random_scenarios_of_the_new_user_class_stay_in_the_box_on_the_shipped_vehicle(seed):
-    """The class of bench/vehicle_class.py on MuJoCo, default vehicle and rates: no
+    """The class of corral/random_scenario.py on MuJoCo, default vehicle and rates: no
     violation, no flip, and consensus whenever the run is long enough to judge it."""
     sc = governed(seed)
     s = run(sc, plant="mujoco", duration_s=duration_s(sc))

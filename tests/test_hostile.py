@@ -21,17 +21,17 @@ import threading
 import pytest
 import zenoh
 
-from commands.runner import run
 from corral import keys
 from corral.codec import encode
+from corral.commands.runner import run
 from corral.config import initial_config
 from corral.messages import Share, TorqueCommand
 from corral.metrics import spread
+from corral.net.plant_states import ask_states
+from corral.net.receive import Counts
+from corral.net.session import client_config
 from corral.scenario import load
 from corral.swarm import SwarmView
-from net.plant_states import ask_states
-from net.receive import Counts
-from net.session import client_config
 
 from conftest import PAPER, Watcher
 from procs import wait_for

@@ -10,11 +10,12 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from agents import law
-from agents.controller import from_scenario
 from corral import graph as g
+from corral.agents import law
+from corral.agents.controller import from_scenario
 from corral.messages import TorqueCommand
 from corral.offsets import CircleOffset, ConstantOffset, Transition, offset_at
+from corral.plant.ideal import IdealPlant
 from corral.prediction import scenario_graph
 from corral.rotation import (
     body_rates_from_euler,
@@ -26,7 +27,6 @@ from corral.rotation import (
 )
 from corral.scenario import load
 from corral.transform import axis_kinematics, beta_of, c_of, dc_of, pbar_of
-from plant.ideal import IdealPlant
 
 from conftest import TOPOLOGIES
 

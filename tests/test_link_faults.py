@@ -1,5 +1,5 @@
 """Link faults in wall time (docs/design.md#link-faults): the pure schedule
-(:mod:`corral.link_faults`), the proxy on plain TCP sockets (:mod:`net.link_proxy`: delay
+(:mod:`corral.link_faults`), the proxy on plain TCP sockets (:mod:`corral.net.link_proxy`: delay
 measured, order kept, a stall holds then releases, loss as retransmission delay, live
 changes), ``corral proxy`` as a process, and real realtime ``corral up`` runs of paper-sim
 with one agent's links through a proxy: the agent has no TCP connection but to its proxy,
@@ -32,7 +32,7 @@ from corral.link_faults import (
     apply_request,
     parse_target,
 )
-from net.link_proxy import ProxyThread
+from corral.net.link_proxy import ProxyThread
 
 from conftest import PAPER, ROOT, Watcher, process_fixture
 from procs import TIMEOUT_S, pid_alive, wait_for

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from corral.plant.mixer import MOTOR_POSITIONS_ARM, MOTOR_SPIN_SIGN, clipped_wrench, motor_thrusts, wrench
 from corral.vehicle import CRAZYFLIE2
-from plant.mixer import MOTOR_POSITIONS_ARM, MOTOR_SPIN_SIGN, clipped_wrench, motor_thrusts, wrench
 
 P = CRAZYFLIE2
 F_MAX = P.max_thrust_per_motor_n

@@ -33,9 +33,9 @@ from pathlib import Path
 
 import pytest
 
-from commands import cli, compose
-from commands import recording as rec
-from commands.runner import run
+from corral.commands import cli, compose
+from corral.commands import recording as rec
+from corral.commands.runner import run
 from corral.scenario import load
 
 from conftest import PAPER, ROOT, TOPOLOGIES, process_fixture

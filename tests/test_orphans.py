@@ -1,6 +1,6 @@
 """Nothing left behind (docs/design.md#processes): every child of ``corral up`` ends when its
-supervisor dies, SIGKILL included (:mod:`commands.lifeline`), and a process started by hand
-leaves with its plant (:mod:`corral.plant_presence`, :mod:`net.plant_watch`).
+supervisor dies, SIGKILL included (:mod:`corral.commands.lifeline`), and a process started by hand
+leaves with its plant (:mod:`corral.plant_presence`, :mod:`corral.net.plant_watch`).
 
 On real processes, every wait an event with a timeout:
 
@@ -34,17 +34,17 @@ from typing import Optional
 import pytest
 import zenoh
 
-from commands import lifeline, recording
 from corral import keys
 from corral.acl import access_control, allows
 from corral.codec import decoder, encode
+from corral.commands import lifeline, recording
 from corral.messages import PlantEnd, ProcessFault, Status
+from corral.net.process_faults import request_fault
+from corral.net.secure import ACL_FILE, USERS_FILE, credential_path
+from corral.net.session import client_config, free_port
 from corral.plant_presence import END, END_WINDOW_S, FIRST_CONTACT_S, SILENT, PlantPresence
 from corral.scenario import load
 from corral.validate import IMPLAUSIBLE, NON_FINITE, STALE, UNCONFIRMED, check_end
-from net.process_faults import request_fault
-from net.secure import ACL_FILE, USERS_FILE, credential_path
-from net.session import client_config, free_port
 
 from conftest import PAPER, ROOT, process_fixture
 from procs import TIMEOUT_S, pid_alive, wait_for

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from corral.messages import AttitudeCommand, TorqueCommand
+from corral.plant.model import FRAME_HALF_SIZE_M, build_model
+from corral.plant.mujoco_plant import MujocoPlant
 from corral.rotation import euler_from_quat, quat_from_euler, rotate
 from corral.scenario import Scenario, decode
 from corral.vehicle import CRAZYFLIE2, GRAVITY_M_S2, vehicle_params
-from plant.model import FRAME_HALF_SIZE_M, build_model
-from plant.mujoco_plant import MujocoPlant
 
 G = GRAVITY_M_S2
 ZERO3 = (0.0, 0.0, 0.0)
@@ -271,8 +271,8 @@ def test_manoeuvre_is_second_order_accurate() -> None:
 
 # the on-board controller and purity --------------------------------------------------
 def test_onboard_equals_rotation_helpers_and_wraps_yaw() -> None:
+    from corral.plant.onboard import ANGLE_GAIN_1_S, RATE_GAIN_1_S, torque_body_n_m
     from corral.rotation import body_rates_from_euler, wrap_angle
-    from plant.onboard import ANGLE_GAIN_1_S, RATE_GAIN_1_S, torque_body_n_m
 
     j = CRAZYFLIE2.inertia_kg_m2
     rng = np.random.default_rng(7)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from commands import plot, recording
-from commands.runner import run
 from corral import keys
 from corral.codec import encode
+from corral.commands import plot, recording
+from corral.commands.runner import run
 from corral.config import initial_config
 from corral.messages import Config, OffsetTransition, State
 from corral.offsets import ConstantOffset, Transition, offset_at

@@ -7,7 +7,7 @@ import math
 import msgspec
 import pytest
 
-from agents.predictor import MAX_HORIZON_S, Predictor, acceleration_of
+from corral.agents.predictor import MAX_HORIZON_S, Predictor, acceleration_of
 from corral.messages import AttitudeCommand, State, TorqueCommand
 from corral.vehicle import GRAVITY_M_S2
 
@@ -64,13 +64,13 @@ def test_the_horizon_is_bounded():
 
 
 def test_a_realtime_agent_commands_for_the_predicted_state_and_a_lockstep_one_for_the_measured():
-    from agents.controller import from_scenario
-    from agents.lockstep import AgentProtocol
+    from corral.agents.controller import from_scenario
+    from corral.agents.lockstep import AgentProtocol
     from corral.config import initial_config
+    from corral.plant.ideal import IdealPlant
     from corral.scenario import load
     from corral.swarm import SwarmView
     from corral.validate import limits_of
-    from plant.ideal import IdealPlant
 
     from conftest import PAPER
 

@@ -1,7 +1,7 @@
 """Process and router faults on real processes (docs/design.md#process-and-router-faults).
 
 Realtime ``corral up`` runs of paper-sim, faults injected through the supervisor
-(``corral fault`` and :func:`net.process_faults.request_fault`, the dashboard's path), watched
+(``corral fault`` and :func:`corral.net.process_faults.request_fault`, the dashboard's path), watched
 by a Zenoh client of the router that is not part of corral:
 
 - SIGKILL of agent 3 mid-run: 0 violations (the orphan held by the plant's failsafe), the
@@ -31,23 +31,23 @@ import msgspec
 import pytest
 import zenoh
 
-from agents.controller import from_scenario
-from agents.rejoin import joins_under_way, rejoin
 from corral import keys
 from corral.acl import access_control, allows
+from corral.agents.controller import from_scenario
+from corral.agents.rejoin import joins_under_way, rejoin
 from corral.codec import decoder
 from corral.config import initial_config
 from corral.graph import omega
 from corral.messages import ProcessFault, Share, Status
+from corral.net.plant_states import ask_states
+from corral.net.process_faults import request_fault
+from corral.net.receive import Counts
+from corral.net.session import client_config
 from corral.prediction import scenario_graph
 from corral.process_faults import BACKOFF_MAX_S, MAX_RESTARTS, Target, backoff_s, check_request, parse_target, restarts
 from corral.scenario import load
 from corral.swarm import SwarmView
 from corral.transform import beta_of, pbar_of
-from net.plant_states import ask_states
-from net.process_faults import request_fault
-from net.receive import Counts
-from net.session import client_config
 
 from conftest import PAPER, ROOT
 from procs import TIMEOUT_S, pid_alive, wait_for

@@ -1,5 +1,5 @@
 """The per-tick protocol as pure state machines, without processes: the agent's
-(:mod:`agents.lockstep`) and the plant's (:mod:`plant.clock`). ``corral sim`` and the
+(:mod:`corral.agents.lockstep`) and the plant's (:mod:`corral.plant.clock`). ``corral sim`` and the
 processes of ``corral up`` both drive these objects; here a test drives them by hand."""
 
 from __future__ import annotations
@@ -9,17 +9,17 @@ import math
 import msgspec
 import pytest
 
-from agents.controller import from_scenario
-from agents.lockstep import KEEP_TICKS, AgentProtocol
+from corral.agents.controller import from_scenario
+from corral.agents.lockstep import KEEP_TICKS, AgentProtocol
 from corral.config import initial_config
 from corral.messages import AttitudeCommand, Config, EdgeWeight, OffsetTransition, State, TorqueCommand
 from corral.offsets import ConstantOffset, offset_at
+from corral.plant.clock import PlantClock, failsafe, hold_point
+from corral.plant.ideal import IdealPlant
+from corral.plant.mujoco_plant import MujocoPlant
 from corral.scenario import Failsafe, load
 from corral.swarm import SwarmView
 from corral.validate import limits_of
-from plant.clock import PlantClock, failsafe, hold_point
-from plant.ideal import IdealPlant
-from plant.mujoco_plant import MujocoPlant
 
 from conftest import TOPOLOGIES
 

@@ -21,9 +21,9 @@ import math
 import numpy as np
 import pytest
 
-from bench.vehicle_class import random_digraph
-from commands.runner import run
 from corral import graph as g
+from corral.commands.runner import run
+from corral.random_scenario import random_digraph
 from corral.scenario import Scenario, decode
 from corral.transform import pbar_of
 

@@ -11,7 +11,7 @@ import pytest
 import zenoh
 
 from corral import keys
-from net.session import client_config, free_port
+from corral.net.session import client_config, free_port
 
 from conftest import process_fixture
 

@@ -17,13 +17,13 @@ import msgspec
 import pytest
 import zenoh
 
-from commands.edit import send
-from commands.runner import run
 from corral import keys
+from corral.commands.edit import send
+from corral.commands.runner import run
 from corral.messages import AddEdge, RemoveEdge, SetOffset, StateSnapshot
+from corral.net.session import client_config
 from corral.offsets import ConstantOffset
 from corral.scenario import load
-from net.session import client_config
 
 from conftest import PAPER, Up, Watcher  # noqa: F401  (Up, Watcher: for the tests that import them from here)
 from procs import TIMEOUT_S, pid_alive, wait_for
@@ -206,7 +206,7 @@ def test_killed_recorder_loses_at_most_a_second(up_factory, tmp_path):
     finally:
         watch.close()
     up.interrupt()
-    from commands import recording
+    from corral.commands import recording
 
     records = list(recording.read(out))
     states = [r for r in records if r.kind == "state"]
@@ -268,7 +268,10 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
 def test_agent_process_does_not_load_numpy_or_openssl():
     """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL
     (hashlib, which ``secrets`` loads) 4.5 MB; the command line is imported as ``corral agent`` does."""
-    code = "import sys, commands.cli, agents.process; print('numpy' in sys.modules or '_hashlib' in sys.modules)"
+    code = (
+        "import sys, corral.commands.cli, corral.agents.process\n"
+        "print('numpy' in sys.modules or '_hashlib' in sys.modules)"
+    )
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,
@@ -286,7 +289,7 @@ def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
     then fails to bind starts it again on another port instead of joining the other swarm."""
     import socket
 
-    from commands.supervisor import Supervisor
+    from corral.commands.supervisor import Supervisor
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -28,8 +28,8 @@ from corral import keys
 from corral.acl import access_control, allows
 from corral.codec import decoder, encode
 from corral.messages import Share, State, TorqueCommand
-from net.secure import ACL_FILE, USERS_FILE, credential_path, secure_router_config, write_secrets
-from net.session import client_config, free_port, session_config
+from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, secure_router_config, write_secrets
+from corral.net.session import client_config, free_port, session_config
 
 from conftest import TOPOLOGIES, process_fixture
 from procs import TIMEOUT_S, wait_for

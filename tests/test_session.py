@@ -13,8 +13,8 @@ import threading
 import pytest
 import zenoh
 
-from commands.cli import parser
-from net.session import DEFAULT_ENDPOINT, ZenohOptions, free_port, session_config, zenoh_config
+from corral.commands.cli import parser
+from corral.net.session import DEFAULT_ENDPOINT, ZenohOptions, free_port, session_config, zenoh_config
 
 from conftest import TOPOLOGIES
 from procs import TIMEOUT_S, wait_for
@@ -51,7 +51,7 @@ def test_the_command_line_flags_reach_the_config():
         ]
     )
     assert args.connect == ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"] and args.listen == ["tcp/127.0.0.1:3"]
-    from commands.cli import _zenoh
+    from corral.commands.cli import _zenoh
 
     conf = _zenoh(args, loop=True)
     assert json.loads(conf.get_json("mode")) == "client"

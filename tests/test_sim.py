@@ -11,8 +11,8 @@ import sys
 import msgspec
 import pytest
 
-from commands import recording
-from commands.runner import run
+from corral.commands import recording
+from corral.commands.runner import run
 from corral.messages import Share, State, TorqueCommand
 from corral.scenario import load
 

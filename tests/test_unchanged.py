@@ -30,7 +30,7 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from commands.runner import run
+from corral.commands.runner import run
 from corral.scenario import GainsOverride, Scenario, load
 
 from conftest import SCENARIO_FILES

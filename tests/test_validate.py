@@ -11,14 +11,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.controller import from_scenario
 from corral import validate as v
+from corral.agents.controller import from_scenario
 from corral.config import initial_config
 from corral.messages import AttitudeCommand, Config, EdgeWeight, Share, State, Status, TorqueCommand
 from corral.offsets import CircleOffset
+from corral.plant.ideal import IdealPlant
 from corral.scenario import load
 from corral.transform import pbar_of
-from plant.ideal import IdealPlant
 
 from conftest import PAPER, TOPOLOGIES
 

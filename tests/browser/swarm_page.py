@@ -28,10 +28,10 @@ import zenoh
 
 from corral import keys
 from corral.codec import decoder
+from corral.dashboard import scene
 from corral.messages import Config, State, Status
+from corral.net.session import client_config
 from corral.scenario import load
-from dashboard import scene
-from net.session import client_config
 
 from conftest import ROOT, TOPOLOGIES
 from procs import CHROMIUM, CHROMIUM_ARGS, free_port, pid_alive, wait_for
@@ -303,7 +303,7 @@ LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX = 24, 16  # where its text is, about that a
 
 def camera_of(scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The page's first camera for ``scenario`` (position, look-at, up): the dashboard's own
-    rule (:func:`dashboard.scene.initial_camera` of the box it draws)."""
+    rule (:func:`corral.dashboard.scene.initial_camera` of the box it draws)."""
     lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
     return tuple(np.asarray(v, dtype=float) for v in scene.initial_camera(lo, hi))  # type: ignore[return-value]
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from commands.edit import send
+from corral.commands.edit import send
 from corral.messages import EdgeWeight, SetEdges, State
 from corral.metrics import spread
 from corral.offsets import CircleOffset, offset_at

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from commands.edit import send
+from corral.commands.edit import send
 from corral.faults import DelayFault
 from corral.messages import SetFaults
 

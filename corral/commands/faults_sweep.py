@@ -1,0 +1,288 @@
+"""``corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] ...``:
+a batch of lockstep runs (:func:`corral.commands.runner.run`, in this process) over fault levels,
+held against the delayed invariant (:mod:`corral.delay_theory`).
+
+Every combination of the ``--sweep`` values is one level; each level flies the scenario
+with those faults on every edge (after the scenario's own faults and the ``--edge-*``
+flags). A delay level always adds its ``DelayFault`` (0 ms included, so the theory applies
+at 0); a jitter or loss of 0 adds nothing. Per level the table shows the final spread, the
+time to consensus, the shift of the final consensus from the no-fault prediction, the
+theory's point (J / (1 + h sum omega_i k1_i a_ij d_ij), from the run's J at onset) and the
+distance to it, the minimum margin and the violations.
+
+``--tolerance`` finds by bisection (on whole ticks) the largest constant delay on every edge
+that still reaches consensus (spread < 5 cm, held to the end) within the run with 0
+violations; it assumes one threshold (a delay that passes below one that fails).
+
+``--plot PATH.png``: the spread over time of every level (log scale), and the shift against
+the delay: the runs, their exact theory points, and the theory's curve before flight
+(:func:`corral.delay_theory.held_start_point`: the UAVs holding still for the first tau).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import sys
+from argparse import ArgumentTypeError, Namespace
+from pathlib import Path
+from typing import Any, Optional
+
+import msgspec
+
+from corral.commands.progress import Progress
+from corral.commands.runner import run
+from corral.commands.text_table import columns, number
+from corral.delay_theory import held_start_point
+from corral.faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault, LossFault
+from corral.metrics import CONSENSUS_SPREAD_M
+from corral.prediction import predicted_consensus_beta
+from corral.scenario import Scenario, with_faults
+
+PARAMETERS = {  # --sweep name -> (fault type, field, highest value)
+    "edge-delay-ms": (DelayFault, "delay_ms", MAX_DELAY_MS),
+    "edge-jitter-ms": (JitterFault, "jitter_ms", MAX_DELAY_MS),
+    "edge-loss": (LossFault, "probability", 1.0),
+}
+
+
+def sweep_spec(text: str) -> tuple[str, tuple[float, ...]]:
+    """``NAME=V1,V2,...`` with NAME one of :data:`PARAMETERS` (lockstep, edge faults) or of
+    :data:`corral.commands.faults_realtime.PARAMETERS` (``--realtime``, link faults) (argparse type)."""
+    from corral.commands.faults_realtime import PARAMETERS as LINK
+
+    highs = {**{n: p[2] for n, p in PARAMETERS.items()}, **LINK}
+    name, sep, values = text.partition("=")
+    if not sep or name not in highs:
+        raise ArgumentTypeError(f"must be NAME=V1,V2,... with NAME one of {', '.join(highs)}, got {text!r}")
+    high = highs[name]
+    out = []
+    for cell in values.split(","):
+        try:
+            value = float(cell)
+        except ValueError:
+            raise ArgumentTypeError(f"{name}: {cell!r} is not a number") from None
+        if not (math.isfinite(value) and 0.0 <= value <= high):
+            raise ArgumentTypeError(f"{name}: each value must be in [0, {high:g}], got {cell!r}")
+        out.append(value)
+    if len(set(out)) != len(out):
+        raise ArgumentTypeError(f"{name}: a value is given twice in {values!r}")
+    return name, tuple(out)
+
+
+def levels_of(sweeps: list[tuple[str, tuple[float, ...]]]) -> list[dict[str, float]]:
+    """Every combination of the sweeps' values, the first sweep varying slowest."""
+    if not sweeps:
+        return []
+    names = [n for n, _ in sweeps]
+    if len(set(names)) != len(names):
+        raise ValueError("each parameter may be swept once")
+    return [dict(zip(names, combo)) for combo in itertools.product(*(v for _, v in sweeps))]
+
+
+def faults_at(level: dict[str, float]) -> list[EdgeFault]:
+    out: list[EdgeFault] = []
+    for name, value in level.items():
+        kind, field, _ = PARAMETERS[name]
+        if value > 0.0 or kind is DelayFault:
+            out.append(kind(**{field: value}))
+    return out
+
+
+class Row(msgspec.Struct):
+    level: dict[str, float]
+    final_spread_m: float
+    time_to_consensus_s: Optional[float]
+    shift_m: Optional[float]  # final consensus minus the no-fault prediction, m
+    theory_beta_m: Optional[list[float]]  # J's point (None where the theory does not apply)
+    theory_distance_m: Optional[float]
+    theory_why_not: Optional[str]
+    min_margin_m: Optional[float]
+    violations: int
+    lost_shares: int
+    final_consensus_beta_m: list[float]
+    wall_time_s: float
+
+
+def fly(
+    scenario: Scenario, level: dict[str, float], *, plant: str, duration_s: float, seed: Optional[int], series=None
+) -> Row:
+    """One level: the run and its row."""
+    s = run(with_faults(scenario, faults_at(level), seed), plant=plant, duration_s=duration_s, spread_series=series)
+    no_fault = predicted_consensus_beta(scenario)
+    final = list(s.final_consensus_beta_m)
+    theory = s.fault_theory or {}
+    point = theory.get("predicted_consensus_beta_m")
+    return Row(
+        level=level,
+        final_spread_m=s.final_spread_m,
+        time_to_consensus_s=s.time_to_consensus_s,
+        shift_m=None if no_fault is None else math.dist(final, no_fault),
+        theory_beta_m=point,
+        theory_distance_m=None if point is None else math.dist(final, point),
+        theory_why_not=theory.get("why_not"),
+        min_margin_m=s.min_margin_m,
+        violations=s.violations,
+        lost_shares=s.lost_shares or 0,
+        final_consensus_beta_m=final,
+        wall_time_s=s.wall_time_s,
+    )
+
+
+def passes(row: Row) -> bool:
+    """Consensus within the run (spread under the threshold, held to the end), 0 violations."""
+    return row.time_to_consensus_s is not None and row.final_spread_m < CONSENSUS_SPREAD_M and row.violations == 0
+
+
+def tolerance_ms(scenario: Scenario, *, plant: str, duration_s: float, seed: Optional[int]) -> dict[str, Any]:
+    """The largest constant delay on every edge (whole ticks) that passes, by bisection."""
+    h_ms = 1000.0 * scenario.control_period_s
+    tried: dict[int, bool] = {}
+
+    def ok(ticks: int) -> bool:
+        if ticks not in tried:
+            row = fly(scenario, {"edge-delay-ms": ticks * h_ms}, plant=plant, duration_s=duration_s, seed=seed)
+            tried[ticks] = passes(row)
+            print(f"  tolerance: {ticks * h_ms:g} ms {'passes' if tried[ticks] else 'fails'}", file=sys.stderr)
+        return tried[ticks]
+
+    top = math.floor(MAX_DELAY_MS / h_ms)
+    if not ok(0):
+        return {"tolerance_ms": None, "why": "the scenario fails without delay", "tried_ms": {}}
+    low, high = 0, max(1, round(100.0 / h_ms))
+    while ok(high):  # double until one fails
+        low = high
+        if high == top:
+            return {
+                "tolerance_ms": high * h_ms,
+                "why": "passes at the largest delay corral sets",
+                "tried_ms": _ms(tried, h_ms),
+            }
+        high = min(2 * high, top)
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (mid, high) if ok(mid) else (low, mid)
+    return {"tolerance_ms": low * h_ms, "first_failing_ms": high * h_ms, "tried_ms": _ms(tried, h_ms)}
+
+
+def _ms(tried: dict[int, bool], h_ms: float) -> dict[str, bool]:
+    return {f"{t * h_ms:g}": v for t, v in sorted(tried.items())}
+
+
+def level_name(level: dict[str, float]) -> str:
+    """A level as its row names it: ``edge-delay-ms=50 edge-loss=0.2``."""
+    return " ".join(f"{k}={v:g}" for k, v in level.items())
+
+
+def table(rows: list[Row]) -> str:
+    """The readable table of the rows."""
+
+    head = [
+        "level",
+        "spread cm",
+        "consensus s",
+        "shift m",
+        "theory point (beta m)",
+        "to theory mm",
+        "margin m",
+        "viol.",
+    ]
+    lines = []
+    for r in rows:
+        point = "-" if r.theory_beta_m is None else "(" + ", ".join(f"{x:.3f}" for x in r.theory_beta_m) + ")"
+        lines.append(
+            [
+                level_name(r.level),
+                number(r.final_spread_m, 100.0),
+                number(r.time_to_consensus_s, digits=2),
+                number(r.shift_m),
+                point,
+                number(r.theory_distance_m, 1000.0, 4),
+                number(r.min_margin_m),
+                str(r.violations),
+            ]
+        )
+    return columns(head, lines)
+
+
+def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:
+    """The sweep's figure (module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for r, s in zip(rows, series):
+        t, spread = np.asarray(s).T
+        ax1.semilogy(t, np.maximum(spread, 1e-9), label=level_name(r.level))
+    ax1.axhline(CONSENSUS_SPREAD_M, color="k", linestyle=":", linewidth=1)
+    ax1.set(xlabel="t (s)", ylabel="spread of beta (m)", title=f"{scenario.name}: spread per level")
+    ax1.legend(fontsize=7)
+    delayed = [  # the levels that vary the delay alone
+        r
+        for r in rows
+        if "edge-delay-ms" in r.level and all(v == 0 for k, v in r.level.items() if k != "edge-delay-ms")
+    ]
+    no_fault = predicted_consensus_beta(scenario)
+    if delayed and no_fault is not None:
+        ms = np.asarray([r.level["edge-delay-ms"] for r in delayed])
+        ax2.plot(ms, [r.shift_m for r in delayed], "o", label="runs: final consensus")
+        exact = [(m, math.dist(r.theory_beta_m, no_fault)) for m, r in zip(ms, delayed) if r.theory_beta_m]
+        if exact:
+            ax2.plot(*zip(*exact), "x", color="k", label="theory: J at onset / (1 + h sum omega k1 a d)")
+        grid = np.linspace(0.0, max(ms.max(), 1.0), 200)
+        curve = [held_start_point(scenario, m) for m in grid]
+        ax2.plot(
+            grid,
+            [math.dist(c, no_fault) for c in curve],
+            "-",
+            color="grey",
+            label="theory before flight (UAVs still for tau)",
+        )
+        ax2.set(
+            xlabel="delay on every edge (ms)",
+            ylabel="shift of the consensus (m)",
+            title="consensus shift against delay",
+        )
+        ax2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(args: Namespace, scenario: Scenario) -> int:
+    duration_s = scenario.duration_s if args.duration is None else args.duration
+    common = {"plant": args.plant, "duration_s": duration_s, "seed": args.seed}
+    out: dict[str, Any] = {"scenario": scenario.name, "plant": args.plant, "duration_s": duration_s, "rows": []}
+    rows, series = [], []
+    levels = levels_of(args.sweep or [])
+    if levels:
+        bar = Progress(float(len(levels)), label=f"faults {scenario.name}")
+        for k, level in enumerate(levels):
+            trace: list[tuple[float, float]] = []
+            rows.append(fly(scenario, level, series=trace, **common))
+            series.append(trace)
+            bar.update(float(k + 1))
+        bar.close()
+        out["rows"] = [msgspec.to_builtins(r) for r in rows]
+    if args.tolerance:
+        out["tolerance"] = tolerance_ms(scenario, **common)
+    if args.plot is not None and rows:
+        plot(rows, series, scenario, args.plot)
+        out["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    if rows:
+        print(table(rows))
+    if args.tolerance:
+        t = out["tolerance"]
+        found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms"
+        after = f" (first failing: {t['first_failing_ms']:g} ms)" if "first_failing_ms" in t else ""
+        print(f"delay tolerance: {found}{after}")
+    if args.plot is not None and rows:
+        print(f"figure: {args.plot}")
+    return 0

@@ -1,0 +1,83 @@
+"""``corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear]``:
+change a running link-fault proxy's settings, or (with no option) show them and its counts.
+
+Reads ``RUN-DIR/run.json`` for the router, the swarm id and the faulted targets, asks the
+target's proxy on ``link/<target>`` (JSON :class:`corral.link_faults.LinkRequest`) and prints
+its reply on one line (``--json``: the reply as JSON). Exit 0 accepted, 1 refused; a run
+without a proxy for TARGET (it was not started with ``--link-*`` for it), or whose proxy
+does not answer, is a :class:`corral.commands.args.BadInput` (one line, exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Optional
+
+import msgspec
+import zenoh
+
+from corral import keys
+from corral.codec import encode_json, json_decoder
+from corral.commands.args import BadInput
+from corral.commands.edit import read_run
+from corral.link_faults import LinkReply, LinkRequest
+from corral.net.receive import get
+from corral.net.session import client_config
+
+TIMEOUT_S = 5.0
+_DECODE = json_decoder(LinkReply)
+
+
+def request_link(router: str, swarm: str, target: str, request: LinkRequest, *, timeout_s: float = TIMEOUT_S):
+    """Send ``request`` to ``target``'s proxy from a session of its own; its reply, or None."""
+    with zenoh.open(client_config(router)) as session:
+        for reply in get(session, keys.link(swarm, target), _DECODE, timeout_s=timeout_s, payload=encode_json(request)):
+            return reply
+    return None
+
+
+def describe(reply: LinkReply) -> str:
+    """One line: the settings in force and the counts."""
+    s, c = reply.settings, reply.counts
+    stalls = ", ".join(f"{x.at_s:.1f} s for {x.for_s:g} s" for x in s.stalls) or "none"
+    clock = "not known yet" if reply.run_clock_s is None else f"{reply.run_clock_s:.1f} s"
+    return (
+        f"{reply.target}: delay {s.delay_ms:g} ms, jitter {s.jitter_ms:g} ms, loss {s.loss:g}, stalls {stalls}; "
+        f"run clock {clock}; up {c.get('up_chunks', 0)} chunks ({c.get('up_stalled_chunks', 0)} stalled, "
+        f"{c.get('up_lost', 0)} lost), down {c.get('down_chunks', 0)} ({c.get('down_stalled_chunks', 0)} stalled, "
+        f"{c.get('down_lost', 0)} lost), {c.get('connections', 0)} connections"
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        router, swarm = read_run(args.run_dir)
+    except BadInput as exc:  # (corral edit's --run-dir is this command's RUN-DIR)
+        raise BadInput("RUN-DIR", exc.message) from None
+    faulted = _faulted(args)
+    if args.target not in faulted:
+        known = ", ".join(sorted(faulted)) or "none (start corral up with --link-* flags)"
+        raise BadInput("TARGET", f"the run has no link proxy for {args.target} (its faulted links: {known})")
+    request = LinkRequest(
+        delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss, stall_s=args.stall_s, clear=args.clear
+    )
+    try:
+        reply = request_link(router, swarm, args.target, request)
+    except zenoh.ZError as exc:
+        first = str(exc).split("  at ", 1)[0].strip()
+        raise BadInput("RUN-DIR", f"no link proxy answered: swarm {swarm}'s router {router}: {first}") from None
+    if reply is None:
+        raise BadInput("RUN-DIR", f"no link proxy answered for {args.target} on {router} (has the run ended?)")
+    if args.json:
+        print(msgspec.json.encode(reply).decode())
+    else:
+        print(describe(reply) if reply.accepted else f"refused: {reply.reason}")
+    return 0 if reply.accepted else 1
+
+
+def _faulted(args: argparse.Namespace) -> dict[str, Optional[dict]]:
+    try:
+        return dict(json.loads((args.run_dir / "run.json").read_text()).get("link_faults") or {})
+    except (OSError, ValueError, AttributeError):
+        return {}

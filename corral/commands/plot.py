@@ -1,0 +1,136 @@
+"""``corral plot RECORDING.mcap --out DIR``: the paper's figures from a recording.
+
+Reads the states of a recording, its configuration versions (``config``: the edits of a
+live run) and the scenario kept in its metadata (the box and the offsets of version 0),
+and writes PNG figures with matplotlib (Agg backend, no screen needed):
+
+- ``positions_3d.png``   3D paths of the UAVs and the box (the paper's Figs. 4 and 8)
+- ``beta_x.png``, ``beta_y.png``  beta = p - Delta per UAV over time (Figs. 5-6, 9-10)
+- ``spread_margin.png``  spread of beta and the minimum margin to the box over time
+
+beta is computed as the plant and the dashboard compute it (:class:`corral.swarm.SwarmView`):
+each state under the offsets of the configuration version it carries, a version's offset
+transitions starting at the first state that carries it (the tick the plant adopted it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from corral.commands import recording
+from corral.config import initial_config
+from corral.metrics import margin, spread
+from corral.offsets import offset_at
+from corral.scenario import ScenarioError, decode
+from corral.swarm import SwarmView
+
+
+def load_tracks(path: str | Path):
+    """(scenario, {uav id: (t_s (K,), pos_world_m (K, 3), beta_m (K, 3))}) of a recording,
+    beta under the configuration version each state carries (see the module docstring)."""
+    meta = recording.metadata(path)
+    if not meta.get("scenario"):
+        raise ScenarioError(str(path), "metadata.scenario", "the recording carries no scenario")
+    scenario = decode(meta["scenario"], source=f"{path} (metadata)")
+    view = SwarmView(scenario.ids, initial_config(scenario))
+    raw: dict[int, set] = {u.id: set() for u in scenario.uav}  # a set: a re-sent state counts once
+    adopted_at_s: dict[int, float] = {}  # version -> time of the first state carrying it
+    for r in recording.read(path):
+        if r.kind == "state" and r.uav_id in raw:
+            s = r.message
+            raw[r.uav_id].add((s.t_s, *s.pos_world_m, s.config_version))
+            if s.t_s < adopted_at_s.get(s.config_version, np.inf):
+                adopted_at_s[s.config_version] = s.t_s
+        elif r.kind == "config":
+            view.add_config(r.message)
+    for version, t_s in adopted_at_s.items():
+        view.adopt(version, t_s)
+    tracks = {}
+    for uid, rows in raw.items():
+        ordered = sorted(rows)
+        a = np.asarray([row[:4] for row in ordered], dtype=float).reshape(-1, 4)
+        t, pos = a[:, 0], a[:, 1:]
+        delta = np.asarray([offset_at(view.offset(uid, row[4]), row[0]).value for row in ordered]).reshape(-1, 3)
+        tracks[uid] = (t, pos, pos - delta)
+    return scenario, tracks
+
+
+def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
+    """Write the figures of recording ``path`` into ``out_dir``; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenario, tracks = load_tracks(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bounds = scenario.box.bounds
+    written = []
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    for uid, (_t, pos, _) in tracks.items():
+        (line,) = ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=f"UAV {uid}")
+        ax.scatter(*pos[0], marker="o", s=12, color=line.get_color())
+        ax.scatter(*pos[-1], marker="x", s=24, color=line.get_color())
+    if all(b is not None for b in bounds):
+        (x0, x1), (y0, y1), (z0, z1) = bounds
+        for xs, ys, zs in _box_edges(x0, x1, y0, y1, z0, z1):
+            ax.plot(xs, ys, zs, color="0.6", lw=0.6)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(f"{scenario.name}: positions (o start, x end)")
+    ax.legend(loc="upper left", fontsize=8)
+    written.append(_save(fig, out / "positions_3d.png"))
+
+    for axis, name in ((0, "x"), (1, "y")):
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for uid, (t, _, beta) in tracks.items():
+            ax.plot(t, beta[:, axis], label=f"UAV {uid}")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"beta_{name} = {name} - Delta_{name} (m)")
+        ax.set_title(f"{scenario.name}: beta_{name}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        written.append(_save(fig, out / f"beta_{name}.png"))
+
+    n = min(len(v[0]) for v in tracks.values())
+    t = next(iter(tracks.values()))[0][:n]
+    betas = [v[2][:n] for v in tracks.values()]
+    spreads = [spread([b[k] for b in betas]) for k in range(n)]
+    margins = [margin([b[k] for b in betas], bounds) for k in range(n)]
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.semilogy(t, np.maximum(spreads, 1e-9), label="spread of beta (m)")
+    if margins and margins[0] is not None:
+        ax.semilogy(t, np.maximum(margins, 1e-9), label="min margin to the box (m)")
+    ax.set_xlabel("t (s)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scenario.name}: spread and margin")
+    written.append(_save(fig, out / "spread_margin.png"))
+    return written
+
+
+def _box_edges(x0, x1, y0, y1, z0, z1):
+    for y in (y0, y1):
+        for z in (z0, z1):
+            yield (x0, x1), (y, y), (z, z)
+    for x in (x0, x1):
+        for z in (z0, z1):
+            yield (x, x), (y0, y1), (z, z)
+    for x in (x0, x1):
+        for y in (y0, y1):
+            yield (x, x), (y, y), (z0, z1)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,73 @@
+"""``corral router``: a Zenoh session in router mode that the other processes connect to.
+
+There is no ``zenohd`` on these machines; an eclipse-zenoh session opened with
+``mode = "router"`` and a listen endpoint routes between client sessions just as well.
+It holds the liveliness token ``alive/router/0`` of its swarm (if given) and runs until
+SIGINT or SIGTERM.
+
+Secure mode (docs/security.md): ``users`` (a dictionary file of ``user:password`` lines)
+makes every link authenticate, ``acl`` (a JSON file, the ``access_control`` object of
+:func:`corral.acl.access_control`) filters every message by its user, and ``tls_cert`` /
+``tls_key`` serve a ``tls/`` listen endpoint (:mod:`corral.net.secure`).
+
+Its Zenoh runtime (:data:`ROUTER_RUNTIME`, unless ``ZENOH_RUNTIME`` is set) is the loop
+processes' two threads (:data:`corral.net.session.LOOP_RUNTIME`) plus one of its own for
+reception. A router forwards inside its reception task, and a forward to a client that
+reads slower than the swarm writes (the recorder in a lockstep burst) blocks there until
+the client's queue drains; with reception handed over to the thread that also polls the
+sockets, that thread stopped polling the very socket that would drain the queue, so the
+router stood still until Zenoh closed the client's link after 5 s and the recorder lost
+the rest of the run (measured: 4 of 8 lockstep runs of paper-sim over network namespaces,
+tests/test_multihost.py; 0 of 10 with reception on its own thread, the same speed
+routed on one machine within the noise).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Optional
+
+import zenoh
+
+from corral import keys
+from corral.net.secure import secure_router_config
+from corral.net.session import session_config
+
+# The main thread wakes this often, so that a SIGTERM the kernel delivered to one of Zenoh's
+# threads gets its Python handler run: an untimed wait is never woken by it (measured: 1 in 6
+# routers never saw the SIGTERM of a supervisor's lifeline and were SIGKILLed 2 s later)
+SIGNAL_POLL_S = 0.1
+ROUTER_RUNTIME = (
+    "(rx: (worker_threads: 1), acc: (handover: app), net: (handover: app), "
+    "app: (worker_threads: 1), tx: (worker_threads: 1))"
+)
+
+
+def main(
+    *,
+    listen: str,
+    swarm: Optional[str] = None,
+    ready_stream=sys.stdout,
+    users: Optional[str] = None,
+    acl: Optional[str] = None,
+    tls_cert: Optional[str] = None,
+    tls_key: Optional[str] = None,
+) -> int:
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)  # before the session opens (the docstring says why)
+    conf = secure_router_config(
+        session_config(mode="router", listen=[listen]), users=users, acl=acl, tls_cert=tls_cert, tls_key=tls_key
+    )
+    with zenoh.open(conf) as session:
+        token = session.liveliness().declare_token(keys.alive(swarm, "router", 0)) if swarm else None
+        print(f"corral router listening on {listen}", file=ready_stream, flush=True)
+        while not stop.wait(SIGNAL_POLL_S):  # (not one untimed wait: see SIGNAL_POLL_S)
+            pass
+        if token is not None:
+            token.undeclare()
+    return 0

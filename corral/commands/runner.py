@@ -1,0 +1,228 @@
+"""``corral sim``: every UAV's protocol and the plant's in one process, in lockstep.
+
+It drives the same state machines as the processes of ``corral up``
+(:class:`corral.agents.lockstep.AgentProtocol` per UAV, :class:`corral.plant.clock.PlantClock`), with
+the wire replaced by direct calls. Per tick k (the lockstep rule, docs/design.md):
+
+  1. the plant's states of tick k, stamped with the configuration version in force;
+  2. each agent takes its state and sends its share of tick k (it depends on its own
+     state only);
+  3. every share goes to the agent's out-neighbours; an agent sends its command as soon
+     as every in-neighbour's share of tick k is in;
+  4. the plant clock takes the commands answering tick k, and the plant holds them over
+     one control period.
+
+The messages are the same Structs that go on the wire; with ``record`` they are written
+to MCAP under their keys, in simulation time. Returns the run's :class:`RunSummary`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import msgspec
+
+from corral import keys
+from corral.agents.controller import from_scenario
+from corral.agents.lockstep import AgentProtocol
+from corral.codec import encode
+from corral.commands.progress import Progress
+from corral.config import initial_config
+from corral.faults import describe
+from corral.messages import Command, Share
+from corral.metrics import SwarmMetrics
+from corral.plant.clock import PlantClock
+from corral.prediction import predicted_consensus_beta
+from corral.scenario import Scenario
+from corral.summary import Outcome, RunSummary, UavResult, with_outcome
+from corral.swarm import SwarmView
+from corral.validate import combined, limits_of
+
+
+def make_plant(scenario: Scenario, kind: str):
+    """A plant of the given kind ("mujoco" or "ideal") for the scenario."""
+    if kind == "ideal":
+        from corral.plant.ideal import IdealPlant
+
+        return IdealPlant(scenario)
+    if kind == "mujoco":
+        from corral.plant.mujoco_plant import MujocoPlant
+
+        return MujocoPlant(scenario)
+    raise ValueError(f"unknown plant {kind!r} (choose mujoco or ideal)")
+
+
+def run(
+    scenario: Scenario,
+    *,
+    plant: str = "mujoco",
+    duration_s: Optional[float] = None,
+    record: Optional[Path] = None,
+    swarm: Optional[str] = None,
+    scenario_text: str = "",
+    progress: bool = False,
+    spread_series: Optional[list[tuple[float, float]]] = None,
+) -> RunSummary:
+    """Fly the scenario in one process; return the summary (see README). ``spread_series``:
+    a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure)."""
+    swarm = swarm or scenario.name
+    the_plant = make_plant(scenario, plant)
+    ids = scenario.ids
+    config = initial_config(scenario)
+    limits = limits_of(scenario)
+    clock = PlantClock(
+        ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1, bounds=scenario.box.bounds
+    )
+    sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
+    commands: dict[int, Command] = {}  # this tick's, by UAV id
+
+    def agent(index: int) -> AgentProtocol:
+        uid = ids[index]
+
+        def send_command(command: Command) -> None:
+            commands[uid] = command
+            clock.on_command(uid, command, 0)
+
+        return AgentProtocol(
+            from_scenario(scenario, index, rigid_body=plant != "ideal"),
+            SwarmView(ids, config),
+            limits=limits,
+            lockstep=True,
+            send_share=lambda share: sent_shares.append((uid, share)),
+            send_command=send_command,
+        )
+
+    agents = [agent(k) for k in range(len(ids))]
+    controllers = [a.controller for a in agents]
+    hears = {uid: [a for a in agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
+    metrics = SwarmMetrics(scenario.box.bounds, len(ids))
+    duration_s = scenario.duration_s if duration_s is None else duration_s
+    n_ticks = round(duration_s / scenario.control_period_s)
+    recorder = None
+    if record is not None:
+        from corral.commands.recording import McapRecorder
+
+        recorder = McapRecorder(
+            record, metadata={"scenario": scenario_text, "runner": "sim", "plant": plant, "swarm": swarm}
+        )
+        topics = [(keys.state(swarm, i), keys.share(swarm, i), keys.cmd(swarm, i)) for i in ids]
+    bar = Progress(n_ticks * scenario.control_period_s, label=f"sim {scenario.name}") if progress else None
+    hover_n = the_plant.params.hover_thrust_n
+    history = [] if scenario.fault else None  # per tick: p-bar, p-bar_d, yaw, yaw_d (corral.delay_theory)
+    wall0 = time.perf_counter()
+    for tick in range(n_ticks + 1):
+        states = the_plant.states()
+        obs = [c.observe(s) for c, s in zip(controllers, states)]
+        metrics.observe(states[0].t_s, [o.beta for o in obs], [o.euler[2] for o in obs])
+        metrics.observe_attitude(states)
+        if spread_series is not None:
+            spread_series.append((states[0].t_s, metrics.final_spread_m))
+        if tick == n_ticks:
+            break
+        clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits
+        clock.published(tick, 0)
+        sent_shares.clear()
+        commands.clear()
+        for a, s in zip(agents, states):
+            a.on_state(s)
+        for uid, share in sent_shares:
+            for a in hears[uid]:
+                a.on_share(uid, share)
+        for k, command in enumerate(clock.fly(states, clock.take(tick), hover_n)):
+            the_plant.apply(k, command)
+        if history is not None:
+            history.append(
+                (
+                    [o.pbar for o in obs],
+                    [c.pbar_d for c in controllers],
+                    [o.euler[2] for o in obs],
+                    [c.yaw_d for c in controllers],
+                    sum(c.reference_shaped_ticks for c in controllers),
+                )
+            )
+        if recorder is not None:
+            shares = dict(sent_shares)
+            for k, (s, uid) in enumerate(zip(states, ids)):
+                t_ns = round(s.t_s * 1e9)
+                state_key, share_key, cmd_key = topics[k]
+                recorder.write(state_key, encode(s), log_time_ns=t_ns)
+                recorder.write(share_key, encode(shares[uid]), log_time_ns=t_ns)
+                recorder.write(cmd_key, encode(commands[uid]), log_time_ns=t_ns)
+        the_plant.step()
+        if bar is not None:
+            bar.update(the_plant.t_s)
+    wall_s = time.perf_counter() - wall0
+    if bar is not None:
+        bar.close()
+    if recorder is not None:
+        recorder.close()
+    final_states = the_plant.states()
+    sim_s = n_ticks * scenario.control_period_s
+    summary = RunSummary(
+        scenario=scenario.name,
+        runner="sim",
+        plant=plant,
+        clock="lockstep",
+        n_uav=len(ids),
+        predicted_consensus_beta_m=predicted_consensus_beta(scenario),
+        sim_time_s=sim_s,
+        wall_time_s=wall_s,
+        real_time_factor=sim_s / wall_s if wall_s > 0 else None,
+        control_rate_hz=1.0 / scenario.control_period_s,
+        physics_dt_s=scenario.clock.physics_dt_s,
+        uav={
+            str(i): uav_result(s, c.observe(s).beta, c.observe(s).euler[2], metrics, k, c, scenario.control_period_s)
+            for k, (i, c, s) in enumerate(zip(ids, controllers, final_states))
+        },
+    )
+    rejected = combined(clock.rejected.by_key, *(a.rejected.by_key for a in agents))
+    summary = msgspec.structs.replace(summary, rejected=rejected)
+    if history is not None:
+        summary = msgspec.structs.replace(
+            summary,
+            faults=[describe(f) for f in scenario.fault],
+            fault_theory=theory_of(scenario, history),
+            lost_shares=sum(a.lost_shares() for a in agents),
+        )
+    if recorder is not None:
+        summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recorder.count)
+    return with_outcome(summary, Outcome.of(metrics))
+
+
+def theory_of(scenario: Scenario, history: list) -> dict:
+    """corral.delay_theory.fault_theory of the run's per-tick history."""
+    import numpy as np
+
+    from corral.delay_theory import fault_theory
+
+    pbar, pbar_d, yaw, yaw_d, shaped = (np.asarray(x, dtype=float) for x in zip(*history))
+    grew = np.flatnonzero(np.diff(shaped, prepend=0.0))  # ticks where some reference was scaled
+    return fault_theory(scenario, pbar, pbar_d, yaw, yaw_d, int(grew[-1]) if grew.size else -1)
+
+
+def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float) -> UavResult:
+    """One UAV's part of the summary: where it ended, and what its vehicle went through."""
+    return UavResult(
+        state.pos_world_m,
+        beta,
+        yaw,
+        missing_shares=controller.missing_shares,
+        max_tilt_deg=metrics.max_tilt_deg(index),
+        flipped=metrics.flipped(index),
+        max_body_rate_rad_s=metrics.max_body_rate_rad_s(index),
+        max_thrust_fraction=controller.max_thrust_fraction,
+        saturated_ticks=controller.saturated_ticks,
+        governor_active_s=controller.governor_ticks * period_s,
+    )
+
+
+def write_summary(summary: RunSummary, path: Optional[Path]) -> None:
+    """Write the summary as JSON to ``path`` ("-" or None: stdout)."""
+    text = msgspec.json.format(msgspec.json.encode(summary), indent=2).decode()
+    if path is None or str(path) == "-":
+        sys.stdout.write(text + "\n")
+    else:
+        Path(path).write_text(text + "\n")

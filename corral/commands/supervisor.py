@@ -1,0 +1,577 @@
+"""``corral up``: start the swarm as separate processes, hold the configuration, stop cleanly.
+
+Starts (each a ``python -m corral ...`` child in its own session, so a terminal's Ctrl-C
+reaches only the supervisor, which then stops them in order; each holds the supervisor's
+lifeline, :mod:`corral.commands.lifeline`, and ends by itself within about 2 s if the supervisor
+dies, SIGKILL included):
+router (unless ``--router`` names one), the dashboard (unless ``--headless``), the Foxglove
+bridge (``--foxglove``), plant, one agent per UAV, recorder (``--record``). Writes
+``DIR/run.json`` (swarm id, router endpoint,
+every process's role, id and PID, recording path, dashboard URL once it serves) and, at the
+end, the summary. Stops everything on SIGINT/SIGTERM or when
+the plant finishes ``--duration``: SIGTERM, then SIGKILL after a grace period, and waits
+for every child. Exits nonzero if any process failed (a nonzero exit, or death before
+the end, unless injected). A child that dies is started again (``--restart on-failure``,
+the default: with backoff, up to a limit; never the plant), and faults are injected into
+children on request (the ``fault/process`` queryable): :mod:`corral.commands.process_faults`.
+
+It is the single writer of ``config``: it answers edit requests on ``config/edit`` (a
+queryable; JSON in, JSON out), publishes every accepted version, and answers ``config``
+queries with the version in force (for agents that start late).
+Asks the plant's ``plant/states`` for the current positions when an offset edit needs
+them for its box check (it does not subscribe to the states: that would put one more
+receiver on every state of the loop, measured 12-25 % of lockstep speed at 4 UAVs).
+Edits are handled one at a time on a thread of their own, not in Zenoh's callback,
+because an offset edit itself queries the plant. It watches its children as OS
+processes (exit codes), not through liveliness.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import msgspec
+import zenoh
+
+from corral import keys
+from corral.codec import Rejected, encode, encode_json, json_decoder
+from corral.commands import lifeline
+from corral.commands.child_output import first_line
+from corral.commands.process_faults import ProcessFaults
+from corral.commands.runner import write_summary
+from corral.config import Refused, apply_edit, check_offset_edit, initial_config
+from corral.faults import describe
+from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
+from corral.net.plant_states import ask_states
+from corral.net.receive import Counts
+from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secrets
+from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port
+from corral.prediction import predicted_consensus_beta
+from corral.process_faults import DEFAULT_POLICY
+from corral.scenario import Scenario, load, to_toml
+from corral.summary import PlantPart, RunSummary, with_outcome
+from corral.validate import combined
+
+GRACE_S = 5.0
+SCENARIO_FILE = "scenario.toml"  # in the run dir: the scenario as flown, when the command line changed it
+# --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
+# against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
+PEER_MAX_UAVS = 16
+START_TIMEOUT_S = 30.0
+STATES_QUERY_S = 2.0  # longest wait for the plant's states when an offset edit needs them
+ROUTER_ATTEMPTS = 3
+
+
+def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
+    """``preferred`` if its port is free on its host (port 0: any), else a free port on 127.0.0.1."""
+    host, _, port = preferred.removeprefix("tcp/").rpartition(":")
+    if int(port) != 0:
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Zenoh does: TIME_WAIT is free
+            try:
+                s.bind((host, int(port)))
+                return preferred
+            except OSError:
+                pass
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+class Child:
+    def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path) -> None:
+        self.role, self.ident, self.argv = role, ident, argv
+        self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
+        self.proc = subprocess.Popen(
+            argv,
+            stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy", "foxglove") else self.log,
+            stderr=self.log,
+            start_new_session=True,
+            **lifeline.child_options(),  # it ends when this process ends, by any signal
+        )
+        self.expected_exit = False
+
+    def as_json(self) -> dict[str, Any]:
+        return {"role": self.role, "id": self.ident, "pid": self.proc.pid}
+
+
+class Supervisor:
+    def __init__(
+        self,
+        scenario_path: Path,
+        *,
+        clock: str,
+        duration_s: Optional[float],
+        run_dir: Path,
+        router: Optional[str],
+        record: Optional[Path],
+        swarm: Optional[str],
+        headless: bool = True,
+        dashboard_host: str = "127.0.0.1",
+        dashboard_port: int = 8080,
+        links: str = "auto",
+        secure: bool = False,
+        tls: bool = False,
+        link_faults: Optional[dict[str, Any]] = None,  # target -> corral.link_faults.LinkSettings
+        scenario: Optional[Scenario] = None,
+        restart: str = DEFAULT_POLICY,
+        foxglove_port: Optional[int] = None,  # corral up --foxglove: the Foxglove bridge's port
+    ) -> None:
+        self.scenario_path = Path(scenario_path)
+        self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
+        self.clock = clock
+        self.duration_s = self.scenario.duration_s if duration_s is None else duration_s
+        self.swarm = swarm or f"{self.scenario.name}-{secrets.token_hex(3)}"
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if scenario is not None:  # the command line changed it (edge faults): every process flies this file
+            self.scenario_path = self.run_dir / SCENARIO_FILE
+            self.scenario_path.write_text(to_toml(scenario))
+        self.own_router = router is None
+        self.router = router or free_endpoint()
+        self.record = record
+        self.children: list[Child] = []
+        self.failures: list[str] = []
+        self.stop = threading.Event()
+        self.lock = threading.Lock()
+        self.config: Config = initial_config(self.scenario)
+        self.positions: dict[int, tuple[float, float, float]] = {u.id: tuple(u.position) for u in self.scenario.uav}
+        self.t_s = 0.0
+        self.decode_edit = json_decoder(Edit)
+        self.edit_queue: queue.Queue[zenoh.Query] = queue.Queue()
+        self.counts = Counts()
+        self._next_status = 0.0
+        self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
+        self.routed = links == "routed" or (links == "auto" and len(self.scenario.uav) > PEER_MAX_UAVS)
+        self.secure, self.tls = secure or tls, tls
+        if self.secure:  # every process a client of the router, so its ACL sees every message
+            self.routed = True
+            write_secrets(self.run_dir, self.swarm, self.scenario.ids)
+        if tls:
+            from corral.commands.certs import make_certs
+
+            self.certs = make_certs(self.run_dir / "certs")  # names localhost and 127.0.0.1
+            self.router = "tls/" + self.router.partition("/")[2]
+        self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
+        self._dashboard_announced = False
+        from corral.commands.proxies import Proxies  # (--link-*: the link-fault proxies)
+
+        self.proxies = Proxies(link_faults or {}, swarm=self.swarm, run_dir=self.run_dir)
+        self._shut_down = False
+        self.process_faults = ProcessFaults(self, restart)  # fault/process requests, restarts (--restart)
+        self.foxglove_port = foxglove_port
+
+    # -- processes ------------------------------------------------------------------
+    def _corral(self, *args: str) -> list[str]:
+        return [sys.executable, "-m", "corral", *args]
+
+    def _start(self, role: str, ident: Any, *args: str) -> Child:
+        child = Child(role, ident, self._corral(*args), self.run_dir / f"{role}-{ident}.log")
+        self.children.append(child)
+        return child
+
+    def secure_args(self, role: str, ident: Any) -> list[str]:
+        """The flags of a child's credential file and CA in secure mode (paths, no secret)."""
+        if not self.secure:
+            return []
+        out = ["--credentials", str(credential_path(self.run_dir, role, ident))]
+        return out + (["--tls-ca", str(self.certs["ca.pem"])] if self.tls else [])
+
+    def session_config(self) -> zenoh.Config:
+        """The supervisor's own client session (its credentials in secure mode)."""
+        if not self.secure:
+            return client_config(self.router)
+        ca = self.certs["ca.pem"] if self.tls else None
+        return client_config(self.router, credentials=credential_path(self.run_dir, "supervisor", 0), tls_ca=ca)
+
+    def _router_args(self) -> list[str]:
+        if not self.secure:
+            return []
+        out = ["--users", str(self.run_dir / USERS_FILE), "--acl", str(self.run_dir / ACL_FILE)]
+        return out + (
+            ["--tls-cert", str(self.certs["router.pem"]), "--tls-key", str(self.certs["router-key.pem"])]
+            if self.tls
+            else []
+        )
+
+    def start_router(self, attempts: int = ROUTER_ATTEMPTS) -> None:
+        """Start our router on ``self.router``. Another ``corral up`` starting at the same
+        moment may take the port between our check and the router's bind: then the router
+        exits without its ready line, and we try again on a free port."""
+        for _ in range(attempts):
+            router = self._start(
+                "router", 0, "router", "--listen", self.router, "--swarm", self.swarm, *self._router_args()
+            )
+            line = first_line(router.proc.stdout, START_TIMEOUT_S)
+            if line is None:
+                raise RuntimeError(f"the router did not start on {self.router}")
+            if line.startswith(b"corral router listening"):
+                return
+            router.proc.wait(START_TIMEOUT_S)
+            self.children.remove(router)
+            print(
+                f"corral up: the router could not listen on {self.router}; trying another port",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.router = free_endpoint("tcp/127.0.0.1:0")
+            if self.tls:
+                self.router = "tls/" + self.router.partition("/")[2]
+        raise RuntimeError(f"the router did not start after {attempts} attempts (last: {self.router})")
+
+    def start_all(self, session: zenoh.Session) -> None:
+        """Every process but the router, on the supervisor's ``session`` (a client of it)."""
+        scen = str(self.scenario_path)
+        self.session = session
+        common = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
+        if self.routed:  # plant and agents as clients of the router (corral/net/session.py says why)
+            common += ["--mode", "client"]
+        self._declare()
+        self.proxies.start(self._start, self.router)  # before the processes whose links they carry
+        if not self.headless:
+            self._start_dashboard(scen)
+        if self.foxglove_port is not None:  # the Foxglove bridge: a client off the loop, like the dashboard
+            from corral.commands.foxglove_child import start_foxglove
+
+            start_foxglove(self, scen, self.foxglove_port)
+        for u in self.scenario.uav:
+            counts = str(self.run_dir / f"agent-{u.id}.json")
+            own = self.secure_args("agent", u.id)
+            net = self.proxies.net_args(f"agent/{u.id}", common)
+            self._start("agent", u.id, "agent", scen, "--id", str(u.id), *net, *own, "--counts-out", counts)
+        if self.record is not None:
+            net = self.proxies.net_args("recorder", ["--connect", self.router, "--swarm", self.swarm])
+            self._start(
+                "recorder", 0, "record", scen, *net, *self.secure_args("recorder", 0), "--out", str(self.record)
+            )
+        end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
+        net = self.proxies.net_args("plant", common)
+        self.plant = self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
+        self.write_run_json()
+
+    # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
+    def _start_dashboard(self, scen: str) -> None:
+        net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
+        net = self.proxies.net_args("dashboard", net)
+        page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
+
+        def read_url() -> None:
+            for line in child.proc.stdout:
+                if self.dashboard_url is None and line.startswith(b"dashboard: "):
+                    self.dashboard_url = line.decode().split(" ", 1)[1].strip()
+
+        threading.Thread(target=read_url, daemon=True).start()
+
+    def _announce_dashboard(self) -> None:
+        if self.dashboard_url is not None and not self._dashboard_announced:
+            self._dashboard_announced = True
+            print(f"dashboard: {self.dashboard_url}", file=sys.stderr, flush=True)
+            self.write_run_json()
+
+    def write_run_json(self) -> None:
+        info = {
+            "swarm": self.swarm,
+            "scenario": str(self.scenario_path),
+            "router": self.router,
+            "clock": self.clock,
+            "links": "routed" if self.routed else "peer",
+            "supervisor_pid": os.getpid(),
+            "processes": [c.as_json() for c in self.children],
+            "recording": str(self.record) if self.record else None,
+            "failures": self.failures,
+            "restart": self.process_faults.policy,
+            "restarts": msgspec.to_builtins(self.process_faults.restarts),
+            "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
+            "secure": self.secure,
+            "link_faults": self.proxies.as_json(),  # target -> its proxy (corral link)
+            "tls_ca": str(self.certs["ca.pem"]) if self.tls else None,
+            "edit_credentials": str(credential_path(self.run_dir, "edit", 0)) if self.secure else None,
+        }
+        tmp = self.run_dir / "run.json.tmp"  # write then rename: readers never see half a file
+        tmp.write_text(json.dumps(info, indent=2))
+        tmp.replace(self.run_dir / "run.json")
+
+    # -- zenoh ----------------------------------------------------------------------
+    def _declare(self) -> None:
+        s = self.session
+        self.config_pub = s.declare_publisher(keys.config(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK)
+        self.run_pub = s.declare_publisher(
+            keys.run_control(self.swarm), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        threading.Thread(target=self._edit_worker, name="edits", daemon=True).start()
+        s.declare_queryable(keys.edit(self.swarm), self._on_edit)
+        s.declare_queryable(keys.config(self.swarm), self._on_config_query)
+        self.process_faults.declare(s)
+        self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
+        self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
+
+    def _on_config_query(self, query: zenoh.Query) -> None:
+        with self.lock:
+            payload = encode(self.config)
+        query.reply(keys.config(self.swarm), payload)
+
+    def _on_edit(self, query: zenoh.Query) -> None:
+        self.edit_queue.put(query)  # answered by _edit_worker (a callback must not block on a query)
+
+    def _edit_worker(self) -> None:
+        while True:
+            query = self.edit_queue.get()
+            try:
+                reply = self.handle_edit(query.payload.to_bytes() if query.payload is not None else b"")
+                query.reply(keys.edit(self.swarm), encode_json(reply))
+            except Exception as exc:  # a broken link must not end the worker
+                print(f"corral up: could not answer an edit: {exc}", file=sys.stderr, flush=True)
+            finally:
+                query.drop()
+
+    def _refresh_positions(self) -> None:
+        """The plant's current state of every UAV into ``positions`` and ``t_s`` (kept as they
+        were if the plant does not answer within ``STATES_QUERY_S``)."""
+        states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, counts=self.counts)
+        with self.lock:
+            for uid, st in zip(self.scenario.ids, states or ()):
+                self.positions[uid] = st.pos_world_m
+                self.t_s = max(self.t_s, st.t_s)
+
+    def handle_edit(self, data: bytes) -> EditReply:
+        """Decode one edit request, apply it if it is valid, and say what happened."""
+        edit = self.decode_edit(data)
+        if isinstance(edit, Rejected):
+            self.counts.rejected(edit, keys.edit(self.swarm))
+            return EditReply(False, f"malformed edit request: {edit.reason}", self.config.version)
+        match edit:
+            case Pause(paused=paused):
+                if self.clock != "lockstep":
+                    return EditReply(
+                        False,
+                        "pause works in lockstep only (a realtime plant follows the wall clock)",
+                        self.config.version,
+                    )
+                self.run_pub.put(encode(RunControl(paused)))
+                return EditReply(True, "paused" if paused else "resumed", self.config.version)
+            case SetOffset():
+                try:  # (before asking the plant for positions: a bad request costs no query)
+                    check_offset_edit(edit, set(self.scenario.ids))
+                except Refused as exc:
+                    return EditReply(False, str(exc), self.config.version)
+                self._refresh_positions()
+        with self.lock:
+            try:
+                new = apply_edit(
+                    self.config, edit, scenario=self.scenario, positions_m=dict(self.positions), t_s=self.t_s
+                )
+            except Refused as exc:
+                return EditReply(False, str(exc), self.config.version)
+            self.config = new
+            self.config_pub.put(encode(new))
+        return EditReply(True, f"accepted as version {new.version}", new.version)
+
+    # -- life -----------------------------------------------------------------------
+    def wait(self) -> None:
+        """Until the plant ends, a stop is asked, or a process dies."""
+        while not self.stop.is_set():
+            if self.plant.proc.poll() is not None:
+                break
+            for c in list(self.children):  # (a copy: a restart replaces its child in the list)
+                code = c.proc.poll()
+                if code is not None and not c.expected_exit and c is not self.plant:
+                    c.expected_exit = True
+                    self.process_faults.exited(c, code)  # a failure unless injected; restarted per --restart
+            self.process_faults.restart_due()
+            self.stop.wait(0.1)
+            self._announce_dashboard()
+            if time.monotonic() >= self._next_status:
+                self._next_status = time.monotonic() + 1.0
+                c = self.counts
+                self.status_pub.put(
+                    encode(Status("supervisor", 0, c.sent, c.received, c.malformed, self.t_s, self.config.version))
+                )
+        code = self.plant.proc.poll()
+        if code not in (None, 0):
+            self._failed(self.plant, code)
+
+    def _failed(self, child: Child, code: int) -> None:
+        how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+        message = f"{child.role} {child.ident} (pid {child.proc.pid}) died: {how}"
+        print(f"corral up: {message}", file=sys.stderr, flush=True)
+        self.failures.append(message)
+        self.write_run_json()
+
+    def _stop_children(self) -> None:
+        """SIGTERM every child still running (plant and agents first, the link proxies and the
+        router last), then SIGKILL what is left after the grace period; wait for all."""
+        last = ("router", "proxy")
+        order = [c for c in self.children if c.role not in last] + [c for c in self.children if c.role in last]
+        for group in ([c for c in order if c.role not in last], [c for c in order if c.role in last]):
+            for c in group:
+                if c.proc.poll() is None:
+                    c.expected_exit = True
+                    c.proc.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + GRACE_S
+            for c in group:
+                try:
+                    c.proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    c.proc.kill()
+                    c.proc.wait()
+                    self.failures.append(
+                        f"{c.role} {c.ident} (pid {c.proc.pid}) did not stop on SIGTERM and was killed"
+                    )
+        for c in order:
+            code = c.proc.returncode
+            stopped_by_us = c.expected_exit and (code == -signal.SIGTERM or self.process_faults.was_injected(c))
+            if (
+                code not in (0, None)
+                and not stopped_by_us
+                and not any(f.startswith(f"{c.role} {c.ident} ") for f in self.failures)
+            ):
+                self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) ended with code {code}")
+            c.log.close()
+        self.write_run_json()
+
+    def summary(self, wall_s: float) -> RunSummary:
+        """The run's summary: the plant's part (``plant.json``) and every process's counts."""
+        out = RunSummary(
+            scenario=self.scenario.name,
+            runner="up",
+            plant="mujoco",
+            clock=self.clock,
+            n_uav=len(self.scenario.uav),
+            predicted_consensus_beta_m=predicted_consensus_beta(self.scenario),
+            swarm=self.swarm,
+            command_wall_time_s=wall_s,
+            config_version=self.config.version,
+        )
+        processes: dict[str, Any] = {}
+        plant_path = self.run_dir / "plant.json"
+        plant = msgspec.json.decode(plant_path.read_bytes(), type=PlantPart) if plant_path.exists() else None
+        uav = dict(plant.uav) if plant is not None else {}
+        for u in self.scenario.uav:
+            path = self.run_dir / f"agent-{u.id}.json"
+            agent = processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
+            if agent is not None and str(u.id) in uav:  # the vehicle's figures that the agent knows
+                uav[str(u.id)] = msgspec.structs.replace(
+                    uav[str(u.id)],
+                    **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
+                )
+        if plant is not None:
+            processes = {"plant": plant.counts, **processes}
+            out = msgspec.structs.replace(
+                out,
+                sim_time_s=plant.sim_time_s,
+                wall_time_s=plant.wall_time_s,
+                real_time_factor=plant.real_time_factor,
+                uav=uav,
+                control_latency_us=plant.control_latency_us or msgspec.UNSET,
+            )
+            out = with_outcome(out, plant.outcome)
+        processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
+        processes.update(self.proxies.counts())
+        rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
+        faults = self.process_faults
+        out = msgspec.structs.replace(out, restarts=list(faults.restarts), process_faults=list(faults.injected))
+        edge_faults = self.scenario.fault or self.config.faults
+        if edge_faults:  # (the agents' references are not on the wire: J is corral sim's)
+            why = "corral up does not see the agents' references: corral sim and corral faults compute J"
+            if self.clock == "lockstep":
+                why += " (lockstep corral up flies the same floats)"
+            out = msgspec.structs.replace(
+                out,
+                faults=[describe(f) for f in self.config.faults],
+                fault_theory={"applies": False, "why_not": why},
+                lost_shares=sum(
+                    (p or {}).get("lost_shares", 0) for k, p in processes.items() if k.startswith("agent-")
+                ),
+            )
+        return msgspec.structs.replace(out, processes=processes, failures=list(self.failures), rejected=rejected)
+
+    def shutdown(self) -> None:
+        if not self._shut_down:
+            self._shut_down = True
+            self.process_faults.before_stop()  # no restarts from here on; stopped children continue
+            self._stop_children()
+
+
+def main(
+    scenario_path: Path,
+    *,
+    clock: str = "lockstep",
+    duration_s: Optional[float] = None,
+    run_dir: Optional[Path] = None,
+    router: Optional[str] = None,
+    record: Optional[Path] = None,
+    summary: Optional[Path] = None,
+    swarm: Optional[str] = None,
+    headless: bool = True,
+    dashboard_host: str = "127.0.0.1",
+    dashboard_port: int = 8080,
+    links: str = "auto",
+    secure: bool = False,
+    tls: bool = False,
+    link_faults: Optional[dict[str, Any]] = None,
+    scenario: Optional[Scenario] = None,
+    restart: str = DEFAULT_POLICY,
+    foxglove_port: Optional[int] = None,
+) -> int:
+    """``scenario``: the scenario as the command line changed it (else ``scenario_path``'s)."""
+    run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
+    sup = Supervisor(
+        scenario_path,
+        clock=clock,
+        duration_s=duration_s,
+        run_dir=run_dir,
+        router=router,
+        record=record,
+        swarm=swarm,
+        headless=headless,
+        dashboard_host=dashboard_host,
+        dashboard_port=dashboard_port,
+        links=links,
+        secure=secure,
+        tls=tls,
+        link_faults=link_faults,
+        scenario=scenario,
+        restart=restart,
+        foxglove_port=foxglove_port,
+    )
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: sup.stop.set())
+    wall0 = time.perf_counter()
+    try:
+        if sup.own_router:
+            sup.start_router()
+        with zenoh.open(sup.session_config()) as session:
+            try:
+                sup.start_all(session)
+                print(
+                    f"corral up: swarm {sup.swarm} on {sup.router}, {len(sup.scenario.uav)} agents, run dir {run_dir}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                sup.wait()
+            finally:
+                sup.shutdown()  # before the session closes: the children first, the router last
+    finally:
+        sup.shutdown()  # a router that did not start: whatever did
+    result = sup.summary(time.perf_counter() - wall0)
+    if summary is not None:
+        write_summary(result, summary)
+    if result.final_spread_m is not msgspec.UNSET:
+        print(
+            f"corral up: {result.sim_time_s:.1f} s simulated, final spread {result.final_spread_m * 100:.3f} cm, "
+            f"{result.violations} violations",
+            file=sys.stderr,
+        )
+    for failure in sup.failures:
+        print(f"corral up: failure: {failure}", file=sys.stderr)
+    return 1 if sup.failures else 0

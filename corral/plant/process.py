@@ -1,0 +1,324 @@
+"""``corral plant``: the MuJoCo plant as its own OS process on Zenoh, and the clock.
+
+Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume); liveliness
+        ``alive/agent/*``.
+Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``;
+        at the normal end of its run (``--duration`` flown, or SIGINT / SIGTERM) one
+        ``plant/end`` (:class:`corral.messages.PlantEnd`), just before it undeclares that
+        token: processes started by hand leave on the two (:mod:`corral.plant_presence`).
+Answers ``plant/states`` (a queryable): the current state of every UAV (its tick's, paused or not).
+
+The protocol (which commands fly at each tick, the failsafe, the configuration version
+stamped on each state, the latency) is :class:`corral.plant.clock.PlantClock`; this module does
+the timing and the wire around it:
+
+lockstep: publish every state of tick k, wait for every command answering tick k
+  (re-sending the states every ``RESEND_S`` while some are missing, so a message lost at
+  start-up cannot stall the run), then step. After ``GIVE_UP_S`` a UAV without a command
+  gets the failsafe and the tick is counted as late. Reproduces ``corral sim`` exactly.
+realtime: paced on the wall clock; each tick applies the latest command of each UAV
+  (zero-order hold) as the vehicle's watchdog allows (:mod:`corral.watchdog`: the time since
+  the newest command *arrived*, on this process's clock, and the age of the state it answers,
+  step a UAV down to its set-point, a position hold, a landing, and back up). Each state
+  carries its UAV's measured command delay (``command_delay_s``, the median age of the states
+  its recent commands answer), which the agent predicts over.
+
+The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
+part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Optional
+
+import msgspec
+import zenoh
+
+from corral import keys
+from corral.codec import decoder, encode
+from corral.config import initial_config
+from corral.messages import Command, Config, PlantEnd, RunControl, State, StateSnapshot, Status
+from corral.metrics import SwarmMetrics
+from corral.net.receive import Counts, subscribe
+from corral.plant.clock import PlantClock
+from corral.plant.mujoco_plant import MujocoPlant
+from corral.rotation import euler_from_quat
+from corral.scenario import load
+from corral.summary import Latency, Outcome, PlantPart, UavResult
+from corral.swarm import SwarmView
+from corral.validate import COMMAND_BEHIND_S, combined, limits_of
+
+RESEND_S = 0.5
+GIVE_UP_S = 10.0
+STALE_S = 0.1
+START_TIMEOUT_S = 60.0
+STATUS_S = 1.0
+
+
+def percentile(values: Sequence[float], q: float) -> Optional[float]:
+    if not values:
+        return None
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+
+class PlantNode:
+    """The plant process on an open session; ``run`` flies until the end or ``stop``."""
+
+    def __init__(self, session: zenoh.Session, scenario_path: str, *, swarm: str, clock: str) -> None:
+        self.session = session
+        self.scenario = load(scenario_path)
+        self.ids = self.scenario.ids
+        self.swarm, self.clock = swarm, clock
+        self.lockstep = clock == "lockstep"
+        self.plant = MujocoPlant(self.scenario)
+        self.view = SwarmView(self.ids, initial_config(self.scenario))
+        period_s = self.scenario.control_period_s
+        stale_ticks = max(1, round((STALE_S if self.lockstep else COMMAND_BEHIND_S) / period_s))
+        self.protocol = PlantClock(
+            self.ids,
+            self.view,
+            limits=limits_of(self.scenario),
+            lockstep=self.lockstep,
+            stale_ticks=stale_ticks,
+            bounds=self.scenario.box.bounds,
+            failsafe=self.scenario.failsafe,
+            period_s=period_s,
+        )
+        self.cond = threading.Condition()
+        self.alive_agents: set[int] = set()
+        self.newest_states: list[State] = []  # of the current tick, for plant/states queries
+        self.counts = Counts()
+        self.stop = threading.Event()
+        self.running = threading.Event()  # cleared while paused (lockstep)
+        self.running.set()
+        self.final_states: list[State] = []
+
+    # -- callbacks ----------------------------------------------------------------------
+    def _cmd_handler(self, uid: int):
+        protocol, cond = self.protocol, self.cond
+
+        def on_cmd(command: Command) -> None:
+            now = time.monotonic_ns()
+            with cond:
+                if protocol.on_command(uid, command, now):
+                    cond.notify_all()  # wake the stepping thread once a tick, not per command
+
+        return on_cmd
+
+    def _on_config(self, config: Config) -> None:
+        with self.cond:
+            self.protocol.on_config(config)
+
+    def _on_states_query(self, query: zenoh.Query) -> None:
+        query.reply(keys.plant_states(self.swarm), encode(StateSnapshot(self.newest_states)))
+
+    def _on_run_control(self, control: RunControl) -> None:
+        (self.running.clear if control.paused else self.running.set)()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        parsed = keys.parse_alive(str(sample.key_expr))
+        if parsed is None or not parsed[1].isdigit():
+            return
+        with self.cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive_agents.add(int(parsed[1]))
+            else:
+                self.alive_agents.discard(int(parsed[1]))
+            self.cond.notify_all()
+
+    # -- the loop -----------------------------------------------------------------------
+    def _publish(self, pubs, states: list[State]) -> None:
+        with self.cond:
+            self.protocol.published(states[0].tick, time.monotonic_ns())
+        for pub, st in zip(pubs, states):
+            pub.put(encode(st))
+        self.counts.sent += len(states)
+
+    def run(self, duration_s: float) -> SwarmMetrics:
+        s, swarm, counts = self.session, self.swarm, self.counts
+        block = zenoh.CongestionControl.BLOCK
+        pubs = [s.declare_publisher(keys.state(swarm, uid), congestion_control=block, express=True) for uid in self.ids]
+        decode_cmd = decoder(Command)
+        for uid in self.ids:
+            subscribe(s, keys.cmd(swarm, uid), decode_cmd, self._cmd_handler(uid), counts)
+        subscribe(s, keys.config(swarm), decoder(Config), self._on_config, counts)
+        subscribe(s, keys.run_control(swarm), decoder(RunControl), self._on_run_control, counts)
+        s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
+        s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
+        end_pub = s.declare_publisher(keys.plant_end(swarm), congestion_control=block)
+        alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
+        deadline = time.monotonic() + START_TIMEOUT_S
+        with self.cond:  # every agent must be listening before tick 0 (woken every 0.1 s: SIGTERM)
+            while not (self.alive_agents >= set(self.ids) or self.stop.is_set()) and time.monotonic() < deadline:
+                self.cond.wait(0.1)
+        status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
+        next_status = 0.0
+        metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids))
+        n_ticks = round(duration_s / self.scenario.control_period_s)
+        period_ns = round(self.scenario.control_period_s * 1e9)
+        t0 = time.monotonic_ns()
+        for tick in range(n_ticks + 1):
+            with self.cond:
+                version = self.protocol.adopt_newest(self.plant.t_s)
+            if self.lockstep:
+                states = [msgspec.structs.replace(x, config_version=version) for x in self.plant.states()]
+            else:  # each UAV's command delay, for its agent to predict over
+                with self.cond:
+                    delays = [self.protocol.delay_s[uid] for uid in self.ids]
+                states = [
+                    msgspec.structs.replace(x, config_version=version, command_delay_s=d)
+                    for x, d in zip(self.plant.states(), delays)
+                ]
+            self.newest_states = states
+            if tick == n_ticks or self.stop.is_set():
+                self._observe(metrics, states)
+                end = PlantEnd(states[0].tick, states[0].t_s, "duration" if tick == n_ticks else "stopped")
+                break
+            if time.monotonic() >= next_status:
+                next_status = time.monotonic() + STATUS_S
+                status = Status(
+                    "plant",
+                    0,
+                    counts.sent,
+                    counts.received,
+                    counts.malformed,
+                    states[0].t_s,
+                    version,
+                    rejected=self.rejected(),
+                    watchdog={} if self.lockstep else self.watchdog(),
+                )
+                status_pub.put(encode(status))
+            while self.lockstep and not self.running.is_set() and not self.stop.is_set():
+                self.running.wait(0.1)  # paused: hold the clock
+            self._publish(pubs, states)
+            self._observe(metrics, states)  # while the agents work on this tick
+            if self.lockstep:
+                self._apply(states, self._lockstep_commands(pubs, states))
+                self.plant.step()
+            else:
+                with self.cond:
+                    commands = self.protocol.held(states, time.monotonic_ns())
+                self._apply(states, commands)
+                self.plant.step()
+                delay = t0 + (tick + 1) * period_ns - time.monotonic_ns()
+                if delay > 0:
+                    self.stop.wait(delay / 1e9)
+        self.final_states = self.plant.states()
+        end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
+        alive.undeclare()
+        return metrics
+
+    def watchdog(self) -> dict[int, str]:
+        """Each UAV's step on the watchdog's ladder now (realtime)."""
+        with self.cond:
+            return dict(self.protocol.step)
+
+    def rejected(self) -> dict[str, dict[str, int]]:
+        """Every message the plant dropped: undecodable (``counts``) or not valid (the clock)."""
+        with self.cond:
+            return combined(self.counts.rejections.by_key, self.protocol.rejected.by_key)
+
+    def _observe(self, metrics: SwarmMetrics, states: list[State]) -> None:
+        metrics.observe_attitude(states)
+        metrics.observe(
+            states[0].t_s,
+            [self.view.beta(u, x) for u, x in zip(self.ids, states)],
+            [euler_from_quat(x.quat_wxyz)[2] for x in states],
+        )
+
+    def _lockstep_commands(self, pubs, states: list[State]) -> list[Optional[Command]]:
+        """Wait for every command answering the tick (re-sending the states while some are
+        missing), at most ``GIVE_UP_S``; the commands, None where none came."""
+        tick = states[0].tick
+        deadline = time.monotonic() + GIVE_UP_S
+        protocol = self.protocol
+        with self.cond:
+            while not protocol.complete(tick) and not self.stop.is_set() and time.monotonic() <= deadline:
+                if not self.cond.wait_for(lambda: protocol.complete(tick), timeout=RESEND_S):
+                    self.cond.release()
+                    try:
+                        self._publish(pubs, states)
+                    finally:
+                        self.cond.acquire()
+            return protocol.take(tick)
+
+    def _apply(self, states: list[State], commands: list[Optional[Command]]) -> None:
+        with self.cond:
+            flown = self.protocol.fly(states, commands, self.plant.params.hover_thrust_n)
+        for k, command in enumerate(flown):
+            self.plant.apply(k, command)
+
+    def summary(self, metrics: SwarmMetrics, wall_s: float) -> PlantPart:
+        """This process's part of the run summary."""
+        sim_s = metrics.last_t_s
+        protocol = self.protocol
+        uav = {
+            str(uid): UavResult(
+                st.pos_world_m,
+                self.view.beta(uid, st),
+                euler_from_quat(st.quat_wxyz)[2],
+                max_tilt_deg=metrics.max_tilt_deg(k),
+                flipped=metrics.flipped(k),
+                max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
+            )
+            for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
+        }
+        counts = {
+            "sent": self.counts.sent,
+            "received": self.counts.received,
+            "malformed": self.counts.malformed,
+            "late_ticks": protocol.late_ticks,
+            "failsafe_ticks": protocol.failsafe_ticks,
+            "rejected": self.rejected(),
+        }
+        latency = None
+        if not self.lockstep:
+            lat = protocol.latency_us
+            latency = Latency(percentile(lat, 0.5), percentile(lat, 0.99), len(lat))
+            for uid in self.ids:  # each UAV's own: a faulted link shows in its UAV's figures
+                mine = protocol.latency_us_by_uav[uid]
+                uav[str(uid)] = msgspec.structs.replace(
+                    uav[str(uid)],
+                    control_latency_us=Latency(percentile(mine, 0.5), percentile(mine, 0.99), len(mine)),
+                    failsafe_ticks=protocol.failsafe_ticks_by_uav[uid],
+                    watchdog_ticks={k: n for k, n in protocol.step_ticks[uid].items() if n},
+                    command_delay_s=protocol.delay_s[uid],
+                )
+        return PlantPart(
+            sim_s,
+            wall_s,
+            sim_s / wall_s if wall_s > 0 else None,
+            protocol.version,
+            Outcome.of(metrics),
+            uav,
+            counts,
+            latency,
+        )
+
+
+def main(
+    conf: zenoh.Config,
+    scenario_path: str,
+    *,
+    swarm: str,
+    clock: str = "lockstep",
+    duration_s: Optional[float] = None,
+    summary_out: Optional[str] = None,
+) -> int:
+    with zenoh.open(conf) as session:
+        node = PlantNode(session, scenario_path, swarm=swarm, clock=clock)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: node.stop.set())
+        duration_s = node.scenario.duration_s if duration_s is None else duration_s
+        wall0 = time.perf_counter()
+        metrics = node.run(duration_s)
+        wall_s = time.perf_counter() - wall0
+        if summary_out:
+            Path(summary_out).write_bytes(msgspec.json.encode(node.summary(metrics, wall_s)))
+    return 0
