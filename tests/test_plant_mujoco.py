@@ -298,7 +298,7 @@ def test_pure_modules_do_not_import_mujoco() -> None:
     import subprocess
     import sys
 
-    code = "import sys, plant.mixer, plant.onboard, corral.vehicle; print('mujoco' in sys.modules)"
+    code = "import sys, corral.plant.mixer, corral.plant.onboard, corral.vehicle; print('mujoco' in sys.modules)"
     root = Path(__file__).resolve().parent.parent
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=root)
     assert out.returncode == 0, out.stderr
