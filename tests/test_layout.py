@@ -57,7 +57,9 @@ def test_the_readme_layout_names_every_package():
 
 def test_the_forbidden_contracts_name_the_layer_contracts_core():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
-    layers, *forbidden = config["contracts"]
+    layers = config["contracts"][0]
+    forbidden = [c for c in config["contracts"] if c["type"] == "forbidden"]
+    assert len(forbidden) == 2
     core = {name.strip() for name in layers["layers"][-1].split(":")}
     assert layers["exhaustive"] and core == _packages()["corral/"]
     for contract in forbidden:

@@ -298,6 +298,7 @@ def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
         sup = Supervisor(
             PAPER, clock="lockstep", duration_s=1.0, run_dir=tmp_path, router=None, record=None, swarm=None
         )
+        sup.prepare()
         sup.router = f"tcp/127.0.0.1:{port}"  # as if it had been free a moment ago
         try:
             sup.start_router()

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from corral.commands.args import BadInput
-from corral.net.session import LEASE_MS
+from corral.net.session import LEASE_MS, routed
 from corral.scenario import Scenario
 
 ROUTER_IMAGE = "eclipse/zenoh"
@@ -86,9 +86,7 @@ def router_command(lease_ms: int = LEASE_MS) -> list[str]:
 
 def routed_links(scenario: Scenario, links: str) -> bool:
     """Whether the plant and the agents are clients of the router (``--links`` as corral up's)."""
-    from corral.commands.supervisor import PEER_MAX_UAVS
-
-    return links == "routed" or (links == "auto" and len(scenario.uav) > PEER_MAX_UAVS)
+    return routed(links, len(scenario.uav))
 
 
 def swarm_commands(

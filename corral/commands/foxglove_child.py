@@ -11,19 +11,21 @@ from __future__ import annotations
 
 import sys
 import threading
-from typing import Any
+from collections.abc import Callable
+
+from corral.commands.children import Child
 
 DEFAULT_PORT = 8765  # Foxglove's usual WebSocket port
 HOST = "127.0.0.1"
 
 
-def start_foxglove(supervisor: Any, scenario_path: str, port: int) -> Any:
-    """Start the bridge as ``supervisor``'s child ``foxglove 0``; returns the child."""
-    net = ["--connect", supervisor.router, "--swarm", supervisor.swarm]
-    child = supervisor._start("foxglove", 0, "foxglove", scenario_path, *net, "--host", HOST, "--port", str(port))
+def start_foxglove(start: Callable[..., Child], net: list[str], scenario_path: str, port: int) -> Child:
+    """Start the bridge with ``start`` (the supervisor's: role, id, then the arguments after
+    ``corral``) as child ``foxglove 0``, on the Zenoh flags ``net``; returns the child."""
+    child = start("foxglove", 0, "foxglove", scenario_path, *net, "--host", HOST, "--port", str(port))
 
     def announce() -> None:
-        for line in child.proc.stdout:
+        for line in child.stdout:
             if line.startswith(b"foxglove: "):
                 print(line.decode().strip(), file=sys.stderr, flush=True)
 

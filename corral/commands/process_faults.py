@@ -30,14 +30,15 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import Optional
 
 import zenoh
 
 from corral import keys
 from corral.codec import Rejected, encode_json, json_decoder
-from corral.commands.child_output import first_line
+from corral.commands.children import GRACE_S, Child, Children, router_ready, watch_dashboard
 from corral.messages import ProcessFault, ProcessFaultReply
+from corral.net.receive import Counts
 from corral.process_faults import (
     MAX_RESTARTS,
     RESTARTED,
@@ -50,11 +51,6 @@ from corral.process_faults import (
 )
 from corral.summary import InjectedFault, Restart
 
-if TYPE_CHECKING:
-    from corral.commands.supervisor import Child, Supervisor
-
-GRACE_S = 5.0  # a restart's SIGTERM, then SIGKILL (as the supervisor's stop)
-ROUTER_READY_S = 30.0  # longest wait for a restarted router's "listening" line
 # A request on the router is carried out this long after its reply left: the reply goes
 # through that router, and Zenoh does not tell the replier when it has arrived (killed at
 # once, the router took the reply with it: corral fault heard nothing)
@@ -67,10 +63,27 @@ def target_of(child: Child) -> Target:
 
 
 class ProcessFaults:
-    """Faults and restarts of ``supervisor``'s children under restart ``policy``."""
+    """Faults and restarts of the run's ``children`` under restart ``policy``. From the
+    supervisor it takes only what it needs: the swarm's id, the run's stop event, the
+    counts of rejected requests, the router's endpoint and whether the run started it (not
+    with ``--router``), the recording's path, and where a restarted dashboard's URL goes."""
 
-    def __init__(self, supervisor: Supervisor, policy: str) -> None:
-        self.sup, self.policy = supervisor, policy
+    def __init__(
+        self,
+        children: Children,
+        policy: str,
+        *,
+        swarm: str,
+        stop: threading.Event,
+        counts: Counts,
+        router: Callable[[], str],
+        own_router: bool,
+        record: Optional[Path],
+        on_dashboard_url: Callable[[str], None],
+    ) -> None:
+        self.children, self.policy = children, policy
+        self.swarm, self.stop, self.counts, self.record = swarm, stop, counts, record
+        self.router, self.own_router, self.on_dashboard_url = router, own_router, on_dashboard_url
         self.t0 = time.monotonic()
         self.lock = threading.RLock()  # one action on the children at a time
         self.expected: dict[int, str] = {}  # pid -> the action whose death of it is expected (kill, restart)
@@ -91,10 +104,10 @@ class ProcessFaults:
     def declare(self, session: zenoh.Session) -> None:
         """Answer ``fault/process`` on ``session`` (a worker thread: a restart waits for a process)."""
         threading.Thread(target=self._worker, name="process-faults", daemon=True).start()
-        self.queryable = session.declare_queryable(keys.process_fault(self.sup.swarm), self.queries.put)
+        self.queryable = session.declare_queryable(keys.process_fault(self.swarm), self.queries.put)
 
     def _worker(self) -> None:
-        key = keys.process_fault(self.sup.swarm)
+        key = keys.process_fault(self.swarm)
         while True:
             query = self.queries.get()
             then: Optional[Callable[[], None]] = None
@@ -106,7 +119,7 @@ class ProcessFaults:
             finally:
                 query.drop()
             if then is not None:
-                self.sup.stop.wait(REPLY_PASSES_S)
+                self.stop.wait(REPLY_PASSES_S)
                 with self.lock:
                     if not self.closing:
                         then()
@@ -117,33 +130,26 @@ class ProcessFaults:
         once the reply has gone (None: done already)."""
         request = self.decode(data)
         if isinstance(request, Rejected):
-            self.sup.counts.rejected(request, keys.process_fault(self.sup.swarm))
+            self.counts.rejected(request, keys.process_fault(self.swarm))
             return ProcessFaultReply(False, f"malformed fault request: {request.reason}"), None
         reason = check_request(request)
         if reason is not None:
             return ProcessFaultReply(False, reason), None
         target = parse_target(request.target)
         with self.lock:
-            if self.closing or self.sup.stop.is_set():
+            if self.closing or self.stop.is_set():
                 return ProcessFaultReply(False, "the run is ending"), None
-            if target.role == "router" and not self.sup.own_router:
+            if target.role == "router" and not self.own_router:
                 return ProcessFaultReply(
-                    False, f"this run's router {self.sup.router} is not corral up's (--router)"
+                    False, f"this run's router {self.router()} is not corral up's (--router)"
                 ), None
-            child = self.child(target)
+            child = self.children.find(target.role, target.ident)
             if child is None:
-                names = ", ".join(str(target_of(c)) for c in self.sup.children)
+                names = ", ".join(str(target_of(c)) for c in self.children)
                 return ProcessFaultReply(False, f"no process {target} in this run (it has {names})"), None
             if child.proc.poll() is not None and request.action != "restart":
                 return ProcessFaultReply(False, f"{target} (pid {child.proc.pid}) is not running"), None
             return self._act(request, target, child)
-
-    def child(self, target: Target) -> Optional[Child]:
-        """The child of ``target`` (the newest, after restarts)."""
-        for c in self.sup.children:
-            if target_of(c) == target:
-                return c
-        return None
 
     def _act(
         self, request: ProcessFault, target: Target, child: Child
@@ -224,8 +230,8 @@ class ProcessFaults:
             if expected:
                 self.injected_deaths.add(pid)
             else:
-                self.sup._failed(child, code)
-            if self.closing or self.sup.stop.is_set():
+                self.children.failed(child, code)
+            if self.closing or self.stop.is_set():
                 return
             n = self.count.get(target, 0)
             if restarts(self.policy, child.role, n):
@@ -239,10 +245,9 @@ class ProcessFaults:
                     flush=True,
                 )
             elif self.policy == "on-failure" and child.role in RESTARTED:
-                self.sup.failures.append(
+                self.children.failure(
                     f"{target.role} {target.ident} (pid {pid}) {why} after {n} restarts: not started again (the limit)"
                 )
-                self.sup.write_run_json()
 
     def was_injected(self, child: Child) -> bool:
         """Whether ``child`` died of a kill or restart that was asked for (not a failure)."""
@@ -255,9 +260,9 @@ class ProcessFaults:
             ready = [d for d in self.due if d[0] <= now]
             self.due = [d for d in self.due if d[0] > now]
             for _, child, why, delay in ready:
-                if self.closing or self.sup.stop.is_set():
+                if self.closing or self.stop.is_set():
                     return
-                if child in self.sup.children:  # (not already started again by a request)
+                if child in self.children:  # (not already started again by a request)
                     self._spawn(child, why, delay)
 
     def _restart_now(self, child: Child, why: str) -> Optional[Child]:
@@ -282,45 +287,29 @@ class ProcessFaults:
 
     def _spawn(self, old: Child, why: str, delay: float) -> Optional[Child]:
         """The same command as ``old`` (dead) in its place; recorded in ``restarts``."""
-        from corral.commands.supervisor import Child
-
         target = target_of(old)
         n = 1 + sum(r.process == str(target) for r in self.restarts)
         argv = list(old.argv)
-        if old.role == "recorder":  # a new file (F.<n>.mcap): the old one holds the recording so far
-            out = Path(self.sup.record)
+        if (
+            old.role == "recorder" and self.record is not None
+        ):  # a new file (F.<n>.mcap): the old one holds the run so far
+            out = Path(self.record)
             argv[argv.index("--out") + 1] = str(out.with_name(f"{out.stem}.{n}{out.suffix}"))
-        old.log.close()
-        new: Optional[Child] = Child(
-            old.role, old.ident, argv, self.sup.run_dir / f"{target.role}-{target.ident}.restart-{n}.log"
-        )
-        index = self.sup.children.index(old)
-        self.sup.children[index] = new
-        if old is getattr(self.sup, "plant", None):
-            self.sup.plant = new
-        if new.role == "router" and not self._router_ready(new):
-            self.sup.failures.append(f"router 0 (pid {new.proc.pid}) did not listen on {self.sup.router} again")
+        new: Optional[Child] = self.children.replace(old, argv, f"{target.role}-{target.ident}.restart-{n}.log")
+        assert new is not None
+        if new.role == "router" and not router_ready(new):
+            self.children.failure(f"router 0 (pid {new.proc.pid}) did not listen on {self.router()} again")
             new = None
         elif new.role == "dashboard":
-            threading.Thread(target=self._read_dashboard, args=(new,), daemon=True).start()
+            watch_dashboard(new, self.on_dashboard_url)
         self.restarts.append(Restart(str(target), self._now_s(), why, old.proc.pid, new and new.proc.pid, delay))
         print(
             f"corral up: {target} started again: pid {old.proc.pid} -> {new.proc.pid if new else 'none'} ({why})",
             file=sys.stderr,
             flush=True,
         )
-        self.sup.write_run_json()
+        self.children.changed()
         return new
-
-    def _router_ready(self, router: Child) -> bool:
-        line = first_line(router.proc.stdout, ROUTER_READY_S)
-        return line is not None and line.startswith(b"corral router listening")
-
-    def _read_dashboard(self, child: Child) -> None:
-        for raw in child.proc.stdout:
-            if raw.startswith(b"dashboard: "):
-                self.sup.dashboard_url = raw.decode().split(" ", 1)[1].strip()
-                self.sup.write_run_json()
 
     # -- the end -------------------------------------------------------------------------------
     def before_stop(self) -> None:
@@ -328,7 +317,7 @@ class ProcessFaults:
         with self.lock:
             self.closing = True
             self.due.clear()
-            for c in self.sup.children:
+            for c in self.children:
                 if c.proc.pid in self.stopped and c.proc.poll() is None:
                     c.proc.send_signal(signal.SIGCONT)
             self.stopped.clear()

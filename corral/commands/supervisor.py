@@ -34,7 +34,6 @@ import queue
 import secrets
 import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -46,8 +45,8 @@ import zenoh
 
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
-from corral.commands import lifeline
 from corral.commands.child_output import first_line
+from corral.commands.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
 from corral.commands.process_faults import ProcessFaults
 from corral.commands.runner import write_summary
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
@@ -56,19 +55,14 @@ from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffse
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
 from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secrets
-from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port
+from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, routed
 from corral.prediction import predicted_consensus_beta
 from corral.process_faults import DEFAULT_POLICY
 from corral.scenario import Scenario, load, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
 
-GRACE_S = 5.0
 SCENARIO_FILE = "scenario.toml"  # in the run dir: the scenario as flown, when the command line changed it
-# --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
-# against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
-PEER_MAX_UAVS = 16
-START_TIMEOUT_S = 30.0
 STATES_QUERY_S = 2.0  # longest wait for the plant's states when an offset edit needs them
 ROUTER_ATTEMPTS = 3
 
@@ -85,23 +79,6 @@ def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
             except OSError:
                 pass
     return f"tcp/127.0.0.1:{free_port()}"
-
-
-class Child:
-    def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path) -> None:
-        self.role, self.ident, self.argv = role, ident, argv
-        self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
-        self.proc = subprocess.Popen(
-            argv,
-            stdout=subprocess.PIPE if role in ("router", "dashboard", "proxy", "foxglove") else self.log,
-            stderr=self.log,
-            start_new_session=True,
-            **lifeline.child_options(),  # it ends when this process ends, by any signal
-        )
-        self.expected_exit = False
-
-    def as_json(self) -> dict[str, Any]:
-        return {"role": self.role, "id": self.ident, "pid": self.proc.pid}
 
 
 class Supervisor:
@@ -128,19 +105,15 @@ class Supervisor:
     ) -> None:
         self.scenario_path = Path(scenario_path)
         self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
+        self.changed_scenario = scenario is not None  # the command line changed it (edge faults)
         self.clock = clock
         self.duration_s = self.scenario.duration_s if duration_s is None else duration_s
         self.swarm = swarm or f"{self.scenario.name}-{secrets.token_hex(3)}"
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        if scenario is not None:  # the command line changed it (edge faults): every process flies this file
-            self.scenario_path = self.run_dir / SCENARIO_FILE
-            self.scenario_path.write_text(to_toml(scenario))
         self.own_router = router is None
-        self.router = router or free_endpoint()
+        self.router = router or ""  # (ours: chosen by prepare)
         self.record = record
-        self.children: list[Child] = []
-        self.failures: list[str] = []
+        self.children = Children(self.run_dir, self.write_run_json)
         self.stop = threading.Event()
         self.lock = threading.Lock()
         self.config: Config = initial_config(self.scenario)
@@ -151,33 +124,52 @@ class Supervisor:
         self.counts = Counts()
         self._next_status = 0.0
         self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
-        self.routed = links == "routed" or (links == "auto" and len(self.scenario.uav) > PEER_MAX_UAVS)
         self.secure, self.tls = secure or tls, tls
-        if self.secure:  # every process a client of the router, so its ACL sees every message
-            self.routed = True
-            write_secrets(self.run_dir, self.swarm, self.scenario.ids)
-        if tls:
-            from corral.commands.certs import make_certs
-
-            self.certs = make_certs(self.run_dir / "certs")  # names localhost and 127.0.0.1
-            self.router = "tls/" + self.router.partition("/")[2]
-        self.dashboard_url: Optional[str] = None  # set by the dashboard's stdout reader
+        # every process a client of the router in secure mode, so that its ACL sees every message
+        self.routed = self.secure or routed(links, len(self.scenario.uav))
+        self.certs: dict[str, Path] = {}
+        self.dashboard_url: Optional[str] = None  # the newest the dashboard said it serves
         self._dashboard_announced = False
         from corral.commands.proxies import Proxies  # (--link-*: the link-fault proxies)
 
         self.proxies = Proxies(link_faults or {}, swarm=self.swarm, run_dir=self.run_dir)
         self._shut_down = False
-        self.process_faults = ProcessFaults(self, restart)  # fault/process requests, restarts (--restart)
+        self.process_faults = ProcessFaults(  # fault/process requests, restarts (--restart)
+            self.children,
+            restart,
+            swarm=self.swarm,
+            stop=self.stop,
+            counts=self.counts,
+            router=lambda: self.router,
+            own_router=self.own_router,
+            record=record,
+            on_dashboard_url=self._on_dashboard_url,
+        )
         self.foxglove_port = foxglove_port
+
+    def prepare(self) -> None:
+        """The run dir, before anything starts: the scenario as flown if the command line
+        changed it, secure mode's secrets and certificates; and our router's endpoint."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.changed_scenario:  # every process flies this file
+            self.scenario_path = self.run_dir / SCENARIO_FILE
+            self.scenario_path.write_text(to_toml(self.scenario))
+        if self.own_router:
+            self.router = free_endpoint()
+        if self.secure:
+            write_secrets(self.run_dir, self.swarm, self.scenario.ids)
+        if self.tls:
+            from corral.commands.certs import make_certs
+
+            self.certs = make_certs(self.run_dir / "certs")  # names localhost and 127.0.0.1
+            self.router = "tls/" + self.router.partition("/")[2]
 
     # -- processes ------------------------------------------------------------------
     def _corral(self, *args: str) -> list[str]:
         return [sys.executable, "-m", "corral", *args]
 
     def _start(self, role: str, ident: Any, *args: str) -> Child:
-        child = Child(role, ident, self._corral(*args), self.run_dir / f"{role}-{ident}.log")
-        self.children.append(child)
-        return child
+        return self.children.start(role, ident, self._corral(*args))
 
     def secure_args(self, role: str, ident: Any) -> list[str]:
         """The flags of a child's credential file and CA in secure mode (paths, no secret)."""
@@ -211,13 +203,13 @@ class Supervisor:
             router = self._start(
                 "router", 0, "router", "--listen", self.router, "--swarm", self.swarm, *self._router_args()
             )
-            line = first_line(router.proc.stdout, START_TIMEOUT_S)
+            line = first_line(router.stdout, READY_S)
             if line is None:
                 raise RuntimeError(f"the router did not start on {self.router}")
-            if line.startswith(b"corral router listening"):
+            if line.startswith(ROUTER_READY):
                 return
-            router.proc.wait(START_TIMEOUT_S)
-            self.children.remove(router)
+            router.proc.wait(READY_S)
+            self.children.forget(router)
             print(
                 f"corral up: the router could not listen on {self.router}; trying another port",
                 file=sys.stderr,
@@ -242,7 +234,7 @@ class Supervisor:
         if self.foxglove_port is not None:  # the Foxglove bridge: a client off the loop, like the dashboard
             from corral.commands.foxglove_child import start_foxglove
 
-            start_foxglove(self, scen, self.foxglove_port)
+            start_foxglove(self._start, ["--connect", self.router, "--swarm", self.swarm], scen, self.foxglove_port)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)
@@ -255,7 +247,7 @@ class Supervisor:
             )
         end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
         net = self.proxies.net_args("plant", common)
-        self.plant = self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
+        self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
         self.write_run_json()
 
     # -- dashboard (a client off the loop: its first stdout line is its URL) -------------------
@@ -264,18 +256,21 @@ class Supervisor:
         net = self.proxies.net_args("dashboard", net)
         page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
         child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
+        watch_dashboard(child, self._on_dashboard_url)
 
-        def read_url() -> None:
-            for line in child.proc.stdout:
-                if self.dashboard_url is None and line.startswith(b"dashboard: "):
-                    self.dashboard_url = line.decode().split(" ", 1)[1].strip()
-
-        threading.Thread(target=read_url, daemon=True).start()
+    def _on_dashboard_url(self, url: str) -> None:
+        """The dashboard serves ``url`` (again, after a restart, maybe on another port)."""
+        with self.lock:
+            if url != self.dashboard_url:
+                self.dashboard_url, self._dashboard_announced = url, False
 
     def _announce_dashboard(self) -> None:
-        if self.dashboard_url is not None and not self._dashboard_announced:
-            self._dashboard_announced = True
-            print(f"dashboard: {self.dashboard_url}", file=sys.stderr, flush=True)
+        """Say the dashboard's URL once it serves, and again if a restart moved it."""
+        with self.lock:
+            url, say = self.dashboard_url, self.dashboard_url is not None and not self._dashboard_announced
+            self._dashboard_announced = self._dashboard_announced or say
+        if say:
+            print(f"dashboard: {url}", file=sys.stderr, flush=True)
             self.write_run_json()
 
     def write_run_json(self) -> None:
@@ -288,7 +283,7 @@ class Supervisor:
             "supervisor_pid": os.getpid(),
             "processes": [c.as_json() for c in self.children],
             "recording": str(self.record) if self.record else None,
-            "failures": self.failures,
+            "failures": self.children.failures,
             "restart": self.process_faults.policy,
             "restarts": msgspec.to_builtins(self.process_faults.restarts),
             "dashboard_url": self.dashboard_url if self._dashboard_announced else None,
@@ -379,12 +374,15 @@ class Supervisor:
     # -- life -----------------------------------------------------------------------
     def wait(self) -> None:
         """Until the plant ends, a stop is asked, or a process dies."""
+        plant = self.children.plant
+        assert plant is not None, "start_all starts the plant"
         while not self.stop.is_set():
-            if self.plant.proc.poll() is not None:
+            plant = self.children.plant or plant
+            if plant.proc.poll() is not None:
                 break
-            for c in list(self.children):  # (a copy: a restart replaces its child in the list)
+            for c in self.children:  # (a copy: a restart replaces its child in the list)
                 code = c.proc.poll()
-                if code is not None and not c.expected_exit and c is not self.plant:
+                if code is not None and not c.expected_exit and c is not plant:
                     c.expected_exit = True
                     self.process_faults.exited(c, code)  # a failure unless injected; restarted per --restart
             self.process_faults.restart_due()
@@ -396,48 +394,9 @@ class Supervisor:
                 self.status_pub.put(
                     encode(Status("supervisor", 0, c.sent, c.received, c.malformed, self.t_s, self.config.version))
                 )
-        code = self.plant.proc.poll()
+        code = plant.proc.poll()
         if code not in (None, 0):
-            self._failed(self.plant, code)
-
-    def _failed(self, child: Child, code: int) -> None:
-        how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
-        message = f"{child.role} {child.ident} (pid {child.proc.pid}) died: {how}"
-        print(f"corral up: {message}", file=sys.stderr, flush=True)
-        self.failures.append(message)
-        self.write_run_json()
-
-    def _stop_children(self) -> None:
-        """SIGTERM every child still running (plant and agents first, the link proxies and the
-        router last), then SIGKILL what is left after the grace period; wait for all."""
-        last = ("router", "proxy")
-        order = [c for c in self.children if c.role not in last] + [c for c in self.children if c.role in last]
-        for group in ([c for c in order if c.role not in last], [c for c in order if c.role in last]):
-            for c in group:
-                if c.proc.poll() is None:
-                    c.expected_exit = True
-                    c.proc.send_signal(signal.SIGTERM)
-            deadline = time.monotonic() + GRACE_S
-            for c in group:
-                try:
-                    c.proc.wait(max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    c.proc.kill()
-                    c.proc.wait()
-                    self.failures.append(
-                        f"{c.role} {c.ident} (pid {c.proc.pid}) did not stop on SIGTERM and was killed"
-                    )
-        for c in order:
-            code = c.proc.returncode
-            stopped_by_us = c.expected_exit and (code == -signal.SIGTERM or self.process_faults.was_injected(c))
-            if (
-                code not in (0, None)
-                and not stopped_by_us
-                and not any(f.startswith(f"{c.role} {c.ident} ") for f in self.failures)
-            ):
-                self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) ended with code {code}")
-            c.log.close()
-        self.write_run_json()
+            self.children.failed(plant, code)
 
     def summary(self, wall_s: float) -> RunSummary:
         """The run's summary: the plant's part (``plant.json``) and every process's counts."""
@@ -493,13 +452,14 @@ class Supervisor:
                     (p or {}).get("lost_shares", 0) for k, p in processes.items() if k.startswith("agent-")
                 ),
             )
-        return msgspec.structs.replace(out, processes=processes, failures=list(self.failures), rejected=rejected)
+        failures = list(self.children.failures)
+        return msgspec.structs.replace(out, processes=processes, failures=failures, rejected=rejected)
 
     def shutdown(self) -> None:
         if not self._shut_down:
             self._shut_down = True
             self.process_faults.before_stop()  # no restarts from here on; stopped children continue
-            self._stop_children()
+            self.children.stop(self.process_faults.was_injected)
 
 
 def main(
@@ -547,6 +507,7 @@ def main(
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())
     wall0 = time.perf_counter()
+    sup.prepare()
     try:
         if sup.own_router:
             sup.start_router()
@@ -572,6 +533,6 @@ def main(
             f"{result.violations} violations",
             file=sys.stderr,
         )
-    for failure in sup.failures:
+    for failure in sup.children.failures:
         print(f"corral up: failure: {failure}", file=sys.stderr)
-    return 1 if sup.failures else 0
+    return 1 if sup.children.failures else 0

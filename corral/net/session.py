@@ -61,6 +61,17 @@ LOOP_RUNTIME = (
 )
 
 
+# --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
+# against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
+PEER_MAX_UAVS = 16
+
+
+def routed(links: str, n_uav: int) -> bool:
+    """Whether the plant and the agents are clients of the router (``--links`` of corral up
+    and corral compose): ``routed``, or ``auto`` with more than :data:`PEER_MAX_UAVS` UAVs."""
+    return links == "routed" or (links == "auto" and n_uav > PEER_MAX_UAVS)
+
+
 def session_config(
     *,
     mode: Literal["router", "client", "peer"] = "client",
