@@ -245,7 +245,7 @@ def decode(data: bytes | str, *, source: str = "<scenario>", base_dir: Optional[
     except msgspec.DecodeError as exc:
         raise ScenarioError(source, "(TOML syntax)", str(exc)) from None
     scenario = _read_traces(scenario, source, Path.cwd() if base_dir is None else base_dir)
-    validate(scenario, source=source)
+    check(scenario, source=source)
     return scenario
 
 
@@ -323,11 +323,24 @@ def _positive(value: float, field: str, source: str) -> None:
         raise ScenarioError(source, field, f"must be > 0, got {value}")
 
 
-def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
-    """Check what the types cannot; raise :class:`ScenarioError` at the first problem."""
+def check(scenario: Scenario, *, source: str = "<scenario>") -> None:
+    """Check what the types cannot, section by section; raise :class:`ScenarioError` at the
+    first problem, naming ``source`` and the field. (Messages on the wire have checks of
+    their own: :mod:`corral.validate`.)"""
     _finite(scenario, "$", source)
-    s = scenario
-    _positive(s.duration_s, "$.duration_s", source)
+    _positive(scenario.duration_s, "$.duration_s", source)
+    for section in (_check_clock, _check_control, _check_failsafe, _check_vehicle, _check_box):
+        section(scenario, source)
+    ids = _check_uavs(scenario, source)
+    pairs = _check_edges(scenario, ids, source)
+    bad = first_problem(scenario.fault, set(pairs))
+    if bad is not None:
+        k, field, reason = bad
+        raise ScenarioError(source, f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)
+
+
+def _check_clock(s: Scenario, source: str) -> None:
+    """``[clock]``: positive rates, a whole number of physics steps per control period."""
     _positive(s.clock.physics_dt_s, "$.clock.physics_dt_s", source)
     _positive(s.clock.control_rate_hz, "$.clock.control_rate_hz", source)
     ratio = 1.0 / (s.clock.control_rate_hz * s.clock.physics_dt_s)
@@ -337,6 +350,10 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
             "$.clock.control_rate_hz",
             f"the control period must be a whole number of physics steps (got {ratio:.4g})",
         )
+
+
+def _check_control(s: Scenario, source: str) -> None:
+    """``[gains]`` and ``[control]``."""
     for name in s.gains.__struct_fields__:
         _positive(getattr(s.gains, name), f"$.gains.{name}", source)
     for name, value in (
@@ -353,6 +370,10 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
         )
     if not 0.0 < s.control.max_tilt_deg < 90.0:
         raise ScenarioError(source, "$.control.max_tilt_deg", f"must be in (0, 90), got {s.control.max_tilt_deg}")
+
+
+def _check_failsafe(s: Scenario, source: str) -> None:
+    """``[failsafe]``: positive times, in the ladder's order."""
     f = s.failsafe
     for name in ("fresh_s", "hold_position_s", "land_speed_m_s", "torque_age_s", "max_age_s"):
         _positive(getattr(f, name), f"$.failsafe.{name}", source)
@@ -362,6 +383,10 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
         )
     if f.land_s != 0.0 and not f.land_s >= f.hold_position_s:
         raise ScenarioError(source, "$.failsafe.land_s", f"must be 0 (never) or >= hold_position_s, got {f.land_s}")
+
+
+def _check_vehicle(s: Scenario, source: str) -> None:
+    """``[vehicle]``: what is given is positive."""
     v = s.vehicle
     for name in ("mass_kg", "arm_m", "max_thrust_per_motor_n", "yaw_torque_per_thrust_m"):
         if getattr(v, name) is not None:
@@ -369,10 +394,18 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
     if v.inertia_kg_m2 is not None:
         for k, value in enumerate(v.inertia_kg_m2):
             _positive(value, f"$.vehicle.inertia_kg_m2[{k}]", source)
+
+
+def _check_box(s: Scenario, source: str) -> None:
+    """``[box]``: lower < upper on every bounded axis."""
     for axis in AXES:
         interval = getattr(s.box, axis)
         if interval is not None and not interval[0] < interval[1]:
             raise ScenarioError(source, f"$.box.{axis}", f"lower must be < upper, got {list(interval)}")
+
+
+def _check_uavs(s: Scenario, source: str) -> dict[int, int]:
+    """Every ``[[uav]]``: ids, gains, offsets, and the initial beta inside the box; returns id -> index."""
     if not s.uav:
         raise ScenarioError(source, "$.uav", "a scenario needs at least one [[uav]]")
     seen: dict[int, int] = {}
@@ -400,10 +433,15 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
                     f"initial beta_{axis} = position - offset = {beta:.6g} m is outside the box "
                     f"({interval[0]}, {interval[1]}) (Assumption 1)",
                 )
+    return seen
+
+
+def _check_edges(s: Scenario, ids: dict[int, int], source: str) -> dict[tuple[int, int], int]:
+    """Every ``[[edge]]``: known ends, no self loop or duplicate; returns (from, to) -> index."""
     for k, e in enumerate(s.edge):
         field = f"$.edge[{k}]"
         for end, value in (("from", e.from_), ("to", e.to)):
-            if value not in seen:
+            if value not in ids:
                 raise ScenarioError(source, f"{field}.{end}", f"unknown UAV id {value}")
         if e.from_ == e.to:
             raise ScenarioError(source, field, f"self loop on UAV {e.to}")
@@ -415,7 +453,4 @@ def validate(scenario: Scenario, *, source: str = "<scenario>") -> None:
                 source, f"$.edge[{k}]", f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])"
             )
         pairs[e.from_, e.to] = k
-    bad = first_problem(s.fault, set(pairs))
-    if bad is not None:
-        k, field, reason = bad
-        raise ScenarioError(source, f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)
+    return pairs
