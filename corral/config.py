@@ -10,7 +10,7 @@ An edit is refused, with the reason, when
 - it would leave the graph without a directed spanning tree, unless ``force`` is set;
 - it would put some UAV's beta = p - Delta outside the box: the new offset is checked
   against the UAV's current position over a whole period of the new offset;
-- it sets edge faults (:mod:`corral.faults`) on an edge not in the graph, or with a
+- it sets edge faults (:mod:`corral.edge_faults`) on an edge not in the graph, or with a
   parameter out of range. Faults never change the graph, so they need no spanning-tree check.
 An accepted offset change takes effect through a quintic transition of
 ``transition_s`` seconds, starting at the tick where the plant adopts the version.
@@ -24,7 +24,7 @@ from typing import Optional
 import msgspec
 
 from corral import graph as g
-from corral.faults import describe, first_problem
+from corral.edge_faults import describe, first_problem
 from corral.messages import (
     AddEdge,
     Config,

@@ -38,8 +38,8 @@ from typing import Optional
 import numpy as np
 
 from corral import graph as g
+from corral.edge_faults import DelayFault
 from corral.edge_line import delay_ticks
-from corral.faults import DelayFault
 from corral.scenario import Scenario
 from corral.transform import beta_of
 

@@ -2,7 +2,7 @@
 
 One :class:`EdgeLine` per faulted edge j -> i, inside agent i's protocol
 (:mod:`corral.agents.lockstep`). Time is the plant's: tick m is at t = m h (h the control period).
-For every share tick m, in order, the line draws what the faults (:mod:`corral.faults`)
+For every share tick m, in order, the line draws what the faults (:mod:`corral.edge_faults`)
 do to that share:
 
 - its delay: the sum of the active faults' delays, clipped to [0, MAX_DELAY_MS], rounded
@@ -28,7 +28,7 @@ import heapq
 import math
 from collections.abc import Sequence
 
-from corral.faults import (
+from corral.edge_faults import (
     MAX_DELAY_MS,
     BurstFault,
     DelayFault,

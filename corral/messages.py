@@ -22,7 +22,7 @@ from typing import Optional, Union
 
 import msgspec
 
-from corral.faults import EdgeFault
+from corral.edge_faults import EdgeFault
 from corral.offsets import CircleOffset, ConstantOffset, Offset
 
 Vec3 = tuple[float, float, float]
@@ -158,7 +158,7 @@ class Config(msgspec.Struct, frozen=True):
     edges: tuple[EdgeWeight, ...]
     offsets: dict[int, ConfigOffset]  # UAV id -> offset (None: no offset)
     forced: bool = False  # accepted with force: may lack a spanning tree
-    faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.faults), in order
+    faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.edge_faults), in order
     fault_seed: int = 0  # keys every fault's random draws (corral.edge_line)
 
 

@@ -17,7 +17,7 @@ from typing import Literal, Optional
 
 import msgspec
 
-from corral.faults import EdgeFault, TraceFault, first_problem, parse_trace_csv
+from corral.edge_faults import EdgeFault, TraceFault, first_problem, parse_trace_csv
 from corral.offsets import CircleOffset, Offset, offset_at
 
 Vec3 = tuple[float, float, float]
@@ -207,7 +207,7 @@ class Scenario(_Strict):
     vehicle: Vehicle = Vehicle()
     failsafe: Failsafe = Failsafe()
     edge: list[Edge] = []
-    fault: list[EdgeFault] = []  # edge faults (corral.faults), as [[fault]] tables
+    fault: list[EdgeFault] = []  # edge faults (corral.edge_faults), as [[fault]] tables
     fault_seed: int = 0  # keys the faults' random draws: same seed, same run
 
     @property

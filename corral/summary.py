@@ -153,7 +153,7 @@ class RunSummary(msgspec.Struct):
     # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over
     # receivers (up: over processes); empty when nothing was refused, as in any undisturbed run
     rejected: Maybe[dict[str, dict[str, int]]] = UNSET
-    # edge faults (corral.faults), one line each, and what the delayed invariant says
+    # edge faults (corral.edge_faults), one line each, and what the delayed invariant says
     # (corral.delay_theory.fault_theory: J at onset, its drift, the predicted point, or why
     # the theory does not apply); both left out when the run had no edge faults
     faults: Maybe[list[str]] = UNSET

@@ -34,7 +34,7 @@ import math
 from typing import NamedTuple, Optional
 
 from corral import graph
-from corral.faults import first_problem
+from corral.edge_faults import first_problem
 from corral.messages import (
     AttitudeCommand,
     Command,

@@ -13,7 +13,7 @@ import pytest
 from corral.config import Refused, check_faults_edit, initial_config
 from corral.dashboard import fault_panel, scene
 from corral.dashboard.state import DashboardModel, ProcessRow
-from corral.faults import BurstFault, DelayFault, JitterFault, LossFault, TraceFault
+from corral.edge_faults import BurstFault, DelayFault, JitterFault, LossFault, TraceFault
 from corral.messages import Config, EdgeWeight, SetFaults, Status
 from corral.scenario import load
 

@@ -16,8 +16,7 @@ from hypothesis import strategies as st
 
 from corral.commands.runner import run
 from corral.config import Refused, apply_edit, initial_config
-from corral.edge_line import EdgeLine, delay_ticks, fault_key, uniform
-from corral.faults import (
+from corral.edge_faults import (
     BurstFault,
     DelayFault,
     JitterFault,
@@ -27,6 +26,7 @@ from corral.faults import (
     problem,
     trace_delay_ms,
 )
+from corral.edge_line import EdgeLine, delay_ticks, fault_key, uniform
 from corral.messages import SetFaults
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import ScenarioError, decode, load, to_toml, with_faults

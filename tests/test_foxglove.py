@@ -39,7 +39,7 @@ from corral.commands import recording
 from corral.commands.export import export
 from corral.commands.foxglove_model import SCHEMAS, Telemetry
 from corral.commands.recording import McapRecorder
-from corral.faults import DelayFault, LossFault
+from corral.edge_faults import DelayFault, LossFault
 from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -78,8 +79,12 @@ def test_no_test_imports_a_benchmark():
 
 @pytest.mark.process
 def test_the_wheel_installs_one_import_name(tmp_path):
+    source = tmp_path / "src"  # a copy of what the wheel is built from (setuptools writes build/ beside it)
+    shutil.copytree(ROOT / "corral", source / "corral", ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
     built = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(source)],
         capture_output=True,
         text=True,
         timeout=300,

@@ -17,7 +17,7 @@ The rule (lockstep): the command answering tick k uses exactly the in-neighbours
 of tick k, and waits for all of them (bounded by the caller's ``overdue``). Realtime:
 the command uses the newest share of each neighbour, at once.
 
-Edge faults (:mod:`corral.faults`, in the configuration): on a faulted edge j -> i the
+Edge faults (:mod:`corral.edge_faults`, in the configuration): on a faulted edge j -> i the
 share of tick m *arrives* at tick m + d(m), or never (:class:`corral.edge_line.EdgeLine`),
 and the command of tick k uses the newest share of j that has arrived by tick k (lockstep:
 it waits for that tick's share to be here; realtime: the newest received one of those).

@@ -14,7 +14,7 @@ from typing import Any
 
 from corral import graph as g
 from corral.delay_theory import delays_of, held_start_point
-from corral.faults import describe
+from corral.edge_faults import describe
 from corral.feasibility import initial_demands, warnings_of
 from corral.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
 from corral.scenario import Scenario

@@ -11,7 +11,7 @@ I hears J)::
     --edge-window START:END        (s; the window of every fault these flags add; END may be empty)
     --seed N                       (the faults' draws; default the scenario's fault_seed)
 
-They become :mod:`corral.faults` Structs after the scenario's own ``[[fault]]`` entries.
+They become :mod:`corral.edge_faults` Structs after the scenario's own ``[[fault]]`` entries.
 Values are checked as argparse types (one line, exit 2); an edge that is not in the
 scenario's graph is a :class:`corral.commands.args.BadInput` naming the flag.
 """
@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 from corral.commands.args import BadInput, whole_number
-from corral.faults import (
+from corral.edge_faults import (
     EVERY_EDGE,
     MAX_DELAY_MS,
     BurstFault,

@@ -35,7 +35,7 @@ from corral.commands.progress import Progress
 from corral.commands.runner import run
 from corral.commands.text_table import columns, number
 from corral.delay_theory import held_start_point
-from corral.faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault, LossFault
+from corral.edge_faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault, LossFault
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, with_faults

@@ -33,7 +33,7 @@ import msgspec
 
 from corral import keys
 from corral.config import initial_config
-from corral.faults import EVERY_EDGE
+from corral.edge_faults import EVERY_EDGE
 from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, Share, State, Status
 from corral.metrics import cos_tilt, margin, spread
 from corral.offsets import CircleOffset, offset_at
@@ -106,7 +106,7 @@ _OFFSET = {
     "duration_s": _NUMBER,
 }
 _FLAT = {"type": "object", "properties": _OFFSET, "required": ["kind"]}
-# an edge fault (corral.faults), flat: the edge j -> i (every_edge: all of them), when, and
+# an edge fault (corral.edge_faults), flat: the edge j -> i (every_edge: all of them), when, and
 # its kind's parameters; a trace by its number of points
 _FAULT_PARAMETERS = ("delay_ms", "jitter_ms", "probability", "p_good_bad", "p_bad_good", "loss_good", "loss_bad")
 _FAULT = {

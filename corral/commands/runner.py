@@ -31,7 +31,7 @@ from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
 from corral.commands.progress import Progress
 from corral.config import initial_config
-from corral.faults import describe
+from corral.edge_faults import describe
 from corral.messages import Command, Share
 from corral.metrics import SwarmMetrics
 from corral.plant.clock import PlantClock

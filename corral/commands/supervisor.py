@@ -50,7 +50,7 @@ from corral.commands.children import READY_S, ROUTER_READY, Child, Children, wat
 from corral.commands.process_faults import ProcessFaults
 from corral.commands.runner import write_summary
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
-from corral.faults import describe
+from corral.edge_faults import describe
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
