@@ -250,7 +250,8 @@ def test_a_live_fault_edit_ages_the_receivers_share_and_is_refused_on_a_missing_
 
     from corral import keys
     from corral.codec import decoder
-    from corral.commands.edit import read_run, send
+    from corral.commands.edit import send
+    from corral.commands.run_dir import read_run
     from corral.messages import Status
     from corral.net.session import client_config
     from tests.procs import wait_for

@@ -16,7 +16,7 @@ import argparse
 import json
 
 from corral.commands.args import BadInput
-from corral.commands.edit import answer, read_run
+from corral.commands.run_dir import answer, read_run
 from corral.messages import ProcessFault
 from corral.net.process_faults import request_fault
 from corral.process_faults import parse_target

@@ -20,7 +20,7 @@ import zenoh
 from corral import keys
 from corral.codec import encode_json, json_decoder
 from corral.commands.args import BadInput
-from corral.commands.edit import read_run
+from corral.commands.run_dir import read_run
 from corral.link_faults import LinkReply, LinkRequest
 from corral.net.receive import get
 from corral.net.session import client_config
