@@ -51,9 +51,9 @@ def test_the_command_line_flags_reach_the_config():
         ]
     )
     assert args.connect == ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"] and args.listen == ["tcp/127.0.0.1:3"]
-    from corral.commands.cli import _zenoh
+    from corral.commands.options import zenoh_config_of
 
-    conf = _zenoh(args, loop=True)
+    conf = zenoh_config_of(args, loop=True)
     assert json.loads(conf.get_json("mode")) == "client"
     assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:3"]
 

@@ -52,15 +52,12 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn, Optional
+from typing import NoReturn, Optional
 
 from corral.commands import args as valid
-from corral.commands import fault_flags, link_flags
+from corral.commands import link_flags, options
 from corral.commands.args import BadInput
-from corral.scenario import Scenario, ScenarioError, load, with_faults
-
-if TYPE_CHECKING:
-    import zenoh
+from corral.scenario import ScenarioError, load
 
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2
@@ -76,21 +73,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _load(args: argparse.Namespace) -> Scenario:
-    """The scenario of ``args``, with the faults of its ``--edge-*`` flags if it has them;
-    one that does not load is bad input naming file and field."""
-    try:
-        scenario = load(args.scenario)
-    except ScenarioError as exc:
-        raise BadInput("SCENARIO", str(exc)) from None
-    if not hasattr(args, "edge_delay_ms"):
-        return scenario
-    from corral.commands.fault_flags import faults_of
-
-    faults = faults_of(args, {(e.from_, e.to) for e in scenario.edge})
-    return scenario if not faults and args.seed is None else with_faults(scenario, faults, args.seed)
-
-
 def _check(args: argparse.Namespace) -> int:
     from corral.commands.check import check, error_report
     from corral.delay_margin import link_delay_report
@@ -101,7 +83,7 @@ def _check(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(error_report(str(exc))))
         raise BadInput("SCENARIO", str(exc)) from None
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     report = check(scenario)
     if args.json:
         if args.link_delay_ms is not None:
@@ -166,7 +148,7 @@ def _check(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     from corral.commands.runner import run, write_summary
 
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     summary = run(
         scenario,
         plant=args.plant,
@@ -199,7 +181,7 @@ def faults_sweep_spec(text: str):
 def _faults(args: argparse.Namespace) -> int:
     from corral.commands import faults_realtime, faults_sweep
 
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     if not args.sweep and not args.tolerance:
         raise BadInput("--sweep", "give at least one --sweep NAME=V1,V2,... or --tolerance")
     family = faults_realtime if args.realtime else faults_sweep
@@ -256,7 +238,7 @@ def _certs(args: argparse.Namespace) -> int:
 def _credentials(args: argparse.Namespace) -> int:
     from corral.net.secure import write_secrets
 
-    write_secrets(args.out, args.swarm, _load(args).ids)
+    write_secrets(args.out, args.swarm, options.load_scenario(args).ids)
     print(args.out)
     return 0
 
@@ -264,37 +246,19 @@ def _credentials(args: argparse.Namespace) -> int:
 def _compose(args: argparse.Namespace) -> int:
     from corral.commands.compose import main as compose_main
 
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     swarm = args.swarm or valid.swarm_id_of(scenario.name, "compose")
     opts = {"swarm": swarm, "clock": args.clock, "duration_s": args.duration, "links": args.links}
     return compose_main(scenario, args.scenario, out=args.out, **opts)
 
 
-def _zenoh(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
-    """The ``zenoh.Config`` of a process's Zenoh flags; ``loop``: a process of the control
-    loop (a peer unless ``--mode client``, on the two-thread runtime); else a client."""
-    from corral.net.session import DEFAULT_ENDPOINT, ZenohOptions, use_loop_runtime, zenoh_config
-
-    if loop:
-        use_loop_runtime()
-    connect = tuple(args.connect) if args.connect else () if args.zenoh_config else (DEFAULT_ENDPOINT,)
-    secure = {
-        "credentials": None if args.credentials is None else str(args.credentials),
-        "tls_ca": None if args.tls_ca is None else str(args.tls_ca),
-    }
-    options = ZenohOptions(
-        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config, **secure
-    )
-    return zenoh_config(options, default_mode="peer" if loop else "client")
-
-
 def _agent(args: argparse.Namespace) -> int:
     from corral.agents.process import main
 
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     if args.id not in scenario.ids:
         raise BadInput("--id", f"UAV {args.id} is not in {args.scenario} (its UAVs: {scenario.ids})")
-    conf = _zenoh(args, loop=True)
+    conf = options.zenoh_config_of(args, loop=True)
     return main(
         conf,
         str(args.scenario),
@@ -309,16 +273,16 @@ def _agent(args: argparse.Namespace) -> int:
 def _plant(args: argparse.Namespace) -> int:
     from corral.plant.process import main
 
-    _load(args)
-    conf, out = _zenoh(args, loop=True), args.summary_out
+    options.load_scenario(args)
+    conf, out = options.zenoh_config_of(args, loop=True), args.summary_out
     return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)
 
 
 def _record(args: argparse.Namespace) -> int:
     from corral.commands.recorder import main
 
-    _load(args)
-    conf = _zenoh(args, loop=False)
+    options.load_scenario(args)
+    conf = options.zenoh_config_of(args, loop=False)
     return main(conf, str(args.scenario), swarm=args.swarm, out=str(args.out), plant_silence_s=args.plant_silence_s)
 
 
@@ -328,7 +292,7 @@ def _up(args: argparse.Namespace) -> int:
     from corral.commands.supervisor import main
     from corral.dashboard.exposure import exposure_warning
 
-    scenario = _load(args)
+    scenario = options.load_scenario(args)
     if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
         print(warning, file=sys.stderr, flush=True)
     swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
@@ -355,7 +319,7 @@ def _up(args: argparse.Namespace) -> int:
 def _has_edge_flags(args: argparse.Namespace) -> bool:
     from corral.commands.fault_flags import FLAGS
 
-    return any(getattr(args, f[2:].replace("-", "_")) for f in FLAGS)
+    return any(getattr(args, options.dest(f)) for f in FLAGS)
 
 
 def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
@@ -364,7 +328,7 @@ def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
 
     faults = settings_of(args, uav_ids, headless=args.headless, record=args.record is not None)
     if faults and args.secure:
-        flag = next(f for f in UP_FLAGS if getattr(args, f[2:].replace("-", "_")))
+        flag = next(f for f in UP_FLAGS if getattr(args, options.dest(f)))
         raise BadInput(flag, "link faults are not built for --secure (the proxies have no user in its ACL)")
     return faults
 
@@ -414,8 +378,8 @@ def _export(args: argparse.Namespace) -> int:
 def _foxglove(args: argparse.Namespace) -> int:
     from corral.commands.foxglove_live import main
 
-    _load(args)
-    conf, a = _zenoh(args, loop=False), args
+    options.load_scenario(args)
+    conf, a = options.zenoh_config_of(args, loop=False), args
     serve = {"host": a.host, "port": a.port, "rate_hz": a.rate_hz}
     return main(conf, str(a.scenario), swarm=a.swarm, **serve, plant_silence_s=a.plant_silence_s)
 
@@ -423,8 +387,8 @@ def _foxglove(args: argparse.Namespace) -> int:
 def _dashboard(args: argparse.Namespace) -> int:
     from corral.dashboard.process import main
 
-    _load(args)
-    conf, a = _zenoh(args, loop=False), args
+    options.load_scenario(args)
+    conf, a = options.zenoh_config_of(args, loop=False), args
     view = {"host": a.host, "port": a.port, "clock": a.clock, "draw_hz": a.draw_hz}
     return main(conf, str(a.scenario), swarm=a.swarm, **view, plant_silence_s=a.plant_silence_s)
 
@@ -441,80 +405,12 @@ def _fault(args: argparse.Namespace) -> int:
     return fault_main(args)
 
 
-def _plant_silence_flag(p: argparse.ArgumentParser) -> None:
-    """``--plant-silence-s``: a process started by hand leaves at the plant's end of run, or
-    after this long without a plant (:mod:`corral.plant_presence`); a child of corral up
-    leaves with its supervisor instead (:mod:`corral.commands.lifeline`)."""
-    from corral.plant_presence import DEFAULT_SILENCE_S, FIRST_CONTACT_S
-
-    p.add_argument(
-        "--plant-silence-s",
-        type=valid.positive_number,
-        default=DEFAULT_SILENCE_S,
-        metavar="S",
-        help=f"started by hand: leave after S s without the plant (default {DEFAULT_SILENCE_S:g}; at least "
-        f"{FIRST_CONTACT_S:g} s before it is first heard), and at its end of run at once",
-    )
-
-
-def _swarm_flags(p: argparse.ArgumentParser) -> None:
-    """``--swarm`` and the Zenoh flags of a process on the swarm's network (:mod:`corral.net.session`)."""
-    from corral.net.session import DEFAULT_ENDPOINT
-
-    p.add_argument("--swarm", required=True, type=valid.swarm_id, help="swarm id: the key prefix corral/<swarm>/")
-    z = p.add_argument_group("Zenoh")
-    z.add_argument(
-        "--connect",
-        "--router",
-        dest="connect",
-        action="append",
-        type=valid.endpoint,
-        metavar="ENDPOINT",
-        help=f"endpoint to connect to, the router first (repeatable; default {DEFAULT_ENDPOINT})",
-    )
-    z.add_argument(
-        "--listen",
-        action="append",
-        type=valid.listen_endpoint,
-        metavar="ENDPOINT",
-        help="endpoint to listen on, e.g. tcp/192.168.1.5:0 to be reachable from other machines "
-        "(repeatable; default: a peer listens on an ephemeral port of the router's host)",
-    )
-    z.add_argument(
-        "--mode",
-        choices=("peer", "client"),
-        default=None,
-        help="Zenoh mode (default: peer for the plant and agents, client for the other tools)",
-    )
-    z.add_argument(
-        "--zenoh-config",
-        default=None,
-        type=valid.existing_file,
-        metavar="FILE",
-        help="a Zenoh JSON5 config file to start from (the flags above override its fields)",
-    )
-    z.add_argument(
-        "--credentials",
-        default=None,
-        type=valid.existing_file,
-        metavar="FILE",
-        help='secure mode: this process\'s credential file {"user": ..., "password": ...} (default mode: client)',
-    )
-    z.add_argument(
-        "--tls-ca",
-        default=None,
-        type=valid.existing_file,
-        metavar="FILE",
-        help="the CA certificate (PEM) that signed the router's, for tls/ endpoints (corral certs)",
-    )
-
-
 def parser() -> argparse.ArgumentParser:
     top = _Parser(prog="corral", description="Distributed consensus of a quadrotor swarm in a box.")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("check", help="analyse a scenario's graph and predict its consensus point")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    options.add_scenario(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument(
         "--link-delay-ms",
@@ -523,37 +419,25 @@ def parser() -> argparse.ArgumentParser:
         metavar="MS",
         help="the position loop's delay margin, and whether MS each way on every link is inside it",
     )
-    fault_flags.add(p)
+    options.add_edge_faults(p)
     p.set_defaults(func=_check)
 
     p = sub.add_parser("sim", help="fly a scenario in one process (lockstep)")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
-    p.add_argument(
-        "--duration",
-        type=valid.positive_number,
-        default=None,
-        metavar="S",
-        help="simulated seconds (default: the scenario's)",
-    )
-    p.add_argument(
-        "--summary",
-        type=valid.summary_file,
-        default=None,
-        metavar="PATH",
-        help="write the summary JSON here ('-': stdout)",
-    )
+    options.add_scenario(p)
+    options.add_plant(p)
+    options.add_duration(p)
+    options.add_summary(p)
     p.add_argument(
         "--record", type=valid.output_file, default=None, metavar="PATH.mcap", help="record every message to MCAP"
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    fault_flags.add(p)
+    options.add_edge_faults(p)
     p.set_defaults(func=_sim)
 
     p = sub.add_parser(
         "faults", help="sweep edge-fault levels in lockstep (or link faults in realtime) and hold them to the theory"
     )
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    options.add_scenario(p)
     p.add_argument(
         "--sweep",
         action="append",
@@ -567,12 +451,12 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fly each level as a realtime corral up (headless) with link faults, against corral check's margins",
     )
-    p.add_argument("--plant", choices=("mujoco", "ideal"), default="mujoco")
-    p.add_argument("--duration", type=valid.positive_number, default=None, metavar="S", help="simulated s per level")
+    options.add_plant(p)
+    options.add_duration(p, help="simulated s per level")
     p.add_argument("--tolerance", action="store_true", help="bisect the largest delay that still passes")
     p.add_argument("--plot", type=valid.output_file, default=None, metavar="PATH.png", help="the sweep's figure")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
-    fault_flags.add(p)
+    options.add_edge_faults(p)
     p.set_defaults(func=_faults)
 
     p = sub.add_parser("plot", help="draw the paper's figures from a recording")
@@ -627,44 +511,38 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_certs)
 
     p = sub.add_parser("credentials", help="credentials, router users and ACL of a secure swarm started by hand")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    options.add_scenario(p)
     p.add_argument("--swarm", required=True, type=valid.swarm_id)
     p.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
     p.set_defaults(func=_credentials)
 
     p = sub.add_parser("compose", help="write a docker-compose file of a scenario's swarm, one container per process")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    options.add_scenario(p)
     p.add_argument("--out", type=valid.output_file, default=None, metavar="FILE", help="default: stdout")
     p.add_argument("--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + -compose)")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="realtime")
-    p.add_argument(
-        "--duration",
-        type=valid.positive_number,
-        default=None,
-        metavar="S",
-        help="the plant's (default: the scenario's)",
-    )
+    options.add_clock(p, "realtime")
+    options.add_duration(p, help="the plant's (default: the scenario's)")
     p.add_argument(
         "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 16 UAVs)"
     )
     p.set_defaults(func=_compose)
 
     p = sub.add_parser("agent", help="run UAV I's controller as a process (started by corral up)")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
+    options.add_scenario(p)
     p.add_argument("--id", type=valid.uav_id, required=True, metavar="I")
-    _swarm_flags(p)
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    options.add_swarm_flags(p)
+    options.add_clock(p)
     p.add_argument(
         "--counts-out", default=None, type=valid.output_file, metavar="PATH", help="write message counts here at exit"
     )
-    _plant_silence_flag(p)
+    options.add_plant_silence(p)
     p.set_defaults(func=_agent)
 
     p = sub.add_parser("plant", help="run the MuJoCo plant as a process (started by corral up)")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    _swarm_flags(p)
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--duration", type=valid.positive_number, default=None, metavar="S")
+    options.add_scenario(p)
+    options.add_swarm_flags(p)
+    options.add_clock(p)
+    options.add_duration(p, help=None)
     p.add_argument(
         "--summary-out",
         default=None,
@@ -675,31 +553,19 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_plant)
 
     p = sub.add_parser("record", help="record every message of a swarm to MCAP")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    _swarm_flags(p)
+    options.add_scenario(p)
+    options.add_swarm_flags(p)
     p.add_argument("--out", type=valid.output_file, required=True, metavar="FILE.mcap")
-    _plant_silence_flag(p)
+    options.add_plant_silence(p)
     p.set_defaults(func=_record)
 
     p = sub.add_parser("up", help="start the whole swarm as processes: router, plant, agents, recorder")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    fault_flags.add(p)
+    options.add_scenario(p)
+    options.add_edge_faults(p)
     p.add_argument("--headless", action="store_true", help="no dashboard")
-    p.add_argument(
-        "--duration",
-        type=valid.positive_number,
-        default=None,
-        metavar="S",
-        help="simulated seconds (default: the scenario's)",
-    )
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument(
-        "--summary",
-        type=valid.summary_file,
-        default=None,
-        metavar="PATH",
-        help="write the summary JSON here ('-': stdout)",
-    )
+    options.add_duration(p)
+    options.add_clock(p)
+    options.add_summary(p)
     p.add_argument("--record", type=valid.output_file, default=None, metavar="PATH.mcap")
     p.add_argument(
         "--run-dir",
@@ -718,20 +584,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + random suffix)"
     )
-    p.add_argument(
-        "--dashboard-host",
-        default="127.0.0.1",
-        type=valid.host,
-        metavar="HOST",
-        help="address the dashboard binds (default 127.0.0.1)",
-    )
-    p.add_argument(
-        "--dashboard-port",
-        type=valid.port,
-        default=8080,
-        metavar="PORT",
-        help="dashboard port (default 8080; the next free one if busy)",
-    )
+    options.add_bind(p, options.DASHBOARD_PORT, server="dashboard")
     p.add_argument(
         "--links",
         choices=("auto", "peer", "routed"),
@@ -755,27 +608,24 @@ def parser() -> argparse.ArgumentParser:
         "--tls", action="store_true", help="with --secure: tls/ links on loopback (a CA and certificate in DIR/certs)"
     )
 
-    link_flags.add_up_flags(p)
+    options.add_link_faults(p)
     p.add_argument(
         "--foxglove",
         nargs="?",
-        const=8765,
+        const=options.FOXGLOVE_PORT,
         default=None,
         type=valid.port,
         metavar="PORT",
         help="also stream the swarm to the Foxglove app over its WebSocket protocol, on 127.0.0.1:PORT "
-        "(default 8765; the next free one if busy)",
+        f"(default {options.FOXGLOVE_PORT}; the next free one if busy)",
     )
     p.set_defaults(func=_up)
 
     p = sub.add_parser("dashboard", help="serve the browser dashboard of a running swarm (started by corral up)")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    _swarm_flags(p)
-    p.add_argument("--host", default="127.0.0.1", type=valid.host, help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=valid.port, default=8080, help="port (default 8080; the next free one if busy)")
-    p.add_argument(
-        "--clock", choices=("lockstep", "realtime", "unknown"), default="unknown", help="the run's clock, for display"
-    )
+    options.add_scenario(p)
+    options.add_swarm_flags(p)
+    options.add_bind(p, options.DASHBOARD_PORT)
+    options.add_clock(p, "unknown", choices=(*options.CLOCKS, "unknown"), help="the run's clock, for display")
     p.add_argument(
         "--draw-hz",
         type=valid.positive_number,
@@ -783,14 +633,13 @@ def parser() -> argparse.ArgumentParser:
         metavar="HZ",
         help="scene updates per second of wall time (default 30)",
     )
-    _plant_silence_flag(p)
+    options.add_plant_silence(p)
     p.set_defaults(func=_dashboard)
 
     p = sub.add_parser("foxglove", help="stream a running swarm to the Foxglove app (corral up --foxglove starts it)")
-    p.add_argument("scenario", type=Path, metavar="SCENARIO")
-    _swarm_flags(p)
-    p.add_argument("--host", default="127.0.0.1", type=valid.host, help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=valid.port, default=8765, help="port (default 8765; the next free one if busy)")
+    options.add_scenario(p)
+    options.add_swarm_flags(p)
+    options.add_bind(p, options.FOXGLOVE_PORT)
     p.add_argument(
         "--rate-hz",
         type=valid.positive_number,
@@ -798,7 +647,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="HZ",
         help="plant/states queries per second of wall time (default 30)",
     )
-    _plant_silence_flag(p)
+    options.add_plant_silence(p)
     p.set_defaults(func=_foxglove)
 
     p = sub.add_parser("export", help="write a recording as Foxglove reads it (well-known encodings, named fields)")
@@ -873,7 +722,7 @@ def parser() -> argparse.ArgumentParser:
     e = what.add_parser(
         "fault", help="replace the edge faults in force: --edge-delay-ms [J-I=]MS ... (as corral up), or --clear"
     )
-    fault_flags.add(e, with_seed=False)
+    options.add_edge_faults(e, with_seed=False)
     e.add_argument("--clear", action="store_true", help="remove every edge fault")
     p.set_defaults(func=_edit)
 

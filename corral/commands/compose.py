@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from corral.commands.args import BadInput
+from corral.commands.options import DASHBOARD_PORT
 from corral.net.session import LEASE_MS
 from corral.scenario import Scenario
 
@@ -60,7 +61,6 @@ ROUTER_PORT = 7447
 ROUTER_SERVICE = "router"
 SCENARIOS_DIR = "/scenarios"  # in the corral containers: the scenario's folder, read-only
 RUNS_DIR = "/runs"  # in the corral containers: the runs volume (recording, plant summary)
-DASHBOARD_PORT = 8080
 ANY_PORT_LISTEN = "tcp/0.0.0.0:0"  # a peer in a container: every interface, a free port
 SOURCE_TREE = Path(__file__).resolve().parents[2]  # where the Dockerfile is
 WIDTH = 110  # flow lists are wrapped before this column

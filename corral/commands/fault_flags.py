@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 from corral.commands.args import BadInput, whole_number
+from corral.commands.options import dest
 from corral.faults import (
     EVERY_EDGE,
     MAX_DELAY_MS,
@@ -171,7 +172,7 @@ def faults_of(args: argparse.Namespace, edges: Optional[set[tuple[int, int]]]) -
         ),
         ("--edge-trace", lambda e, v: TraceFault(edge=e, points_ms=v, **when)),
     ):
-        for edge, value in getattr(args, flag[2:].replace("-", "_")) or ():
+        for edge, value in getattr(args, dest(flag)) or ():
             if edges is not None and edge != EVERY_EDGE and edge not in edges:
                 raise BadInput(flag, f"no edge {edge[0]} -> {edge[1]} in the scenario's graph")
             out.append(make(edge, value))

@@ -13,7 +13,6 @@ import sys
 import threading
 from typing import Any
 
-DEFAULT_PORT = 8765  # Foxglove's usual WebSocket port
 HOST = "127.0.0.1"
 
 

@@ -23,6 +23,7 @@ from collections.abc import Callable
 
 from corral.commands import args as valid
 from corral.commands.args import BadInput
+from corral.commands.options import dest
 from corral.link_faults import LOSS_MAX, LinkSettings, Stall, parse_target, target_uav
 
 MAX_DELAY_MS = 60_000.0  # a minute each way: beyond, no Zenoh link stays up (its lease is 1 s)
@@ -131,7 +132,7 @@ def settings_of(
     """Each faulted target's settings from ``corral up``'s flags (empty: no link faults)."""
     fields: dict[str, dict[str, object]] = {}
     for flag, (name, _, _) in UP_FLAGS.items():
-        for where, value in getattr(args, flag[2:].replace("-", "_")) or ():
+        for where, value in getattr(args, dest(flag)) or ():
             _check_target(flag, where, uav_ids, headless=headless, record=record)
             mine = fields.setdefault(where, {})
             if name == "stalls":

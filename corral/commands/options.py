@@ -1,0 +1,225 @@
+"""The flags that several subcommands share, each declared once here (each subcommand's
+module adds its own in ``add_arguments``; :mod:`corral.commands.cli` lists the modules).
+
+- ``SCENARIO`` and the scenario it loads, with the ``--edge-*`` flags' faults
+  (:func:`add_scenario`, :func:`load_scenario`);
+- ``--duration``, ``--clock``, ``--summary``, ``--plant``;
+- a server's address, ``--host`` / ``--port`` (``corral up``: ``--dashboard-host`` /
+  ``--dashboard-port``), and the default ports :data:`DASHBOARD_PORT` and :data:`FOXGLOVE_PORT`;
+- ``--swarm`` and ZENOH, the flags of a process on the swarm's network
+  (:mod:`corral.net.session`), and the ``zenoh.Config`` they make (:func:`zenoh_config_of`);
+- ``--plant-silence-s``;
+- the edge-fault flags (:mod:`corral.commands.fault_flags`) and ``corral up``'s link-fault
+  flags (:mod:`corral.commands.link_flags`);
+- :func:`dest`, the attribute of a flag on the parsed namespace.
+
+What a value may be is :mod:`corral.commands.args`'s (argparse ``type=`` callables).
+Imports stay lazy: ``corral agent`` loads no more than it did (tests/test_runtime.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional
+
+from corral.commands import args as valid
+from corral.commands.args import BadInput
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from corral.scenario import Scenario
+
+BIND_HOST = "127.0.0.1"  # a server binds loopback unless told otherwise (docs/security.md)
+DASHBOARD_PORT = 8080
+FOXGLOVE_PORT = 8765  # Foxglove's usual WebSocket port
+CLOCKS = ("lockstep", "realtime")
+PLANTS = ("mujoco", "ideal")
+DURATION_HELP = "simulated seconds (default: the scenario's)"
+
+
+def dest(flag: str) -> str:
+    """The namespace attribute of ``flag``, as argparse names it: ``--edge-delay-ms`` -> ``edge_delay_ms``."""
+    return flag[2:].replace("-", "_")
+
+
+def add_scenario(parser: argparse.ArgumentParser) -> None:
+    """The positional ``SCENARIO`` (loaded by :func:`load_scenario`)."""
+    parser.add_argument("scenario", type=Path, metavar="SCENARIO")
+
+
+def load_scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario of ``args``, with the faults of its ``--edge-*`` flags if it has them;
+    one that does not load is bad input naming file and field."""
+    from corral.scenario import ScenarioError, load, with_faults
+
+    try:
+        scenario = load(args.scenario)
+    except ScenarioError as exc:
+        raise BadInput("SCENARIO", str(exc)) from None
+    if not hasattr(args, "edge_delay_ms"):
+        return scenario
+    from corral.commands.fault_flags import faults_of
+
+    faults = faults_of(args, {(e.from_, e.to) for e in scenario.edge})
+    return scenario if not faults and args.seed is None else with_faults(scenario, faults, args.seed)
+
+
+def add_duration(parser: argparse.ArgumentParser, help: Optional[str] = DURATION_HELP) -> None:
+    """``--duration S``: a run's length (default None: the scenario's)."""
+    parser.add_argument("--duration", type=valid.positive_number, default=None, metavar="S", help=help)
+
+
+def add_clock(
+    parser: argparse.ArgumentParser,
+    default: str = "lockstep",
+    *,
+    choices: tuple[str, ...] = CLOCKS,
+    help: Optional[str] = None,
+) -> None:
+    """``--clock lockstep|realtime``."""
+    parser.add_argument("--clock", choices=choices, default=default, help=help)
+
+
+def add_summary(parser: argparse.ArgumentParser) -> None:
+    """``--summary PATH``: where the run's summary JSON goes ('-': stdout)."""
+    parser.add_argument(
+        "--summary",
+        type=valid.summary_file,
+        default=None,
+        metavar="PATH",
+        help="write the summary JSON here ('-': stdout)",
+    )
+
+
+def add_plant(parser: argparse.ArgumentParser) -> None:
+    """``--plant mujoco|ideal``: the plant of a run in this process."""
+    parser.add_argument("--plant", choices=PLANTS, default="mujoco")
+
+
+def add_bind(parser: argparse.ArgumentParser, port: int, *, server: Optional[str] = None) -> None:
+    """``--host HOST`` and ``--port PORT`` of a server, ``port`` the default (the next free
+    one if busy); ``server`` names it in the flags: ``--dashboard-host``, ``--dashboard-port``."""
+    prefix = f"--{server}-" if server else "--"
+    parser.add_argument(
+        f"{prefix}host",
+        default=BIND_HOST,
+        type=valid.host,
+        metavar="HOST",
+        help=f"address {f'the {server} binds' if server else 'to bind'} (default {BIND_HOST})",
+    )
+    parser.add_argument(
+        f"{prefix}port",
+        type=valid.port,
+        default=port,
+        metavar="PORT",
+        help=f"{f'{server} port' if server else 'port'} (default {port}; the next free one if busy)",
+    )
+
+
+def add_swarm_flags(parser: argparse.ArgumentParser) -> None:
+    """``--swarm`` (required) and ZENOH, the flags of a process on the swarm's network."""
+    parser.add_argument("--swarm", required=True, type=valid.swarm_id, help="swarm id: the key prefix corral/<swarm>/")
+    add_zenoh_flags(parser)
+
+
+def add_zenoh_flags(parser: argparse.ArgumentParser) -> None:
+    """ZENOH (:mod:`corral.net.session`): ``--connect EP`` (repeatable; ``--router EP`` is the
+    same), ``--listen EP`` (repeatable), ``--mode peer|client``, ``--zenoh-config FILE``; secure
+    mode (docs/security.md): ``--credentials FILE``, ``--tls-ca FILE``."""
+    from corral.net.session import DEFAULT_ENDPOINT
+
+    z = parser.add_argument_group("Zenoh")
+    z.add_argument(
+        "--connect",
+        "--router",
+        dest="connect",
+        action="append",
+        type=valid.endpoint,
+        metavar="ENDPOINT",
+        help=f"endpoint to connect to, the router first (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    z.add_argument(
+        "--listen",
+        action="append",
+        type=valid.listen_endpoint,
+        metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/192.168.1.5:0 to be reachable from other machines "
+        "(repeatable; default: a peer listens on an ephemeral port of the router's host)",
+    )
+    z.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default=None,
+        help="Zenoh mode (default: peer for the plant and agents, client for the other tools)",
+    )
+    z.add_argument(
+        "--zenoh-config",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help="a Zenoh JSON5 config file to start from (the flags above override its fields)",
+    )
+    z.add_argument(
+        "--credentials",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help='secure mode: this process\'s credential file {"user": ..., "password": ...} (default mode: client)',
+    )
+    z.add_argument(
+        "--tls-ca",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help="the CA certificate (PEM) that signed the router's, for tls/ endpoints (corral certs)",
+    )
+
+
+def zenoh_config_of(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
+    """The ``zenoh.Config`` of a process's Zenoh flags; ``loop``: a process of the control
+    loop (a peer unless ``--mode client``, on the two-thread runtime); else a client."""
+    from corral.net.session import DEFAULT_ENDPOINT, ZenohOptions, use_loop_runtime, zenoh_config
+
+    if loop:
+        use_loop_runtime()
+    connect = tuple(args.connect) if args.connect else () if args.zenoh_config else (DEFAULT_ENDPOINT,)
+    secure = {
+        "credentials": None if args.credentials is None else str(args.credentials),
+        "tls_ca": None if args.tls_ca is None else str(args.tls_ca),
+    }
+    options = ZenohOptions(
+        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config, **secure
+    )
+    return zenoh_config(options, default_mode="peer" if loop else "client")
+
+
+def add_plant_silence(parser: argparse.ArgumentParser) -> None:
+    """``--plant-silence-s``: a process started by hand leaves at the plant's end of run, or
+    after this long without a plant (:mod:`corral.plant_presence`); a child of corral up
+    leaves with its supervisor instead (:mod:`corral.commands.lifeline`)."""
+    from corral.plant_presence import DEFAULT_SILENCE_S, FIRST_CONTACT_S
+
+    parser.add_argument(
+        "--plant-silence-s",
+        type=valid.positive_number,
+        default=DEFAULT_SILENCE_S,
+        metavar="S",
+        help=f"started by hand: leave after S s without the plant (default {DEFAULT_SILENCE_S:g}; at least "
+        f"{FIRST_CONTACT_S:g} s before it is first heard), and at its end of run at once",
+    )
+
+
+def add_edge_faults(parser: argparse.ArgumentParser, *, with_seed: bool = True) -> None:
+    """The ``--edge-*`` flags (and ``--seed``): :func:`corral.commands.fault_flags.add`."""
+    from corral.commands import fault_flags  # (it imports dest from here)
+
+    fault_flags.add(parser, with_seed=with_seed)
+
+
+def add_link_faults(parser: argparse.ArgumentParser) -> None:
+    """``corral up``'s ``--link-*`` flags: :func:`corral.commands.link_flags.add_up_flags`."""
+    from corral.commands import link_flags  # (it imports dest from here)
+
+    link_flags.add_up_flags(parser)
