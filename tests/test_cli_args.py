@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from corral.commands import args as valid
+from corral.commands import check as check_command
 from corral.commands import cli
 from corral.dashboard.exposure import exposure_warning, is_loopback
 from corral.net.session import free_port
@@ -288,7 +289,7 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
     return done.returncode, done.stdout, done.stderr
 
 
-# The subcommands the table covers: all of them (a new one gets rows here, and type= checks in cli.py).
+# The subcommands the table covers: all of them (a new one gets rows here, and type= checks in its module).
 COVERED = {
     "check",
     "faults",
@@ -475,28 +476,28 @@ def _raise(exc: BaseException):
 
 def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch, capsys):
     monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
-    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("the disk\nmore lines")))
+    monkeypatch.setattr(check_command, "run", _raise(RuntimeError("the disk\nmore lines")))
     code, out, err = _run_in_process(["check", SCENARIO], capsys)
     assert code == 1
     assert err == "corral check: error: RuntimeError: the disk (set CORRAL_DEBUG=1 for the traceback)\n"
 
 
 def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):
-    monkeypatch.setattr(cli, "_check", _raise(KeyboardInterrupt()))
+    monkeypatch.setattr(check_command, "run", _raise(KeyboardInterrupt()))
     assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "")
 
 
 def test_corral_debug_shows_the_traceback(monkeypatch):
-    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("boom")))
+    monkeypatch.setattr(check_command, "run", _raise(RuntimeError("boom")))
     monkeypatch.setenv(cli.DEBUG_ENV, "1")
     with pytest.raises(RuntimeError, match="boom"):
         cli.main(["check", SCENARIO])
 
 
 BOOM = (
-    "import sys\nfrom corral.commands import cli\n"
+    "import sys\nfrom corral.commands import check, cli\n"
     "def boom(args):\n    raise ZeroDivisionError('deliberately')\n"
-    "cli._check = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
+    "check.run = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
 )
 
 

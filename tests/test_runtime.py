@@ -269,7 +269,7 @@ def test_agent_process_does_not_load_numpy_or_openssl():
     """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL
     (hashlib, which ``secrets`` loads) 4.5 MB; the command line is imported as ``corral agent`` does."""
     code = (
-        "import sys, corral.commands.cli, corral.agents.process\n"
+        "import sys, corral.commands.cli, corral.commands.agent, corral.commands.options, corral.agents.process\n"
         "print('numpy' in sys.modules or '_hashlib' in sys.modules)"
     )
     out = subprocess.run(

@@ -12,6 +12,7 @@ connect to, which they check). Valid for ``days`` (default 30). Made with the Py
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import ipaddress
 import os
@@ -22,6 +23,8 @@ from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+from corral.commands import args as valid
 
 CA, CA_KEY, ROUTER, ROUTER_KEY = "ca.pem", "ca-key.pem", "router.pem", "router-key.pem"
 
@@ -98,3 +101,22 @@ def make_certs(out: Path, hosts: Sequence[str] = (), *, days: int = 30) -> dict[
     _write_key(paths[CA_KEY], ca_key)
     _write_key(paths[ROUTER_KEY], key)
     return paths
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
+    parser.add_argument(
+        "--host",
+        action="append",
+        type=valid.host,
+        metavar="HOST",
+        help="an address the clients reach the router at (repeatable; localhost and 127.0.0.1 always)",
+    )
+    parser.add_argument("--days", type=valid.positive_number, default=30.0, metavar="D", help="validity (default 30)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Make the files and print their paths."""
+    for path in make_certs(args.out, args.host or (), days=args.days).values():
+        print(path)
+    return 0

@@ -4,20 +4,117 @@ Reads a scenario; reports whether the graph has a directed spanning tree (and it
 component), omega, the predicted consensus point in beta-space (:mod:`corral.prediction`)
 and the rate bound; the vehicle's envelope (:mod:`corral.envelope`), each UAV's demand at
 the start against it and a verdict (:mod:`corral.feasibility`). A graph without a spanning
-tree, or a UAV that needs the governor, is a warning, not an error. Pure apart from
-:func:`load` in the caller.
+tree, or a UAV that needs the governor, is a warning, not an error. :func:`check` is
+pure; :func:`run`, the command, loads the scenario and prints the report as text or, with
+``--json``, as JSON (``--link-delay-ms``: with the position loop's delay margin,
+:mod:`corral.delay_margin`).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 from typing import Any
 
 from corral import graph as g
+from corral.commands import link_flags, options
+from corral.commands.args import BadInput
 from corral.delay_theory import delays_of, held_start_point
 from corral.faults import describe
 from corral.feasibility import initial_demands, warnings_of
 from corral.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
-from corral.scenario import Scenario
+from corral.scenario import Scenario, ScenarioError, load
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    options.add_scenario(parser)
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument(
+        "--link-delay-ms",
+        type=link_flags.delay_ms,
+        default=None,
+        metavar="MS",
+        help="the position loop's delay margin, and whether MS each way on every link is inside it",
+    )
+    options.add_edge_faults(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.delay_margin import link_delay_report
+
+    try:
+        load(args.scenario)
+    except ScenarioError as exc:
+        if args.json:
+            print(json.dumps(error_report(str(exc))))
+        raise BadInput("SCENARIO", str(exc)) from None
+    scenario = options.load_scenario(args)
+    report = check(scenario)
+    if args.json:
+        if args.link_delay_ms is not None:
+            report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
+        print(json.dumps(report))
+        return 0
+    _print_report(report)
+    if args.link_delay_ms is not None:
+        _print_link_delay(link_delay_report(scenario, args.link_delay_ms), args.link_delay_ms)
+    return 0
+
+
+def _print_report(report: dict[str, Any]) -> None:
+    print(f"scenario {report['scenario']}: {report['n_uav']} UAVs, {report['n_edge']} edges")
+    if report["spanning_tree"]:
+        print(f"  directed spanning tree: yes, root component {report['roots']}")
+        omega = ", ".join(f"{k}: {v:.4g}" for k, v in report["omega"].items())
+        print(f"  omega: {omega}")
+        beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
+        print(f"  predicted consensus beta: [{beta}] m")
+        if report["rate_bound_per_s"] is not None:
+            print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
+    env = report["envelope"]
+    print(
+        f"  vehicle: thrust/weight {env['thrust_to_weight']:.2f}, tilt up to {env['tilt_limit_deg']:.0f} deg: "
+        f"up {env['up_m_s2']:.1f}, down {env['down_m_s2']:.1f}, horizontal {env['horizontal_m_s2']:.1f} m/s^2; "
+        f"the governor plans with {env['planned_fraction']:.0%}, cruise {env['cruise_speed_m_s']:.1f} m/s"
+    )
+    for d in report["demands"]:
+        fastest = max(d["axes"], key=lambda a: abs(a["speed_m_s"]))
+        print(
+            f"  UAV {d['uav']}: reference error {d['reference_error_m']:.2f} m, consensus asks "
+            f"{d['consensus_speed_m_s']:.1f} m/s, the loop {abs(fastest['speed_m_s']):.1f} m/s along "
+            f"{fastest['axis']}" + (": needs the governor" if d["needs_governor"] else "")
+        )
+    print(f"  verdict: {report['verdict']}")
+    if report["governor"] == "on":
+        acts = "yes" if report["governor_expected_to_act"] else "no"
+        print(f"  governor: on; expected to act at the start: {acts}")
+    else:
+        print("  governor: off (the paper's law literally)")
+    for warning in report["warnings"]:
+        print(f"  warning: {warning}")
+    faults = report["edge_faults"]
+    if faults is not None:
+        print(f"  edge faults: {'; '.join(faults['faults'])}")
+        zero = ", ".join(f"{x:.4f}" for x in faults["zero_delay_consensus_beta_m"] or ())
+        print(f"    without delay the consensus would be at [{zero}] m")
+        if faults["estimate_consensus_beta_m"] is not None:
+            est = ", ".join(f"{x:.4f}" for x in faults["estimate_consensus_beta_m"])
+            print(f"    with {faults['tau_s']:g} s on every edge: about [{est}] m")
+        print(f"    {faults['note']}")
+
+
+def _print_link_delay(margin: dict[str, Any], delay_ms: float) -> None:
+    each = margin["margin_each_way_ms"]
+    loop = min(margin["uav"], key=lambda r: r["link_margin_s"])
+    without, with_it = each["without_prediction"], each["with_prediction"]
+    print(
+        f"  link delay: the position loop (UAV {loop['uav_id']}) crosses over at "
+        f"{loop['crossover_rad_s']:.1f} rad/s with {loop['phase_margin_deg']:.0f} deg of phase margin after its "
+        f"own lags: a margin of {without:.0f} ms each way without prediction, {with_it:.0f} ms with "
+        f"it (the watchdog's max_age_s); prediction {margin['prediction']}"
+    )
+    inside = margin["inside_with_prediction" if margin["prediction"] == "on" else "inside_without_prediction"]
+    print(f"    {delay_ms:g} ms each way: {'inside' if inside else 'OUTSIDE'} the margin")
 
 
 def check(scenario: Scenario) -> dict[str, Any]:

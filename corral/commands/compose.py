@@ -43,6 +43,7 @@ it come along), and the recording and the plant's summary go to the ``runs`` vol
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import tomllib
@@ -51,8 +52,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Optional
 
+from corral.commands import args as valid
+from corral.commands import options
 from corral.commands.args import BadInput
-from corral.commands.options import DASHBOARD_PORT
 from corral.net.session import LEASE_MS
 from corral.scenario import Scenario
 
@@ -103,7 +105,7 @@ def swarm_commands(
     listen: Callable[[str], str],
     runs_dir: str,
     dashboard_host: str = "0.0.0.0",
-    dashboard_port: int = DASHBOARD_PORT,
+    dashboard_port: int = options.DASHBOARD_PORT,
 ) -> dict[str, list[str]]:
     """Every corral process of a swarm but the router, by service name (``plant``,
     ``agent-<i>``, ``recorder``, ``dashboard``): its command line after ``corral``.
@@ -205,7 +207,7 @@ def document(
             service["restart"] = "no"
         if name == "dashboard":
             service["networks"] = ["swarm", "dashboard"]
-            service["ports"] = [f"127.0.0.1:{DASHBOARD_PORT}:{DASHBOARD_PORT}"]
+            service["ports"] = [f"127.0.0.1:{options.DASHBOARD_PORT}:{options.DASHBOARD_PORT}"]
         service["command"] = argv
         services[name] = service
     return {
@@ -290,7 +292,7 @@ def main(
     header = (
         f"{scenario.name} as containers, one per corral process: written by `corral compose {shown}`\n"
         "(corral/commands/compose.py says why each setting; generate it again rather than edit it).\n"
-        "docker-compose up --build   (the dashboard: http://127.0.0.1:8080)"
+        f"docker-compose up --build   (the dashboard: http://127.0.0.1:{options.DASHBOARD_PORT})"
     )
     text = to_yaml(doc, header=header)
     if out is None:
@@ -300,3 +302,23 @@ def main(
         out.write_text(text)
         print(out)
     return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    options.add_scenario(parser)
+    parser.add_argument("--out", type=valid.output_file, default=None, metavar="FILE", help="default: stdout")
+    parser.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + -compose)"
+    )
+    options.add_clock(parser, "realtime")
+    options.add_duration(parser, help="the plant's (default: the scenario's)")
+    parser.add_argument(
+        "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 16 UAVs)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = options.load_scenario(args)
+    swarm = args.swarm or valid.swarm_id_of(scenario.name, "compose")
+    opts = {"swarm": swarm, "clock": args.clock, "duration_s": args.duration, "links": args.links}
+    return main(scenario, args.scenario, out=args.out, **opts)

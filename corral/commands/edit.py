@@ -13,6 +13,8 @@ from typing import Optional
 
 import zenoh
 
+from corral.commands import args as valid
+from corral.commands import options
 from corral.commands.args import BadInput
 from corral.commands.run_dir import answer, read_run
 from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetFaults, SetOffset, SetWeight
@@ -67,7 +69,49 @@ def send(
         return request_edit(session, swarm, edit, timeout_s=timeout_s)
 
 
-def main(args: argparse.Namespace) -> int:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    p = parser
+    p.add_argument("--run-dir", type=valid.existing_dir, required=True, metavar="DIR", help="the run dir of corral up")
+    p.add_argument("--force", action="store_true", help="apply even if the graph loses its spanning tree")
+    what = p.add_subparsers(dest="edit", required=True, metavar="EDIT")
+    e = what.add_parser("add-edge", help="FROM TO [--weight W]: TO starts hearing FROM")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("--weight", type=valid.positive_number, default=1.0)
+    e = what.add_parser("remove-edge", help="FROM TO")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e = what.add_parser("set-weight", help="FROM TO W")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("weight", type=valid.positive_number, metavar="W")
+    e = what.add_parser("offset", help="ID (--constant X Y Z | --circle RADIUS RATE PHASE | --none)")
+    e.add_argument("uav_id", type=valid.uav_id, metavar="ID")
+    g = e.add_mutually_exclusive_group(required=True)
+    g.add_argument("--constant", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"))
+    g.add_argument("--circle", type=valid.finite_number, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
+    g.add_argument("--none", action="store_true")
+    e.add_argument(
+        "--transition", type=valid.positive_number, default=2.0, metavar="S", help="blend time (default 2 s)"
+    )
+    what.add_parser("pause", help="hold the lockstep clock")
+    what.add_parser("resume", help="let the lockstep clock go again")
+    e = what.add_parser("reset", help="back to the scenario file's graph and offsets")
+    e.add_argument(
+        "--transition",
+        type=valid.positive_number,
+        default=2.0,
+        metavar="S",
+        help="blend time of the offsets (default 2 s)",
+    )
+    e = what.add_parser(
+        "fault", help="replace the edge faults in force: --edge-delay-ms [J-I=]MS ... (as corral up), or --clear"
+    )
+    options.add_edge_faults(e, with_seed=False)
+    e.add_argument("--clear", action="store_true", help="remove every edge fault")
+
+
+def run(args: argparse.Namespace) -> int:
     edit = edit_of(args)
     router, swarm = read_run(args.run_dir)
     return answer(args.run_dir, "--run-dir", router, swarm, lambda session: request_edit(session, swarm, edit))

@@ -22,6 +22,8 @@ state of a tick already exported (a lockstep re-send) is left out. The metadata 
 
 from __future__ import annotations
 
+import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -33,7 +35,9 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from corral import keys
 from corral.codec import Rejected, decoder
+from corral.commands import args as valid
 from corral.commands import recording
+from corral.commands.args import BadInput
 from corral.commands.foxglove_model import (
     CONFIG,
     SCENE,
@@ -153,3 +157,27 @@ def _agent_status(topic: str) -> str | None:
     """``status/agent/<i>`` of an agent's status key, else None."""
     parts = keys.split(topic)
     return parts[1] if parts is not None and parts[1].startswith("status/agent/") else None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=valid.mcap_file, metavar="RUN.mcap")
+    parser.add_argument(
+        "--foxglove", type=valid.output_file, required=True, metavar="OUT.mcap", help="the MCAP file to write"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Export, and say on stderr what was written."""
+    if args.foxglove.resolve() == args.recording.resolve():
+        raise BadInput("--foxglove", f"is the recording itself: {str(args.foxglove)!r}")
+    try:
+        result = export(args.recording, args.foxglove)
+    except ScenarioError as exc:
+        raise BadInput("RUN.mcap", str(exc)) from None
+    rejected = f"; left out as invalid: {result.rejected}" if result.rejected else ""
+    print(
+        f"{args.foxglove}: {result.messages} messages on {len(result.by_topic)} channels "
+        f"from {args.recording} in {result.wall_s:.2f} s{rejected}",
+        file=sys.stderr,
+    )
+    return 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from corral.commands import args as valid
 from corral.commands.args import BadInput
 from corral.commands.run_dir import answer, read_run
 from corral.messages import ProcessFault
@@ -30,7 +31,28 @@ def _run_processes(run_dir) -> set[str]:
         return set()
 
 
-def main(args: argparse.Namespace) -> int:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dir", type=valid.existing_dir, metavar="RUN-DIR", help="the run dir of corral up")
+    parser.add_argument(
+        "action", choices=("kill", "stop", "cont", "restart"), metavar="ACTION", help="kill|stop|cont|restart"
+    )
+    parser.add_argument(
+        "target",
+        type=valid.process_target,
+        metavar="TARGET",
+        help="agent/<i> (or agent-<i>), plant, router, recorder or dashboard",
+    )
+    parser.add_argument(
+        "--for",
+        dest="for_s",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="stop only: the supervisor continues the process after S seconds (needed to stop the router)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
     try:
         router, swarm = read_run(args.run_dir)
     except BadInput as exc:

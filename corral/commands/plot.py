@@ -15,11 +15,14 @@ transitions starting at the first state that carries it (the tick the plant adop
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
 
+from corral.commands import args as valid
 from corral.commands import recording
+from corral.commands.args import BadInput
 from corral.config import initial_config
 from corral.metrics import margin, spread
 from corral.offsets import offset_at
@@ -134,3 +137,27 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=valid.mcap_file, metavar="RECORDING.mcap")
+    parser.add_argument(
+        "--out",
+        type=valid.output_dir,
+        default=Path("plots"),
+        metavar="DIR",
+        help="folder for the PNG files (default: plots)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the figures and print their paths; a recording that does not read, or a folder
+    that cannot be written, is bad input naming it."""
+    try:
+        paths = plot(args.recording, args.out)
+    except (ScenarioError, OSError) as exc:
+        at_out = isinstance(exc, OSError) and str(exc.filename or "").startswith(str(args.out))
+        raise BadInput("--out" if at_out else "RECORDING.mcap", str(exc)) from None
+    for path in paths:
+        print(path)
+    return 0

@@ -21,6 +21,7 @@ Runs until SIGINT or SIGTERM; then writes its counts (``--counts-out``, JSON) an
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 import math
@@ -32,6 +33,9 @@ from typing import Optional
 
 from corral import keys
 from corral.codec import decoder, encode_json, json_decoder
+from corral.commands import args as valid
+from corral.commands import link_flags
+from corral.commands.args import BadInput
 from corral.link_faults import LinkReply, LinkRequest, LinkSettings
 from corral.messages import Status
 from corral.net.link_proxy import LinkProxy
@@ -112,3 +116,36 @@ def _control_session(proxy: LinkProxy, router: str, swarm: str, target: str):
 
 def _rest(reply: LinkReply) -> tuple:
     return reply.target, reply.settings, reply.run_clock_s, reply.counts
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    p = parser
+    p.add_argument(
+        "--listen", default="tcp/127.0.0.1:0", type=link_flags.tcp_listen_endpoint, metavar="ENDPOINT", help="tcp/H:P"
+    )
+    p.add_argument("--upstream", required=True, type=link_flags.tcp_endpoint, metavar="ENDPOINT", help="the router")
+    p.add_argument("--swarm", default=None, type=valid.swarm_id, help="with --target: live control and the run's clock")
+    p.add_argument("--target", default=None, type=link_flags.target, metavar="TARGET", help="agent/<id>, plant, ...")
+    p.add_argument("--delay-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="each way (default 0)")
+    p.add_argument("--jitter-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="uniform +-MS (default 0)")
+    p.add_argument("--loss", type=link_flags.loss, default=0.0, metavar="P", help="per chunk, as TCP retransmissions")
+    p.add_argument(
+        "--stall", action="append", type=link_flags.stall, metavar="AT:FOR", help="nothing passes for FOR s from AT s"
+    )
+    p.add_argument("--seed", type=link_flags.seed, default=None, metavar="N", help="the jitter's and losses' draws")
+    p.add_argument("--counts-out", default=None, type=valid.output_file, metavar="PATH", help="counts at exit, JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    if (args.swarm is None) != (args.target is None):
+        raise BadInput("--target" if args.swarm is not None else "--swarm", "--swarm and --target go together")
+    settings = LinkSettings(args.delay_ms, args.jitter_ms, args.loss, tuple(args.stall or ()))
+    return main(
+        listen=args.listen,
+        upstream=args.upstream,
+        settings=settings,
+        swarm=args.swarm,
+        target=args.target or "",
+        seed=args.seed,
+        counts_out=args.counts_out,
+    )

@@ -24,6 +24,7 @@ routed on one machine within the noise).
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
@@ -33,8 +34,9 @@ from typing import Optional
 import zenoh
 
 from corral import keys
+from corral.commands import args as valid
 from corral.net.secure import secure_router_config
-from corral.net.session import session_config
+from corral.net.session import DEFAULT_ENDPOINT, session_config
 
 # The main thread wakes this often, so that a SIGTERM the kernel delivered to one of Zenoh's
 # threads gets its Python handler run: an untimed wait is never woken by it (measured: 1 in 6
@@ -71,3 +73,43 @@ def main(
         if token is not None:
             token.undeclare()
     return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--listen",
+        default=DEFAULT_ENDPOINT,
+        type=valid.listen_endpoint,
+        metavar="ENDPOINT",
+        help=f"default {DEFAULT_ENDPOINT}",
+    )
+    parser.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="hold the liveliness token alive/router/0 of this swarm"
+    )
+    s = parser.add_argument_group("secure mode (docs/security.md)")
+    s.add_argument(
+        "--users",
+        default=None,
+        type=valid.existing_file,
+        metavar="FILE",
+        help="user:password lines; every link must log in",
+    )
+    s.add_argument("--acl", default=None, type=valid.existing_file, metavar="FILE", help="access_control JSON")
+    s.add_argument(
+        "--tls-cert", default=None, type=valid.existing_file, metavar="FILE", help="certificate, tls/ listen"
+    )
+    s.add_argument("--tls-key", default=None, type=valid.existing_file, metavar="FILE", help="its private key")
+
+
+def run(args: argparse.Namespace) -> int:
+    def path(value) -> Optional[str]:
+        return None if value is None else str(value)
+
+    return main(
+        listen=args.listen,
+        swarm=args.swarm,
+        users=path(args.users),
+        acl=path(args.acl),
+        tls_cert=path(args.tls_cert),
+        tls_key=path(args.tls_key),
+    )

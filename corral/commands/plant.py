@@ -1,0 +1,31 @@
+"""``corral plant SCENARIO --swarm ID [ZENOH]``: the MuJoCo plant as a process
+(:mod:`corral.plant.process`; ``corral up`` starts it)."""
+
+from __future__ import annotations
+
+import argparse
+
+from corral.commands import args as valid
+from corral.commands import options
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    options.add_scenario(parser)
+    options.add_swarm_flags(parser)
+    options.add_clock(parser)
+    options.add_duration(parser, help=None)
+    parser.add_argument(
+        "--summary-out",
+        default=None,
+        type=valid.output_file,
+        metavar="PATH",
+        help="write the plant's summary here at the end",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.plant.process import main
+
+    options.load_scenario(args)
+    conf, out = options.zenoh_config_of(args, loop=True), args.summary_out
+    return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)

@@ -1,0 +1,25 @@
+"""``corral record SCENARIO --swarm ID [ZENOH] --out FILE.mcap``: every message of a swarm
+into an MCAP file, as a process (:mod:`corral.commands.recorder`; ``corral up --record``
+starts it)."""
+
+from __future__ import annotations
+
+import argparse
+
+from corral.commands import args as valid
+from corral.commands import options
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    options.add_scenario(parser)
+    options.add_swarm_flags(parser)
+    parser.add_argument("--out", type=valid.output_file, required=True, metavar="FILE.mcap")
+    options.add_plant_silence(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.commands.recorder import main
+
+    options.load_scenario(args)
+    conf = options.zenoh_config_of(args, loop=False)
+    return main(conf, str(args.scenario), swarm=args.swarm, out=str(args.out), plant_silence_s=args.plant_silence_s)

@@ -1,0 +1,52 @@
+"""``corral sim SCENARIO``: fly a scenario in one process, in lockstep
+(:func:`corral.commands.runner.run`), and say on stderr how it went (one line; the summary
+JSON with ``--summary``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from corral.commands import args as valid
+from corral.commands import options
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    options.add_scenario(parser)
+    options.add_plant(parser)
+    options.add_duration(parser)
+    options.add_summary(parser)
+    parser.add_argument(
+        "--record", type=valid.output_file, default=None, metavar="PATH.mcap", help="record every message to MCAP"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    options.add_edge_faults(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.commands.runner import run as fly
+    from corral.commands.runner import write_summary
+
+    scenario = options.load_scenario(args)
+    summary = fly(
+        scenario,
+        plant=args.plant,
+        duration_s=args.duration,
+        record=args.record,
+        scenario_text=Path(args.scenario).read_text(),
+        progress=not args.quiet,
+    )
+    if args.summary is not None:
+        write_summary(summary, args.summary)
+    if args.summary is None or str(args.summary) != "-":
+        s = summary
+        ttc = "never" if s.time_to_consensus_s is None else f"{s.time_to_consensus_s:.2f} s"
+        margin = "unbounded" if s.min_margin_m is None else f"{s.min_margin_m:.4f} m"
+        print(
+            f"{s.scenario} on {s.plant}: {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
+            f"({s.real_time_factor:.1f}x real time); final spread {s.final_spread_m * 100:.3f} cm, "
+            f"consensus at {ttc}, min margin {margin}, {s.violations} violations",
+            file=sys.stderr,
+        )
+    return 0

@@ -1,0 +1,122 @@
+"""``corral up SCENARIO``: the whole swarm as processes (router, plant, agents, recorder,
+dashboard, Foxglove bridge, link-fault proxies), started and watched by
+:func:`corral.commands.supervisor.main`. This module checks the flags that do not go
+together, warns before a dashboard binds anything but loopback, and picks the swarm id."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from corral.commands import args as valid
+from corral.commands import options
+from corral.commands.args import BadInput
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    p = parser
+    options.add_scenario(p)
+    options.add_edge_faults(p)
+    p.add_argument("--headless", action="store_true", help="no dashboard")
+    options.add_duration(p)
+    options.add_clock(p)
+    options.add_summary(p)
+    p.add_argument("--record", type=valid.output_file, default=None, metavar="PATH.mcap")
+    p.add_argument(
+        "--run-dir",
+        type=valid.output_dir,
+        default=None,
+        metavar="DIR",
+        help="run.json, logs and counts (default runs/up-<time>)",
+    )
+    p.add_argument(
+        "--router",
+        default=None,
+        type=valid.endpoint,
+        metavar="ENDPOINT",
+        help="use this running router instead of starting one",
+    )
+    p.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + random suffix)"
+    )
+    options.add_bind(p, options.DASHBOARD_PORT, server="dashboard")
+    p.add_argument(
+        "--links",
+        choices=("auto", "peer", "routed"),
+        default="auto",
+        help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 16 UAVs)",
+    )
+    p.add_argument(
+        "--restart",
+        choices=("on-failure", "never"),
+        default="on-failure",
+        help="start a child that dies again, after 0.5 s doubling to 8 s, at most 5 times (never the plant); "
+        "default on-failure",
+    )
+    p.add_argument(
+        "--secure",
+        action="store_true",
+        help="user/password on every link, an ACL from the scenario, every process a client of the router "
+        "(credentials per run in DIR/credentials; docs/security.md)",
+    )
+    p.add_argument(
+        "--tls", action="store_true", help="with --secure: tls/ links on loopback (a CA and certificate in DIR/certs)"
+    )
+    options.add_link_faults(p)
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=options.FOXGLOVE_PORT,
+        default=None,
+        type=valid.port,
+        metavar="PORT",
+        help="also stream the swarm to the Foxglove app over its WebSocket protocol, on 127.0.0.1:PORT "
+        f"(default {options.FOXGLOVE_PORT}; the next free one if busy)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    import secrets  # (here: it loads OpenSSL, 4.5 MB that every agent, plant and tool would carry)
+
+    from corral.commands.supervisor import main
+    from corral.dashboard.exposure import exposure_warning
+
+    scenario = options.load_scenario(args)
+    if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
+        print(warning, file=sys.stderr, flush=True)
+    swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
+    flight = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
+    flight["restart"] = args.restart
+    net = {"router": args.router, "swarm": swarm, "links": args.links, "record": args.record}
+    if args.tls and not args.secure:
+        raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
+    if args.secure and args.router is not None:
+        raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
+    net |= {"secure": args.secure, "tls": args.tls, "link_faults": _link_faults(args, scenario.ids)}
+    if args.foxglove is not None and args.secure:
+        raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
+    flight["foxglove_port"] = args.foxglove
+    dashboard = {
+        "headless": args.headless,
+        "dashboard_host": args.dashboard_host,
+        "dashboard_port": args.dashboard_port,
+    }
+    changed = _has_edge_flags(args) or args.seed is not None  # then the processes fly the run dir's copy
+    return main(args.scenario, **flight, **net, **dashboard, scenario=scenario if changed else None)
+
+
+def _has_edge_flags(args: argparse.Namespace) -> bool:
+    from corral.commands.fault_flags import FLAGS
+
+    return any(getattr(args, options.dest(f)) for f in FLAGS)
+
+
+def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
+    """``corral up``'s ``--link-*`` flags: faulted target -> its link's settings."""
+    from corral.commands.link_flags import UP_FLAGS, settings_of
+
+    faults = settings_of(args, uav_ids, headless=args.headless, record=args.record is not None)
+    if faults and args.secure:
+        flag = next(f for f in UP_FLAGS if getattr(args, options.dest(f)))
+        raise BadInput(flag, "link faults are not built for --secure (the proxies have no user in its ACL)")
+    return faults
