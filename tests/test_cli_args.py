@@ -9,6 +9,7 @@ the dashboard's warning when it binds anything but loopback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import subprocess
@@ -318,6 +319,42 @@ def test_the_table_covers_every_subcommand_and_enough_processes():
     assert set(cli.parser()._subparsers._group_actions[0].choices) == COVERED
     assert commands >= COVERED, COVERED - commands
     assert len(BAD) >= 30 and sum(row[0] == SUB for row in BAD) >= 5
+
+
+def test_every_subcommand_is_a_module_of_its_name_with_add_arguments_and_run():
+    for name, (path, line) in cli.COMMANDS.items():
+        module = importlib.import_module(path)
+        assert path == f"corral.commands.{name}" and line, name
+        assert callable(module.add_arguments) and callable(module.run), name
+
+
+def test_only_the_parsed_subcommand_gets_its_arguments(capsys):
+    """cli.COMMANDS is read lazily: ``corral --help`` fills no subcommand's parser, and a
+    subcommand fills its own alone (its module's ``add_arguments``, its ``run`` as ``func``)."""
+    top = cli.parser()
+    subs = top._subparsers._group_actions[0].choices
+    with pytest.raises(SystemExit):
+        top.parse_args(["--help"])
+    assert "check" in capsys.readouterr().out
+    assert all(sub.get_default("func") is None for sub in subs.values())
+    assert top.parse_args(["check", SCENARIO]).func is check_command.run
+    assert [name for name, sub in subs.items() if sub.get_default("func") is not None] == ["check"]
+
+
+HELP_IMPORTS = (
+    "import sys\nfrom corral.commands import cli\n"
+    "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+    "print(' '.join(sorted(m for m in sys.modules if m.startswith('corral.'))), file=sys.stderr)\n"
+)
+
+
+@pytest.mark.process
+def test_corral_help_imports_no_subcommand_module():
+    done = subprocess.run(
+        [sys.executable, "-c", HELP_IMPORTS], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
+    assert done.returncode == 0 and "COMMAND" in done.stdout, done.stderr
+    assert done.stderr.split() == ["corral.commands", "corral.commands.args", "corral.commands.cli"], done.stderr
 
 
 def _row(how: str, template: str | list[str], name: str):
