@@ -9,6 +9,7 @@ the dashboard's warning when it binds anything but loopback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import subprocess
@@ -19,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from corral.commands import args as valid
+from corral.commands import check as check_command
 from corral.commands import cli
 from corral.dashboard.exposure import exposure_warning, is_loopback
 from corral.net.session import free_port
@@ -288,7 +290,7 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
     return done.returncode, done.stdout, done.stderr
 
 
-# The subcommands the table covers: all of them (a new one gets rows here, and type= checks in cli.py).
+# The subcommands the table covers: all of them (a new one gets rows here, and type= checks in its module).
 COVERED = {
     "check",
     "faults",
@@ -317,6 +319,42 @@ def test_the_table_covers_every_subcommand_and_enough_processes():
     assert set(cli.parser()._subparsers._group_actions[0].choices) == COVERED
     assert commands >= COVERED, COVERED - commands
     assert len(BAD) >= 30 and sum(row[0] == SUB for row in BAD) >= 5
+
+
+def test_every_subcommand_is_a_module_of_its_name_with_add_arguments_and_run():
+    for name, (path, line) in cli.COMMANDS.items():
+        module = importlib.import_module(path)
+        assert path == f"corral.commands.{name}" and line, name
+        assert callable(module.add_arguments) and callable(module.run), name
+
+
+def test_only_the_parsed_subcommand_gets_its_arguments(capsys):
+    """cli.COMMANDS is read lazily: ``corral --help`` fills no subcommand's parser, and a
+    subcommand fills its own alone (its module's ``add_arguments``, its ``run`` as ``func``)."""
+    top = cli.parser()
+    subs = top._subparsers._group_actions[0].choices
+    with pytest.raises(SystemExit):
+        top.parse_args(["--help"])
+    assert "check" in capsys.readouterr().out
+    assert all(sub.get_default("func") is None for sub in subs.values())
+    assert top.parse_args(["check", SCENARIO]).func is check_command.run
+    assert [name for name, sub in subs.items() if sub.get_default("func") is not None] == ["check"]
+
+
+HELP_IMPORTS = (
+    "import sys\nfrom corral.commands import cli\n"
+    "try:\n    cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+    "print(' '.join(sorted(m for m in sys.modules if m.startswith('corral.'))), file=sys.stderr)\n"
+)
+
+
+@pytest.mark.process
+def test_corral_help_imports_no_subcommand_module():
+    done = subprocess.run(
+        [sys.executable, "-c", HELP_IMPORTS], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
+    assert done.returncode == 0 and "COMMAND" in done.stdout, done.stderr
+    assert done.stderr.split() == ["corral.commands", "corral.commands.args", "corral.commands.cli"], done.stderr
 
 
 def _row(how: str, template: str | list[str], name: str):
@@ -475,28 +513,28 @@ def _raise(exc: BaseException):
 
 def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch, capsys):
     monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
-    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("the disk\nmore lines")))
+    monkeypatch.setattr(check_command, "run", _raise(RuntimeError("the disk\nmore lines")))
     code, out, err = _run_in_process(["check", SCENARIO], capsys)
     assert code == 1
     assert err == "corral check: error: RuntimeError: the disk (set CORRAL_DEBUG=1 for the traceback)\n"
 
 
 def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):
-    monkeypatch.setattr(cli, "_check", _raise(KeyboardInterrupt()))
+    monkeypatch.setattr(check_command, "run", _raise(KeyboardInterrupt()))
     assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "")
 
 
 def test_corral_debug_shows_the_traceback(monkeypatch):
-    monkeypatch.setattr(cli, "_check", _raise(RuntimeError("boom")))
+    monkeypatch.setattr(check_command, "run", _raise(RuntimeError("boom")))
     monkeypatch.setenv(cli.DEBUG_ENV, "1")
     with pytest.raises(RuntimeError, match="boom"):
         cli.main(["check", SCENARIO])
 
 
 BOOM = (
-    "import sys\nfrom corral.commands import cli\n"
+    "import sys\nfrom corral.commands import check, cli\n"
     "def boom(args):\n    raise ZeroDivisionError('deliberately')\n"
-    "cli._check = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
+    "check.run = boom\nsys.exit(cli.main(['check', sys.argv[1]]))\n"
 )
 
 

@@ -9,13 +9,14 @@ not answer is a :class:`corral.commands.args.BadInput` of ``--run-dir`` (one lin
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 from typing import Optional
 
 import zenoh
 
+from corral.commands import args as valid
+from corral.commands import options
 from corral.commands.args import BadInput
+from corral.commands.run_dir import answer, read_run
 from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetFaults, SetOffset, SetWeight
 from corral.net.edits import TIMEOUT_S, request_edit
 from corral.net.session import client_config
@@ -68,50 +69,49 @@ def send(
         return request_edit(session, swarm, edit, timeout_s=timeout_s)
 
 
-def read_run(run_dir: Path) -> tuple[str, str]:
-    """The router and the swarm id of the run ``corral up`` wrote in ``run_dir``."""
-    path = run_dir / "run.json"
-    try:
-        run = json.loads(path.read_text())
-        router, swarm = run["router"], run["swarm"]
-    except FileNotFoundError:
-        raise BadInput("--run-dir", f"no run in {str(run_dir)!r}: it has no run.json (corral up writes one)") from None
-    except (OSError, ValueError, TypeError, KeyError) as exc:
-        why = f"{type(exc).__name__}: {exc}"
-        raise BadInput("--run-dir", f"{str(path)!r} is not corral up's run.json ({why})") from None
-    if not (isinstance(router, str) and isinstance(swarm, str)):
-        raise BadInput("--run-dir", f"{str(path)!r} is not corral up's run.json (router, swarm not strings)")
-    return router, swarm
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    p = parser
+    p.add_argument("--run-dir", type=valid.existing_dir, required=True, metavar="DIR", help="the run dir of corral up")
+    p.add_argument("--force", action="store_true", help="apply even if the graph loses its spanning tree")
+    what = p.add_subparsers(dest="edit", required=True, metavar="EDIT")
+    e = what.add_parser("add-edge", help="FROM TO [--weight W]: TO starts hearing FROM")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("--weight", type=valid.positive_number, default=1.0)
+    e = what.add_parser("remove-edge", help="FROM TO")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e = what.add_parser("set-weight", help="FROM TO W")
+    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
+    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
+    e.add_argument("weight", type=valid.positive_number, metavar="W")
+    e = what.add_parser("offset", help="ID (--constant X Y Z | --circle RADIUS RATE PHASE | --none)")
+    e.add_argument("uav_id", type=valid.uav_id, metavar="ID")
+    g = e.add_mutually_exclusive_group(required=True)
+    g.add_argument("--constant", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"))
+    g.add_argument("--circle", type=valid.finite_number, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
+    g.add_argument("--none", action="store_true")
+    e.add_argument(
+        "--transition", type=valid.positive_number, default=2.0, metavar="S", help="blend time (default 2 s)"
+    )
+    what.add_parser("pause", help="hold the lockstep clock")
+    what.add_parser("resume", help="let the lockstep clock go again")
+    e = what.add_parser("reset", help="back to the scenario file's graph and offsets")
+    e.add_argument(
+        "--transition",
+        type=valid.positive_number,
+        default=2.0,
+        metavar="S",
+        help="blend time of the offsets (default 2 s)",
+    )
+    e = what.add_parser(
+        "fault", help="replace the edge faults in force: --edge-delay-ms [J-I=]MS ... (as corral up), or --clear"
+    )
+    options.add_edge_faults(e, with_seed=False)
+    e.add_argument("--clear", action="store_true", help="remove every edge fault")
 
 
-def secure_files(run_dir: Path) -> dict[str, Optional[str]]:
-    """A secure run's credential file for ``corral edit`` and its CA (run.json says where;
-    none for a run that is not secure)."""
-    try:
-        run = json.loads((run_dir / "run.json").read_text())
-    except (OSError, ValueError):
-        return {}
-    return {"credentials": run.get("edit_credentials"), "tls_ca": run.get("tls_ca")} if run.get("secure") else {}
-
-
-def answer(run_dir: Path, argument: str, router: str, swarm: str, ask) -> int:
-    """Open a session to the run's router (its edit credentials in a secure run), ``ask``
-    it (a function of the session returning the supervisor's reply or None), print
-    "accepted: ..." or "refused: ..." and return the exit code; nobody answering is a
-    :class:`BadInput` of ``argument``."""
-    try:
-        with zenoh.open(client_config(router, **secure_files(run_dir))) as session:
-            reply = ask(session)
-    except zenoh.ZError as exc:
-        first = str(exc).split("  at ", 1)[0].strip()
-        raise BadInput(argument, f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
-    if reply is None:
-        raise BadInput(argument, f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")
-    print(("accepted: " if reply.accepted else "refused: ") + reply.reason)
-    return 0 if reply.accepted else 1
-
-
-def main(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     edit = edit_of(args)
     router, swarm = read_run(args.run_dir)
     return answer(args.run_dir, "--run-dir", router, swarm, lambda session: request_edit(session, swarm, edit))

@@ -15,7 +15,6 @@ from collections.abc import Callable
 
 from corral.commands.children import Child
 
-DEFAULT_PORT = 8765  # Foxglove's usual WebSocket port
 HOST = "127.0.0.1"
 
 
