@@ -55,6 +55,137 @@ def make_plant(scenario: Scenario, kind: str):
     raise ValueError(f"unknown plant {kind!r} (choose mujoco or ideal)")
 
 
+class _Recording:
+    """The run's messages into MCAP under their keys, stamped with simulation time."""
+
+    def __init__(self, path: Path, scenario: Scenario, *, plant: str, swarm: str, scenario_text: str) -> None:
+        from corral.commands.recording import McapRecorder
+
+        metadata = {"scenario": scenario_text, "runner": "sim", "plant": plant, "swarm": swarm}
+        self.path, self.mcap = path, McapRecorder(path, metadata=metadata)
+        self.topics = [(keys.state(swarm, i), keys.share(swarm, i), keys.cmd(swarm, i)) for i in scenario.ids]
+
+    def write(self, states: list, shares: dict[int, Share], commands: dict[int, Command], ids: list[int]) -> None:
+        for (state_key, share_key, cmd_key), s, uid in zip(self.topics, states, ids):
+            t_ns = round(s.t_s * 1e9)
+            self.mcap.write(state_key, encode(s), log_time_ns=t_ns)
+            self.mcap.write(share_key, encode(shares[uid]), log_time_ns=t_ns)
+            self.mcap.write(cmd_key, encode(commands[uid]), log_time_ns=t_ns)
+
+
+class LockstepSim:
+    """Every UAV's protocol and the plant's in this process, the wire replaced by direct
+    calls (the module docstring's four steps): set up here, one :meth:`tick` at a time,
+    then :meth:`summary`."""
+
+    def __init__(self, scenario: Scenario, *, plant: str = "mujoco") -> None:
+        self.scenario, self.plant_kind = scenario, plant
+        self.plant = make_plant(scenario, plant)
+        self.ids = ids = scenario.ids
+        config = initial_config(scenario)
+        limits = limits_of(scenario)
+        self.clock = PlantClock(
+            ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1, bounds=scenario.box.bounds
+        )
+        self.sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
+        self.commands: dict[int, Command] = {}  # this tick's, by UAV id
+        self.agents = [self._agent(k, config, limits) for k in range(len(ids))]
+        self.controllers = [a.controller for a in self.agents]
+        self.hears = {uid: [a for a in self.agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
+        self.metrics = SwarmMetrics(scenario.box.bounds, len(ids))
+        self.hover_n = self.plant.params.hover_thrust_n
+        self.history: Optional[list] = [] if scenario.fault else None  # per tick, for corral.delay_theory
+
+    def _agent(self, index: int, config, limits) -> AgentProtocol:
+        uid = self.ids[index]
+
+        def send_command(command: Command) -> None:
+            self.commands[uid] = command
+            self.clock.on_command(uid, command, 0)
+
+        return AgentProtocol(
+            from_scenario(self.scenario, index, rigid_body=self.plant_kind != "ideal"),
+            SwarmView(self.ids, config),
+            limits=limits,
+            lockstep=True,
+            send_share=lambda share: self.sent_shares.append((uid, share)),
+            send_command=send_command,
+        )
+
+    def observe(self) -> list:
+        """The plant's states now, into the metrics; returns them."""
+        states = self.plant.states()
+        self.obs = [c.observe(s) for c, s in zip(self.controllers, states)]
+        self.metrics.observe(states[0].t_s, [o.beta for o in self.obs], [o.euler[2] for o in self.obs])
+        self.metrics.observe_attitude(states)
+        return states
+
+    def tick(self, tick: int, states: list) -> None:
+        """Tick ``tick`` on ``states`` (from :meth:`observe`): shares, commands, the plant's
+        commands applied (it steps in :meth:`step`)."""
+        clock = self.clock
+        clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits
+        clock.published(tick, 0)
+        self.sent_shares.clear()
+        self.commands.clear()
+        for a, s in zip(self.agents, states):
+            a.on_state(s)
+        for uid, share in self.sent_shares:
+            for a in self.hears[uid]:
+                a.on_share(uid, share)
+        for k, command in enumerate(clock.fly(states, clock.take(tick), self.hover_n)):
+            self.plant.apply(k, command)
+        if self.history is not None:
+            cs = self.controllers
+            self.history.append(
+                (
+                    [o.pbar for o in self.obs],
+                    [c.pbar_d for c in cs],
+                    [o.euler[2] for o in self.obs],
+                    [c.yaw_d for c in cs],
+                    sum(c.reference_shaped_ticks for c in cs),
+                )
+            )
+
+    def step(self) -> None:
+        self.plant.step()
+
+    def summary(self, *, n_ticks: int, wall_s: float) -> RunSummary:
+        """The run's summary after ``n_ticks`` in ``wall_s`` of wall time (no recording)."""
+        scenario, ids, metrics = self.scenario, self.ids, self.metrics
+        final_states = self.plant.states()
+        sim_s = n_ticks * scenario.control_period_s
+        summary = RunSummary(
+            scenario=scenario.name,
+            runner="sim",
+            plant=self.plant_kind,
+            clock="lockstep",
+            n_uav=len(ids),
+            predicted_consensus_beta_m=predicted_consensus_beta(scenario),
+            sim_time_s=sim_s,
+            wall_time_s=wall_s,
+            real_time_factor=sim_s / wall_s if wall_s > 0 else None,
+            control_rate_hz=1.0 / scenario.control_period_s,
+            physics_dt_s=scenario.clock.physics_dt_s,
+            uav={
+                str(i): uav_result(
+                    s, c.observe(s).beta, c.observe(s).euler[2], metrics, k, c, scenario.control_period_s
+                )
+                for k, (i, c, s) in enumerate(zip(ids, self.controllers, final_states))
+            },
+        )
+        rejected = combined(self.clock.rejected.by_key, *(a.rejected.by_key for a in self.agents))
+        summary = msgspec.structs.replace(summary, rejected=rejected)
+        if self.history is not None:
+            summary = msgspec.structs.replace(
+                summary,
+                faults=[describe(f) for f in scenario.fault],
+                fault_theory=theory_of(scenario, self.history),
+                lost_shares=sum(a.lost_shares() for a in self.agents),
+            )
+        return with_outcome(summary, Outcome.of(metrics))
+
+
 def run(
     scenario: Scenario,
     *,
@@ -68,128 +199,34 @@ def run(
 ) -> RunSummary:
     """Fly the scenario in one process; return the summary (see README). ``spread_series``:
     a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure)."""
-    swarm = swarm or scenario.name
-    the_plant = make_plant(scenario, plant)
-    ids = scenario.ids
-    config = initial_config(scenario)
-    limits = limits_of(scenario)
-    clock = PlantClock(
-        ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1, bounds=scenario.box.bounds
-    )
-    sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
-    commands: dict[int, Command] = {}  # this tick's, by UAV id
-
-    def agent(index: int) -> AgentProtocol:
-        uid = ids[index]
-
-        def send_command(command: Command) -> None:
-            commands[uid] = command
-            clock.on_command(uid, command, 0)
-
-        return AgentProtocol(
-            from_scenario(scenario, index, rigid_body=plant != "ideal"),
-            SwarmView(ids, config),
-            limits=limits,
-            lockstep=True,
-            send_share=lambda share: sent_shares.append((uid, share)),
-            send_command=send_command,
-        )
-
-    agents = [agent(k) for k in range(len(ids))]
-    controllers = [a.controller for a in agents]
-    hears = {uid: [a for a in agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
-    metrics = SwarmMetrics(scenario.box.bounds, len(ids))
+    sim = LockstepSim(scenario, plant=plant)
     duration_s = scenario.duration_s if duration_s is None else duration_s
     n_ticks = round(duration_s / scenario.control_period_s)
-    recorder = None
+    recording = None
     if record is not None:
-        from corral.commands.recording import McapRecorder
-
-        recorder = McapRecorder(
-            record, metadata={"scenario": scenario_text, "runner": "sim", "plant": plant, "swarm": swarm}
-        )
-        topics = [(keys.state(swarm, i), keys.share(swarm, i), keys.cmd(swarm, i)) for i in ids]
+        recording = _Recording(record, scenario, plant=plant, swarm=swarm or scenario.name, scenario_text=scenario_text)
     bar = Progress(n_ticks * scenario.control_period_s, label=f"sim {scenario.name}") if progress else None
-    hover_n = the_plant.params.hover_thrust_n
-    history = [] if scenario.fault else None  # per tick: p-bar, p-bar_d, yaw, yaw_d (corral.delay_theory)
     wall0 = time.perf_counter()
     for tick in range(n_ticks + 1):
-        states = the_plant.states()
-        obs = [c.observe(s) for c, s in zip(controllers, states)]
-        metrics.observe(states[0].t_s, [o.beta for o in obs], [o.euler[2] for o in obs])
-        metrics.observe_attitude(states)
+        states = sim.observe()
         if spread_series is not None:
-            spread_series.append((states[0].t_s, metrics.final_spread_m))
+            spread_series.append((states[0].t_s, sim.metrics.final_spread_m))
         if tick == n_ticks:
             break
-        clock.adopt_newest(states[0].t_s)  # version 0 throughout: corral sim takes no edits
-        clock.published(tick, 0)
-        sent_shares.clear()
-        commands.clear()
-        for a, s in zip(agents, states):
-            a.on_state(s)
-        for uid, share in sent_shares:
-            for a in hears[uid]:
-                a.on_share(uid, share)
-        for k, command in enumerate(clock.fly(states, clock.take(tick), hover_n)):
-            the_plant.apply(k, command)
-        if history is not None:
-            history.append(
-                (
-                    [o.pbar for o in obs],
-                    [c.pbar_d for c in controllers],
-                    [o.euler[2] for o in obs],
-                    [c.yaw_d for c in controllers],
-                    sum(c.reference_shaped_ticks for c in controllers),
-                )
-            )
-        if recorder is not None:
-            shares = dict(sent_shares)
-            for k, (s, uid) in enumerate(zip(states, ids)):
-                t_ns = round(s.t_s * 1e9)
-                state_key, share_key, cmd_key = topics[k]
-                recorder.write(state_key, encode(s), log_time_ns=t_ns)
-                recorder.write(share_key, encode(shares[uid]), log_time_ns=t_ns)
-                recorder.write(cmd_key, encode(commands[uid]), log_time_ns=t_ns)
-        the_plant.step()
+        sim.tick(tick, states)
+        if recording is not None:
+            recording.write(states, dict(sim.sent_shares), sim.commands, sim.ids)
+        sim.step()
         if bar is not None:
-            bar.update(the_plant.t_s)
+            bar.update(sim.plant.t_s)
     wall_s = time.perf_counter() - wall0
     if bar is not None:
         bar.close()
-    if recorder is not None:
-        recorder.close()
-    final_states = the_plant.states()
-    sim_s = n_ticks * scenario.control_period_s
-    summary = RunSummary(
-        scenario=scenario.name,
-        runner="sim",
-        plant=plant,
-        clock="lockstep",
-        n_uav=len(ids),
-        predicted_consensus_beta_m=predicted_consensus_beta(scenario),
-        sim_time_s=sim_s,
-        wall_time_s=wall_s,
-        real_time_factor=sim_s / wall_s if wall_s > 0 else None,
-        control_rate_hz=1.0 / scenario.control_period_s,
-        physics_dt_s=scenario.clock.physics_dt_s,
-        uav={
-            str(i): uav_result(s, c.observe(s).beta, c.observe(s).euler[2], metrics, k, c, scenario.control_period_s)
-            for k, (i, c, s) in enumerate(zip(ids, controllers, final_states))
-        },
-    )
-    rejected = combined(clock.rejected.by_key, *(a.rejected.by_key for a in agents))
-    summary = msgspec.structs.replace(summary, rejected=rejected)
-    if history is not None:
-        summary = msgspec.structs.replace(
-            summary,
-            faults=[describe(f) for f in scenario.fault],
-            fault_theory=theory_of(scenario, history),
-            lost_shares=sum(a.lost_shares() for a in agents),
-        )
-    if recorder is not None:
-        summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recorder.count)
-    return with_outcome(summary, Outcome.of(metrics))
+    summary = sim.summary(n_ticks=n_ticks, wall_s=wall_s)
+    if recording is not None:
+        recording.mcap.close()
+        summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recording.mcap.count)
+    return summary
 
 
 def theory_of(scenario: Scenario, history: list) -> dict:
