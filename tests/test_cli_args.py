@@ -17,6 +17,7 @@ import sys
 import threading
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from corral.commands import args as valid
@@ -585,7 +586,9 @@ def test_corral_up_warns_before_it_starts_a_dashboard_off_loopback(flags, warned
     import corral.commands.supervisor
 
     seen = {}
-    monkeypatch.setattr(corral.commands.supervisor, "main", lambda path, **kw: seen.update(kw) or 0)
+    monkeypatch.setattr(
+        corral.commands.supervisor, "main", lambda up, scenario: seen.update(msgspec.structs.asdict(up)) or 0
+    )
     code, _out, err = _run_in_process(["up", SCENARIO, *flags], capsys)
     assert code == 0 and seen["dashboard_host"] == (flags[1] if flags else "127.0.0.1")
     assert seen["swarm"].startswith("paper-sim-") and valid.swarm_id(seen["swarm"])

@@ -289,15 +289,13 @@ def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
     then fails to bind starts it again on another port instead of joining the other swarm."""
     import socket
 
-    from corral.commands.supervisor import Supervisor
+    from corral.commands.supervisor import Supervisor, UpOptions
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        sup = Supervisor(
-            PAPER, clock="lockstep", duration_s=1.0, run_dir=tmp_path, router=None, record=None, swarm=None
-        )
+        sup = Supervisor(UpOptions(scenario_path=PAPER, run_dir=tmp_path, swarm="taken", duration_s=1.0), load(PAPER))
         sup.prepare()
         sup.router = f"tcp/127.0.0.1:{port}"  # as if it had been free a moment ago
         try:

@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import os
 import queue
-import secrets
 import signal
 import socket
 import sys
@@ -47,6 +46,7 @@ from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.commands.child_output import first_line
 from corral.commands.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
+from corral.commands.options import DASHBOARD_PORT
 from corral.commands.process_faults import ProcessFaults
 from corral.commands.runner import write_summary
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
@@ -58,9 +58,33 @@ from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secre
 from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, routed
 from corral.prediction import predicted_consensus_beta
 from corral.process_faults import DEFAULT_POLICY
-from corral.scenario import Scenario, load, to_toml
+from corral.scenario import Scenario, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
+
+
+class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
+    """``corral up``'s options, built once from its command line (:mod:`corral.commands.up`)."""
+
+    scenario_path: Path
+    run_dir: Path
+    swarm: str  # (corral.commands.up picks the default: the scenario's name and a random suffix)
+    clock: str = "lockstep"
+    duration_s: Optional[float] = None  # None: the scenario's
+    router: Optional[str] = None  # an endpoint: the run's router is someone else's; None: ours
+    record: Optional[Path] = None
+    summary: Optional[Path] = None
+    headless: bool = True
+    dashboard_host: str = "127.0.0.1"
+    dashboard_port: int = DASHBOARD_PORT
+    links: str = "auto"  # peer | routed | auto (corral.net.session.routed)
+    secure: bool = False
+    tls: bool = False
+    link_faults: dict[str, Any] = msgspec.field(default_factory=dict)  # target -> its LinkSettings
+    restart: str = DEFAULT_POLICY
+    foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
+    changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
+
 
 SCENARIO_FILE = "scenario.toml"  # in the run dir: the scenario as flown, when the command line changed it
 STATES_QUERY_S = 2.0  # longest wait for the plant's states when an offset edit needs them
@@ -82,37 +106,21 @@ def free_endpoint(preferred: str = DEFAULT_ENDPOINT) -> str:
 
 
 class Supervisor:
-    def __init__(
-        self,
-        scenario_path: Path,
-        *,
-        clock: str,
-        duration_s: Optional[float],
-        run_dir: Path,
-        router: Optional[str],
-        record: Optional[Path],
-        swarm: Optional[str],
-        headless: bool = True,
-        dashboard_host: str = "127.0.0.1",
-        dashboard_port: int = 8080,
-        links: str = "auto",
-        secure: bool = False,
-        tls: bool = False,
-        link_faults: Optional[dict[str, Any]] = None,  # target -> corral.link_faults.LinkSettings
-        scenario: Optional[Scenario] = None,
-        restart: str = DEFAULT_POLICY,
-        foxglove_port: Optional[int] = None,  # corral up --foxglove: the Foxglove bridge's port
-    ) -> None:
-        self.scenario_path = Path(scenario_path)
-        self.scenario: Scenario = load(scenario_path) if scenario is None else scenario
-        self.changed_scenario = scenario is not None  # the command line changed it (edge faults)
-        self.clock = clock
-        self.duration_s = self.scenario.duration_s if duration_s is None else duration_s
-        self.swarm = swarm or f"{self.scenario.name}-{secrets.token_hex(3)}"
-        self.run_dir = Path(run_dir)
-        self.own_router = router is None
-        self.router = router or ""  # (ours: chosen by prepare)
-        self.record = record
+    """One ``corral up`` run: the configuration authority (edits, ``config``) and the run's
+    life (its children, the wait, the stop, the summary). Constructing it starts nothing and
+    writes nothing; :meth:`prepare` makes the run dir."""
+
+    def __init__(self, options: UpOptions, scenario: Scenario) -> None:
+        self.options = o = options
+        self.scenario_path = Path(o.scenario_path)
+        self.scenario = scenario
+        self.clock = o.clock
+        self.duration_s = scenario.duration_s if o.duration_s is None else o.duration_s
+        self.swarm = o.swarm
+        self.run_dir = Path(o.run_dir)
+        self.own_router = o.router is None
+        self.router = o.router or ""  # (ours: chosen by prepare)
+        self.record = o.record
         self.children = Children(self.run_dir, self.write_run_json)
         self.stop = threading.Event()
         self.lock = threading.Lock()
@@ -123,35 +131,34 @@ class Supervisor:
         self.edit_queue: queue.Queue[zenoh.Query] = queue.Queue()
         self.counts = Counts()
         self._next_status = 0.0
-        self.headless, self.dashboard_host, self.dashboard_port = headless, dashboard_host, dashboard_port
-        self.secure, self.tls = secure or tls, tls
+        self.headless = o.headless
+        self.secure, self.tls = o.secure or o.tls, o.tls
         # every process a client of the router in secure mode, so that its ACL sees every message
-        self.routed = self.secure or routed(links, len(self.scenario.uav))
+        self.routed = self.secure or routed(o.links, len(scenario.uav))
         self.certs: dict[str, Path] = {}
         self.dashboard_url: Optional[str] = None  # the newest the dashboard said it serves
         self._dashboard_announced = False
         from corral.commands.proxies import Proxies  # (--link-*: the link-fault proxies)
 
-        self.proxies = Proxies(link_faults or {}, swarm=self.swarm, run_dir=self.run_dir)
+        self.proxies = Proxies(dict(o.link_faults), swarm=self.swarm, run_dir=self.run_dir)
         self._shut_down = False
         self.process_faults = ProcessFaults(  # fault/process requests, restarts (--restart)
             self.children,
-            restart,
+            o.restart,
             swarm=self.swarm,
             stop=self.stop,
             counts=self.counts,
             router=lambda: self.router,
             own_router=self.own_router,
-            record=record,
+            record=o.record,
             on_dashboard_url=self._on_dashboard_url,
         )
-        self.foxglove_port = foxglove_port
 
     def prepare(self) -> None:
         """The run dir, before anything starts: the scenario as flown if the command line
         changed it, secure mode's secrets and certificates; and our router's endpoint."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        if self.changed_scenario:  # every process flies this file
+        if self.options.changed_scenario:  # every process flies this file
             self.scenario_path = self.run_dir / SCENARIO_FILE
             self.scenario_path.write_text(to_toml(self.scenario))
         if self.own_router:
@@ -231,10 +238,11 @@ class Supervisor:
         self.proxies.start(self._start, self.router)  # before the processes whose links they carry
         if not self.headless:
             self._start_dashboard(scen)
-        if self.foxglove_port is not None:  # the Foxglove bridge: a client off the loop, like the dashboard
+        if self.options.foxglove_port is not None:  # the Foxglove bridge: a client off the loop, like the dashboard
             from corral.commands.foxglove_child import start_foxglove
 
-            start_foxglove(self._start, ["--connect", self.router, "--swarm", self.swarm], scen, self.foxglove_port)
+            net = ["--connect", self.router, "--swarm", self.swarm]
+            start_foxglove(self._start, net, scen, self.options.foxglove_port)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)
@@ -254,7 +262,7 @@ class Supervisor:
     def _start_dashboard(self, scen: str) -> None:
         net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
         net = self.proxies.net_args("dashboard", net)
-        page = ["--host", self.dashboard_host, "--port", str(self.dashboard_port)]
+        page = ["--host", self.options.dashboard_host, "--port", str(self.options.dashboard_port)]
         child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
         watch_dashboard(child, self._on_dashboard_url)
 
@@ -462,48 +470,11 @@ class Supervisor:
             self.children.stop(self.process_faults.was_injected)
 
 
-def main(
-    scenario_path: Path,
-    *,
-    clock: str = "lockstep",
-    duration_s: Optional[float] = None,
-    run_dir: Optional[Path] = None,
-    router: Optional[str] = None,
-    record: Optional[Path] = None,
-    summary: Optional[Path] = None,
-    swarm: Optional[str] = None,
-    headless: bool = True,
-    dashboard_host: str = "127.0.0.1",
-    dashboard_port: int = 8080,
-    links: str = "auto",
-    secure: bool = False,
-    tls: bool = False,
-    link_faults: Optional[dict[str, Any]] = None,
-    scenario: Optional[Scenario] = None,
-    restart: str = DEFAULT_POLICY,
-    foxglove_port: Optional[int] = None,
-) -> int:
-    """``scenario``: the scenario as the command line changed it (else ``scenario_path``'s)."""
-    run_dir = run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S")
-    sup = Supervisor(
-        scenario_path,
-        clock=clock,
-        duration_s=duration_s,
-        run_dir=run_dir,
-        router=router,
-        record=record,
-        swarm=swarm,
-        headless=headless,
-        dashboard_host=dashboard_host,
-        dashboard_port=dashboard_port,
-        links=links,
-        secure=secure,
-        tls=tls,
-        link_faults=link_faults,
-        scenario=scenario,
-        restart=restart,
-        foxglove_port=foxglove_port,
-    )
+def main(options: UpOptions, scenario: Scenario) -> int:
+    """Fly ``scenario`` (``options.scenario_path``'s, or as the command line changed it) as
+    processes until the plant's end or a signal; the exit code (1: a process failed)."""
+    sup = Supervisor(options, scenario)
+    run_dir = options.run_dir
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: sup.stop.set())
     wall0 = time.perf_counter()
@@ -525,8 +496,8 @@ def main(
     finally:
         sup.shutdown()  # a router that did not start: whatever did
     result = sup.summary(time.perf_counter() - wall0)
-    if summary is not None:
-        write_summary(result, summary)
+    if options.summary is not None:
+        write_summary(result, options.summary)
     if result.final_spread_m is not msgspec.UNSET:
         print(
             f"corral up: {result.sim_time_s:.1f} s simulated, final spread {result.final_spread_m * 100:.3f} cm, "

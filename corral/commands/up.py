@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from pathlib import Path
 
 from corral.commands import args as valid
 from corral.commands import options
@@ -76,33 +78,48 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import secrets  # (here: it loads OpenSSL, 4.5 MB that every agent, plant and tool would carry)
-
-    from corral.commands.supervisor import main
+    from corral.commands.supervisor import UpOptions, main
     from corral.dashboard.exposure import exposure_warning
 
     scenario = options.load_scenario(args)
     if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
         print(warning, file=sys.stderr, flush=True)
-    swarm = args.swarm or valid.swarm_id_of(scenario.name, secrets.token_hex(3))  # one its children accept
-    flight = {"clock": args.clock, "duration_s": args.duration, "run_dir": args.run_dir, "summary": args.summary}
-    flight["restart"] = args.restart
-    net = {"router": args.router, "swarm": swarm, "links": args.links, "record": args.record}
     if args.tls and not args.secure:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
     if args.secure and args.router is not None:
         raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
-    net |= {"secure": args.secure, "tls": args.tls, "link_faults": _link_faults(args, scenario.ids)}
+    link_faults = _link_faults(args, scenario.ids)
     if args.foxglove is not None and args.secure:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
-    flight["foxglove_port"] = args.foxglove
-    dashboard = {
-        "headless": args.headless,
-        "dashboard_host": args.dashboard_host,
-        "dashboard_port": args.dashboard_port,
-    }
-    changed = _has_edge_flags(args) or args.seed is not None  # then the processes fly the run dir's copy
-    return main(args.scenario, **flight, **net, **dashboard, scenario=scenario if changed else None)
+    up = UpOptions(
+        scenario_path=Path(args.scenario),
+        run_dir=args.run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S"),
+        swarm=args.swarm or default_swarm(scenario.name),
+        clock=args.clock,
+        duration_s=args.duration,
+        router=args.router,
+        record=args.record,
+        summary=args.summary,
+        headless=args.headless,
+        dashboard_host=args.dashboard_host,
+        dashboard_port=args.dashboard_port,
+        links=args.links,
+        secure=args.secure,
+        tls=args.tls,
+        link_faults=link_faults,
+        restart=args.restart,
+        foxglove_port=args.foxglove,
+        changed_scenario=_has_edge_flags(args) or args.seed is not None,
+    )
+    return main(up, scenario)
+
+
+def default_swarm(scenario_name: str) -> str:
+    """The swarm id when none is given: the scenario's name and a random suffix, cut to a
+    length every child accepts (:func:`corral.commands.args.swarm_id_of`)."""
+    import secrets  # (here: it loads OpenSSL, 4.5 MB that every agent, plant and tool would carry)
+
+    return valid.swarm_id_of(scenario_name, secrets.token_hex(3))
 
 
 def _has_edge_flags(args: argparse.Namespace) -> bool:
