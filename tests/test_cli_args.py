@@ -152,7 +152,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} reset --transition nan", "--transition"),
     (IN, "edit --run-dir {tmp} frobnicate", "EDIT"),
     (IN, "fly {sc}", "COMMAND"),
-    # link faults (corral/commands/link_flags.py): corral up --link-*, corral proxy, corral link
+    # link faults (corral/commands/link_fault_flags.py): corral up --link-*, corral proxy, corral link
     (IN, "up {sc} --link-delay-ms agent/3", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/x=50", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/9=50", "--link-delay-ms"),  # no UAV 9 in paper-sim
@@ -209,7 +209,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "fault {tmp} kill uav/3", "TARGET"),
     (IN, "fault {tmp} stop agent/1 --for 0", "--for"),
     (IN, "fault {dead_run} kill agent/1 --for 2", "--for"),
-    # edge faults (corral/commands/fault_flags.py) on sim, up, check, faults and edit fault
+    # edge faults (corral/commands/edge_fault_flags.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim
     (IN, "sim {sc} --edge-delay-ms 1-x=5", "--edge-delay-ms"),

@@ -17,7 +17,7 @@ import json
 from typing import Any
 
 from corral import graph as g
-from corral.commands import link_flags, options
+from corral.commands import link_fault_flags, options
 from corral.commands.args import BadInput
 from corral.delay_theory import delays_of, held_start_point
 from corral.edge_faults import describe
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument(
         "--link-delay-ms",
-        type=link_flags.delay_ms,
+        type=link_fault_flags.delay_ms,
         default=None,
         metavar="MS",
         help="the position loop's delay margin, and whether MS each way on every link is inside it",

@@ -35,7 +35,7 @@ def edit_of(args: argparse.Namespace) -> Edit:
     if args.edit == "reset":
         return Reset(transition_s=args.transition)
     if args.edit == "fault":
-        from corral.commands.fault_flags import FLAGS, faults_of
+        from corral.commands.edge_fault_flags import FLAGS, faults_of
 
         faults = faults_of(args, None)  # (the supervisor checks the edges against the graph in force)
         if not faults and not args.clear:

@@ -1,7 +1,7 @@
 """``corral faults SCENARIO --sweep NAME=V1,V2,... [--realtime] [--tolerance]``: a sweep of
 fault levels, each flown and held to the theory. Edge faults in lockstep in this process
-(:mod:`corral.commands.faults_sweep`), or with ``--realtime`` link faults in a realtime
-``corral up`` per level (:mod:`corral.commands.faults_realtime`); this module checks that
+(:mod:`corral.commands.edge_fault_sweep`), or with ``--realtime`` link faults in a realtime
+``corral up`` per level (:mod:`corral.commands.link_fault_sweep`); this module checks that
 the flags fit the one chosen."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from corral.commands.args import BadInput
 
 
 def faults_sweep_spec(text: str):
-    """``--sweep``'s type, :func:`corral.commands.faults_sweep.sweep_spec` (imported only when
+    """``--sweep``'s type, :func:`corral.commands.edge_fault_sweep.sweep_spec` (imported only when
     a ``--sweep`` is given: it loads the runner)."""
-    from corral.commands.faults_sweep import sweep_spec
+    from corral.commands.edge_fault_sweep import sweep_spec
 
     return sweep_spec(text)
 
@@ -45,12 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands import faults_realtime, faults_sweep
+    from corral.commands import edge_fault_sweep, link_fault_sweep
 
     scenario = options.load_scenario(args)
     if not args.sweep and not args.tolerance:
         raise BadInput("--sweep", "give at least one --sweep NAME=V1,V2,... or --tolerance")
-    family = faults_realtime if args.realtime else faults_sweep
+    family = link_fault_sweep if args.realtime else edge_fault_sweep
     wrong = [name for name, _ in args.sweep or [] if name not in family.PARAMETERS]
     if wrong:
         kind = "link faults (link-*) with --realtime" if args.realtime else "edge faults (edge-*) without --realtime"

@@ -20,7 +20,7 @@ import zenoh
 from corral import keys
 from corral.codec import encode_json, json_decoder
 from corral.commands import args as valid
-from corral.commands import link_flags
+from corral.commands import link_fault_flags as flags
 from corral.commands.args import BadInput
 from corral.commands.run_dir import read_run
 from corral.link_faults import LinkReply, LinkRequest
@@ -55,11 +55,11 @@ def describe(reply: LinkReply) -> str:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = parser
     p.add_argument("run_dir", type=valid.existing_dir, metavar="RUN-DIR", help="the run dir of corral up")
-    p.add_argument("target", type=link_flags.target, metavar="TARGET", help="agent/<id>, plant, recorder, dashboard")
-    p.add_argument("--delay-ms", type=link_flags.delay_ms, default=None, metavar="MS", help="latency each way")
-    p.add_argument("--jitter-ms", type=link_flags.delay_ms, default=None, metavar="MS", help="uniform +-MS")
-    p.add_argument("--loss", type=link_flags.loss, default=None, metavar="P", help="per chunk (<= 0.5)")
-    p.add_argument("--stall-s", type=link_flags.stall_s, default=None, metavar="S", help="stall for S s from now")
+    p.add_argument("target", type=flags.target, metavar="TARGET", help="agent/<id>, plant, recorder, dashboard")
+    p.add_argument("--delay-ms", type=flags.delay_ms, default=None, metavar="MS", help="latency each way")
+    p.add_argument("--jitter-ms", type=flags.delay_ms, default=None, metavar="MS", help="uniform +-MS")
+    p.add_argument("--loss", type=flags.loss, default=None, metavar="P", help="per chunk (<= 0.5)")
+    p.add_argument("--stall-s", type=flags.stall_s, default=None, metavar="S", help="stall for S s from now")
     p.add_argument("--clear", action="store_true", help="first back to a clean link (scheduled stalls too)")
     p.add_argument("--json", action="store_true", help="print the proxy's reply as JSON")
 

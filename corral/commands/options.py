@@ -9,8 +9,8 @@ module adds its own in ``add_arguments``; :mod:`corral.commands.cli` lists the m
 - ``--swarm`` and ZENOH, the flags of a process on the swarm's network
   (:mod:`corral.net.session`), and the ``zenoh.Config`` they make (:func:`zenoh_config_of`);
 - ``--plant-silence-s``;
-- the edge-fault flags (:mod:`corral.commands.fault_flags`) and ``corral up``'s link-fault
-  flags (:mod:`corral.commands.link_flags`);
+- the edge-fault flags (:mod:`corral.commands.edge_fault_flags`) and ``corral up``'s link-fault
+  flags (:mod:`corral.commands.link_fault_flags`);
 - :func:`dest`, the attribute of a flag on the parsed namespace.
 
 What a value may be is :mod:`corral.commands.args`'s (argparse ``type=`` callables).
@@ -60,7 +60,7 @@ def load_scenario(args: argparse.Namespace) -> Scenario:
         raise BadInput("SCENARIO", str(exc)) from None
     if not hasattr(args, "edge_delay_ms"):
         return scenario
-    from corral.commands.fault_flags import faults_of
+    from corral.commands.edge_fault_flags import faults_of
 
     faults = faults_of(args, {(e.from_, e.to) for e in scenario.edge})
     return scenario if not faults and args.seed is None else with_faults(scenario, faults, args.seed)
@@ -212,14 +212,14 @@ def add_plant_silence(parser: argparse.ArgumentParser) -> None:
 
 
 def add_edge_faults(parser: argparse.ArgumentParser, *, with_seed: bool = True) -> None:
-    """The ``--edge-*`` flags (and ``--seed``): :func:`corral.commands.fault_flags.add`."""
-    from corral.commands import fault_flags  # (it imports dest from here)
+    """The ``--edge-*`` flags (and ``--seed``): :func:`corral.commands.edge_fault_flags.add`."""
+    from corral.commands import edge_fault_flags  # (it imports dest from here)
 
-    fault_flags.add(parser, with_seed=with_seed)
+    edge_fault_flags.add(parser, with_seed=with_seed)
 
 
 def add_link_faults(parser: argparse.ArgumentParser) -> None:
-    """``corral up``'s ``--link-*`` flags: :func:`corral.commands.link_flags.add_up_flags`."""
-    from corral.commands import link_flags  # (it imports dest from here)
+    """``corral up``'s ``--link-*`` flags: :func:`corral.commands.link_fault_flags.add_up_flags`."""
+    from corral.commands import link_fault_flags  # (it imports dest from here)
 
-    link_flags.add_up_flags(parser)
+    link_fault_flags.add_up_flags(parser)

@@ -34,7 +34,7 @@ from typing import Optional
 from corral import keys
 from corral.codec import decoder, encode_json, json_decoder
 from corral.commands import args as valid
-from corral.commands import link_flags
+from corral.commands import link_fault_flags as flags
 from corral.commands.args import BadInput
 from corral.link_faults import LinkReply, LinkRequest, LinkSettings
 from corral.messages import Status
@@ -121,18 +121,18 @@ def _rest(reply: LinkReply) -> tuple:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = parser
     p.add_argument(
-        "--listen", default="tcp/127.0.0.1:0", type=link_flags.tcp_listen_endpoint, metavar="ENDPOINT", help="tcp/H:P"
+        "--listen", default="tcp/127.0.0.1:0", type=flags.tcp_listen_endpoint, metavar="ENDPOINT", help="tcp/H:P"
     )
-    p.add_argument("--upstream", required=True, type=link_flags.tcp_endpoint, metavar="ENDPOINT", help="the router")
+    p.add_argument("--upstream", required=True, type=flags.tcp_endpoint, metavar="ENDPOINT", help="the router")
     p.add_argument("--swarm", default=None, type=valid.swarm_id, help="with --target: live control and the run's clock")
-    p.add_argument("--target", default=None, type=link_flags.target, metavar="TARGET", help="agent/<id>, plant, ...")
-    p.add_argument("--delay-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="each way (default 0)")
-    p.add_argument("--jitter-ms", type=link_flags.delay_ms, default=0.0, metavar="MS", help="uniform +-MS (default 0)")
-    p.add_argument("--loss", type=link_flags.loss, default=0.0, metavar="P", help="per chunk, as TCP retransmissions")
+    p.add_argument("--target", default=None, type=flags.target, metavar="TARGET", help="agent/<id>, plant, ...")
+    p.add_argument("--delay-ms", type=flags.delay_ms, default=0.0, metavar="MS", help="each way (default 0)")
+    p.add_argument("--jitter-ms", type=flags.delay_ms, default=0.0, metavar="MS", help="uniform +-MS (default 0)")
+    p.add_argument("--loss", type=flags.loss, default=0.0, metavar="P", help="per chunk, as TCP retransmissions")
     p.add_argument(
-        "--stall", action="append", type=link_flags.stall, metavar="AT:FOR", help="nothing passes for FOR s from AT s"
+        "--stall", action="append", type=flags.stall, metavar="AT:FOR", help="nothing passes for FOR s from AT s"
     )
-    p.add_argument("--seed", type=link_flags.seed, default=None, metavar="N", help="the jitter's and losses' draws")
+    p.add_argument("--seed", type=flags.seed, default=None, metavar="N", help="the jitter's and losses' draws")
     p.add_argument("--counts-out", default=None, type=valid.output_file, metavar="PATH", help="counts at exit, JSON")
 
 

@@ -123,14 +123,14 @@ def default_swarm(scenario_name: str) -> str:
 
 
 def _has_edge_flags(args: argparse.Namespace) -> bool:
-    from corral.commands.fault_flags import FLAGS
+    from corral.commands.edge_fault_flags import FLAGS
 
     return any(getattr(args, options.dest(f)) for f in FLAGS)
 
 
 def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
     """``corral up``'s ``--link-*`` flags: faulted target -> its link's settings."""
-    from corral.commands.link_flags import UP_FLAGS, settings_of
+    from corral.commands.link_fault_flags import UP_FLAGS, settings_of
 
     faults = settings_of(args, uav_ids, headless=args.headless, record=args.record is not None)
     if faults and args.secure:

@@ -49,8 +49,8 @@ PARAMETERS = {  # --sweep name -> (fault type, field, highest value)
 
 def sweep_spec(text: str) -> tuple[str, tuple[float, ...]]:
     """``NAME=V1,V2,...`` with NAME one of :data:`PARAMETERS` (lockstep, edge faults) or of
-    :data:`corral.commands.faults_realtime.PARAMETERS` (``--realtime``, link faults) (argparse type)."""
-    from corral.commands.faults_realtime import PARAMETERS as LINK
+    :data:`corral.commands.link_fault_sweep.PARAMETERS` (``--realtime``, link faults) (argparse type)."""
+    from corral.commands.link_fault_sweep import PARAMETERS as LINK
 
     highs = {**{n: p[2] for n, p in PARAMETERS.items()}, **LINK}
     name, sep, values = text.partition("=")

@@ -33,7 +33,7 @@ from typing import Any, Optional
 
 import msgspec
 
-from corral.commands.faults_sweep import level_name, levels_of
+from corral.commands.edge_fault_sweep import level_name, levels_of
 from corral.commands.text_table import columns, number
 from corral.delay_margin import link_delay_report
 from corral.metrics import CONSENSUS_SPREAD_M
@@ -59,7 +59,7 @@ class Row(msgspec.Struct):
     error: Optional[str] = None
 
 
-def link_flags(scenario: Scenario, level: dict[str, float]) -> list[str]:
+def link_fault_flags(scenario: Scenario, level: dict[str, float]) -> list[str]:
     """``corral up``'s flags for ``level`` on every agent's link (a value of 0 adds nothing)."""
     out = []
     for name, value in level.items():
@@ -75,7 +75,7 @@ def fly(scenario_path: Path, scenario: Scenario, level: dict[str, float], *, dur
     summary = folder / f"{name}.json"
     argv = [sys.executable, "-m", "corral", "up", str(scenario_path), "--headless", "--clock", "realtime"]
     argv += ["--duration", f"{duration_s:g}", "--run-dir", str(folder / name), "--summary", str(summary)]
-    done = subprocess.run(argv + link_flags(scenario, level), capture_output=True, text=True)
+    done = subprocess.run(argv + link_fault_flags(scenario, level), capture_output=True, text=True)
     if not summary.exists():
         last = (done.stderr.strip().splitlines() or ["no summary"])[-1]
         return Row(level, done.returncode, None, None, None, [], {}, None, None, None, error=last)
