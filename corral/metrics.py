@@ -59,11 +59,26 @@ def margin(betas: Sequence[Sequence[float]], bounds: Bounds) -> Optional[float]:
     return out
 
 
-class SwarmMetrics:
-    """Accumulates the per-tick figures of one run."""
+CONTACT_M = 0.03  # beta this close to the box's floor or ceiling touches it (the frame's half height is 1 cm)
+CONTACT_S = 0.5  # touching it this long, after being away from it: a ground contact
 
-    def __init__(self, bounds: Bounds, n_uav: int = 0) -> None:
+
+class SwarmMetrics:
+    """Accumulates the per-tick figures of one run. ``predicted_beta_m``: the predicted
+    consensus point, if known; a floor or ceiling it lies at counts no contact."""
+
+    def __init__(self, bounds: Bounds, n_uav: int = 0, predicted_beta_m: Optional[Sequence[float]] = None) -> None:
         self.bounds = bounds
+        self.flip_t_s: list[Optional[float]] = [None] * n_uav  # when each UAV first tilted past 90 deg
+        self.contact: list[Optional[tuple[str, float]]] = [None] * n_uav  # ("floor"|"ceiling", since when)
+        self._near: list[Optional[tuple[str, float]]] = [None] * n_uav  # the bound it touches now, since when
+        self._away = [False] * n_uav  # it has been away from both z bounds (so it did not start there)
+        self._z_bounds: list[tuple[str, float, float]] = []  # (name, bound, sign of the inside)
+        z = bounds[2] if len(bounds) > 2 else None
+        if z is not None:
+            for name, bound, sign in (("floor", z[0], 1.0), ("ceiling", z[1], -1.0)):
+                if predicted_beta_m is None or abs(predicted_beta_m[2] - bound) >= CONTACT_M:
+                    self._z_bounds.append((name, bound, sign))
         self.min_cos_tilt = [1.0] * n_uav  # per UAV, scenario order (see observe_attitude)
         self.max_rate2 = [0.0] * n_uav  # the largest |body rate|^2, (rad/s)^2
         self.ticks = 0
@@ -93,7 +108,20 @@ class SwarmMetrics:
             self.settled_since_s = t_s
         self.final_spread_m = s
         self._last = (betas, yaws)
+        if self._z_bounds:
+            self._observe_contacts(t_s, betas)
         return s, m
+
+    def _observe_contacts(self, t_s: float, betas: Sequence[Sequence[float]]) -> None:
+        for k, beta in enumerate(betas):
+            near = next((name for name, b, sign in self._z_bounds if sign * (beta[2] - b) < CONTACT_M), None)
+            if near is None:
+                self._away[k], self._near[k] = True, None
+            elif self._away[k]:
+                if self._near[k] is None or self._near[k][0] != near:
+                    self._near[k] = (near, t_s)
+                elif self.contact[k] is None and t_s - self._near[k][1] >= CONTACT_S:
+                    self.contact[k] = self._near[k]
 
     def observe_attitude(self, states: Sequence) -> None:
         """Take one tick's states (scenario order) for the tilt and body-rate figures."""
@@ -102,10 +130,21 @@ class SwarmMetrics:
             c = cos_tilt(s.quat_wxyz)
             if c < low[k]:
                 low[k] = c
+                if c < 0.0 and self.flip_t_s[k] is None:
+                    self.flip_t_s[k] = s.t_s
             p, q, r = s.rate_body_rad_s
             w2 = p * p + q * q + r * r
             if w2 > high[k]:
                 high[k] = w2
+
+    def events(self, index: int) -> dict:
+        """UAV ``index``'s flip and ground contact, as :class:`corral.summary.UavResult`'s fields."""
+        contact = self.contact[index]
+        return {
+            "flipped_at_s": self.flip_t_s[index],
+            "ground_contact": contact[0] if contact else None,
+            "ground_contact_at_s": contact[1] if contact else None,
+        }
 
     def max_body_rate_rad_s(self, index: int) -> float:
         return math.sqrt(self.max_rate2[index])

@@ -28,6 +28,11 @@ class UavResult(msgspec.Struct):
     missing_shares: Maybe[int] = UNSET  # in-neighbour shares not there when needed (sim)
     max_tilt_deg: float = 0.0  # largest angle of the body z axis from the vertical, deg
     flipped: bool = False  # the tilt passed 90 deg at some tick
+    flipped_at_s: Optional[float] = None  # when it first did, simulation time, s
+    # the box's "floor" or "ceiling" where beta came to rest (corral.metrics.CONTACT_M, CONTACT_S),
+    # having started away from it, and since when, s; None: never
+    ground_contact: Optional[str] = None
+    ground_contact_at_s: Optional[float] = None
     max_body_rate_rad_s: float = 0.0  # largest |angular velocity|, body frame, rad/s
     max_thrust_fraction: float = 0.0  # largest commanded thrust / the motors' total
     saturated_ticks: int = 0  # ticks whose command hit a bound (thrust, tilt, alpha_z >= 0.2 g)
@@ -159,6 +164,10 @@ class RunSummary(msgspec.Struct):
     faults: Maybe[list[str]] = UNSET
     fault_theory: Maybe[dict[str, Any]] = UNSET
     lost_shares: Maybe[int] = UNSET  # shares the edge faults lost, over every edge
+    # the run's last line (corral.verdict): "ok: ..." or "FAILED: ...", and whether the flight
+    # failed (a flip, a violation or a ground contact: exit status 3)
+    verdict: Maybe[str] = UNSET
+    flight_failed: Maybe[bool] = UNSET
 
 
 def with_outcome(summary: RunSummary, outcome: Outcome) -> RunSummary:

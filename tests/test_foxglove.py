@@ -440,5 +440,5 @@ def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp
             for p in json.loads(info.read_text())["processes"] if info.exists() else ():
                 if pid_alive(p["pid"]):
                     os.kill(p["pid"], signal.SIGKILL)
-    assert code == 0
+    assert code == 130  # (stopped by SIGINT, as Ctrl-C)
     assert "foxglove" in {p["role"] for p in json.loads((run_dir / "run.json").read_text())["processes"]}

@@ -110,7 +110,7 @@ def test_wiring_follows_edits_and_refusals_change_nothing(up_factory):
         code, err = up.interrupt()
     finally:
         watch.close()
-    assert code == 0, err
+    assert code == 130 and "interrupted by SIGINT" in err.strip().splitlines()[-1], err
     agent2 = json.loads((up.run_dir / "agent-2.json").read_text())
     # 2 lost its only in-neighbour 1; allow the shares already in flight (50 ms of ticks)
     assert agent2["shares_from"]["1"]["last_tick"] <= tick_at_edit + 1 + 0.05 * sc.clock.control_rate_hz
@@ -132,7 +132,7 @@ def test_duration_end_and_ctrl_c_leave_no_process(up_factory):
     finally:
         watch.close()
     code, err = up2.interrupt()
-    assert code == 0, err
+    assert code == 130, err
     assert not any(pid_alive(p) for p in up2.pids())
 
 
@@ -183,7 +183,7 @@ def test_malformed_messages_are_counted_and_dropped(up_factory):
     finally:
         watch.close()
     code, err = up.interrupt()
-    assert code == 0, err
+    assert code == 130, err
     s = json.loads(up.summary.read_text())
     p = s["processes"]
     assert p["agent-1"]["malformed"] >= 1  # its state
@@ -261,7 +261,7 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
     finally:
         watch.close()
     code, err = up.interrupt()
-    assert code == 0, err
+    assert code == 130, err
 
 
 @pytest.mark.process

@@ -40,6 +40,7 @@ from corral.scenario import Scenario
 from corral.summary import Outcome, RunSummary, UavResult, with_outcome
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
+from corral.verdict import judged
 
 
 def make_plant(scenario: Scenario, kind: str):
@@ -92,7 +93,7 @@ class LockstepSim:
         self.agents = [self._agent(k, config, limits) for k in range(len(ids))]
         self.controllers = [a.controller for a in self.agents]
         self.hears = {uid: [a for a in self.agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
-        self.metrics = SwarmMetrics(scenario.box.bounds, len(ids))
+        self.metrics = SwarmMetrics(scenario.box.bounds, len(ids), predicted_consensus_beta(scenario))
         self.hover_n = self.plant.params.hover_thrust_n
         self.history: Optional[list] = [] if scenario.fault else None  # per tick, for corral.delay_theory
 
@@ -183,7 +184,7 @@ class LockstepSim:
                 fault_theory=theory_of(scenario, self.history),
                 lost_shares=sum(a.lost_shares() for a in self.agents),
             )
-        return with_outcome(summary, Outcome.of(metrics))
+        return judged(with_outcome(summary, Outcome.of(metrics)), scenario.control_period_s)
 
 
 def run(
@@ -253,6 +254,7 @@ def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, 
         max_thrust_fraction=controller.max_thrust_fraction,
         saturated_ticks=controller.saturated_ticks,
         governor_active_s=controller.governor_ticks * period_s,
+        **metrics.events(index),
     )
 
 

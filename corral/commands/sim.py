@@ -27,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from corral.commands.runner import run as fly
     from corral.commands.runner import write_summary
+    from corral.verdict import EXIT_FLIGHT_FAILED
 
     scenario = options.load_scenario(args)
     summary = fly(
@@ -41,12 +42,9 @@ def run(args: argparse.Namespace) -> int:
         write_summary(summary, args.summary)
     if args.summary is None or str(args.summary) != "-":
         s = summary
-        ttc = "never" if s.time_to_consensus_s is None else f"{s.time_to_consensus_s:.2f} s"
-        margin = "unbounded" if s.min_margin_m is None else f"{s.min_margin_m:.4f} m"
         print(
             f"{s.scenario} on {s.plant}: {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
-            f"({s.real_time_factor:.1f}x real time); final spread {s.final_spread_m * 100:.3f} cm, "
-            f"consensus at {ttc}, min margin {margin}, {s.violations} violations",
+            f"({s.real_time_factor:.1f}x real time); {s.verdict}",
             file=sys.stderr,
         )
-    return 0
+    return EXIT_FLIGHT_FAILED if summary.flight_failed else 0

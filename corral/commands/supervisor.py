@@ -61,6 +61,7 @@ from corral.process_faults import DEFAULT_POLICY
 from corral.scenario import Scenario, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
+from corral.verdict import EXIT_FLIGHT_FAILED, judged
 
 
 class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
@@ -461,7 +462,8 @@ class Supervisor:
                 ),
             )
         failures = list(self.children.failures)
-        return msgspec.structs.replace(out, processes=processes, failures=failures, rejected=rejected)
+        out = msgspec.structs.replace(out, processes=processes, failures=failures, rejected=rejected)
+        return judged(out, self.scenario.control_period_s) if plant is not None else out
 
     def shutdown(self) -> None:
         if not self._shut_down:
@@ -475,8 +477,14 @@ def main(options: UpOptions, scenario: Scenario) -> int:
     processes until the plant's end or a signal; the exit code (1: a process failed)."""
     sup = Supervisor(options, scenario)
     run_dir = options.run_dir
+    signalled: list[int] = []  # the signal that stopped the run, if one did
+
+    def on_signal(signum: int, _frame: object) -> None:
+        signalled.append(signum)
+        sup.stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: sup.stop.set())
+        signal.signal(sig, on_signal)
     wall0 = time.perf_counter()
     sup.prepare()
     try:
@@ -498,12 +506,22 @@ def main(options: UpOptions, scenario: Scenario) -> int:
     result = sup.summary(time.perf_counter() - wall0)
     if options.summary is not None:
         write_summary(result, options.summary)
-    if result.final_spread_m is not msgspec.UNSET:
-        print(
-            f"corral up: {result.sim_time_s:.1f} s simulated, final spread {result.final_spread_m * 100:.3f} cm, "
-            f"{result.violations} violations",
-            file=sys.stderr,
-        )
     for failure in sup.children.failures:
         print(f"corral up: failure: {failure}", file=sys.stderr)
-    return 1 if sup.children.failures else 0
+    last = f"corral up: {result.sim_time_s:.1f} s simulated" if result.sim_time_s is not msgspec.UNSET else "corral up"
+    if signalled:
+        last += f", interrupted by {signal.Signals(signalled[0]).name}"
+    if isinstance(result.verdict, str):
+        last += f"; {result.verdict}"
+    print(last, file=sys.stderr)
+    return exit_code(result, signalled[0] if signalled else None)
+
+
+def exit_code(result: RunSummary, signalled: Optional[int]) -> int:
+    """``corral up``'s exit status: 1 a process failed, then 128 + the signal that stopped
+    the run (130 for Ctrl-C), then 3 a failed flight (corral.verdict), else 0."""
+    if result.failures:
+        return 1
+    if signalled is not None:
+        return 128 + signalled
+    return EXIT_FLIGHT_FAILED if result.flight_failed is True else 0

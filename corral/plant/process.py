@@ -47,6 +47,7 @@ from corral.metrics import SwarmMetrics
 from corral.net.receive import Counts, subscribe
 from corral.plant.clock import PlantClock
 from corral.plant.mujoco_plant import MujocoPlant
+from corral.prediction import predicted_consensus_beta
 from corral.rotation import euler_from_quat
 from corral.scenario import load
 from corral.summary import Latency, Outcome, PlantPart, UavResult
@@ -159,7 +160,7 @@ class PlantNode:
                 self.cond.wait(0.1)
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
-        metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids))
+        metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids), predicted_consensus_beta(self.scenario))
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
         t0 = time.monotonic_ns()
@@ -266,6 +267,7 @@ class PlantNode:
                 max_tilt_deg=metrics.max_tilt_deg(k),
                 flipped=metrics.flipped(k),
                 max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
+                **metrics.events(k),
             )
             for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
         }

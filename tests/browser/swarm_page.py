@@ -217,7 +217,7 @@ def running_swarm(tmp: Path, *extra: str) -> Iterator[Swarm]:
     finally:
         pids = s.pids()
         code = s.stop()
-    assert code == 0, s.err_path.read_text()[-3000:]
+    assert code == 130, s.err_path.read_text()[-3000:]  # (stopped by SIGINT, as Ctrl-C)
     assert not any(pid_alive(p) for p in pids)
 
 

@@ -1,0 +1,116 @@
+"""A run's verdict (corral.verdict) and the events it reads (corral.metrics): a flip with its
+UAV and time, a ground contact only after being away from the bound and only where the
+predicted point is not, the failed-flight exit status of ``corral sim`` on a vehicle that
+cannot hover, and the last line naming what happened."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from corral.messages import State
+from corral.metrics import CONTACT_M, CONTACT_S, SwarmMetrics
+from corral.summary import RunSummary, UavResult
+from corral.verdict import EXIT_FLIGHT_FAILED, failed, judged, line
+
+from conftest import PAPER, ROOT
+
+BOX = (None, None, (0.0, 4.0))  # only z bounded: floor 0, ceiling 4
+DT = 0.01
+
+
+def _state(t_s: float, quat=(1.0, 0.0, 0.0, 0.0)) -> State:
+    return State(0, t_s, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), quat, (0.0, 0.0, 0.0))
+
+
+def _fly(metrics: SwarmMetrics, heights: list[float]) -> None:
+    for k, z in enumerate(heights):
+        metrics.observe(k * DT, [(0.0, 0.0, z)], [0.0])
+
+
+def test_a_flip_is_timed_at_the_first_tick_past_90_degrees():
+    m = SwarmMetrics(BOX, 1)
+    m.observe_attitude([_state(0.5, (0.8, 0.6, 0.0, 0.0))])  # 74 deg
+    assert m.events(0)["flipped_at_s"] is None
+    m.observe_attitude([_state(0.6, (0.0, 1.0, 0.0, 0.0))])  # upside down
+    m.observe_attitude([_state(0.7, (0.0, 1.0, 0.0, 0.0))])
+    assert m.flipped(0) and m.events(0)["flipped_at_s"] == 0.6
+
+
+def test_a_ground_contact_needs_the_uav_to_have_been_away_and_to_stay_a_while():
+    rest = int(CONTACT_S / DT) + 2
+    started_there = SwarmMetrics(BOX, 1)
+    _fly(started_there, [0.01] * (3 * rest))  # on the floor from the start: not a contact
+    assert started_there.events(0)["ground_contact"] is None
+    brief = SwarmMetrics(BOX, 1)
+    _fly(brief, [1.0] * 10 + [0.01] * (rest - 5) + [1.0] * 10)  # down for less than CONTACT_S
+    assert brief.events(0)["ground_contact"] is None
+    fell = SwarmMetrics(BOX, 1)
+    _fly(fell, [1.0] * 10 + [CONTACT_M / 2] * rest)
+    assert fell.events(0) == {"flipped_at_s": None, "ground_contact": "floor", "ground_contact_at_s": 10 * DT}
+    ceiling = SwarmMetrics(BOX, 1)
+    _fly(ceiling, [1.0] * 10 + [4.0 - CONTACT_M / 2] * rest)
+    assert ceiling.events(0)["ground_contact"] == "ceiling"
+
+
+def test_no_contact_at_a_bound_where_the_predicted_point_is():
+    rest = int(CONTACT_S / DT) + 2
+    m = SwarmMetrics(BOX, 1, predicted_beta_m=(0.0, 0.0, 0.02))
+    _fly(m, [1.0] * 10 + [0.02] * rest)
+    assert m.events(0)["ground_contact"] is None
+
+
+def _summary(**uav_fields) -> RunSummary:
+    uav = {"3": UavResult((0.0, 0.0, 0.01), (0.0, 0.0, 0.01), 0.0, **uav_fields)}
+    return RunSummary(
+        "s", "sim", "mujoco", "lockstep", 1, None, sim_time_s=15.0, final_spread_m=0.62592,
+        time_to_consensus_s=None, violations=0, uav=uav,
+    )  # fmt: skip
+
+
+def test_the_verdict_names_the_flip_the_contact_and_the_missing_consensus():
+    s = _summary(flipped=True, flipped_at_s=1.32, ground_contact="floor", ground_contact_at_s=2.1)
+    assert failed(s)
+    assert line(s, 0.01) == (
+        "FAILED: UAV 3 flipped at 1.32 s, UAV 3 at the box's floor from 2.10 s, 0 violations, "
+        "no consensus within 15.0 s (spread 62.592 cm)"
+    )
+    ticks = {"waiting": 1, "fly": 2900, "hold-setpoint": 99}
+    ok = RunSummary(
+        "s", "up", "mujoco", "realtime", 1, [0.0, 0.0, 1.0], sim_time_s=30.0, final_spread_m=1e-5,
+        time_to_consensus_s=6.5, violations=0, consensus_shift_m=0.002,
+        uav={"1": UavResult((0.0, 0.0, 1.0), (0.0, 0.0, 1.0), 0.0, watchdog_ticks=ticks)},
+    )  # fmt: skip
+    judged_ok = judged(ok, 0.01)
+    assert judged_ok.flight_failed is False
+    assert judged_ok.verdict == (
+        "ok: 0 violations, failsafe 0.99 s (the longest of any UAV), consensus at 6.50 s (spread 0.001 cm), "
+        "0.002 m from the predicted point"
+    )
+    assert failed(RunSummary("s", "sim", "mujoco", "lockstep", 1, None, violations=1, uav={}))
+
+
+@pytest.mark.process
+def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_came_down(tmp_path):
+    # paper-sim with motors too weak to hold the vehicle up: every UAV sinks to the floor
+    text = PAPER.read_text().replace('preset = "crazyflie2"', 'preset = "crazyflie2"\nmax_thrust_per_motor_n = 0.05', 1)
+    assert "max_thrust_per_motor_n = 0.05" in text
+    scenario = tmp_path / "weak.toml"
+    scenario.write_text(text)
+    summary = tmp_path / "summary.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "sim", str(scenario), "--duration", "6", "--quiet", "--summary", str(summary)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert done.returncode == EXIT_FLIGHT_FAILED, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "FAILED: " in last and "at the box's floor from" in last and "no consensus within 6.0 s" in last, last
+    s = json.loads(summary.read_text())
+    assert s["flight_failed"] is True and s["verdict"] in last
+    assert {u["ground_contact"] for u in s["uav"].values()} == {"floor"}
