@@ -71,6 +71,10 @@ def places(tmp_path: Path) -> Places:
 
 IN, SUB = "in-process", "subprocess"
 BAD = [  # (how, argv, the argument's name the error line must carry)
+    # a flag the subcommand does not have, or an abbreviated one: named, with the subcommand
+    (IN, "sim {sc} --durration 5", "--durration 5"),
+    (SUB, "up {sc} --headles --duration 1", "--headles"),
+    (IN, "check {sc} --js", "--js"),
     # sim: durations, paths, choices
     (SUB, "sim {sc} --duration nan", "--duration"),
     (IN, "sim {sc} --duration -5", "--duration"),
@@ -376,7 +380,8 @@ def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, pl
     errors = [line for line in lines if "error:" in line]
     assert len(errors) == 1, err
     assert errors[0].startswith(f"corral {argv[0]}") or argv[0] == "fly", errors[0]
-    assert f"argument {name}" in errors[0] or f"arguments are required: {name}" in errors[0], errors[0]
+    forms = (f"argument {name}", f"arguments are required: {name}", f"unrecognized arguments: {name}")
+    assert any(form in errors[0] for form in forms), errors[0]
 
 
 @pytest.mark.process

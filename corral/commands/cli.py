@@ -105,7 +105,12 @@ COMMANDS = {  # name -> (its module, its line in corral --help), in corral --hel
 
 class _Parser(argparse.ArgumentParser):
     """argparse whose every mistake is one line on stderr, ``corral sim: error: argument
-    --duration: ...``, and exit 2 (no usage text: ``corral sim -h`` has it)."""
+    --duration: ...``, and exit 2 (no usage text: ``corral sim -h`` has it). No abbreviated
+    flags: ``--headles`` is a mistake, not ``--headless``."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
@@ -126,8 +131,11 @@ class _Commands(argparse._SubParsersAction):
     pip does: ``corral sim ...`` imports the module of ``sim`` and no other."""
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        fill(values[0], self.choices[values[0]])  # (argparse has checked the name is a choice)
+        sub = fill(values[0], self.choices[values[0]])  # (argparse has checked the name is a choice)
         super().__call__(parser, namespace, values, option_string)
+        extras = getattr(namespace, argparse._UNRECOGNIZED_ARGS_ATTR, None)
+        if extras:  # said by the subcommand's parser, so that the line names it
+            sub.error(f"unrecognized arguments: {' '.join(extras)}")
 
 
 def parser() -> argparse.ArgumentParser:
