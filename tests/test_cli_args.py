@@ -55,6 +55,10 @@ class Places(dict):
         elif name == "dead_run":  # a run whose router is gone: nothing listens on its port
             path.mkdir()
             (path / "run.json").write_text(json.dumps({"router": f"tcp/127.0.0.1:{free_port()}", "swarm": "gone"}))
+        elif name == "some_run":  # a run's dir naming its scenario (nothing is asked of its router)
+            path.mkdir()
+            run = {"router": "tcp/127.0.0.1:9", "swarm": "x", "scenario": SCENARIO}
+            (path / "run.json").write_text(json.dumps(run))
         elif name == "not_json":
             path.mkdir()
             (path / "run.json").write_text("{ half")
@@ -75,6 +79,10 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "sim {sc} --durration 5", "--durration 5"),
     (SUB, "up {sc} --headles --duration 1", "--headles"),
     (IN, "check {sc} --js", "--js"),
+    # edit: a UAV id the run's scenario does not have, before anything is sent
+    (IN, "edit --run-dir {some_run} add-edge 1 7", "TO"),
+    (IN, "edit --run-dir {some_run} remove-edge 9 1", "FROM"),
+    (IN, "edit --run-dir {some_run} offset 5 --none", "ID"),
     # sim: durations, paths, choices
     (SUB, "sim {sc} --duration nan", "--duration"),
     (IN, "sim {sc} --duration -5", "--duration"),

@@ -9,6 +9,7 @@ not answer is a :class:`corral.commands.args.BadInput` of ``--run-dir`` (one lin
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Optional
 
 import zenoh
@@ -111,7 +112,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--clear", action="store_true", help="remove every edge fault")
 
 
+def check_ids(args: argparse.Namespace) -> None:
+    """The UAV ids of the edit against the run's scenario (``run.json`` names it): an unknown
+    one is bad input naming its argument. Where the scenario cannot be read, the supervisor
+    refuses the edit instead."""
+    named = [
+        (meta, getattr(args, dest, None)) for dest, meta in (("from_id", "FROM"), ("to_id", "TO"), ("uav_id", "ID"))
+    ]
+    named = [(meta, uid) for meta, uid in named if uid is not None]
+    if not named:
+        return
+    from corral.scenario import ScenarioError, load
+
+    try:
+        ids = load(json.loads((args.run_dir / "run.json").read_text())["scenario"]).ids
+    except (OSError, ValueError, KeyError, TypeError, ScenarioError):
+        return
+    for meta, uid in named:
+        if uid not in ids:
+            raise BadInput(meta, f"unknown UAV id {uid} (the run's UAVs: {', '.join(map(str, ids))})")
+
+
 def run(args: argparse.Namespace) -> int:
     edit = edit_of(args)
     router, swarm = read_run(args.run_dir)
+    check_ids(args)
     return answer(args.run_dir, "--run-dir", router, swarm, lambda session: request_edit(session, swarm, edit))
