@@ -124,7 +124,7 @@ class PlantEnd(msgspec.Struct, frozen=True):
 
 
 class RunControl(msgspec.Struct, frozen=True):
-    """Supervisor -> plant on ``run``: hold the lockstep clock (paused) or let it go."""
+    """Supervisor -> plant on ``run``: hold the simulation clock (paused) or let it go."""
 
     paused: bool
 
@@ -212,7 +212,7 @@ class SetFaults(msgspec.Struct, frozen=True, tag="set_faults"):
 
 
 class Pause(msgspec.Struct, frozen=True, tag="pause"):
-    """Hold (paused=True) or release the lockstep clock; not a configuration change."""
+    """Hold (paused=True) or release the simulation clock (either clock); not a configuration change."""
 
     paused: bool = True
 

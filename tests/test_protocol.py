@@ -256,6 +256,26 @@ def test_the_delay_stamped_for_the_agent_is_the_median_age_of_new_commands_when_
     assert c.delay_s[1] == pytest.approx(0.03) and c.delay_s[2] == 0.0  # the median of 0.1, 0.03, 0.02
 
 
+def test_a_pause_is_no_silence_to_the_watchdog_nor_part_of_a_latency():
+    """Paused for 5 s (the plant held its clock, published nothing), a UAV whose command came
+    10 ms before the pause flies on at resume, as it would 10 ms after that command; one whose
+    command came during the pause is as fresh as the resume. Without the shift both would be
+    5 s silent: a position hold (then a landing where the scenario asks)."""
+    c = realtime_clock()
+    c.published(20, 0)
+    c.on_command(1, aimed(20), 2 * MS)
+    c.held(states(20), 3 * MS)
+    pause_ns, resume_ns = 12 * MS, 5012 * MS
+    c.on_command(2, aimed(20), 2000 * MS)  # came while paused
+    c.resumed(pause_ns, resume_ns)
+    flown = c.held(states(21), resume_ns + 1 * MS)
+    assert flown[:2] == [aimed(20), aimed(20)] and c.step[1] == "fly" and c.step[2] == "fly"
+    assert c.arrived_ns == {1: 5002 * MS, 2: resume_ns}
+    c.on_command(3, aimed(20), resume_ns + 4 * MS)  # its tick went out 12 ms before the pause
+    assert c.latency_us_by_uav[3][-1] == pytest.approx(16000.0)
+    assert c.held(states(40), resume_ns + 160 * MS)[0] is not None and c.step[1] == "hold-setpoint"
+
+
 def test_latency_is_from_publication_to_the_first_answer_of_the_tick():
     c = clock(lockstep=False)
     c.published(7, 1_000_000)

@@ -264,6 +264,55 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
     assert code == 130, err
 
 
+def _snapshot(watch: Watcher) -> StateSnapshot:
+    replies = [r.ok for r in watch.session.get(keys.plant_states(watch.swarm), timeout=5.0) if r.ok is not None]
+    assert len(replies) == 1
+    return msgspec.msgpack.decode(replies[0].payload.to_bytes(), type=StateSnapshot)
+
+
+def test_pause_and_resume_in_realtime_hold_every_uav_where_it_is_then_fly_on(up_factory):
+    """The shipped scenario in real time: paused for 2 s mid-flight, every UAV stays put (to
+    1 mm) on one tick; resumed, the clock goes on at the real-time rate (not racing to catch
+    up the pause) and no UAV's watchdog took the pause for silence (no position hold, no
+    landing: without the shift every UAV holds its position on the first tick after it)."""
+    up = up_factory("--clock", "realtime", "--duration", "600")
+    watch = Watcher(up.info["router"], up.info["swarm"])
+    edit = [sys.executable, "-m", "corral", "edit", "--run-dir", str(up.run_dir)]
+    try:
+        wait_for(lambda: watch.tick > 300, what="3 s of flight")
+        out = subprocess.run([*edit, "pause"], capture_output=True, text=True, timeout=TIMEOUT_S)
+        assert out.returncode == 0 and "paused" in out.stdout, out.stdout + out.stderr
+        seen = [_snapshot(watch)]  # running, the tick moves on by 5 between two queries 50 ms apart
+        wait_for(lambda: seen.append(_snapshot(watch)) or seen[-1].states[0].tick == seen[-2].states[0].tick)
+        first, last_published = seen[-1], watch.tick
+        threading.Event().wait(2.0)  # paused: nothing may move in these 2 s (bounded observation)
+        second = _snapshot(watch)
+        assert second.states[0].tick == first.states[0].tick and watch.tick == last_published
+        for a, b in zip(first.states, second.states):
+            assert max(abs(x - y) for x, y in zip(a.pos_world_m, b.pos_world_m)) < 1e-3
+        out = subprocess.run([*edit, "resume"], capture_output=True, text=True, timeout=TIMEOUT_S)
+        assert out.returncode == 0 and "resumed" in out.stdout, out.stdout + out.stderr
+        held_tick = first.states[0].tick
+        wait_for(lambda: watch.tick > held_tick + 5, what="ticks after resume")
+        t0, tick0 = time.monotonic(), watch.tick
+        wait_for(lambda: watch.tick >= tick0 + 100, what="1 s of flight after resume")
+        assert time.monotonic() - t0 > 0.5  # 100 ticks at 100 Hz; a catch-up of the pause runs them in ~0.1 s
+        moved = _snapshot(watch)
+        assert any(
+            max(abs(x - y) for x, y in zip(a.pos_world_m, b.pos_world_m)) > 1e-3
+            for a, b in zip(first.states, moved.states)
+        ), "nothing moved after resume"
+    finally:
+        watch.close()
+    code, err = up.interrupt()
+    assert code == 130, err
+    s = json.loads(up.summary.read_text())
+    assert s["violations"] == 0 and not any(u["flipped"] for u in s["uav"].values())
+    for uid, uav in s["uav"].items():
+        ticks = uav["watchdog_ticks"]
+        assert ticks.get("hold-position", 0) == 0 and ticks.get("land", 0) == 0, (uid, ticks)
+
+
 @pytest.mark.process
 def test_agent_process_does_not_load_numpy_or_openssl():
     """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL

@@ -95,8 +95,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument(
         "--transition", type=valid.positive_number, default=2.0, metavar="S", help="blend time (default 2 s)"
     )
-    what.add_parser("pause", help="hold the lockstep clock")
-    what.add_parser("resume", help="let the lockstep clock go again")
+    what.add_parser("pause", help="hold the simulation clock (lockstep or realtime)")
+    what.add_parser("resume", help="let the simulation clock go again")
     e = what.add_parser("reset", help="back to the scenario file's graph and offsets")
     e.add_argument(
         "--transition",

@@ -355,12 +355,6 @@ class Supervisor:
             return EditReply(False, f"malformed edit request: {edit.reason}", self.config.version)
         match edit:
             case Pause(paused=paused):
-                if self.clock != "lockstep":
-                    return EditReply(
-                        False,
-                        "pause works in lockstep only (a realtime plant follows the wall clock)",
-                        self.config.version,
-                    )
                 self.run_pub.put(encode(RunControl(paused)))
                 return EditReply(True, "paused" if paused else "resumed", self.config.version)
             case SetOffset():

@@ -258,7 +258,7 @@ class DashboardApp:
             for label, edit in (("Pause", Pause(True)), ("Resume", Pause(False)), ("Reset to scenario", Reset())):
                 g.add_button(label).on_click(lambda ev, e=edit, name=label: self._submit(e, name.lower()))
             g.add_markdown(
-                "Pause and resume hold the lockstep clock (a realtime plant follows the wall clock). "
+                "Pause holds the simulation clock, in lockstep or realtime: every UAV stands still until Resume. "
                 "Reset goes back to the scenario file's graph and offsets."
             )
         plots = g.add_panel()

@@ -203,6 +203,17 @@ class PlantClock:
         answered = self.answered[tick] = self.answered.get(tick, 0) + 1
         return answered == self.n_uav
 
+    def resumed(self, paused_from_ns: int, resumed_ns: int) -> None:
+        """Realtime: the plant was paused from ``paused_from_ns`` to ``resumed_ns`` (its clock
+        held, nothing published): every wall-clock time kept moves on by the pause, so no
+        watchdog counts it as silence and no latency includes it. A command that came during
+        the pause (answering the last tick published before it) is as fresh as the resume."""
+        paused_ns = resumed_ns - paused_from_ns
+        for uid, at_ns in self.arrived_ns.items():
+            self.arrived_ns[uid] = min(at_ns + paused_ns, resumed_ns)
+        for tick, at_ns in self.published_ns.items():
+            self.published_ns[tick] = min(at_ns + paused_ns, resumed_ns)
+
     # -- what to fly --------------------------------------------------------------------
     def complete(self, tick: int) -> bool:
         """Lockstep: every UAV's command answering ``tick`` is here."""

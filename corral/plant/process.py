@@ -1,6 +1,6 @@
 """``corral plant``: the MuJoCo plant as its own OS process on Zenoh, and the clock.
 
-Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume); liveliness
+Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume, either clock); liveliness
         ``alive/agent/*``.
 Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``;
         at the normal end of its run (``--duration`` flown, or SIGINT / SIGTERM) one
@@ -22,6 +22,11 @@ realtime: paced on the wall clock; each tick applies the latest command of each 
   step a UAV down to its set-point, a position hold, a landing, and back up). Each state
   carries its UAV's measured command delay (``command_delay_s``, the median age of the states
   its recent commands answer), which the agent predicts over.
+
+Pause (``run``, either clock): the plant stops before publishing the next tick, so the
+physics, every UAV and the agents (which act on states) stand still until resume. In
+realtime the pause is taken out of the wall-clock schedule and out of every watchdog
+(:meth:`corral.plant.clock.PlantClock.resumed`): a UAV does not land for a pause.
 
 The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
 part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
@@ -96,7 +101,7 @@ class PlantNode:
         self.newest_states: list[State] = []  # of the current tick, for plant/states queries
         self.counts = Counts()
         self.stop = threading.Event()
-        self.running = threading.Event()  # cleared while paused (lockstep)
+        self.running = threading.Event()  # cleared while paused
         self.running.set()
         self.final_states: list[State] = []
 
@@ -183,20 +188,18 @@ class PlantNode:
                 break
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + STATUS_S
-                status = Status(
-                    "plant",
-                    0,
-                    counts.sent,
-                    counts.received,
-                    counts.malformed,
-                    states[0].t_s,
-                    version,
-                    rejected=self.rejected(),
-                    watchdog={} if self.lockstep else self.watchdog(),
-                )
-                status_pub.put(encode(status))
-            while self.lockstep and not self.running.is_set() and not self.stop.is_set():
-                self.running.wait(0.1)  # paused: hold the clock
+                status_pub.put(encode(self._status(states[0].t_s, version)))
+            if not self.running.is_set():
+                paused_from_ns = time.monotonic_ns()
+                while not self.running.is_set() and not self.stop.is_set():  # paused: hold the clock
+                    if self.running.wait(STATUS_S) or self.stop.is_set():
+                        break
+                    status_pub.put(encode(self._status(states[0].t_s, version)))  # (still here, paused)
+                resumed_ns = time.monotonic_ns()
+                if not self.lockstep:  # the pause is no time on the wall clock's schedule nor any watchdog's
+                    t0 += resumed_ns - paused_from_ns
+                    with self.cond:
+                        self.protocol.resumed(paused_from_ns, resumed_ns)
             self._publish(pubs, states)
             self._observe(metrics, states)  # while the agents work on this tick
             if self.lockstep:
@@ -214,6 +217,20 @@ class PlantNode:
         end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
         alive.undeclare()
         return metrics
+
+    def _status(self, t_s: float, version: int) -> Status:
+        counts = self.counts
+        return Status(
+            "plant",
+            0,
+            counts.sent,
+            counts.received,
+            counts.malformed,
+            t_s,
+            version,
+            rejected=self.rejected(),
+            watchdog={} if self.lockstep else self.watchdog(),
+        )
 
     def watchdog(self) -> dict[int, str]:
         """Each UAV's step on the watchdog's ladder now (realtime)."""

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from corral.commands.edit import send
-from corral.messages import EdgeWeight, SetEdges, State
+from corral.messages import EdgeWeight, Pause, SetEdges, State
 from corral.metrics import spread
 from corral.offsets import CircleOffset, offset_at
 from corral.scenario import load
@@ -209,13 +209,20 @@ def test_presets_weights_and_run_controls_from_the_page(swarm, browser):
         wait_for(lambda: {(e.from_id, e.to_id) for e in swarm.watch.config.edges} == RING, what="the ring in config")
         assert all(e.weight == 1.0 for e in swarm.watch.config.edges)  # the preset's weights, not 2.5
         tab(page, "Run")
-        version, t_s = swarm.watch.version, swarm.watch.latest()[1].t_s
-        page.get_by_role("button", name="Pause").click()  # a realtime plant follows the wall clock
-        expect(page.get_by_text("Refused: pause works in lockstep only").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-        wait_for(lambda: swarm.watch.latest()[1].t_s > t_s + 1.0, what="the flight going on after the refusal")
-        assert swarm.watch.version == version  # a refused edit changes no configuration
+        version = swarm.watch.version
+        page.get_by_role("button", name="Pause").click()  # realtime: the plant holds its clock
+        expect(page.get_by_text("Accepted: pause: paused").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        paused_t_s = [swarm.watch.latest()[1].t_s]  # a state may still be on its way: until two agree
+        wait_for(lambda: paused_t_s.append(swarm.watch.latest()[1].t_s) or paused_t_s[-1] == paused_t_s[-2])
+        threading.Event().wait(1.0)  # paused: no state in this second (bounded observation)
+        assert swarm.watch.latest()[1].t_s == paused_t_s[-1]
+        page.get_by_role("button", name="Resume").click()
+        expect(page.get_by_text("Accepted: resume: resumed").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        wait_for(lambda: swarm.watch.latest()[1].t_s > paused_t_s[-1] + 1.0, what="the flight going on after resume")
+        assert swarm.watch.version == version  # pause and resume change no configuration
     finally:
         page.close()
+        send(swarm.info["router"], swarm.info["swarm"], Pause(False))  # whatever happened: flying for the next test
         restore_scenario_graph(swarm)
 
 
