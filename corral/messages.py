@@ -83,6 +83,13 @@ class AttitudeCommand(msgspec.Struct, frozen=True, array_like=True, tag="attitud
 Command = Union[TorqueCommand, AttitudeCommand]
 
 
+class GroundContact(msgspec.Struct, frozen=True):
+    """A UAV at rest at the box's floor or ceiling (corral.metrics.SwarmMetrics), since ``since_s``."""
+
+    bound: str  # "floor" or "ceiling"
+    since_s: float  # simulation time, s
+
+
 class Status(msgspec.Struct, frozen=True):
     """A process's message counts, published about once a second on ``status/<role>/<id>``."""
 
@@ -104,6 +111,10 @@ class Status(msgspec.Struct, frozen=True):
     # the plant, realtime: per UAV id, the step of the watchdog's ladder it is flown on now
     # (plant.clock.STEPS: "waiting", "fly", "onboard", "hold-setpoint", "hold-position", "land")
     watchdog: dict[int, str] = msgspec.field(default_factory=dict)
+    # the plant: the flight's events so far (corral.metrics), per UAV id: when it first
+    # tilted past 90 degrees (simulation time, s), and any ground contact
+    flipped_at_s: dict[int, float] = msgspec.field(default_factory=dict)
+    ground_contact: dict[int, GroundContact] = msgspec.field(default_factory=dict)
 
 
 class StateSnapshot(msgspec.Struct, frozen=True):

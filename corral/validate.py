@@ -77,6 +77,7 @@ REASONS = (
     UNCONFIRMED,
 )
 END_REASONS = ("duration", "stopped")  # PlantEnd.reason
+CONTACT_BOUNDS = ("floor", "ceiling")  # GroundContact.bound (corral.metrics)
 
 SHARE_AHEAD_TICKS = 2  # lockstep: a neighbour's share may be this many ticks ahead of the own state
 # realtime: ... this much (the plant does not wait: under load an agent may take its own state
@@ -274,9 +275,13 @@ def _offset_finite(offset) -> bool:
 
 def check_status(status: Status) -> Optional[str]:
     """A process's status (the dashboard shows it): finite, counts not negative."""
-    if not _finite(status.t_s, status.governor_active_s, *status.share_age_s.values()):
+    contacts = status.ground_contact.values()
+    times = (*status.flipped_at_s.values(), *(c.since_s for c in contacts))
+    if not _finite(status.t_s, status.governor_active_s, *status.share_age_s.values(), *times):
         return NON_FINITE
-    if any(age < 0.0 for age in status.share_age_s.values()):
+    if any(age < 0.0 for age in status.share_age_s.values()) or any(t < 0.0 for t in times):
+        return IMPLAUSIBLE
+    if any(c.bound not in CONTACT_BOUNDS for c in contacts):
         return IMPLAUSIBLE
     if min(status.sent, status.received, status.malformed, status.saturated_ticks, status.config_version) < 0:
         return IMPLAUSIBLE

@@ -11,7 +11,7 @@ import pytest
 from corral.config import initial_config
 from corral.dashboard import panels, scene
 from corral.dashboard.state import DashboardModel
-from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
+from corral.messages import Config, EdgeWeight, GroundContact, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 
@@ -199,6 +199,23 @@ def test_the_uav_table_shows_each_uav_s_watchdog_step_from_the_plant_s_status():
     assert rows == {"UAV 1": "fly", "UAV 2": "onboard", "UAV 3": "**hold-position**", "UAV 4": "**hold-setpoint**"}
     model.on_status(Status("plant", 0, 11, 21, 0, watchdog={1: "nonsense"}), 0.5)  # not a step: refused
     assert model.snapshot(1.0).watchdog == steps and model.rejected.by_key
+
+
+def test_the_status_panel_shows_a_flip_and_a_ground_contact_from_the_plant_s_status():
+    sc = load(PAPER)
+    model = DashboardModel(sc)
+    assert "**events** –" in panels.status_markdown(model.snapshot(1.0), clock="realtime", swarm="s")  # not heard yet
+    model.on_status(Status("plant", 0, 10, 20, 0, t_s=1.0), 0.0)
+    assert "**events** none" in panels.status_markdown(model.snapshot(1.0), clock="realtime", swarm="s")
+    events = dict(flipped_at_s={3: 1.317, 9: 0.5}, ground_contact={2: GroundContact("floor", 4.1)})  # 9: no such UAV
+    model.on_status(Status("plant", 0, 11, 21, 0, t_s=5.0, **events), 1.0)
+    text = panels.status_markdown(model.snapshot(2.0), clock="realtime", swarm="s")
+    assert "**events** ⚠ **UAV 3 flipped at 1.32 s · UAV 2 at the box's floor from 4.10 s**" in text, text
+    assert "UAV 9" not in text
+    for bad in (dict(flipped_at_s={1: math.nan}), dict(ground_contact={1: GroundContact("wall", 1.0)})):
+        model.on_status(Status("plant", 0, 12, 22, 0, t_s=6.0, **bad), 2.0)  # refused: the events stay
+        assert "UAV 3 flipped at 1.32 s" in panels.status_markdown(model.snapshot(3.0), clock="realtime", swarm="s")
+    assert sum(model.rejected.by_key["status/plant/0"].values()) == 2
 
 
 def test_model_history_real_time_factor_and_stall():

@@ -8,15 +8,21 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import zenoh
 
-from corral.messages import State
+from corral import keys
+from corral.codec import decoder
+from corral.messages import State, Status
 from corral.metrics import CONTACT_M, CONTACT_S, SwarmMetrics
+from corral.net.session import client_config
 from corral.summary import RunSummary, UavResult
 from corral.verdict import EXIT_FLIGHT_FAILED, failed, judged, line
 
 from conftest import PAPER, ROOT
+from procs import wait_for
 
 BOX = (None, None, (0.0, 4.0))  # only z bounded: floor 0, ceiling 4
 DT = 0.01
@@ -93,13 +99,18 @@ def test_the_verdict_names_the_flip_the_contact_and_the_missing_consensus():
     assert failed(RunSummary("s", "sim", "mujoco", "lockstep", 1, None, violations=1, uav={}))
 
 
-@pytest.mark.process
-def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_came_down(tmp_path):
-    # paper-sim with motors too weak to hold the vehicle up: every UAV sinks to the floor
+def _weak(tmp_path) -> Path:
+    """paper-sim with motors too weak to hold the vehicle up: every UAV sinks to the floor."""
     text = PAPER.read_text().replace('preset = "crazyflie2"', 'preset = "crazyflie2"\nmax_thrust_per_motor_n = 0.05', 1)
     assert "max_thrust_per_motor_n = 0.05" in text
     scenario = tmp_path / "weak.toml"
     scenario.write_text(text)
+    return scenario
+
+
+@pytest.mark.process
+def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_came_down(tmp_path):
+    scenario = _weak(tmp_path)
     summary = tmp_path / "summary.json"
     done = subprocess.run(
         [sys.executable, "-m", "corral", "sim", str(scenario), "--duration", "6", "--quiet", "--summary", str(summary)],
@@ -114,3 +125,27 @@ def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_cam
     s = json.loads(summary.read_text())
     assert s["flight_failed"] is True and s["verdict"] in last
     assert {u["ground_contact"] for u in s["uav"].values()} == {"floor"}
+
+
+@pytest.mark.process
+def test_the_plant_s_status_carries_the_ground_contacts_as_they_happen_and_corral_up_exits_3(up_factory, tmp_path):
+    """What the dashboard shows as events (its status panel) comes from the plant's status
+    while the run flies, not only from the summary at the end."""
+    up = up_factory("--clock", "lockstep", "--duration", "8", scenario=_weak(tmp_path))
+    heard: list[Status] = []
+    decode = decoder(Status)
+
+    def on_status(sample) -> None:
+        status = decode(sample.payload.to_bytes())
+        if type(status) is Status:
+            heard.append(status)
+
+    with zenoh.open(client_config(up.info["router"])) as session:
+        session.declare_subscriber(keys.status(up.info["swarm"], "plant", 0), on_status)
+        wait_for(lambda: heard and len(heard[-1].ground_contact) == 4, timeout_s=60.0, what="four ground contacts")
+    contact = heard[-1].ground_contact
+    assert {c.bound for c in contact.values()} == {"floor"} and all(c.since_s < heard[-1].t_s for c in contact.values())
+    code, err = up.finish()
+    assert code == EXIT_FLIGHT_FAILED, err
+    last = err.strip().splitlines()[-1]
+    assert "FAILED: " in last and "at the box's floor from" in last, last

@@ -1,7 +1,8 @@
 """Pure text and edits behind the dashboard's panels: no viser, no zenoh.
 
-- markdown of the status panel (sim time, real-time factor, clock, every process alive or
-  not with its message counts), of the per-UAV table and of the "who hears whom" table;
+- markdown of the status panel (sim time, real-time factor, clock, the flight's events:
+  flips and ground contact; every process alive or not with its message counts), of the
+  per-UAV table and of the "who hears whom" table;
 - the topology editor's candidate edges;
 - the formation editor: :class:`Formation` read from a configuration, and the offsets of
   a :class:`corral.messages.SetOffset` built from one.
@@ -35,8 +36,21 @@ def _vec(v: Optional[Sequence[float]]) -> str:
     return "–" if v is None else "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
 
 
+def events_markdown(snap: Snapshot) -> str:
+    """The flight's events from the plant's status, in the verdict's words (corral.verdict):
+    each flip with its UAV and time, each ground contact; ``none`` while there are none."""
+    parts = [f"UAV {i} flipped at {t:.2f} s" for i, t in sorted((snap.flipped_at_s or {}).items())]
+    parts += [
+        f"UAV {i} at the box's {c.bound} from {c.since_s:.2f} s" for i, c in sorted((snap.ground_contact or {}).items())
+    ]
+    if snap.flipped_at_s is None:
+        return "**events** – (no status from the plant yet)"
+    return "**events** none" if not parts else "**events** ⚠ **" + " · ".join(parts) + "**"
+
+
 def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
-    """Sim time, real-time factor, clock mode, config versions, and the swarm's figures."""
+    """Sim time, real-time factor, clock mode, config versions, the swarm's figures and the
+    flight's events (flips, ground contact)."""
     rtf = snap.real_time_factor
     rtf_text = "–" if rtf is None else ("paused or stalled" if rtf == 0.0 else f"{rtf:.2f}×")
     lines = [
@@ -49,6 +63,7 @@ def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
         f"**mean β** {_vec(snap.mean_beta_m)} m",
         f"**predicted β** {_vec(snap.predicted_beta_m)} m"
         + ("" if snap.predicted_valid else " (*for the scenario's graph only: the graph was edited*)"),
+        events_markdown(snap),
     ]
     return "  \n".join(lines)
 

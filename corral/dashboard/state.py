@@ -34,7 +34,7 @@ import numpy as np
 from corral import keys
 from corral.config import initial_config
 from corral.dashboard.scene import EdgeState, Trail, edge_state
-from corral.messages import Config, State, Status
+from corral.messages import Config, GroundContact, State, Status
 from corral.metrics import margin, spread
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
@@ -79,6 +79,8 @@ class Snapshot:
     processes: Optional[tuple[ProcessRow, ...]] = None  # (if asked: with_text)
     history: Optional[np.ndarray] = None  # (M, 3 + 2N): t, spread, margin, beta_x.., beta_y.. (with_text)
     watchdog: Optional[dict[int, str]] = None  # realtime: UAV id -> its watchdog step (the plant's status)
+    flipped_at_s: Optional[dict[int, float]] = None  # UAV id -> when it flipped (the plant's status)
+    ground_contact: Optional[dict[int, GroundContact]] = None  # UAV id -> its ground contact (the same)
 
 
 class DashboardModel:
@@ -287,4 +289,8 @@ class DashboardModel:
                 processes=self._processes(wall_s) if with_text else None,
                 history=np.array(self._history, dtype=float) if with_text and self._history else None,
                 watchdog=dict(plant[0].watchdog) if (plant := self._statuses.get(("plant", "0"))) else None,
+                flipped_at_s={i: t for i, t in plant[0].flipped_at_s.items() if i in self._trails} if plant else None,
+                ground_contact={i: c for i, c in plant[0].ground_contact.items() if i in self._trails}
+                if plant
+                else None,
             )

@@ -2,7 +2,8 @@
 
 Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume, either clock); liveliness
         ``alive/agent/*``.
-Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz); liveliness ``alive/plant/0``;
+Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz: counts, the watchdog's steps,
+        the flight's events: flips and ground contacts); liveliness ``alive/plant/0``;
         at the normal end of its run (``--duration`` flown, or SIGINT / SIGTERM) one
         ``plant/end`` (:class:`corral.messages.PlantEnd`), just before it undeclares that
         token: processes started by hand leave on the two (:mod:`corral.plant_presence`).
@@ -47,7 +48,7 @@ import zenoh
 from corral import keys
 from corral.codec import decoder, encode
 from corral.config import initial_config
-from corral.messages import Command, Config, PlantEnd, RunControl, State, StateSnapshot, Status
+from corral.messages import Command, Config, GroundContact, PlantEnd, RunControl, State, StateSnapshot, Status
 from corral.metrics import SwarmMetrics
 from corral.net.receive import Counts, subscribe
 from corral.plant.clock import PlantClock
@@ -188,13 +189,13 @@ class PlantNode:
                 break
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + STATUS_S
-                status_pub.put(encode(self._status(states[0].t_s, version)))
+                status_pub.put(encode(self._status(states[0].t_s, version, metrics)))
             if not self.running.is_set():
                 paused_from_ns = time.monotonic_ns()
                 while not self.running.is_set() and not self.stop.is_set():  # paused: hold the clock
                     if self.running.wait(STATUS_S) or self.stop.is_set():
                         break
-                    status_pub.put(encode(self._status(states[0].t_s, version)))  # (still here, paused)
+                    status_pub.put(encode(self._status(states[0].t_s, version, metrics)))  # (still here, paused)
                 resumed_ns = time.monotonic_ns()
                 if not self.lockstep:  # the pause is no time on the wall clock's schedule nor any watchdog's
                     t0 += resumed_ns - paused_from_ns
@@ -218,8 +219,9 @@ class PlantNode:
         alive.undeclare()
         return metrics
 
-    def _status(self, t_s: float, version: int) -> Status:
-        counts = self.counts
+    def _status(self, t_s: float, version: int, metrics: SwarmMetrics) -> Status:
+        counts, ids = self.counts, self.ids
+        contacts = {ids[k]: GroundContact(*c) for k, c in enumerate(metrics.contact) if c is not None}
         return Status(
             "plant",
             0,
@@ -230,6 +232,8 @@ class PlantNode:
             version,
             rejected=self.rejected(),
             watchdog={} if self.lockstep else self.watchdog(),
+            flipped_at_s={ids[k]: t for k, t in enumerate(metrics.flip_t_s) if t is not None},
+            ground_contact=contacts,
         )
 
     def watchdog(self) -> dict[int, str]:
