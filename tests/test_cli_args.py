@@ -533,6 +533,22 @@ def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch, capsys):
     assert err == "corral check: error: RuntimeError: the disk (set CORRAL_DEBUG=1 for the traceback)\n"
 
 
+def test_a_command_whose_module_does_not_import_is_one_line_and_exit_1(monkeypatch, capsys):
+    """A broken install (a dependency missing) while the subcommand's module is imported,
+    during parsing: one line naming the command and the import error, not a traceback."""
+    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+    monkeypatch.setitem(cli.COMMANDS, "check", ("corral.commands.no_such_module", "broken"))
+    code, out, err = _run_in_process(["check", SCENARIO], capsys)
+    assert code == 1 and out == ""
+    assert err == (
+        "corral check: error: cannot load the command: ModuleNotFoundError: No module named "
+        "'corral.commands.no_such_module' (set CORRAL_DEBUG=1 for the traceback)\n"
+    )
+    monkeypatch.setenv(cli.DEBUG_ENV, "1")
+    with pytest.raises(ModuleNotFoundError):
+        cli.main(["check", SCENARIO])
+
+
 def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):
     monkeypatch.setattr(check_command, "run", _raise(KeyboardInterrupt()))
     assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "")

@@ -42,7 +42,8 @@ process's user and password), ``--tls-ca FILE``.
 Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
 1 a failure while running (``corral up``: a process failed; ``corral edit``: the edit was
 refused; any unexpected error, one line ``corral <cmd>: error: <Type>: <message>``, the
-traceback with ``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
+traceback with ``CORRAL_DEBUG=1``, and a subcommand whose module does not import: ``corral
+<cmd>: error: cannot load the command: ...``); 2 bad input: a flag or value that is not valid
 (:mod:`corral.commands.args` checks every one), a scenario that does not load, a UAV id not in the
 scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering;
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
@@ -120,7 +121,12 @@ def fill(name: str, sub: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """``sub``, the parser of subcommand ``name``, with its module's arguments and its
     ``run`` as ``func`` (imported and added once)."""
     if sub.get_default("func") is None:
-        module = importlib.import_module(COMMANDS[name][0])
+        try:
+            module = importlib.import_module(COMMANDS[name][0])
+        except Exception as exc:  # a broken install (a dependency missing): one line, not a traceback
+            if _debug():
+                raise
+            sub.exit(EXIT_FAILURE, f"{sub.prog}: error: cannot load the command: {_one_line(exc)} ({_HINT})\n")
         module.add_arguments(sub)
         sub.set_defaults(func=module.run)
     return sub
@@ -147,6 +153,13 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+_HINT = f"set {DEBUG_ENV}=1 for the traceback"
+
+
+def _debug() -> bool:
+    return os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
 def _one_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
@@ -155,7 +168,10 @@ def _one_line(exc: BaseException) -> str:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the command of ``argv``; its exit code (the module docstring lists them). The last
     resort: an unexpected exception is one line (its traceback with ``CORRAL_DEBUG=1``)."""
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)  # (imports the subcommand's module: MuJoCo's takes a while)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
     prog = f"corral {args.command}"
     from corral.commands import lifeline
 
@@ -169,9 +185,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except Exception as exc:
-        if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+        if _debug():
             raise
-        print(f"{prog}: error: {_one_line(exc)} (set {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
+        print(f"{prog}: error: {_one_line(exc)} ({_HINT})", file=sys.stderr)
         return EXIT_FAILURE
 
 
