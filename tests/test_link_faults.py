@@ -553,3 +553,65 @@ def test_corral_link_says_when_no_proxy_answers(tmp_path):
     )
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert "corral link: error: argument RUN-DIR: no link proxy answered" in done.stderr, done.stderr
+
+
+# -- the README's example -------------------------------------------------------------------------
+
+
+def _readme_example() -> list[str]:
+    """The README's link-fault example, as written (its line in a code block)."""
+    import shlex
+
+    text = (ROOT / "README.md").read_text()
+    lines = [x for x in text.splitlines() if x.startswith("corral up ") and "--link-stall" in x]
+    assert len(lines) == 1, lines
+    return shlex.split(lines[0])[1:]
+
+
+def _fly_example(tmp_path: Path, argv: list[str]) -> tuple[int, str, dict]:
+    summary = tmp_path / "summary.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", *argv, "--run-dir", str(tmp_path / "run"), "--summary", str(summary)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    return done.returncode, done.stderr.strip().splitlines()[-1], json.loads(summary.read_text())
+
+
+@pytest.mark.process
+def test_the_readme_link_fault_example_as_written_ends_with_its_verdict(tmp_path):
+    """The shipped vehicle rides the 2 s stall out on its failsafe: the last line says so,
+    with the failsafe's time, and the flight did not fail (exit 0), as the README says."""
+    argv = _readme_example()
+    assert argv[:2] == ["up", "topologies/paper-sim.toml"]
+    code, last, s = _fly_example(tmp_path, argv)
+    assert last.startswith("corral up: 15.0 s simulated; ok: 0 violations, failsafe "), last
+    assert code == 0 and s["verdict"] in last and s["flight_failed"] is False
+    failsafe_s = float(last.split("failsafe ")[1].split(" s")[0])
+    assert 1.9 <= failsafe_s <= 3.0, last  # the 2 s stall, and the session's return after it
+
+
+@pytest.mark.process
+def test_the_readme_example_on_a_vehicle_without_its_protections_names_the_flip_and_exits_3(tmp_path):
+    """Not the product: the same command on paper-sim with the delay prediction off and
+    torques flown however old (as corral flew before its watchdog had an onboard step); UAV 3
+    flips. The last line names the flip (UAV and time) and any ground contact, the exit
+    status is the failed flight's."""
+    text = (ROOT / "topologies" / "paper-sim.toml").read_text()
+    bare = text.replace(
+        'mode = "torque"', 'mode = "torque"\ndelay_prediction = "off"\n\n[failsafe]\ntorque_age_s = 1.0'
+    )
+    assert bare != text
+    scenario = tmp_path / "paper-sim-bare.toml"
+    scenario.write_text(bare)
+    argv = _readme_example()
+    argv[1] = str(scenario)
+    code, last, s = _fly_example(tmp_path, argv)
+    assert code == 3 and s["flight_failed"] is True and s["verdict"] in last, last
+    assert "FAILED: UAV 3 flipped at " in last and s["uav"]["3"]["flipped"] is True
+    flipped_at_s = s["uav"]["3"]["flipped_at_s"]
+    assert f"UAV 3 flipped at {flipped_at_s:.2f} s" in last
+    touching = [uid for uid, u in s["uav"].items() if u["ground_contact"] is not None]
+    assert ("at the box's floor from" in last) == bool(touching), (last, touching)
