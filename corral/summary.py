@@ -168,6 +168,7 @@ class RunSummary(msgspec.Struct):
     # failed (a flip, a violation or a ground contact: exit status 3)
     verdict: Maybe[str] = UNSET
     flight_failed: Maybe[bool] = UNSET
+    interrupted: Maybe[str] = UNSET  # the signal that stopped the run early ("SIGINT"), if one did
 
 
 def with_outcome(summary: RunSummary, outcome: Outcome) -> RunSummary:

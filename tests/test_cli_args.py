@@ -549,9 +549,9 @@ def test_a_command_whose_module_does_not_import_is_one_line_and_exit_1(monkeypat
         cli.main(["check", SCENARIO])
 
 
-def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):
+def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys):
     monkeypatch.setattr(check_command, "run", _raise(KeyboardInterrupt()))
-    assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "")
+    assert _run_in_process(["check", SCENARIO], capsys) == (130, "", "corral check: interrupted by SIGINT\n")
 
 
 def test_corral_debug_shows_the_traceback(monkeypatch):

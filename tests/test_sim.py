@@ -165,3 +165,33 @@ def test_every_shipped_scenario_flies_on_mujoco_at_its_shipped_rates(path):
     assert s.violations == 0
     limit = 2 * sc.control.dead_band_m if sc.control.dead_band_m > 0 else 0.05
     assert s.final_spread_m < limit, s.final_spread_m
+
+
+@pytest.mark.process
+def test_ctrl_c_on_corral_sim_keeps_the_run_so_far_says_where_it_stopped_and_exits_130(tmp_path):
+    """SIGINT mid-flight: the summary and the recording of the run so far are written (the
+    MCAP file whole, readable to its end), and the last line says where it was interrupted."""
+    import signal
+
+    from procs import wait_for
+
+    record, summary = tmp_path / "run.mcap", tmp_path / "summary.json"
+    argv = ["sim", str(TOPOLOGIES / "paper-sim.toml"), "--duration", "600", "--quiet"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "corral", *argv, "--record", str(record), "--summary", str(summary)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:  # the recording's first chunk on disk: the flight is under way
+        wait_for(lambda: record.exists() and record.stat().st_size > 64_000, timeout_s=60.0, what="the recording")
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    last = err.strip().splitlines()[-1]
+    s = json.loads(summary.read_text())
+    assert s["interrupted"] == "SIGINT" and 0 < s["sim_time_s"] < 600
+    assert f"{s['sim_time_s']:.1f} s simulated" in last and "interrupted by SIGINT; ok: " in last, last
+    states = [r for r in recording.read(record) if r.kind == "state"]
+    assert states and max(r.log_time_ns for r in states) / 1e9 >= s["sim_time_s"] - 0.02

@@ -47,10 +47,11 @@ traceback with ``CORRAL_DEBUG=1``, and a subcommand whose module does not import
 (:mod:`corral.commands.args` checks every one), a scenario that does not load, a UAV id not in the
 scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering;
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
-:mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C;
-``corral up``: 128 + the signal that stopped it). Bad input is one line on stderr naming the argument,
-``corral sim: error: argument --duration: must be a finite number > 0, got 'nan'``, and
-no usage text.
+:mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C; one line
+``corral <cmd>: interrupted by SIGINT``; ``corral up``: 128 + the signal that stopped it;
+``corral sim`` and ``corral up`` end the run where it is and judge it). Bad input is one
+line on stderr naming the argument, ``corral sim: error: argument --duration: must be a
+finite number > 0, got 'nan'``, and no usage text.
 """
 
 from __future__ import annotations
@@ -171,6 +172,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         args = parser().parse_args(argv)  # (imports the subcommand's module: MuJoCo's takes a while)
     except KeyboardInterrupt:
+        print("corral: interrupted by SIGINT", file=sys.stderr)
         return EXIT_INTERRUPTED
     prog = f"corral {args.command}"
     from corral.commands import lifeline
@@ -183,6 +185,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        print(f"{prog}: interrupted by SIGINT", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         if _debug():

@@ -18,7 +18,9 @@ to MCAP under their keys, in simulation time. Returns the run's :class:`RunSumma
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Optional
@@ -187,6 +189,30 @@ class LockstepSim:
         return judged(with_outcome(summary, Outcome.of(metrics)), scenario.control_period_s)
 
 
+class _Interruptible:
+    """While inside, SIGINT asks the run to stop at the next tick (``asked``) instead of
+    raising KeyboardInterrupt wherever the main thread is (inside an MCAP write, say); a
+    second SIGINT raises as before. Outside the main thread nothing changes."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled, self.asked = enabled, False
+        self._previous = None
+
+    def _on_sigint(self, signum, frame) -> None:
+        if self.asked:
+            raise KeyboardInterrupt
+        self.asked = True
+
+    def __enter__(self) -> _Interruptible:
+        if self.enabled and threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def run(
     scenario: Scenario,
     *,
@@ -197,9 +223,13 @@ def run(
     scenario_text: str = "",
     progress: bool = False,
     spread_series: Optional[list[tuple[float, float]]] = None,
+    interruptible: bool = False,
 ) -> RunSummary:
     """Fly the scenario in one process; return the summary (see README). ``spread_series``:
-    a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure)."""
+    a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure).
+    ``interruptible``: Ctrl-C ends the run at the next tick and the summary says so
+    (``interrupted``), as ``corral sim`` wants; otherwise it raises KeyboardInterrupt, as a
+    sweep of many runs wants."""
     sim = LockstepSim(scenario, plant=plant)
     duration_s = scenario.duration_s if duration_s is None else duration_s
     n_ticks = round(duration_s / scenario.control_period_s)
@@ -208,22 +238,28 @@ def run(
         recording = _Recording(record, scenario, plant=plant, swarm=swarm or scenario.name, scenario_text=scenario_text)
     bar = Progress(n_ticks * scenario.control_period_s, label=f"sim {scenario.name}") if progress else None
     wall0 = time.perf_counter()
-    for tick in range(n_ticks + 1):
-        states = sim.observe()
-        if spread_series is not None:
-            spread_series.append((states[0].t_s, sim.metrics.final_spread_m))
-        if tick == n_ticks:
-            break
-        sim.tick(tick, states)
-        if recording is not None:
-            recording.write(states, dict(sim.sent_shares), sim.commands, sim.ids)
-        sim.step()
-        if bar is not None:
-            bar.update(sim.plant.t_s)
+    flown = 0
+    with _Interruptible(interruptible) as stop:  # Ctrl-C ends the run at a tick: judged, a recording whole
+        for tick in range(n_ticks + 1):
+            states = sim.observe()
+            if spread_series is not None:
+                spread_series.append((states[0].t_s, sim.metrics.final_spread_m))
+            if tick == n_ticks or stop.asked:
+                break
+            sim.tick(tick, states)
+            if recording is not None:
+                recording.write(states, dict(sim.sent_shares), sim.commands, sim.ids)
+            sim.step()
+            flown = tick + 1
+            if bar is not None:
+                bar.update(sim.plant.t_s)
+    interrupted = stop.asked
     wall_s = time.perf_counter() - wall0
     if bar is not None:
         bar.close()
-    summary = sim.summary(n_ticks=n_ticks, wall_s=wall_s)
+    summary = sim.summary(n_ticks=flown, wall_s=wall_s)
+    if interrupted:
+        summary = msgspec.structs.replace(summary, interrupted="SIGINT")
     if recording is not None:
         recording.mcap.close()
         summary = msgspec.structs.replace(summary, recording=str(record), recorded_messages=recording.mcap.count)

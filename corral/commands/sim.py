@@ -1,6 +1,7 @@
 """``corral sim SCENARIO``: fly a scenario in one process, in lockstep
 (:func:`corral.commands.runner.run`), and say on stderr how it went (one line; the summary
-JSON with ``--summary``)."""
+JSON with ``--summary``). Ctrl-C ends the run where it is: the summary and the recording
+of the run so far are written, the line says it was interrupted, and the exit status is 130."""
 
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from corral.commands.cli import EXIT_INTERRUPTED
     from corral.commands.runner import run as fly
     from corral.commands.runner import write_summary
     from corral.verdict import EXIT_FLIGHT_FAILED
@@ -37,14 +39,19 @@ def run(args: argparse.Namespace) -> int:
         record=args.record,
         scenario_text=Path(args.scenario).read_text(),
         progress=not args.quiet,
+        interruptible=True,
     )
     if args.summary is not None:
         write_summary(summary, args.summary)
     if args.summary is None or str(args.summary) != "-":
         s = summary
+        rate = f"{s.real_time_factor:.1f}x real time" if s.real_time_factor else "–"
+        stopped = f", interrupted by {s.interrupted}" if isinstance(s.interrupted, str) else ""
         print(
             f"{s.scenario} on {s.plant}: {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
-            f"({s.real_time_factor:.1f}x real time); {s.verdict}",
+            f"({rate}){stopped}; {s.verdict}",
             file=sys.stderr,
         )
+    if isinstance(summary.interrupted, str):
+        return EXIT_INTERRUPTED
     return EXIT_FLIGHT_FAILED if summary.flight_failed else 0

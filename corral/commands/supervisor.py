@@ -498,6 +498,8 @@ def main(options: UpOptions, scenario: Scenario) -> int:
     finally:
         sup.shutdown()  # a router that did not start: whatever did
     result = sup.summary(time.perf_counter() - wall0)
+    if signalled:
+        result = msgspec.structs.replace(result, interrupted=signal.Signals(signalled[0]).name)
     if options.summary is not None:
         write_summary(result, options.summary)
     for failure in sup.children.failures:
