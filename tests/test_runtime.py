@@ -134,6 +134,9 @@ def test_duration_end_and_ctrl_c_leave_no_process(up_factory):
     code, err = up2.interrupt()
     assert code == 130, err
     assert not any(pid_alive(p) for p in up2.pids())
+    last = err.strip().splitlines()[-1]  # where it was interrupted, and the verdict of the run so far
+    assert last.startswith("corral up: ") and " s simulated, interrupted by SIGINT; ok: " in last, last
+    assert json.loads(up2.summary.read_text())["interrupted"] == "SIGINT"
 
 
 def test_killed_agent_is_reported(up_factory):
