@@ -14,7 +14,13 @@ At t = 0, per UAV i (beta = p - Delta, p-bar = the transform (2) of beta, c = d 
 A UAV *needs the governor* when some axis asks for more than it can brake from before the
 wall: the paper's law would then put it through the wall (or flip it trying). The governor
 is *expected to act* when some demand is over what it plans with (the cruise speed, the
-planned braking). Pure: no I/O.
+planned braking).
+
+:func:`verdict_of` says it in one line. Only the governor's scaling of the consensus
+reference moves the consensus point (docs/theory.md, "The governor"), so a consensus that
+asks :data:`MOVES_AT_CRUISE` times the cruise speed or more is not called feasible: the
+point will move, by the shift an ideal-plant run measures
+(:mod:`corral.commands.governor_shift`) where one is given. Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import math
 from typing import NamedTuple, Optional
 
 from corral.envelope import Envelope, envelope
+from corral.metrics import CONSENSUS_SPREAD_M
 from corral.offsets import offset_at
 from corral.prediction import initial_reference
 from corral.scenario import Scenario
@@ -30,6 +37,14 @@ from corral.transform import beta_of, c_of, pbar_of
 from corral.vehicle import vehicle_params
 
 AXES = "xyz"
+# A consensus asking this many times the cruise speed: the governor holds that UAV's
+# reference to a third of it or less while the others run faster, and the point moves
+# (measured, ideal plant and MuJoCo alike: swarm-12-weighted asks up to 3.8x and lands
+# 0.37 m away; paper-sim asks 1.0x and lands 1 mm away).
+MOVES_AT_CRUISE = 3.0
+# A measured shift at least this large is a moved point: the radius the summary calls
+# consensus (a smaller one is inside the swarm's own spread at consensus), m.
+MOVES_M = CONSENSUS_SPREAD_M
 
 
 class AxisDemand(NamedTuple):
@@ -125,3 +140,43 @@ def warnings_of(scenario: Scenario, demands: list[Demand]) -> list[str]:
             f"within {worst.room_m:.2f} m of it: {then}"
         )
     return out
+
+
+def _uav_list(ids: list[int]) -> str:
+    return ("UAV " if len(ids) == 1 else "UAVs ") + ", ".join(str(i) for i in ids)
+
+
+def verdict_of(scenario: Scenario, env: Envelope, demands: list[Demand], shift_m: Optional[float] = None) -> str:
+    """The check's verdict, one line. ``shift_m``: how far an ideal-plant run lands from the
+    predicted point (None: not measured; then a consensus of :data:`MOVES_AT_CRUISE` times
+    the cruise or more says the point will move)."""
+    needs = [d.uav_id for d in demands if d.needs_governor]
+    if scenario.control.governor != "on":
+        if needs:
+            return f'infeasible with governor = "off": UAVs {needs} ask for more than they can brake from'
+        return "feasible: every demand at the start is within what the vehicle can brake from"
+    cruise = env.cruise_speed_m_s
+    fast = [d for d in demands if d.consensus_speed_m_s >= MOVES_AT_CRUISE * cruise]
+    moves = shift_m >= MOVES_M if shift_m is not None else bool(fast)
+    if needs:
+        head = f"needs the governor (UAVs {needs}); it is on"
+    elif moves:
+        head = "the point will move"
+    elif fast:
+        head = "feasible with the governor"
+    else:
+        head = "feasible: every demand at the start is within what the vehicle can brake from"
+    parts = []
+    if fast:
+        top = max(d.consensus_speed_m_s for d in fast)
+        parts.append(
+            f"the consensus of {_uav_list([d.uav_id for d in fast])} asks up to {top:.1f} m/s, "
+            f"{top / cruise:.1f}x the {cruise:.1f} m/s cruise the governor holds it to"
+        )
+    if shift_m is not None:
+        parts.append(f"an ideal-plant run lands {shift_m:.3f} m from the predicted point")
+    elif fast:
+        parts.append("how far it moves: corral check without --no-shift")
+    if not parts:
+        return head
+    return head + (": " if head in ("the point will move", "feasible with the governor") else "; ") + "; ".join(parts)

@@ -132,22 +132,25 @@ def test_paper_sim_keeps_its_consensus_point_while_the_governor_shapes_the_climb
 
 @pytest.mark.process
 def test_check_warns_on_a_scenario_that_needs_the_governor_and_is_quiet_on_paper_sim(tmp_path):
-    report = check(governed(FAILING_SEED))
+    report = check(governed(FAILING_SEED), shift=False)  # (the shift: tests/test_check.py)
     assert report["verdict"].startswith("needs the governor") and report["governor_expected_to_act"]
     assert any("can brake from at most" in w for w in report["warnings"])
-    off = check(governed(FAILING_SEED, "off"))
+    off = check(governed(FAILING_SEED, "off"), shift=False)
     assert off["verdict"].startswith("infeasible") and any("leave the box" in w for w in off["warnings"])
     paper = check(PAPER)
     assert paper["warnings"] == [] and paper["verdict"].startswith("feasible")
     path = tmp_path / "needs.toml"
     path.write_text(scenario_text(FAILING_SEED))
     out = subprocess.run(
-        [sys.executable, "-m", "corral", "check", str(path)], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "corral", "check", str(path), "--no-shift"], capture_output=True, text=True, check=True
     )
     assert "needs the governor" in out.stdout and "warning: UAV" in out.stdout
     js = json.loads(
         subprocess.run(
-            [sys.executable, "-m", "corral", "check", str(path), "--json"], capture_output=True, text=True, check=True
+            [sys.executable, "-m", "corral", "check", str(path), "--json", "--no-shift"],
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout
     )
     assert js["envelope"]["cruise_speed_m_s"] > 0 and any(d["needs_governor"] for d in js["demands"])

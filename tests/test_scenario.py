@@ -48,6 +48,8 @@ def test_every_shipped_scenario_loads_and_checks(path):
     assert set(report["omega"]) == {str(i) for i in scenario.ids}
     assert len(report["predicted_consensus_beta_m"]) == 3
     assert report["rate_bound_per_s"] > 0
+    shift = report["governor_shift"]  # an ideal-plant run says where the point lands
+    assert shift["estimated"] and shift["shift_m"] >= 0.0 and len(shift["landed_beta_m"]) == 3
 
 
 def test_defaults_of_a_minimal_file():

@@ -3,8 +3,10 @@
 Reads a scenario; reports whether the graph has a directed spanning tree (and its root
 component), omega, the predicted consensus point in beta-space (:mod:`corral.prediction`)
 and the rate bound; the vehicle's envelope (:mod:`corral.envelope`), each UAV's demand at
-the start against it and a verdict (:mod:`corral.feasibility`). A graph without a spanning
-tree, or a UAV that needs the governor, is a warning, not an error. :func:`check` is
+the start against it, where the governor lands the consensus point (a short ideal-plant
+run, :mod:`corral.commands.governor_shift`; ``--no-shift`` skips it) and a verdict
+(:mod:`corral.feasibility`). A graph without a spanning tree, a UAV that needs the
+governor or a point that will move is a warning, not an error (exit 0). :func:`check` is
 pure; :func:`run`, the command, loads the scenario and prints the report as text or, with
 ``--json``, as JSON (``--link-delay-ms``: with the position loop's delay margin,
 :mod:`corral.delay_margin`).
@@ -21,7 +23,7 @@ from corral.commands import link_fault_flags, options
 from corral.commands.args import BadInput
 from corral.delay_theory import delays_of, held_start_point
 from corral.edge_faults import describe
-from corral.feasibility import initial_demands, warnings_of
+from corral.feasibility import initial_demands, verdict_of, warnings_of
 from corral.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
 from corral.scenario import Scenario, ScenarioError, load
 
@@ -36,6 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="MS",
         help="the position loop's delay margin, and whether MS each way on every link is inside it",
     )
+    parser.add_argument(
+        "--no-shift",
+        action="store_true",
+        help="skip the ideal-plant run that measures where the governor lands the consensus point",
+    )
     options.add_edge_faults(parser)
 
 
@@ -49,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(error_report(str(exc))))
         raise BadInput("SCENARIO", str(exc)) from None
     scenario = options.load_scenario(args)
-    report = check(scenario)
+    report = check(scenario, shift=not args.no_shift)
     if args.json:
         if args.link_delay_ms is not None:
             report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
@@ -69,6 +76,7 @@ def _print_report(report: dict[str, Any]) -> None:
         print(f"  omega: {omega}")
         beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
         print(f"  predicted consensus beta: [{beta}] m")
+        print(f"  {_landed_line(report['governor_shift'])}")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
     env = report["envelope"]
@@ -103,6 +111,25 @@ def _print_report(report: dict[str, Any]) -> None:
         print(f"    {faults['note']}")
 
 
+def _landed_line(shift: dict[str, Any]) -> str:
+    if not shift["estimated"]:
+        return f"landed consensus beta: not estimated ({shift['reason']})"
+    beta = ", ".join(f"{x:.4f}" for x in shift["landed_beta_m"])
+    if shift["method"] == "invariant":
+        how = f"ideal-plant run, {shift['flown_s']:.2f} s of flight to consensus"
+    else:
+        how = (
+            f"ideal-plant run of the whole {shift['flown_s']:g} s with {shift['not_conserved_by']}, the mean beta "
+            f"at its end, spread {shift['spread_m'] * 100:.3f} cm"
+        )
+    until = shift["shaped_until_s"]
+    scaled = "no reference scaled" if until is None else f"the governor scaled references until {until:.2f} s"
+    return (
+        f"landed consensus beta ({how}, {shift['wall_s']:.1f} s here): [{beta}] m, "
+        f"{shift['shift_m']:.3f} m from the predicted point; {scaled}"
+    )
+
+
 def _print_link_delay(margin: dict[str, Any], delay_ms: float) -> None:
     each = margin["margin_each_way_ms"]
     loop = min(margin["uav"], key=lambda r: r["link_margin_s"])
@@ -117,8 +144,9 @@ def _print_link_delay(margin: dict[str, Any], delay_ms: float) -> None:
     print(f"    {delay_ms:g} ms each way: {'inside' if inside else 'OUTSIDE'} the margin")
 
 
-def check(scenario: Scenario) -> dict[str, Any]:
-    """The report ``corral check --json`` prints."""
+def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
+    """The report ``corral check --json`` prints; ``shift``: fly the ideal-plant run that
+    says where the governor lands the consensus point (``--no-shift``: False)."""
     graph = scenario_graph(scenario)
     k1 = [scenario.gains_of(u).k1 for u in scenario.uav]
     w = g.omega(graph, k1)
@@ -133,14 +161,10 @@ def check(scenario: Scenario) -> dict[str, Any]:
         )
     env, demands = initial_demands(scenario)
     warnings += warnings_of(scenario, demands)
-    needs = [d.uav_id for d in demands if d.needs_governor]
     acts = [d.uav_id for d in demands if d.governor_acts]
-    if not needs:
-        verdict = "feasible: every demand at the start is within what the vehicle can brake from"
-    elif scenario.control.governor == "on":
-        verdict = f"needs the governor (UAVs {needs}); it is on"
-    else:
-        verdict = f'infeasible with governor = "off": UAVs {needs} ask for more than they can brake from'
+    landed = governor_shift(scenario, run=shift, spanning_tree=bool(root_ids))
+    warnings += landed.pop("warnings")
+    verdict = verdict_of(scenario, env, demands, landed["shift_m"] if landed["estimated"] else None)
     return {
         "scenario": scenario.name,
         "n_uav": len(scenario.uav),
@@ -172,12 +196,45 @@ def check(scenario: Scenario) -> dict[str, Any]:
             }
             for d in demands
         ],
+        "governor_shift": landed,
         "verdict": verdict,
         "governor_expected_to_act": bool(acts) and scenario.control.governor == "on",
         "errors": [],
         "warnings": warnings,
         "edge_faults": edge_faults(scenario),
     }
+
+
+def governor_shift(scenario: Scenario, *, run: bool, spanning_tree: bool) -> dict[str, Any]:
+    """The report's ``governor_shift``: ``estimated`` and, if so, what the ideal-plant run
+    found (:class:`corral.commands.governor_shift.Shift`'s fields), else the ``reason``;
+    ``warnings`` (popped by :func:`check`) if that run left the box or flipped a UAV."""
+    if not spanning_tree:
+        return {"estimated": False, "reason": "no spanning tree, no consensus point", "warnings": []}
+    if scenario.control.governor != "on":
+        return {
+            "estimated": False,
+            "reason": "the governor is off: it scales no reference, so it moves no point",
+            "warnings": [],
+        }
+    if not run:
+        return {"estimated": False, "reason": "--no-shift", "warnings": []}
+    from corral.commands.governor_shift import estimate
+
+    found = estimate(scenario)
+    assert found is not None  # (a spanning tree: there is a point)
+    out: dict[str, Any] = {"estimated": True, **found._asdict()}
+    # what keeps omega^T p-bar_d from being conserved, where the run took the mean beta
+    out["not_conserved_by"] = (
+        None if found.method == "invariant" else "edge faults" if scenario.fault else "a dead band"
+    )
+    warnings = []
+    if found.violations:
+        warnings.append(f"the ideal-plant run put a beta outside the box on {found.violations} ticks")
+    if found.flipped:
+        warnings.append(f"UAVs {found.flipped} flipped in the ideal-plant run")
+    out["warnings"] = warnings
+    return out
 
 
 def edge_faults(scenario: Scenario) -> Any:
@@ -217,6 +274,8 @@ def error_report(message: str) -> dict[str, Any]:
         "omega": None,
         "predicted_consensus_beta_m": None,
         "rate_bound_per_s": None,
+        "governor_shift": None,
+        "verdict": None,
         "errors": [message],
         "warnings": [],
     }

@@ -5,7 +5,7 @@ declares its arguments (the shared ones from :mod:`corral.commands.options`) and
 ``run(args)`` runs it and renders its output, returning the exit code. Only the module of
 the subcommand being parsed is imported (``corral --help`` imports none).
 
-    corral check SCENARIO [--json]
+    corral check SCENARIO [--json] [--link-delay-ms MS] [--no-shift] [--edge-* ...]
     corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
     corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
               [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
