@@ -1,23 +1,30 @@
 """Scenario files (``topologies/*.toml``): the Structs they decode into, and validation.
 
 A scenario is decoded straight into these Structs with unknown fields forbidden, so a
-typo fails at load with the field's path; :func:`validate` then checks what types cannot
+typo fails at load with the field's path; :func:`check` then checks what types cannot
 (duplicate ids, edges to unknown UAVs, positive gains, a box with lower < upper, an
-initial beta inside the box, finite numbers). Every failure is a :class:`ScenarioError`
-that names the file and the field. The format is documented in ``topologies/README.md``.
+initial beta inside the box, finite numbers), section by section. Every problem of a file
+is found at once: where the whole file does not decode, each section, each ``[[uav]]``,
+``[[edge]]`` and ``[[fault]]`` is decoded on its own, and the parts that decode are checked
+(the others count as absent, so one mistake does not bring others that are not there). A
+:class:`ScenarioError` names the file and, for each problem, the field, a UAV by its id
+(``$.uav[id=3].position``; by its place where it has none). The format is documented in
+``topologies/README.md``.
 
-Pure: no I/O beyond reading the file in :func:`load`.
+Pure: no I/O beyond reading the file in :func:`load` (and a trace fault's CSV file).
 """
 
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Any, Literal, NamedTuple, Optional, get_args
 
 import msgspec
 
-from corral.edge_faults import EdgeFault, TraceFault, first_problem, parse_trace_csv
+from corral.edge_faults import EdgeFault, TraceFault, first_problem, parse_trace_csv, problem
 from corral.offsets import CircleOffset, Offset, offset_at
 
 Vec3 = tuple[float, float, float]
@@ -26,11 +33,26 @@ AXES = ("x", "y", "z")
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot be flown; the message names the file and the field."""
+    """A scenario that cannot be flown: every problem found, each a (field, reason); the
+    message names the file and each field, one problem a line, the first line saying how
+    many where there are several. ``field`` and ``reason`` are the first problem's."""
 
-    def __init__(self, source: str, field: str, reason: str) -> None:
+    def __init__(self, source: str, field: str, reason: str, *, more: Sequence[tuple[str, str]] = ()) -> None:
         self.source, self.field, self.reason = source, field, reason
-        super().__init__(f"{source}: {field}: {reason}")
+        self.problems: list[tuple[str, str]] = [(field, reason), *more]
+        lines = self.messages
+        super().__init__(lines[0] if len(lines) == 1 else "\n  ".join([f"{source}: {len(lines)} errors", *lines]))
+
+    @classmethod
+    def of(cls, source: str, problems: Sequence[tuple[str, str]]) -> ScenarioError:
+        """The error of one or more ``problems`` (field, reason)."""
+        (field, reason), *more = problems
+        return cls(source, field, reason, more=more)
+
+    @property
+    def messages(self) -> list[str]:
+        """One line per problem: ``source: field: reason``."""
+        return [f"{self.source}: {field}: {reason}" for field, reason in self.problems]
 
 
 class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -232,20 +254,25 @@ class Scenario(_Strict):
 
 
 def decode(data: bytes | str, *, source: str = "<scenario>", base_dir: Optional[Path] = None) -> Scenario:
-    """Decode and validate TOML text; raise :class:`ScenarioError` naming ``source``.
-    A ``[[fault]]`` trace's ``file`` is read relative to ``base_dir`` (default: the
-    current folder) into its ``points_ms``."""
+    """Decode and validate TOML text; raise :class:`ScenarioError` naming ``source`` and
+    every problem found. A ``[[fault]]`` trace's ``file`` is read relative to ``base_dir``
+    (default: the current folder) into its ``points_ms``."""
+    known = _Known()
+    found = _Problems()
     try:
         scenario = msgspec.toml.decode(data, type=Scenario)
     except msgspec.ValidationError as exc:
-        reason, _, path = str(exc).rpartition(" - at `")
-        if not reason:
-            raise ScenarioError(source, "$", str(exc)) from None
-        raise ScenarioError(source, path.rstrip("`"), reason) from None
+        raw = msgspec.toml.decode(data)
+        scenario, known = _decode_parts(raw, found)
+        if not found.items:  # (the parts decode where the whole does not: say what msgspec said)
+            reason, path = _split(exc)
+            found.add(_by_id(path, raw), reason)
     except msgspec.DecodeError as exc:
         raise ScenarioError(source, "(TOML syntax)", str(exc)) from None
-    scenario = _read_traces(scenario, source, Path.cwd() if base_dir is None else base_dir)
-    check(scenario, source=source)
+    scenario = _read_traces(scenario, Path.cwd() if base_dir is None else base_dir, found)
+    _check(scenario, found, known)
+    if found.items:
+        raise ScenarioError.of(source, found.items)
     return scenario
 
 
@@ -259,22 +286,142 @@ def load(path: str | Path) -> Scenario:
     return decode(data, source=str(path), base_dir=path.parent)
 
 
-def _read_traces(scenario: Scenario, source: str, base_dir: Path) -> Scenario:
-    """The scenario with every trace fault's ``file`` read into ``points_ms``."""
+def _ordinal(n: int) -> str:
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
+def uav_field(index: int, uav_id: object) -> str:
+    """The path of the ``index``-th ``[[uav]]`` (0-based), by its id where it has one:
+    ``$.uav[id=3]``, else ``$.uav[0] (the 1st [[uav]])``."""
+    if isinstance(uav_id, int) and not isinstance(uav_id, bool):
+        return f"$.uav[id={uav_id}]"
+    return f"$.uav[{index}] (the {_ordinal(index + 1)} [[uav]])"
+
+
+_UAV_PATH = re.compile(r"^\$\.uav\[(\d+)\]")
+
+
+def _by_id(path: str, raw: object) -> str:
+    """A msgspec path with its ``$.uav[k]`` named by that UAV's id in the ``raw`` TOML."""
+    m = _UAV_PATH.match(path)
+    if m is None:
+        return path
+    k = int(m.group(1))
+    uavs = raw.get("uav") if isinstance(raw, dict) else None
+    uav = uavs[k] if isinstance(uavs, list) and k < len(uavs) else None
+    return uav_field(k, uav.get("id") if isinstance(uav, dict) else None) + path[m.end() :]
+
+
+def _split(exc: msgspec.ValidationError) -> tuple[str, str]:
+    """(reason, path) of a msgspec error: ``Expected `float`... - at `$.x[1]``` -> (..., ``$.x[1]``)."""
+    reason, _, path = str(exc).rpartition(" - at `")
+    return (reason, path.rstrip("`")) if reason else (str(exc), "$")
+
+
+class _Known(NamedTuple):
+    """What the parts that did not decode still say: the ids of ``[[uav]]`` tables and the
+    (from, to) of ``[[edge]]`` tables that failed (so that an edge to one, or a fault on one,
+    is no second error), and how many ``[[uav]]`` tables failed."""
+
+    ids: frozenset[int] = frozenset()
+    edges: frozenset[tuple[int, int]] = frozenset()
+    uavs: int = 0
+
+
+class _Problems:
+    """The problems found, (field, reason) in the order found; one per field, and none about
+    a field inside or around one already found not to be a finite number (a ``nan`` is
+    not also "must be > 0")."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, str]] = []
+        self._not_finite: list[str] = []
+
+    def add(self, field: str, reason: str) -> None:
+        if any(f == field for f, _ in self.items) or any(_nested(field, n) for n in self._not_finite):
+            return
+        self.items.append((field, reason))
+
+    def not_finite(self, field: str, value: object) -> None:
+        self.add(field, f"must be a finite number, got {value}")
+        self._not_finite.append(field)
+
+
+def _nested(a: str, b: str) -> bool:
+    """Whether one path is the other or inside it (``$.box.z`` and ``$.box.z[1]``)."""
+    short, long = (a, b) if len(a) <= len(b) else (b, a)
+    return long.startswith(short) and (len(long) == len(short) or long[len(short)] in ".[")
+
+
+def _int(value: object) -> Optional[int]:
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Known]:
+    """Each section and each list item of ``raw`` decoded on its own; the ones that fail
+    added to ``found`` and left out (their defaults instead); the scenario of the rest."""
+    fields = {f.encode_name: f for f in msgspec.structs.fields(Scenario)}
+    for key in raw:
+        if key not in fields:
+            found.add("$", f"Object contains unknown field `{key}`")
+    values: dict[str, Any] = {"name": "", "uav": []}
+    ids: set[int] = set()
+    edges: set[tuple[int, int]] = set()
+    failed_uavs = 0
+    for key, info in fields.items():
+        if key not in raw:
+            if info.required:
+                found.add("$", f"Object missing required field `{key}`")
+            continue
+        value = raw[key]
+        if key in ("uav", "edge", "fault") and isinstance(value, list):
+            item_type = get_args(info.type)[0]
+            items = []
+            for k, item in enumerate(value):
+                table = item if isinstance(item, dict) else {}
+                label = uav_field(k, table.get("id")) if key == "uav" else f"$.{key}[{k}]"
+                try:
+                    items.append(msgspec.convert(item, item_type))
+                except msgspec.ValidationError as exc:
+                    reason, path = _split(exc)
+                    found.add(label + path[1:], reason)
+                    if key == "uav":
+                        failed_uavs += 1
+                        if (uid := _int(table.get("id"))) is not None:
+                            ids.add(uid)
+                    elif key == "edge" and None not in (j := _int(table.get("from")), i := _int(table.get("to"))):
+                        edges.add((j, i))  # type: ignore[arg-type]
+            values[info.name] = items
+            continue
+        try:
+            values[info.name] = msgspec.convert(value, info.type)
+        except msgspec.ValidationError as exc:
+            reason, path = _split(exc)
+            found.add(f"$.{key}" + path[1:], reason)
+    return Scenario(**values), _Known(frozenset(ids), frozenset(edges), failed_uavs)
+
+
+def _read_traces(scenario: Scenario, base_dir: Path, found: _Problems) -> Scenario:
+    """The scenario with every trace fault's ``file`` read into ``points_ms`` (one that
+    cannot be: a problem in ``found``, and the fault as it was)."""
     faults = list(scenario.fault)
     for k, fault in enumerate(faults):
         if not isinstance(fault, TraceFault) or fault.file is None:
             continue
         field = f"$.fault[{k}].file"
         if fault.points_ms:
-            raise ScenarioError(source, field, "give either file or points_ms, not both")
+            found.add(field, "give either file or points_ms, not both")
+            continue
         path = base_dir / fault.file
         try:
             points = parse_trace_csv(path.read_text())
         except OSError as exc:
-            raise ScenarioError(source, field, f"{path}: {exc.strerror or exc}") from None
+            found.add(field, f"{path}: {exc.strerror or exc}")
+            continue
         except ValueError as exc:
-            raise ScenarioError(source, field, f"{path}: {exc}") from None
+            found.add(field, f"{path}: {exc}")
+            continue
         faults[k] = msgspec.structs.replace(fault, file=None, points_ms=points)
     return msgspec.structs.replace(scenario, fault=faults) if faults != list(scenario.fault) else scenario
 
@@ -306,151 +453,166 @@ def to_toml(scenario: Scenario) -> str:
     return tomli_w.dumps(strip(msgspec.to_builtins(scenario)))
 
 
-def _finite(value: object, field: str, source: str) -> None:
+def _finite(value: object, field: str, found: _Problems) -> None:
     if isinstance(value, float) and not math.isfinite(value):
-        raise ScenarioError(source, field, f"must be a finite number, got {value}")
+        found.not_finite(field, value)
     if isinstance(value, (tuple, list)):
         for k, item in enumerate(value):
-            _finite(item, f"{field}[{k}]", source)
+            _finite(item, f"{field}[{k}]", found)
     elif isinstance(value, msgspec.Struct):
         for name in value.__struct_fields__:
             encoded = value.__struct_encode_fields__[value.__struct_fields__.index(name)]
-            _finite(getattr(value, name), f"{field}.{encoded}", source)
+            _finite(getattr(value, name), f"{field}.{encoded}", found)
 
 
-def _positive(value: float, field: str, source: str) -> None:
+def _positive(value: float, field: str, found: _Problems) -> None:
     if not value > 0.0:
-        raise ScenarioError(source, field, f"must be > 0, got {value}")
+        found.add(field, f"must be > 0, got {value}")
 
 
 def check(scenario: Scenario, *, source: str = "<scenario>") -> None:
-    """Check what the types cannot, section by section; raise :class:`ScenarioError` at the
-    first problem, naming ``source`` and the field. (Messages on the wire have checks of
+    """Check what the types cannot, section by section; raise :class:`ScenarioError` naming
+    ``source`` and every problem, each with its field. (Messages on the wire have checks of
     their own: :mod:`corral.validate`.)"""
-    _finite(scenario, "$", source)
-    _positive(scenario.duration_s, "$.duration_s", source)
+    found = _Problems()
+    _check(scenario, found, _Known())
+    if found.items:
+        raise ScenarioError.of(source, found.items)
+
+
+def _check(scenario: Scenario, found: _Problems, known: _Known) -> None:
+    """Every section's checks into ``found``; ``known``: what the parts that did not decode say."""
+    for name in scenario.__struct_fields__:
+        if name != "uav":
+            _finite(getattr(scenario, name), f"$.{name}", found)
+    for k, u in enumerate(scenario.uav):
+        _finite(u, uav_field(k, u.id), found)
+    _positive(scenario.duration_s, "$.duration_s", found)
     for section in (_check_clock, _check_control, _check_failsafe, _check_vehicle, _check_box):
-        section(scenario, source)
-    ids = _check_uavs(scenario, source)
-    pairs = _check_edges(scenario, ids, source)
-    bad = first_problem(scenario.fault, set(pairs))
-    if bad is not None:
-        k, field, reason = bad
-        raise ScenarioError(source, f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)
+        section(scenario, found)
+    ids = _check_uavs(scenario, found, known)
+    pairs = _check_edges(scenario, ids | known.ids, found)
+    edges = set(pairs) | known.edges
+    for k, fault in enumerate(scenario.fault):
+        bad = problem(fault, edges)
+        if bad is not None:
+            field, reason = bad
+            found.add(f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)
 
 
-def _check_clock(s: Scenario, source: str) -> None:
+def _check_clock(s: Scenario, found: _Problems) -> None:
     """``[clock]``: positive rates, a whole number of physics steps per control period."""
-    _positive(s.clock.physics_dt_s, "$.clock.physics_dt_s", source)
-    _positive(s.clock.control_rate_hz, "$.clock.control_rate_hz", source)
+    _positive(s.clock.physics_dt_s, "$.clock.physics_dt_s", found)
+    _positive(s.clock.control_rate_hz, "$.clock.control_rate_hz", found)
+    if not (s.clock.physics_dt_s > 0.0 and s.clock.control_rate_hz > 0.0):
+        return
     ratio = 1.0 / (s.clock.control_rate_hz * s.clock.physics_dt_s)
-    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
-        raise ScenarioError(
-            source,
-            "$.clock.control_rate_hz",
-            f"the control period must be a whole number of physics steps (got {ratio:.4g})",
+    if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+        found.add(
+            "$.clock.control_rate_hz", f"the control period must be a whole number of physics steps (got {ratio:.4g})"
         )
 
 
-def _check_control(s: Scenario, source: str) -> None:
+def _check_control(s: Scenario, found: _Problems) -> None:
     """``[gains]`` and ``[control]``."""
     for name in s.gains.__struct_fields__:
-        _positive(getattr(s.gains, name), f"$.gains.{name}", source)
-    for name, value in (
-        (n, getattr(s.control, n)) for n in ("command_filter_hz", "attitude_gain_period_max", "alpha_z_min_g")
-    ):
-        _positive(value, f"$.control.{name}", source)
-    if s.control.dead_band_m < 0.0:
-        raise ScenarioError(source, "$.control.dead_band_m", f"must be >= 0, got {s.control.dead_band_m}")
-    if not s.control.alpha_z_min_g < 1.0:
-        raise ScenarioError(source, "$.control.alpha_z_min_g", "must be < 1 (a fraction of g)")
-    if not 0.0 < s.control.envelope_fraction <= 1.0:
-        raise ScenarioError(
-            source, "$.control.envelope_fraction", f"must be in (0, 1], got {s.control.envelope_fraction}"
-        )
-    if not 0.0 < s.control.max_tilt_deg < 90.0:
-        raise ScenarioError(source, "$.control.max_tilt_deg", f"must be in (0, 90), got {s.control.max_tilt_deg}")
+        _positive(getattr(s.gains, name), f"$.gains.{name}", found)
+    for name in ("command_filter_hz", "attitude_gain_period_max", "alpha_z_min_g"):
+        _positive(getattr(s.control, name), f"$.control.{name}", found)
+    c = s.control
+    if c.dead_band_m < 0.0:
+        found.add("$.control.dead_band_m", f"must be >= 0, got {c.dead_band_m}")
+    if not c.alpha_z_min_g < 1.0:
+        found.add("$.control.alpha_z_min_g", "must be < 1 (a fraction of g)")
+    if not 0.0 < c.envelope_fraction <= 1.0:
+        found.add("$.control.envelope_fraction", f"must be in (0, 1], got {c.envelope_fraction}")
+    if not 0.0 < c.max_tilt_deg < 90.0:
+        found.add("$.control.max_tilt_deg", f"must be in (0, 90), got {c.max_tilt_deg}")
 
 
-def _check_failsafe(s: Scenario, source: str) -> None:
+def _check_failsafe(s: Scenario, found: _Problems) -> None:
     """``[failsafe]``: positive times, in the ladder's order."""
     f = s.failsafe
     for name in ("fresh_s", "hold_position_s", "land_speed_m_s", "torque_age_s", "max_age_s"):
-        _positive(getattr(f, name), f"$.failsafe.{name}", source)
+        _positive(getattr(f, name), f"$.failsafe.{name}", found)
     if not f.fresh_s <= f.hold_position_s:
-        raise ScenarioError(
-            source, "$.failsafe.hold_position_s", f"must be >= fresh_s ({f.fresh_s}), got {f.hold_position_s}"
-        )
+        found.add("$.failsafe.hold_position_s", f"must be >= fresh_s ({f.fresh_s}), got {f.hold_position_s}")
     if f.land_s != 0.0 and not f.land_s >= f.hold_position_s:
-        raise ScenarioError(source, "$.failsafe.land_s", f"must be 0 (never) or >= hold_position_s, got {f.land_s}")
+        found.add("$.failsafe.land_s", f"must be 0 (never) or >= hold_position_s, got {f.land_s}")
 
 
-def _check_vehicle(s: Scenario, source: str) -> None:
+def _check_vehicle(s: Scenario, found: _Problems) -> None:
     """``[vehicle]``: what is given is positive."""
     v = s.vehicle
     for name in ("mass_kg", "arm_m", "max_thrust_per_motor_n", "yaw_torque_per_thrust_m"):
         if getattr(v, name) is not None:
-            _positive(getattr(v, name), f"$.vehicle.{name}", source)
+            _positive(getattr(v, name), f"$.vehicle.{name}", found)
     if v.inertia_kg_m2 is not None:
         for k, value in enumerate(v.inertia_kg_m2):
-            _positive(value, f"$.vehicle.inertia_kg_m2[{k}]", source)
+            _positive(value, f"$.vehicle.inertia_kg_m2[{k}]", found)
 
 
-def _check_box(s: Scenario, source: str) -> None:
+def _valid_interval(interval: Optional[Interval]) -> bool:
+    return interval is not None and all(math.isfinite(x) for x in interval) and interval[0] < interval[1]
+
+
+def _check_box(s: Scenario, found: _Problems) -> None:
     """``[box]``: lower < upper on every bounded axis."""
     for axis in AXES:
         interval = getattr(s.box, axis)
         if interval is not None and not interval[0] < interval[1]:
-            raise ScenarioError(source, f"$.box.{axis}", f"lower must be < upper, got {list(interval)}")
+            found.add(f"$.box.{axis}", f"lower must be < upper, got {list(interval)}")
 
 
-def _check_uavs(s: Scenario, source: str) -> dict[int, int]:
-    """Every ``[[uav]]``: ids, gains, offsets, and the initial beta inside the box; returns id -> index."""
-    if not s.uav:
-        raise ScenarioError(source, "$.uav", "a scenario needs at least one [[uav]]")
+def _check_uavs(s: Scenario, found: _Problems, known: _Known) -> set[int]:
+    """Every ``[[uav]]``: ids, gains, offsets, and the initial beta inside the box (on the
+    axes whose interval is valid: a bad box is one problem, not one per UAV); returns the ids."""
+    if not s.uav and not known.uavs:
+        found.add("$.uav", "a scenario needs at least one [[uav]]")
     seen: dict[int, int] = {}
     for k, u in enumerate(s.uav):
-        field = f"$.uav[{k}]"
+        field = uav_field(k, u.id)
         if u.id < 0:  # (an id is part of Zenoh keys and the command line: 0, 1, 2, ...)
-            raise ScenarioError(source, f"{field}.id", f"must be an integer >= 0, got {u.id}")
+            found.add(f"{field}.id", f"must be an integer >= 0, got {u.id}")
         if u.id in seen:
-            raise ScenarioError(source, f"{field}.id", f"duplicate id {u.id} (also $.uav[{seen[u.id]}])")
-        seen[u.id] = k
+            found.add(
+                f"{field}.id",
+                f"duplicate id {u.id}: the {_ordinal(k + 1)} [[uav]] has it, and the {_ordinal(seen[u.id] + 1)} too",
+            )
+        else:
+            seen[u.id] = k
         if u.gains is not None:
             for name in u.gains.__struct_fields__:
                 if (value := getattr(u.gains, name)) is not None:
-                    _positive(value, f"{field}.gains.{name}", source)
+                    _positive(value, f"{field}.gains.{name}", found)
         if isinstance(u.offset, CircleOffset):
-            _positive(u.offset.radius, f"{field}.offset.radius", source)
+            _positive(u.offset.radius, f"{field}.offset.radius", found)
         delta = offset_at(u.offset, 0.0).value
         for a, axis in enumerate(AXES):
             interval = s.box.axis(a)
             beta = u.position[a] - delta[a]
-            if interval is not None and not interval[0] < beta < interval[1]:
-                raise ScenarioError(
-                    source,
+            if _valid_interval(interval) and not interval[0] < beta < interval[1]:  # type: ignore[index]
+                found.add(
                     f"{field}.position",
                     f"initial beta_{axis} = position - offset = {beta:.6g} m is outside the box "
-                    f"({interval[0]}, {interval[1]}) (Assumption 1)",
+                    f"({interval[0]}, {interval[1]}) (Assumption 1)",  # type: ignore[index]
                 )
-    return seen
+    return set(seen)
 
 
-def _check_edges(s: Scenario, ids: dict[int, int], source: str) -> dict[tuple[int, int], int]:
+def _check_edges(s: Scenario, ids: set[int], found: _Problems) -> dict[tuple[int, int], int]:
     """Every ``[[edge]]``: known ends, no self loop or duplicate; returns (from, to) -> index."""
+    pairs: dict[tuple[int, int], int] = {}
     for k, e in enumerate(s.edge):
         field = f"$.edge[{k}]"
         for end, value in (("from", e.from_), ("to", e.to)):
             if value not in ids:
-                raise ScenarioError(source, f"{field}.{end}", f"unknown UAV id {value}")
+                found.add(f"{field}.{end}", f"unknown UAV id {value}")
         if e.from_ == e.to:
-            raise ScenarioError(source, field, f"self loop on UAV {e.to}")
-        _positive(e.weight, f"{field}.weight", source)
-    pairs: dict[tuple[int, int], int] = {}
-    for k, e in enumerate(s.edge):
+            found.add(field, f"self loop on UAV {e.to}")
+        _positive(e.weight, f"{field}.weight", found)
         if (e.from_, e.to) in pairs:
-            raise ScenarioError(
-                source, f"$.edge[{k}]", f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])"
-            )
-        pairs[e.from_, e.to] = k
+            found.add(field, f"duplicate edge {e.from_} -> {e.to} (also $.edge[{pairs[e.from_, e.to]}])")
+        else:
+            pairs[e.from_, e.to] = k
     return pairs

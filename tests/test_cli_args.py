@@ -49,6 +49,9 @@ class Places(dict):
         elif name == "bad":
             path = tmp / "bad.toml"
             path.write_text('name = "x"\nnot toml [[[\n')
+        elif name == "three":  # three mistakes, one per section: each named, UAVs by id
+            path = tmp / "three.toml"
+            path.write_text(THREE_MISTAKES)
         elif name == "fake_mcap":
             path = tmp / "fake.mcap"
             path.write_bytes(valid.MCAP_MAGIC)
@@ -74,6 +77,12 @@ def places(tmp_path: Path) -> Places:
 
 
 IN, SUB = "in-process", "subprocess"
+THREE_MISTAKES = (
+    'name = "three"\n[gains]\nk1 = 0.0\n[box]\nz = [0.0, 4.0]\n'
+    "[[uav]]\nid = 1\nposition = [0.0, 0.0, 1.0]\n[[uav]]\nid = 3\nposition = [1.0, 0.0, 4.5]\n"
+    "[[edge]]\nfrom = 1\nto = 3\n[[edge]]\nfrom = 3\nto = 7\n"
+)
+THREE_FIELDS = ("$.gains.k1: must be > 0", "$.uav[id=3].position: initial beta_z", "$.edge[1].to: unknown UAV id 7")
 BAD = [  # (how, argv, the argument's name the error line must carry)
     # a flag the subcommand does not have, or an abbreviated one: named, with the subcommand
     (IN, "sim {sc} --durration 5", "--durration 5"),
@@ -97,6 +106,10 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     # check: a scenario that does not exist or does not load (also with --json)
     (SUB, "check {missing}", "SCENARIO"),
     (IN, "check {bad} --json", "SCENARIO"),
+    # a file with three mistakes: one line saying how many, then one per mistake (every command that loads one)
+    (IN, "check {three}", "SCENARIO", THREE_FIELDS),
+    (IN, "sim {three}", "SCENARIO", THREE_FIELDS),
+    (SUB, "up {three} --headless --duration 1", "SCENARIO", THREE_FIELDS),
     (IN, "check {sc} --link-delay-ms -5", "--link-delay-ms"),
     (IN, "check {sc} --link-delay-ms agent/3=5", "--link-delay-ms"),  # a delay on every link, not a target's
     # plot: a recording that is not MCAP, an output folder that cannot be made
@@ -370,20 +383,29 @@ def test_corral_help_imports_no_subcommand_module():
     assert done.stderr.split() == ["corral.commands", "corral.commands.args", "corral.commands.cli"], done.stderr
 
 
-def _row(how: str, template: str | list[str], name: str):
+def _row(how: str, template: str | list[str], name: str, problems: tuple[str, ...] = ()):
     """A row as a test case: a real process, or a run dir whose router is gone (a socket),
-    makes it a process test (tests/conftest.py, tiers)."""
+    makes it a process test (tests/conftest.py, tiers). ``problems``: a scenario's, each on
+    a line of its own after the first."""
     process = how == SUB or "{dead_run}" in str(template)
-    return pytest.param(how, template, name, id=f"{how}: {template}", marks=[pytest.mark.process] if process else [])
+    marks = [pytest.mark.process] if process else []
+    return pytest.param(how, template, name, problems, id=f"{how}: {template}", marks=marks)
 
 
-@pytest.mark.parametrize(("how", "template", "name"), [_row(*r) for r in BAD])
-def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, places, capsys):
+@pytest.mark.parametrize(("how", "template", "name", "problems"), [_row(*r) for r in BAD])
+def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, problems, places, capsys):
     argv = _argv(template, places)
     code, out, err = _run_in_process(argv, capsys) if how == IN else _run_process(argv)
     assert "Traceback" not in out + err, err
     assert code == cli.EXIT_BAD_INPUT, (code, err)
     lines = err.strip().splitlines()
+    if problems:  # a scenario's problems: the first line says how many, then one a line naming file and field
+        assert lines[0].endswith(f": {len(problems)} errors"), err
+        path = argv[1]
+        assert len(lines) == 1 + len(problems), err
+        for line, problem in zip(lines[1:], problems):
+            assert line.startswith(f"  {path}: {problem}"), line
+        lines = lines[:1]
     assert len(lines) == 1, err  # the error and nothing else: no usage text, no warning
     errors = [line for line in lines if "error:" in line]
     assert len(errors) == 1, err

@@ -98,12 +98,12 @@ BAD = [
     (
         "mistyped field",
         _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", 'position = [0.0, "a", 1.0]'),
-        "$.uav[0].position[1]",
+        "$.uav[id=1].position[1]",
         "Expected `float`",
     ),
-    ("missing id", _edit(MINIMAL, "id = 1\n", ""), "$.uav[0]", "missing required field `id`"),
-    ("duplicate id", _edit(MINIMAL, "id = 2", "id = 1"), "$.uav[1].id", "duplicate id 1"),
-    ("negative id", _edit(MINIMAL, "id = 2", "id = -2"), "$.uav[1].id", "must be an integer >= 0, got -2"),
+    ("missing id", _edit(MINIMAL, "id = 1\n", ""), "$.uav[0] (the 1st [[uav]])", "missing required field `id`"),
+    ("duplicate id", _edit(MINIMAL, "id = 2", "id = 1"), "$.uav[id=1].id", "duplicate id 1: the 2nd [[uav]] has it"),
+    ("negative id", _edit(MINIMAL, "id = 2", "id = -2"), "$.uav[id=-2].id", "must be an integer >= 0, got -2"),
     ("edge to unknown id", _edit(MINIMAL, "to = 2", "to = 7"), "$.edge[0].to", "unknown UAV id 7"),
     ("edge from unknown id", _edit(MINIMAL, "from = 1", "from = 9"), "$.edge[0].from", "unknown UAV id 9"),
     ("self loop", _edit(MINIMAL, "to = 2", "to = 1"), "$.edge[0]", "self loop"),
@@ -113,21 +113,21 @@ BAD = [
     (
         "negative uav gain",
         _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 1.0]\ngains = { q_p = -2.0 }"),
-        "$.uav[1].gains.q_p",
+        "$.uav[id=2].gains.q_p",
         "must be > 0",
     ),
     ("lower >= upper", _edit(MINIMAL, "z = [0.0, 4.0]", "z = [4.0, 4.0]"), "$.box.z", "lower must be < upper"),
     (
         "nan",
         _edit(MINIMAL, "position = [0.0, 0.0, 1.0]", "position = [0.0, nan, 1.0]"),
-        "$.uav[0].position[1]",
+        "$.uav[id=1].position[1]",
         "finite",
     ),
     ("inf", _edit(MINIMAL, "z = [0.0, 4.0]", "z = [0.0, inf]"), "$.box.z[1]", "finite"),
     (
         "beta outside the box",
         _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", "position = [1.0, 0.0, 4.5]"),
-        "$.uav[1].position",
+        "$.uav[id=2].position",
         "outside the box",
     ),
     (
@@ -137,13 +137,13 @@ BAD = [
             "position = [1.0, 0.0, 1.0]",
             'position = [1.0, 0.0, 1.0]\noffset = { kind = "constant", value = [0.0, 0.0, 1.5] }',
         ),
-        "$.uav[1].position",
+        "$.uav[id=2].position",
         "beta_z",
     ),
     (
         "unknown offset kind",
         _edit(MINIMAL, "position = [1.0, 0.0, 1.0]", 'position = [1.0, 0.0, 1.0]\noffset = { kind = "spiral" }'),
-        "$.uav[1].offset.kind",
+        "$.uav[id=2].offset.kind",
         "Invalid value 'spiral'",
     ),
     (
@@ -171,7 +171,82 @@ def test_bad_input_names_file_and_field(case, text, field, reason):
     assert info.value.source == "bad.toml"
     assert info.value.field == field, str(info.value)
     assert reason in info.value.reason
-    assert str(info.value).startswith(f"bad.toml: {field}: ")
+    assert info.value.messages[0].startswith(f"bad.toml: {field}: ")  # (an id's mistake also unknows its edges)
+
+
+# Three mistakes the types allow, in three sections; UAV 3 is the 2nd [[uav]] (index 1).
+THREE = _edit(
+    _edit(
+        _edit(MINIMAL, "[box]", "[gains]\nk1 = 0.0\n[box]"),
+        "id = 2\nposition = [1.0, 0.0, 1.0]",
+        "id = 3\nposition = [1.0, 0.0, 4.5]",
+    ),
+    "to = 2",
+    "to = 3\n[[edge]]\nfrom = 3\nto = 7",
+)
+
+
+def test_every_mistake_of_a_file_is_named_at_once_uavs_by_id():
+    with pytest.raises(ScenarioError) as info:
+        decode(THREE, source="three.toml")
+    assert [field for field, _ in info.value.problems] == ["$.gains.k1", "$.uav[id=3].position", "$.edge[1].to"]
+    lines = str(info.value).splitlines()
+    assert lines[0] == "three.toml: 3 errors" and len(lines) == 4
+    assert lines[1:] == ["  " + m for m in info.value.messages]
+    assert all(m.startswith("three.toml: $.") for m in info.value.messages)
+    assert "outside the box" in lines[2] and "unknown UAV id 7" in lines[3]
+    assert (info.value.field, info.value.reason) == info.value.problems[0]  # the first, as before
+
+
+def test_decoding_errors_are_collected_per_section_and_per_table_and_the_rest_still_checked():
+    """msgspec stops at the first error of a file; each section and table decoded on its own
+    finds every one, and the tables that decoded are checked as well. A UAV whose table did
+    not decode still has its id, so an edge to it is no second error."""
+    text = (
+        _edit(
+            _edit(
+                _edit(MINIMAL, 'name = "t"', 'name = "t"\nspeling = 1\n[control]\nmode = "thrust"'),
+                "position = [0.0, 0.0, 1.0]",
+                'position = [0.0, "a", 1.0]',
+            ),
+            "position = [1.0, 0.0, 1.0]",
+            'position = [1.0, 0.0, 1.0]\ncolour = "red"',
+        )
+        + "[[uav]]\nposition = [2.0, 0.0, 1.0]\n"  # no id
+        + "[[edge]]\nfrom = 2\nto = 1\nweight = -1.0\n"  # decodes, and fails a check
+    )
+    with pytest.raises(ScenarioError) as info:
+        decode(text, source="mixed.toml")
+    assert info.value.problems == [
+        ("$", "Object contains unknown field `speling`"),
+        ("$.uav[id=1].position[1]", "Expected `float`, got `str`"),
+        ("$.uav[id=2]", "Object contains unknown field `colour`"),
+        ("$.uav[2] (the 3rd [[uav]])", "Object missing required field `id`"),
+        ("$.control.mode", "Invalid enum value 'thrust'"),
+        ("$.edge[1].weight", "must be > 0, got -1.0"),
+    ]
+
+
+def test_one_mistake_is_one_error_not_its_consequences():
+    """A nan is not also "must be > 0"; a box with lower >= upper does not put every UAV
+    outside it."""
+    nan_gain = _edit(MINIMAL, "[box]", "[gains]\nk1 = nan\n[box]")
+    bad_box = _edit(MINIMAL, "z = [0.0, 4.0]", "z = [5.0, 4.0]")
+    for text, field in ((nan_gain, "$.gains.k1"), (bad_box, "$.box.z")):
+        with pytest.raises(ScenarioError) as info:
+            decode(text, source="one.toml")
+        assert [f for f, _ in info.value.problems] == [field]
+
+
+@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
+def test_a_shipped_file_with_one_typo_has_that_one_error(path):
+    """The per-table decoding, which runs only when the whole file fails, reads every shipped
+    file as the whole decode does: one unknown field is the only problem it finds."""
+    text = path.read_text()
+    with pytest.raises(ScenarioError) as info:
+        decode(text.replace("[[uav]]", "[[uav]]\nspeed = 1", 1), source=path.name, base_dir=path.parent)
+    first = load(path).uav[0].id
+    assert info.value.problems == [(f"$.uav[id={first}]", "Object contains unknown field `speed`")]
 
 
 @pytest.mark.parametrize("command", ["check", "sim"])

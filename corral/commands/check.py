@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         load(args.scenario)
     except ScenarioError as exc:
         if args.json:
-            print(json.dumps(error_report(str(exc))))
+            print(json.dumps(error_report(exc.messages)))
         raise BadInput("SCENARIO", str(exc)) from None
     scenario = options.load_scenario(args)
     report = check(scenario, shift=not args.no_shift)
@@ -266,8 +266,9 @@ def edge_faults(scenario: Scenario) -> Any:
     return out
 
 
-def error_report(message: str) -> dict[str, Any]:
-    """The ``--json`` report of a scenario that failed to load."""
+def error_report(messages: list[str]) -> dict[str, Any]:
+    """The ``--json`` report of a scenario that failed to load: ``errors``, one line per
+    problem (:attr:`corral.scenario.ScenarioError.messages`)."""
     return {
         "spanning_tree": None,
         "roots": [],
@@ -276,6 +277,6 @@ def error_report(message: str) -> dict[str, Any]:
         "rate_bound_per_s": None,
         "governor_shift": None,
         "verdict": None,
-        "errors": [message],
+        "errors": list(messages),
         "warnings": [],
     }

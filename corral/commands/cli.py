@@ -49,7 +49,8 @@ scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answ
 :mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C;
 ``corral up``: 128 + the signal that stopped it). Bad input is one line on stderr naming the argument,
 ``corral sim: error: argument --duration: must be a finite number > 0, got 'nan'``, and
-no usage text.
+no usage text; a scenario with several problems has that line say how many, and one line
+for each after it (:class:`corral.scenario.ScenarioError`).
 """
 
 from __future__ import annotations

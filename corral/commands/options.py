@@ -51,7 +51,8 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
 
 def load_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args``, with the faults of its ``--edge-*`` flags if it has them;
-    one that does not load is bad input naming file and field."""
+    one that does not load is bad input naming the file and every problem's field, one a
+    line (:class:`corral.scenario.ScenarioError`)."""
     from corral.scenario import ScenarioError, load, with_faults
 
     try:
