@@ -116,3 +116,17 @@ def test_the_demands_of_swarm_12_weighted_ask_over_three_times_the_cruise():
     env, demands = initial_demands(load(SWARM_12))
     over = [d.uav_id for d in demands if d.consensus_speed_m_s >= MOVES_AT_CRUISE * env.cruise_speed_m_s]
     assert over == [4, 8]
+
+
+def test_a_run_that_leaves_the_box_or_flips_is_a_warning(monkeypatch):
+    from corral.commands import governor_shift
+
+    real = governor_shift.estimate
+
+    def broken(scenario):
+        return real(scenario)._replace(violations=3, flipped=[2])
+
+    monkeypatch.setattr(governor_shift, "estimate", broken)
+    warnings = check(load(PAPER))["warnings"]
+    assert "the ideal-plant run put a beta outside the box on 3 ticks" in warnings
+    assert "UAVs [2] flipped in the ideal-plant run" in warnings
