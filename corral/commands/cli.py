@@ -5,7 +5,7 @@ declares its arguments (the shared ones from :mod:`corral.commands.options`) and
 ``run(args)`` runs it and renders its output, returning the exit code. Only the module of
 the subcommand being parsed is imported (``corral --help`` imports none).
 
-    corral check SCENARIO [--json]
+    corral check SCENARIO [--json] [--link-delay-ms MS] [--no-shift] [--edge-* ...]
     corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
     corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
               [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
@@ -51,7 +51,8 @@ scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answ
 ``corral <cmd>: interrupted by SIGINT``; ``corral up``: 128 + the signal that stopped it;
 ``corral sim`` and ``corral up`` end the run where it is and judge it). Bad input is one
 line on stderr naming the argument, ``corral sim: error: argument --duration: must be a
-finite number > 0, got 'nan'``, and no usage text.
+finite number > 0, got 'nan'``, and no usage text; a scenario with several problems has
+that line say how many, and one line for each after it (:class:`corral.scenario.ScenarioError`).
 """
 
 from __future__ import annotations
