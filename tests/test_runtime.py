@@ -252,11 +252,12 @@ def test_pause_resume_and_reset_from_the_command_line(up_factory):
         assert edit("resume").returncode == 0
         wait_for(lambda: watch.tick > seen + 50, what="ticks after resume")
         out = edit("remove-edge", "1", "2")
-        assert out.returncode == 0, out.stdout + out.stderr
+        assert out.returncode == 0 and out.stdout == "accepted: version 1\n", out.stdout + out.stderr
         wait_for(lambda: (1, 2) not in watch.wires(), timeout_s=5.0, what="edge 1 -> 2 unwired")
         refused = edit("add-edge", "1", "1")
         assert refused.returncode == 1 and "self loop" in refused.stdout
-        assert edit("reset").returncode == 0
+        out = edit("reset")
+        assert out.returncode == 0 and out.stdout == "accepted: version 2\n", out.stdout + out.stderr
         wait_for(lambda: (1, 2) in watch.wires(), timeout_s=5.0, what="the scenario's wiring back")
     finally:
         watch.close()

@@ -378,7 +378,7 @@ class Supervisor:
                 return EditReply(False, str(exc), self.config.version)
             self.config = new
             self.config_pub.put(encode(new))
-        return EditReply(True, f"accepted as version {new.version}", new.version)
+        return EditReply(True, f"version {new.version}", new.version)
 
     # -- life -----------------------------------------------------------------------
     def wait(self) -> None:
