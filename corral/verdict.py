@@ -8,12 +8,17 @@ did not start and where the predicted consensus point is not. Those runs exit wi
 :data:`EXIT_FLIGHT_FAILED`, apart from a process failure (exit 1). Not reaching consensus
 within the run is said, but it is not a failure: the run may simply be short.
 
+A sweep of fault levels (``corral faults``) ends with one line too, :func:`sweep_line`:
+which levels failed their flight and how, then where consensus came. Only a level whose
+flight failed (or whose run did not finish: a process failure) fails the sweep; a level
+without consensus does not, since finding where consensus stops is what a sweep is for.
+
 Pure: a summary in, a string out.
 """
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import msgspec
 
@@ -37,11 +42,39 @@ def contacts(summary: RunSummary) -> dict[str, tuple[str, float]]:
     }
 
 
+def problems(summary: RunSummary) -> list[str]:
+    """What failed the flight, a phrase each: every flip (UAV and time), every ground
+    contact (UAVs, bound, since when), the violations; empty where it flew safely."""
+    return _events(summary) + ([_violations_phrase(summary)] if _violations(summary) else [])
+
+
+def _events(summary: RunSummary) -> list[str]:
+    """The flips and the ground contacts, a phrase each."""
+    parts: list[str] = []
+    for uid, u in summary.uav.items():
+        if u.flipped:
+            parts.append(f"UAV {uid} flipped" + (f" at {u.flipped_at_s:.2f} s" if u.flipped_at_s is not None else ""))
+    touching = contacts(summary)
+    for bound in ("floor", "ceiling"):
+        ids = [uid for uid, (b, _) in touching.items() if b == bound]
+        if ids:
+            since = min(touching[uid][1] for uid in ids)
+            parts.append(f"{_uavs(ids)} at the box's {bound} from {since:.2f} s")
+    return parts
+
+
+def _violations(summary: RunSummary) -> int:
+    return summary.violations if isinstance(summary.violations, int) else 0
+
+
+def _violations_phrase(summary: RunSummary) -> str:
+    n = _violations(summary)
+    return f"{n} violation{'s' if n != 1 else ''}"
+
+
 def failed(summary: RunSummary) -> bool:
     """Whether the flight failed (the module docstring)."""
-    flips = any(u.flipped for u in summary.uav.values())
-    violations = summary.violations if isinstance(summary.violations, int) else 0
-    return bool(flips or violations > 0 or contacts(summary))
+    return bool(problems(summary))
 
 
 def judged(summary: RunSummary, period_s: float) -> RunSummary:
@@ -52,18 +85,7 @@ def judged(summary: RunSummary, period_s: float) -> RunSummary:
 def line(summary: RunSummary, period_s: float) -> str:
     """The verdict, one line: ``ok`` or ``FAILED``, then what happened (``period_s``: the
     control period, for the failsafe's time)."""
-    parts: list[str] = []
-    flips = {uid: u.flipped_at_s for uid, u in summary.uav.items() if u.flipped}
-    for uid, at in flips.items():
-        parts.append(f"UAV {uid} flipped" + (f" at {at:.2f} s" if at is not None else ""))
-    touching = contacts(summary)
-    for bound in ("floor", "ceiling"):
-        ids = [uid for uid, (b, _) in touching.items() if b == bound]
-        if ids:
-            since = min(touching[uid][1] for uid in ids)
-            parts.append(f"{_uavs(ids)} at the box's {bound} from {since:.2f} s")
-    violations = summary.violations if isinstance(summary.violations, int) else 0
-    parts.append(f"{violations} violation{'s' if violations != 1 else ''}")
+    parts = _events(summary) + [_violations_phrase(summary)]  # "0 violations" too
     failsafe = _failsafe_s(summary, period_s)
     if failsafe:
         parts.append(f"failsafe {failsafe:.2f} s (the longest of any UAV)")
@@ -88,3 +110,53 @@ def _failsafe_s(summary: RunSummary, period_s: float) -> Optional[float]:
         ticks = u.watchdog_ticks if isinstance(u.watchdog_ticks, dict) else {}
         worst = max(worst, sum(n for step, n in ticks.items() if step not in FLOWN and step != WAITING))
     return worst * period_s if worst else None
+
+
+class LevelVerdict(NamedTuple):
+    """One level of a sweep, as :func:`sweep_line` judges it."""
+
+    level: str  # as the sweep's table names it: "edge-loss=0.5", "edge-delay-ms=50 edge-loss=0.2"
+    problems: tuple[str, ...]  # what failed its flight (:func:`problems`); empty: it flew safely
+    consensus: bool  # reached within the run (and held to its end)
+    error: Optional[str] = None  # the level's run did not finish (a process failed): nothing to judge
+
+
+def level_verdict(level: str, summary: RunSummary) -> LevelVerdict:
+    """A level flown to ``summary``."""
+    consensus = isinstance(summary.time_to_consensus_s, float)
+    return LevelVerdict(level, tuple(problems(summary)), consensus)
+
+
+def sweep_failed(levels: list[LevelVerdict]) -> bool:
+    """Whether a level's flight failed (a flip, a violation, a ground contact) or its run did not finish."""
+    return any(v.problems or v.error is not None for v in levels)
+
+
+def _named(levels: list[str]) -> str:
+    """Levels of one parameter compressed, ``edge-loss=0, 0.2, 0.5``; of several, listed."""
+    keys = {name.partition("=")[0] for name in levels}
+    if len(keys) == 1 and all(" " not in name for name in levels):
+        return f"{keys.pop()}=" + ", ".join(name.partition("=")[2] for name in levels)
+    return ", ".join(levels)
+
+
+def sweep_line(levels: list[LevelVerdict], run_s: float) -> str:
+    """The sweep's verdict, one line: ``FAILED: at LEVEL: what failed; ...`` or ``ok: every
+    level flew safely``, then where consensus came within ``run_s`` (module docstring)."""
+    bad = [v for v in levels if v.problems or v.error is not None]
+    parts = [
+        f"at {v.level}: " + (", ".join(v.problems) if v.error is None else f"the run did not finish ({v.error})")
+        for v in bad
+    ]
+    flown = [v for v in levels if v.error is None]
+    if not bad:
+        parts.append("every level flew safely (no flip, no violation, no ground contact)")
+    reached = [v.level for v in flown if v.consensus]
+    missed = [v.level for v in flown if not v.consensus]
+    if flown and not missed:
+        parts.append("consensus at every level" if len(flown) > 1 else f"consensus at {_named(reached)}")
+    elif flown and not reached:
+        parts.append(f"no consensus within {run_s:.1f} s at any level")
+    elif flown:
+        parts.append(f"consensus at {_named(reached)}, none within {run_s:.1f} s at {_named(missed)}")
+    return ("FAILED: " if bad else "ok: ") + "; ".join(parts)

@@ -300,10 +300,15 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
     )
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
+    verdict = "ok: every level flew safely (no flip, no violation, no ground contact); consensus at every level"
+    assert out["verdict"] == verdict and out["flight_failed"] is False
+    assert done.stderr.strip().splitlines()[-1] == verdict  # the last line, after the tolerance's
     rows = {tuple(r["level"].values()): r for r in out["rows"]}
     assert list(rows) == [(0.0, 0.0), (0.0, 0.5), (200.0, 0.0), (200.0, 0.5)]
     for (_, loss), r in rows.items():
         assert r["violations"] == 0 and r["final_spread_m"] < 0.05
+        assert r["flipped"] == {} and r["ground_contact"] == {} and r["flight_failed"] is False
+        assert r["verdict"].startswith("ok: 0 violations, consensus at ")
         if loss == 0.0:  # constant delay alone: the theory applies and holds
             assert r["theory_distance_m"] < 1e-3
         else:
@@ -313,6 +318,32 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
     assert t["tried_ms"]["0"] and t["tolerance_ms"] >= 500 and not t["tried_ms"][f"{t['first_failing_ms']:g}"]
     assert t["first_failing_ms"] - t["tolerance_ms"] == pytest.approx(10.0)  # bisected to one tick
     assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.process
+def test_corral_faults_of_a_vehicle_that_cannot_hover_names_each_failed_level_and_exits_3(tmp_path):
+    import subprocess
+    import sys
+
+    from corral.verdict import EXIT_FLIGHT_FAILED
+
+    text = paper_text().replace('preset = "crazyflie2"', 'preset = "crazyflie2"\nmax_thrust_per_motor_n = 0.05', 1)
+    weak = tmp_path / "weak.toml"  # motors too weak to hold the vehicle up: every UAV sinks to the floor
+    weak.write_text(text)
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "faults", str(weak), "--sweep", "edge-loss=0,0.5", "--duration", "6"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == EXIT_FLIGHT_FAILED, done.stdout + done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("FAILED: at edge-loss=0: UAVs 1, 2, 3, 4 at the box's floor from "), last
+    assert "; at edge-loss=0.5: UAVs 1, 2, 3, 4 at the box's floor from " in last, last
+    assert last.endswith("; no consensus within 6.0 s at any level"), last
+    head, *lines = done.stdout.strip().splitlines()
+    assert head.split()[-3:] == ["flips", "contact", "flight"]
+    assert len(lines) == 2 and all(row.split()[-1] == "FAILED" and "floor" in row for row in lines), lines
 
 
 # -- the protocol's fault path: what it must never do -----------------------------------------

@@ -499,7 +499,12 @@ def test_corral_faults_realtime_sweeps_link_delay_against_the_margins(tmp_path):
     out = json.loads(done.stdout)
     assert [r["level"] for r in out["rows"]] == [{"link-delay-ms": 0.0}, {"link-delay-ms": 50.0}]
     fast, slow = out["rows"]
-    assert all(r["violations"] == 0 and r["flipped"] == [] and r["error"] is None for r in out["rows"])
+    assert all(r["violations"] == 0 and r["flipped"] == {} and r["error"] is None for r in out["rows"])
+    assert all(
+        r["ground_contact"] == {} and not r["flight_failed"] and r["verdict"].startswith("ok: ") for r in out["rows"]
+    )
+    assert out["flight_failed"] is False and out["verdict"].startswith("ok: every level flew safely")
+    assert done.stderr.strip().splitlines()[-1] == out["verdict"]  # the last line
     assert fast["watchdog_ticks"].get("fly", 0) > slow["watchdog_ticks"].get("fly", 0)
     assert slow["watchdog_ticks"]["onboard"] > 2000 and slow["command_delay_s"] >= 0.1  # 4 UAVs, 6 s
     assert slow["latency_p50_ms"] >= 100.0 > fast["latency_p50_ms"]
@@ -507,6 +512,63 @@ def test_corral_faults_realtime_sweeps_link_delay_against_the_margins(tmp_path):
     from PIL import Image
 
     assert Image.open(figure).size == (1320, 495)
+
+
+def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_taken_for_a_crash(monkeypatch, capsys):
+    """corral up exits 3 on a failed flight: the sweep reads that level's summary (a flip,
+    here), names it in its last line and exits 3; a level whose corral up exits 1 did not
+    finish. (corral up itself is replaced by a fake that writes the summaries.)"""
+    from argparse import Namespace
+
+    import msgspec
+
+    from corral.commands import link_fault_sweep
+    from corral.scenario import load
+    from corral.summary import RunSummary, UavResult
+    from corral.verdict import EXIT_FLIGHT_FAILED, judged
+
+    def summary(flipped_at_s):
+        uav = {
+            "2": UavResult(
+                (0.0, 0.0, 1.0), (0.0, 0.0, 1.0), 0.0, flipped=flipped_at_s is not None, flipped_at_s=flipped_at_s
+            )
+        }
+        done = flipped_at_s is None
+        s = RunSummary(
+            "paper-sim", "up", "mujoco", "realtime", 1, None, sim_time_s=6.0, final_spread_m=0.001 if done else 2.0,
+            time_to_consensus_s=6.5 if done else None, violations=0, uav=uav,
+        )  # fmt: skip
+        return judged(s, 0.01)
+
+    exits = {"0": 0, "200": EXIT_FLIGHT_FAILED, "500": 1}
+
+    def fake_up(argv, **_):
+        ms = argv[argv.index("--link-delay-ms") + 1].split("=")[1] if "--link-delay-ms" in argv else "0"
+        if exits[ms] != 1:  # (a run that did not finish leaves no summary)
+            path = Path(argv[argv.index("--summary") + 1])
+            path.write_bytes(msgspec.json.encode(summary(None if ms == "0" else 3.1)))
+        return subprocess.CompletedProcess(argv, exits[ms], "", f"corral up: ended with {exits[ms]}\n")
+
+    monkeypatch.setattr(link_fault_sweep.subprocess, "run", fake_up)
+    args = Namespace(
+        scenario=str(PAPER), duration=6.0, sweep=[("link-delay-ms", (0.0, 200.0))], tolerance=False, plot=None,
+        json=False,
+    )  # fmt: skip
+    assert link_fault_sweep.main(args, load(PAPER)) == EXIT_FLIGHT_FAILED
+    out, err = capsys.readouterr()
+    assert err.strip().splitlines()[-1] == (
+        "FAILED: at link-delay-ms=200: UAV 2 flipped at 3.10 s; "
+        "consensus at link-delay-ms=0, none within 6.0 s at link-delay-ms=200"
+    )
+    rows = out.strip().splitlines()[1:3]
+    assert rows[0].split()[-1] == "ok" and rows[1].split()[-1] == "FAILED" and "UAV 2 at 3.10 s" in rows[1], rows
+    args.sweep = [("link-delay-ms", (0.0, 500.0))]
+    assert link_fault_sweep.main(args, load(PAPER)) == 1  # a process failed: as corral up's exit status
+    out, err = capsys.readouterr()
+    assert err.strip().splitlines()[-1] == (
+        "FAILED: at link-delay-ms=500: the run did not finish (corral up: ended with 1); consensus at link-delay-ms=0"
+    )
+    assert "did not finish: corral up: ended with 1" in out
 
 
 def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(up_factory):

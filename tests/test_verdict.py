@@ -14,7 +14,17 @@ import pytest
 from corral.messages import State
 from corral.metrics import CONTACT_M, CONTACT_S, SwarmMetrics
 from corral.summary import RunSummary, UavResult
-from corral.verdict import EXIT_FLIGHT_FAILED, failed, judged, line
+from corral.verdict import (
+    EXIT_FLIGHT_FAILED,
+    LevelVerdict,
+    failed,
+    judged,
+    level_verdict,
+    line,
+    problems,
+    sweep_failed,
+    sweep_line,
+)
 
 from conftest import PAPER, ROOT
 
@@ -91,6 +101,56 @@ def test_the_verdict_names_the_flip_the_contact_and_the_missing_consensus():
         "0.002 m from the predicted point"
     )
     assert failed(RunSummary("s", "sim", "mujoco", "lockstep", 1, None, violations=1, uav={}))
+
+
+def test_the_problems_are_what_fails_a_flight_and_nothing_else():
+    assert problems(_summary()) == []  # no consensus within the run is not a problem
+    flipped = _summary(flipped=True, flipped_at_s=3.1)
+    assert problems(flipped) == ["UAV 3 flipped at 3.10 s"] and failed(flipped)
+    boxed = RunSummary("s", "sim", "mujoco", "lockstep", 1, None, violations=12, uav={})
+    assert problems(boxed) == ["12 violations"]
+    assert level_verdict("edge-loss=0.5", flipped) == LevelVerdict("edge-loss=0.5", ("UAV 3 flipped at 3.10 s",), False)
+
+
+def test_a_sweep_fails_on_the_levels_whose_flight_failed_and_names_them():
+    levels = [
+        LevelVerdict("edge-loss=0", (), True),
+        LevelVerdict("edge-loss=0.5", ("UAV 2 flipped at 3.10 s", "4 violations"), False),
+        LevelVerdict("edge-loss=0.8", ("UAVs 1, 2 at the box's floor from 4.00 s",), False),
+    ]
+    assert sweep_failed(levels)
+    assert sweep_line(levels, 20.0) == (
+        "FAILED: at edge-loss=0.5: UAV 2 flipped at 3.10 s, 4 violations; "
+        "at edge-loss=0.8: UAVs 1, 2 at the box's floor from 4.00 s; "
+        "consensus at edge-loss=0, none within 20.0 s at edge-loss=0.5, 0.8"
+    )
+
+
+def test_a_sweep_without_consensus_at_its_highest_levels_is_ok_when_every_level_flew_safely():
+    levels = [LevelVerdict(f"link-delay-ms={ms}", (), ms < 500) for ms in (0, 200, 500, 1000)]
+    assert not sweep_failed(levels)
+    assert sweep_line(levels, 30.0) == (
+        "ok: every level flew safely (no flip, no violation, no ground contact); "
+        "consensus at link-delay-ms=0, 200, none within 30.0 s at link-delay-ms=500, 1000"
+    )
+    assert sweep_line(levels[:2], 30.0).endswith("; consensus at every level")
+    assert sweep_line(levels[2:], 30.0).endswith("; no consensus within 30.0 s at any level")
+    assert sweep_line(levels[:1], 30.0).endswith("; consensus at link-delay-ms=0")
+
+
+def test_a_sweep_of_several_parameters_names_each_level_whole_and_a_level_that_did_not_finish_fails():
+    levels = [
+        LevelVerdict("edge-delay-ms=0 edge-loss=0", (), True),
+        LevelVerdict("edge-delay-ms=200 edge-loss=0.5", (), False),
+    ]
+    assert sweep_line(levels, 20.0).endswith(
+        "consensus at edge-delay-ms=0 edge-loss=0, none within 20.0 s at edge-delay-ms=200 edge-loss=0.5"
+    )
+    broken = [LevelVerdict("link-delay-ms=0", (), True), LevelVerdict("link-delay-ms=50", (), False, "exit 1")]
+    assert sweep_failed(broken)
+    assert sweep_line(broken, 6.0) == (
+        "FAILED: at link-delay-ms=50: the run did not finish (exit 1); consensus at link-delay-ms=0"
+    )
 
 
 @pytest.mark.process

@@ -8,7 +8,12 @@ flags). A delay level always adds its ``DelayFault`` (0 ms included, so the theo
 at 0); a jitter or loss of 0 adds nothing. Per level the table shows the final spread, the
 time to consensus, the shift of the final consensus from the no-fault prediction, the
 theory's point (J / (1 + h sum omega_i k1_i a_ij d_ij), from the run's J at onset) and the
-distance to it, the minimum margin and the violations.
+distance to it, the minimum margin, the violations, the flips and ground contacts, and
+whether its flight failed (:mod:`corral.verdict`). The last line is the sweep's verdict
+(:func:`corral.verdict.sweep_line`, on stderr as ``corral sim``'s; in the JSON too); a level
+whose flight failed makes the command exit 3. A level without consensus does not: the
+sweep is there to find where it stops. The ``--tolerance`` runs are not judged either:
+they look for the delay that fails.
 
 ``--tolerance`` finds by bisection (on whole ticks) the largest constant delay on every edge
 that still reaches consensus (spread < 5 cm, held to the end) within the run with 0
@@ -39,6 +44,7 @@ from corral.edge_faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault,
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, with_faults
+from corral.verdict import EXIT_FLIGHT_FAILED, LevelVerdict, contacts, level_verdict, sweep_failed, sweep_line
 
 PARAMETERS = {  # --sweep name -> (fault type, field, highest value)
     "edge-delay-ms": (DelayFault, "delay_ms", MAX_DELAY_MS),
@@ -103,6 +109,11 @@ class Row(msgspec.Struct):
     lost_shares: int
     final_consensus_beta_m: list[float]
     wall_time_s: float
+    flipped: dict[str, Optional[float]]  # UAV id -> when it flipped, s
+    ground_contact: dict[str, tuple[str, float]]  # UAV id -> ("floor" or "ceiling", since when, s)
+    flight_failed: bool  # a flip, a violation or a ground contact (corral.verdict)
+    problems: list[str]  # what failed the flight, a phrase each (corral.verdict.problems)
+    verdict: str  # the level's run's own line (corral.verdict.line)
 
 
 def fly(
@@ -127,6 +138,11 @@ def fly(
         lost_shares=s.lost_shares or 0,
         final_consensus_beta_m=final,
         wall_time_s=s.wall_time_s,
+        flipped={uid: u.flipped_at_s for uid, u in s.uav.items() if u.flipped},
+        ground_contact=contacts(s),
+        flight_failed=bool(s.flight_failed),
+        problems=list(level_verdict(level_name(level), s).problems),
+        verdict=str(s.verdict),
     )
 
 
@@ -175,6 +191,32 @@ def level_name(level: dict[str, float]) -> str:
     return " ".join(f"{k}={v:g}" for k, v in level.items())
 
 
+def flips_cell(flipped: dict[str, Optional[float]]) -> str:
+    """The flips of a level in a table's cell: ``0``, or ``UAV 2 at 3.10 s, ...``."""
+    if not flipped:
+        return "0"
+    return ", ".join(f"UAV {uid}" + ("" if at is None else f" at {at:.2f} s") for uid, at in flipped.items())
+
+
+def contact_cell(touching: dict[str, tuple[str, float]]) -> str:
+    """The ground contacts of a level in a table's cell: ``-``, or ``UAVs 1, 3 floor from 2.10 s``."""
+    cells = []
+    for bound in ("floor", "ceiling"):
+        ids = [uid for uid, (b, _) in touching.items() if b == bound]
+        if ids:
+            since = min(touching[uid][1] for uid in ids)
+            cells.append(("UAV " if len(ids) == 1 else "UAVs ") + ", ".join(ids) + f" {bound} from {since:.2f} s")
+    return "; ".join(cells) or "-"
+
+
+def consensus_cell(time_to_consensus_s: Optional[float]) -> str:
+    return "none" if time_to_consensus_s is None else f"{time_to_consensus_s:.2f}"
+
+
+def judged_levels(rows: list[Row]) -> list[LevelVerdict]:
+    return [LevelVerdict(level_name(r.level), tuple(r.problems), r.time_to_consensus_s is not None) for r in rows]
+
+
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
@@ -187,6 +229,9 @@ def table(rows: list[Row]) -> str:
         "to theory mm",
         "margin m",
         "viol.",
+        "flips",
+        "contact",
+        "flight",
     ]
     lines = []
     for r in rows:
@@ -195,12 +240,15 @@ def table(rows: list[Row]) -> str:
             [
                 level_name(r.level),
                 number(r.final_spread_m, 100.0),
-                number(r.time_to_consensus_s, digits=2),
+                consensus_cell(r.time_to_consensus_s),
                 number(r.shift_m),
                 point,
                 number(r.theory_distance_m, 1000.0, 4),
                 number(r.min_margin_m),
                 str(r.violations),
+                flips_cell(r.flipped),
+                contact_cell(r.ground_contact),
+                "FAILED" if r.flight_failed else "ok",
             ]
         )
     return columns(head, lines)
@@ -273,16 +321,24 @@ def main(args: Namespace, scenario: Scenario) -> int:
     if args.plot is not None and rows:
         plot(rows, series, scenario, args.plot)
         out["plot"] = str(args.plot)
+    levels_judged = judged_levels(rows)
+    if rows:
+        out["verdict"] = sweep_line(levels_judged, duration_s)
+        out["flight_failed"] = sweep_failed(levels_judged)
     if args.json:
         print(json.dumps(out, indent=2))
+    else:
+        if rows:
+            print(table(rows))
+        if args.tolerance:
+            t = out["tolerance"]
+            found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms"
+            after = f" (first failing: {t['first_failing_ms']:g} ms)" if "first_failing_ms" in t else ""
+            print(f"delay tolerance: {found}{after}")
+        if args.plot is not None and rows:
+            print(f"figure: {args.plot}")
+    if not rows:
         return 0
-    if rows:
-        print(table(rows))
-    if args.tolerance:
-        t = out["tolerance"]
-        found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms"
-        after = f" (first failing: {t['first_failing_ms']:g} ms)" if "first_failing_ms" in t else ""
-        print(f"delay tolerance: {found}{after}")
-    if args.plot is not None and rows:
-        print(f"figure: {args.plot}")
-    return 0
+    sys.stdout.flush()  # (the verdict is the last line, also where both streams share a pipe)
+    print(out["verdict"], file=sys.stderr)
+    return EXIT_FLIGHT_FAILED if out["flight_failed"] else 0

@@ -6,8 +6,13 @@ Every combination of the ``--sweep`` values is one level; each level flies the s
 ``--duration`` s (default: the scenario's) with ``--link-delay-ms``, ``--link-jitter-ms`` and
 ``--link-loss`` on ``agent/<i>`` for every UAV (a link proxy per agent, in wall time:
 docs/design.md#link-faults). Per level the table shows the final spread, the time to
-consensus, the violations, the flips, the ticks per step of the vehicles' watchdog (summed
-over the UAVs), the control latency p50 and p99 and the measured command delay.
+consensus, the violations, the flips and ground contacts, the ticks per step of the
+vehicles' watchdog (summed over the UAVs), the control latency p50 and p99, the measured
+command delay and how the flight went (its ``corral up``'s verdict, :mod:`corral.verdict`).
+The last line is the sweep's verdict (:func:`corral.verdict.sweep_line`, on stderr; in the
+JSON too): a level whose flight failed (a flip, a violation, a ground contact) makes the
+command exit 3, a level whose run did not finish exit 1; a level without consensus fails
+nothing (the sweep is there to find where it stops), nor do the ``--tolerance`` runs.
 
 ``--tolerance`` finds by bisection, to 10 ms, the largest delay each way on every agent's
 link that still passes (consensus: spread under 5 cm held to the end; 0 violations; no
@@ -17,8 +22,9 @@ margins (:mod:`corral.delay_margin`) are printed beside it.
 ``--plot PATH.png``: the final spread against the delay (passing levels filled) with both
 margins drawn, and the ticks per watchdog step per level.
 
-A run's processes are children of this one's ``corral up``; a level that ends with a
-non-zero exit is reported as failing, with its stderr's last line.
+A run's processes are children of this one's ``corral up``; a level whose ``corral up``
+ends with an exit status other than 0 or 3 (a failed flight, judged from its summary) did
+not finish, and is reported with its stderr's last line.
 """
 
 from __future__ import annotations
@@ -33,11 +39,13 @@ from typing import Any, Optional
 
 import msgspec
 
-from corral.commands.edge_fault_sweep import level_name, levels_of
+from corral.commands.edge_fault_sweep import consensus_cell, contact_cell, flips_cell, level_name, levels_of
 from corral.commands.text_table import columns, number
 from corral.delay_margin import link_delay_report
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.scenario import Scenario
+from corral.summary import RunSummary
+from corral.verdict import EXIT_FLIGHT_FAILED, LevelVerdict, contacts, problems, sweep_failed, sweep_line
 from corral.watchdog import STEPS
 
 PARAMETERS = {"link-delay-ms": 60000.0, "link-jitter-ms": 60000.0, "link-loss": 0.5}  # name -> highest value
@@ -51,12 +59,16 @@ class Row(msgspec.Struct):
     final_spread_m: Optional[float]
     time_to_consensus_s: Optional[float]
     violations: Optional[int]
-    flipped: list[str]  # the UAVs that flipped
+    flipped: dict[str, Optional[float]]  # UAV id -> when it flipped, s
     watchdog_ticks: dict[str, int]  # summed over the UAVs
     latency_p50_ms: Optional[float]
     latency_p99_ms: Optional[float]
     command_delay_s: Optional[float]  # the largest UAV's, at the end
-    error: Optional[str] = None
+    error: Optional[str] = None  # the run did not finish: its stderr's last line
+    ground_contact: dict[str, tuple[str, float]] = {}  # UAV id -> ("floor" or "ceiling", since when, s)
+    flight_failed: bool = False  # a flip, a violation or a ground contact (corral.verdict)
+    problems: list[str] = []  # what failed the flight, a phrase each (corral.verdict.problems)
+    verdict: Optional[str] = None  # the level's corral up's own line (corral.verdict.line)
 
 
 def link_fault_flags(scenario: Scenario, level: dict[str, float]) -> list[str]:
@@ -78,7 +90,8 @@ def fly(scenario_path: Path, scenario: Scenario, level: dict[str, float], *, dur
     done = subprocess.run(argv + link_fault_flags(scenario, level), capture_output=True, text=True)
     if not summary.exists():
         last = (done.stderr.strip().splitlines() or ["no summary"])[-1]
-        return Row(level, done.returncode, None, None, None, [], {}, None, None, None, error=last)
+        return Row(level, done.returncode, None, None, None, {}, {}, None, None, None, error=last)
+    judged = msgspec.json.decode(summary.read_bytes(), type=RunSummary)
     s = json.loads(summary.read_text())
     steps = dict.fromkeys(STEPS, 0)
     for u in s["uav"].values():
@@ -92,12 +105,16 @@ def fly(scenario_path: Path, scenario: Scenario, level: dict[str, float], *, dur
         final_spread_m=s["final_spread_m"],
         time_to_consensus_s=s["time_to_consensus_s"],
         violations=s["violations"],
-        flipped=[uid for uid, u in s["uav"].items() if u.get("flipped")],
+        flipped={uid: u.flipped_at_s for uid, u in judged.uav.items() if u.flipped},
         watchdog_ticks={k: n for k, n in steps.items() if n},
         latency_p50_ms=None if latency.get("p50") is None else latency["p50"] / 1e3,
         latency_p99_ms=None if latency.get("p99") is None else latency["p99"] / 1e3,
         command_delay_s=max(delays) if delays else None,
-        error=None if done.returncode == 0 else (done.stderr.strip().splitlines() or [""])[-1],
+        error=None if done.returncode in (0, EXIT_FLIGHT_FAILED) else (done.stderr.strip().splitlines() or [""])[-1],
+        ground_contact=contacts(judged),
+        flight_failed=judged.flight_failed is True,
+        problems=problems(judged),
+        verdict=judged.verdict if isinstance(judged.verdict, str) else None,
     )
 
 
@@ -139,6 +156,18 @@ def _named(tried: dict[float, bool]) -> dict[str, bool]:
     return {f"{ms:g}": v for ms, v in sorted(tried.items())}
 
 
+def judged_levels(rows: list[Row]) -> list[LevelVerdict]:
+    return [
+        LevelVerdict(level_name(r.level), tuple(r.problems), r.time_to_consensus_s is not None, r.error) for r in rows
+    ]
+
+
+def flight_cell(row: Row) -> str:
+    if row.error is not None:
+        return f"did not finish: {row.error}"
+    return "FAILED" if row.flight_failed else "ok"
+
+
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
@@ -148,11 +177,13 @@ def table(rows: list[Row]) -> str:
         "consensus s",
         "viol.",
         "flips",
+        "contact",
         "watchdog ticks",
         "p50 ms",
         "p99 ms",
         "delay s",
-        "ok",
+        "passes",
+        "flight",
     ]
     lines = []
     for r in rows:
@@ -161,14 +192,16 @@ def table(rows: list[Row]) -> str:
             [
                 level_name(r.level),
                 number(r.final_spread_m, 100.0),
-                number(r.time_to_consensus_s, digits=2),
+                "-" if r.error is not None else consensus_cell(r.time_to_consensus_s),
                 "-" if r.violations is None else str(r.violations),
-                ",".join(r.flipped) or "0",
+                "-" if r.error is not None else flips_cell(r.flipped),
+                "-" if r.error is not None else contact_cell(r.ground_contact),
                 steps,
                 number(r.latency_p50_ms, digits=1),
                 number(r.latency_p99_ms, digits=1),
                 number(r.command_delay_s),
-                "yes" if passes(r) else ("no" if r.error is None else f"no: {r.error}"),
+                "yes" if passes(r) else "no",
+                flight_cell(r),
             ]
         )
     return columns(head, lines)
@@ -235,6 +268,10 @@ def main(args: Namespace, scenario: Scenario) -> int:
     if args.plot is not None and rows:
         plot(rows, margins, scenario, args.plot)
         out["plot"] = str(args.plot)
+    levels = judged_levels(rows)
+    if rows:
+        out["verdict"] = sweep_line(levels, duration_s)
+        out["flight_failed"] = sweep_failed(levels)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -251,5 +288,10 @@ def main(args: Namespace, scenario: Scenario) -> int:
             print(f"measured delay tolerance: {found}{after}")
         if args.plot is not None and rows:
             print(f"figure: {args.plot}")
-    failed = [r for r in rows if r.error is not None]
-    return 1 if failed else 0
+    if not rows:
+        return 0
+    sys.stdout.flush()  # (the verdict is the last line, also where both streams share a pipe)
+    print(out["verdict"], file=sys.stderr)
+    if any(r.error is not None for r in rows):
+        return 1  # a process failed, as corral up's exit status
+    return EXIT_FLIGHT_FAILED if out["flight_failed"] else 0
