@@ -346,6 +346,39 @@ def test_corral_faults_of_a_vehicle_that_cannot_hover_names_each_failed_level_an
     assert len(lines) == 2 and all(row.split()[-1] == "FAILED" and "floor" in row for row in lines), lines
 
 
+def _row(level: dict[str, float], shift_m: float):
+    from corral.commands.edge_fault_sweep import Row
+
+    return Row(
+        level, 0.001, 6.5, shift_m, None, None, "loss", 0.1, 0, 0, [0.0, 0.0, 1.0], 0.1, {}, {}, False, [], "ok: ..."
+    )
+
+
+def test_the_sweep_figure_of_a_loss_sweep_plots_the_shift_against_the_loss_beside_the_spread():
+    import matplotlib.pyplot as plt
+
+    from corral.commands.edge_fault_sweep import figure
+
+    rows = [_row({"edge-loss": p}, shift) for p, shift in ((0.0, 0.001), (0.5, 0.021), (0.8, 0.079))]
+    series = [[(0.0, 1.0), (1.0, 0.01)] for _ in rows]
+    fig = figure(rows, series, load(PAPER))
+    try:
+        spread, shift = fig.axes
+        assert shift.get_title() and shift.get_xlabel() and shift.get_ylabel()  # titled and labelled
+        (runs,) = shift.get_lines()
+        assert list(runs.get_xdata()) == [0.0, 0.5, 0.8] and list(runs.get_ydata()) == [0.001, 0.021, 0.079]
+        assert len(spread.get_lines()) == 3 + 1  # a curve per level and the 5 cm line
+    finally:
+        plt.close(fig)
+    several = [_row({"edge-jitter-ms": j, "edge-loss": p}, 0.01) for j in (0.0, 50.0) for p in (0.0, 0.5)]
+    fig = figure(several, [series[0]] * 4, load(PAPER))
+    try:  # no shift against one value to draw: the spread alone, no empty panel
+        (spread,) = fig.axes
+        assert len(spread.get_lines()) == 4 + 1
+    finally:
+        plt.close(fig)
+
+
 # -- the protocol's fault path: what it must never do -----------------------------------------
 
 

@@ -19,9 +19,13 @@ they look for the delay that fails.
 that still reaches consensus (spread < 5 cm, held to the end) within the run with 0
 violations; it assumes one threshold (a delay that passes below one that fails).
 
-``--plot PATH.png``: the spread over time of every level (log scale), and the shift against
-the delay: the runs, their exact theory points, and the theory's curve before flight
-(:func:`corral.delay_theory.held_start_point`: the UAVs holding still for the first tau).
+``--plot PATH.png``: the spread over time of every level (log scale), and beside it the
+shift of the consensus from the no-fault prediction: against the delay where levels vary
+the delay alone (the runs, their exact theory points, and the theory's curve before flight,
+:func:`corral.delay_theory.held_start_point`: the UAVs holding still for the first tau);
+against the swept value for a sweep of one other parameter (loss, jitter); and no second
+panel where neither applies (several parameters without delay-alone levels, or no
+predicted point to shift from).
 """
 
 from __future__ import annotations
@@ -254,28 +258,41 @@ def table(rows: list[Row]) -> str:
     return columns(head, lines)
 
 
-def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:
-    """The sweep's figure (module docstring)."""
+AXIS_LABELS = {  # --sweep name -> the shift panel's x label
+    "edge-delay-ms": "delay on every edge (ms)",
+    "edge-jitter-ms": "jitter on every edge (ms)",
+    "edge-loss": "probability a share is lost, every edge",
+}
+
+
+def figure(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario):
+    """The sweep's figure (module docstring), a matplotlib Figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    no_fault = predicted_consensus_beta(scenario)
+    delayed = [  # the levels that vary the delay alone
+        r
+        for r in rows
+        if "edge-delay-ms" in r.level and all(v == 0 for k, v in r.level.items() if k != "edge-delay-ms")
+    ]
+    names = {k for r in rows for k in r.level}
+    shift_by = "edge-delay-ms" if delayed else (names.pop() if len(names) == 1 else None)
+    if no_fault is None:
+        shift_by = None
+    fig, axes = plt.subplots(1, 2 if shift_by else 1, figsize=(12, 4.5) if shift_by else (7, 4.5), squeeze=False)
+    ax1 = axes[0][0]
     for r, s in zip(rows, series):
         t, spread = np.asarray(s).T
         ax1.semilogy(t, np.maximum(spread, 1e-9), label=level_name(r.level))
     ax1.axhline(CONSENSUS_SPREAD_M, color="k", linestyle=":", linewidth=1)
     ax1.set(xlabel="t (s)", ylabel="spread of beta (m)", title=f"{scenario.name}: spread per level")
     ax1.legend(fontsize=7)
-    delayed = [  # the levels that vary the delay alone
-        r
-        for r in rows
-        if "edge-delay-ms" in r.level and all(v == 0 for k, v in r.level.items() if k != "edge-delay-ms")
-    ]
-    no_fault = predicted_consensus_beta(scenario)
-    if delayed and no_fault is not None:
+    if shift_by == "edge-delay-ms":
+        ax2 = axes[0][1]
         ms = np.asarray([r.level["edge-delay-ms"] for r in delayed])
         ax2.plot(ms, [r.shift_m for r in delayed], "o", label="runs: final consensus")
         exact = [(m, math.dist(r.theory_beta_m, no_fault)) for m, r in zip(ms, delayed) if r.theory_beta_m]
@@ -291,12 +308,29 @@ def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Sce
             label="theory before flight (UAVs still for tau)",
         )
         ax2.set(
-            xlabel="delay on every edge (ms)",
-            ylabel="shift of the consensus (m)",
-            title="consensus shift against delay",
+            xlabel=AXIS_LABELS[shift_by], ylabel="shift of the consensus (m)", title="consensus shift against delay"
         )
         ax2.legend(fontsize=7)
+    elif shift_by is not None:  # one parameter, not the delay: no theory, the runs
+        ax2 = axes[0][1]
+        kind = shift_by.removeprefix("edge-").removesuffix("-ms")
+        ax2.plot([r.level[shift_by] for r in rows], [r.shift_m for r in rows], "o-", label="runs: final consensus")
+        ax2.set(
+            xlabel=AXIS_LABELS[shift_by],
+            ylabel="shift of the consensus (m)",
+            title=f"consensus shift from the no-fault prediction against {kind}",
+        )
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=7)
     fig.tight_layout()
+    return fig
+
+
+def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:
+    """Write the sweep's figure to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(rows, series, scenario)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
