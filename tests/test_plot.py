@@ -102,3 +102,42 @@ def test_the_config_key_of_any_swarm_is_read_as_a_config(tmp_path):
         rec.write(keys.status("s1", "plant", 0), b"x", log_time_ns=3)
     assert [(r.kind, r.message == cfg) for r in recording.read(path)][:2] == [("config", True), ("state", False)]
     assert [r.kind for r in recording.read(path)][2] == ""
+
+
+def _tracks(n_uav: int):
+    """n_uav UAVs whose beta_y crosses the whole axes (where an inside legend would sit)."""
+    t = np.linspace(0.0, 10.0, 200)
+    out = {}
+    for k in range(n_uav):
+        beta = np.zeros((len(t), 3))
+        beta[:, 1] = np.cos(t + k) * (1.0 + k / n_uav)
+        out[k + 1] = (t, beta.copy(), beta)
+    return out
+
+
+@pytest.mark.parametrize("n_uav", [4, 12, 64])
+def test_every_uav_has_a_colour_of_its_own_and_the_legend_covers_no_curve(n_uav):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
+
+    from corral.dashboard.scene import UAV_COLOURS
+
+    fig = plot.beta_figure("test", _tracks(n_uav), 1)
+    try:
+        (ax,) = fig.axes
+        colours = [to_rgb(line.get_color()) for line in ax.get_lines()]
+        assert len(colours) == n_uav and len(set(colours)) == n_uav  # UAV 11 is not UAV 1 again
+        first = [tuple(round(255 * c) for c in rgb) for rgb in colours[:10]]
+        assert first == list(UAV_COLOURS[: min(10, n_uav)])  # the dashboard's colours, UAV for UAV
+        fig.canvas.draw()
+        legend = ax.get_legend().get_window_extent()
+        data = ax.get_window_extent()
+        assert len(ax.get_legend().get_texts()) == n_uav
+        assert legend.x0 >= data.x1  # right of the axes: over no curve
+        page = fig.bbox
+        assert page.x0 <= legend.x0 and legend.x1 <= page.x1 and page.y0 <= legend.y0 and legend.y1 <= page.y1
+    finally:
+        plt.close(fig)

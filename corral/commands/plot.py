@@ -11,11 +11,16 @@ and writes PNG figures with matplotlib (Agg backend, no screen needed):
 beta is computed as the plant and the dashboard compute it (:class:`corral.swarm.SwarmView`):
 each state under the offsets of the configuration version it carries, a version's offset
 transitions starting at the first state that carries it (the tick the plant adopted it).
+
+Each UAV has its colour in the dashboard's scene (:func:`corral.dashboard.scene.uav_colour`,
+distinct past ten UAVs), and the legend naming them sits right of the axes, in as many
+columns as it needs, so that no curve is under it.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +29,7 @@ from corral.commands import args as valid
 from corral.commands import recording
 from corral.commands.args import BadInput
 from corral.config import initial_config
+from corral.dashboard.scene import uav_colour
 from corral.metrics import margin, spread
 from corral.offsets import offset_at
 from corral.scenario import ScenarioError, decode
@@ -60,25 +66,41 @@ def load_tracks(path: str | Path):
     return scenario, tracks
 
 
-def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write the figures of recording ``path`` into ``out_dir``; return their paths."""
-    import matplotlib
+LEGEND_ROWS = 20  # UAVs per legend column
 
-    matplotlib.use("Agg")
+
+def colours(tracks: dict) -> dict[int, tuple[float, float, float]]:
+    """UAV id -> its matplotlib colour (the dashboard's, by its place in the scenario)."""
+    return {uid: tuple(c / 255.0 for c in uav_colour(k)) for k, uid in enumerate(tracks)}
+
+
+def _legend_outside(ax, n: int) -> None:
+    """The UAVs' legend right of the axes (``tight_layout`` makes room for it)."""
+    ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
+        fontsize=8 if n <= 10 else 7,
+        ncol=math.ceil(n / LEGEND_ROWS),
+    )
+
+
+def _width_in(n: int) -> float:
+    return 7.0 + 0.9 * math.ceil(n / LEGEND_ROWS)  # the axes' 7 in and the legend's columns
+
+
+def positions_figure(scenario, tracks):
+    """3D paths of the UAVs and the box (o start, x end)."""
     import matplotlib.pyplot as plt
 
-    scenario, tracks = load_tracks(path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    bounds = scenario.box.bounds
-    written = []
-
-    fig = plt.figure(figsize=(7, 6))
+    colour = colours(tracks)
+    fig = plt.figure(figsize=(_width_in(len(tracks)), 6))
     ax = fig.add_subplot(projection="3d")
     for uid, (_t, pos, _) in tracks.items():
-        (line,) = ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=f"UAV {uid}")
-        ax.scatter(*pos[0], marker="o", s=12, color=line.get_color())
-        ax.scatter(*pos[-1], marker="x", s=24, color=line.get_color())
+        ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=f"UAV {uid}", color=colour[uid])
+        ax.scatter(*pos[0], marker="o", s=12, color=colour[uid])
+        ax.scatter(*pos[-1], marker="x", s=24, color=colour[uid])
+    bounds = scenario.box.bounds
     if all(b is not None for b in bounds):
         (x0, x1), (y0, y1), (z0, z1) = bounds
         for xs, ys, zs in _box_edges(x0, x1, y0, y1, z0, z1):
@@ -87,20 +109,34 @@ def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(f"{scenario.name}: positions (o start, x end)")
-    ax.legend(loc="upper left", fontsize=8)
-    written.append(_save(fig, out / "positions_3d.png"))
+    _legend_outside(ax, len(tracks))
+    fig.tight_layout()
+    return fig
 
-    for axis, name in ((0, "x"), (1, "y")):
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        for uid, (t, _, beta) in tracks.items():
-            ax.plot(t, beta[:, axis], label=f"UAV {uid}")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"beta_{name} = {name} - Delta_{name} (m)")
-        ax.set_title(f"{scenario.name}: beta_{name}")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        written.append(_save(fig, out / f"beta_{name}.png"))
 
+def beta_figure(name: str, tracks, axis: int):
+    """beta along ``axis`` (0: x, 1: y) per UAV over time (the paper's Figs. 5-6)."""
+    import matplotlib.pyplot as plt
+
+    letter = "xyz"[axis]
+    colour = colours(tracks)
+    fig, ax = plt.subplots(figsize=(_width_in(len(tracks)), 3.5))
+    for uid, (t, _, beta) in tracks.items():
+        ax.plot(t, beta[:, axis], label=f"UAV {uid}", color=colour[uid])
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"beta_{letter} = {letter} - Delta_{letter} (m)")
+    ax.set_title(f"{name}: beta_{letter}")
+    ax.grid(alpha=0.3)
+    _legend_outside(ax, len(tracks))
+    fig.tight_layout()
+    return fig
+
+
+def spread_figure(scenario, tracks):
+    """The spread of beta and the minimum margin to the box over time."""
+    import matplotlib.pyplot as plt
+
+    bounds = scenario.box.bounds
     n = min(len(v[0]) for v in tracks.values())
     t = next(iter(tracks.values()))[0][:n]
     betas = [v[2][:n] for v in tracks.values()]
@@ -112,9 +148,25 @@ def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
         ax.semilogy(t, np.maximum(margins, 1e-9), label="min margin to the box (m)")
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="best")
     ax.set_title(f"{scenario.name}: spread and margin")
-    written.append(_save(fig, out / "spread_margin.png"))
+    fig.tight_layout()
+    return fig
+
+
+def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
+    """Write the figures of recording ``path`` into ``out_dir``; return their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+    scenario, tracks = load_tracks(path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [_save(positions_figure(scenario, tracks), out / "positions_3d.png")]
+    for axis in (0, 1):
+        written.append(_save(beta_figure(scenario.name, tracks, axis), out / f"beta_{'xy'[axis]}.png"))
+    written.append(_save(spread_figure(scenario, tracks), out / "spread_margin.png"))
     return written
 
 
@@ -133,7 +185,6 @@ def _box_edges(x0, x1, y0, y1, z0, z1):
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -32,7 +32,9 @@ Rgb = tuple[int, int, int]
 Interval = Optional[tuple[float, float]]
 EdgeState = Literal["wired", "down", "unconfigured"]
 
-# Tableau 10: distinguishable on white, and the same colour per UAV in scene and plots.
+# Tableau 10: distinguishable on white, and the same colour per UAV in scene and plots
+# (uav_colour: then Tableau 20's light halves, then hues a golden angle apart, so that
+# UAVs past the tenth do not repeat the first ten's).
 UAV_COLOURS: tuple[Rgb, ...] = (
     (31, 119, 180),
     (255, 127, 14),
@@ -57,9 +59,34 @@ FAULTY_EDGE_COLOURS: dict[str, Rgb] = {**EDGE_COLOURS, "wired": FAULT_COLOUR}
 BOX_COLOUR: Rgb = (70, 90, 200)
 
 
+UAV_COLOURS_LIGHT: tuple[Rgb, ...] = (  # Tableau 20's light half, in Tableau 10's order
+    (174, 199, 232),
+    (255, 187, 120),
+    (152, 223, 138),
+    (255, 152, 150),
+    (197, 176, 213),
+    (196, 156, 148),
+    (247, 182, 210),
+    (199, 199, 199),
+    (219, 219, 141),
+    (158, 218, 229),
+)
+GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0  # hue step past the 20 tabulated colours, in turns
+
+
 def uav_colour(index: int) -> Rgb:
-    """Colour of the UAV at ``index`` (its position in the scenario's list)."""
-    return UAV_COLOURS[index % len(UAV_COLOURS)]
+    """Colour of the UAV at ``index`` (its position in the scenario's list): Tableau 10, then
+    its light halves (UAVs 11-20), then hues a golden angle apart, alternating two shades;
+    no two of the first 600 UAVs share one."""
+    if index < len(UAV_COLOURS):
+        return UAV_COLOURS[index]
+    if index < len(UAV_COLOURS) + len(UAV_COLOURS_LIGHT):
+        return UAV_COLOURS_LIGHT[index - len(UAV_COLOURS)]
+    import colorsys
+
+    k = index - len(UAV_COLOURS) - len(UAV_COLOURS_LIGHT)
+    r, g, b = colorsys.hsv_to_rgb((k * GOLDEN_TURN) % 1.0, 0.75, 0.85 if k % 2 == 0 else 0.6)
+    return round(255 * r), round(255 * g), round(255 * b)
 
 
 def hex_colour(rgb: Rgb) -> str:
