@@ -158,6 +158,10 @@ class RunSummary(msgspec.Struct):
     # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over
     # receivers (up: over processes); empty when nothing was refused, as in any undisturbed run
     rejected: Maybe[dict[str, dict[str, int]]] = UNSET
+    # the future ticks agents dropped while their own clock was behind the swarm's (before
+    # their first state, restarted or started late; after a stop or a stalled link), the
+    # same shape: not foreign, so not in rejected (corral.agents.lockstep)
+    out_of_sync: Maybe[dict[str, dict[str, int]]] = UNSET
     # edge faults (corral.edge_faults), one line each, and what the delayed invariant says
     # (corral.delay_theory.fault_theory: J at onset, its drift, the predicted point, or why
     # the theory does not apply); both left out when the run had no edge faults

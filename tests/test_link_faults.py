@@ -595,6 +595,10 @@ def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(
     others = max(failsafe[u] for u in ("1", "2", "4"))
     assert failsafe["3"] - others >= 170 and failsafe["3"] <= 260 + others, failsafe
     assert s["violations"] == 0 and s["final_spread_m"] < 0.05 and not s["flipped"]
+    # agent 3's clock stood still for the stall: the plant's jump and agent 2's shares ahead of it
+    # are out of sync, not rejected
+    assert s["rejected"] == {}, (s["rejected"], s["out_of_sync"])
+    assert set(s["out_of_sync"]) <= {"uav/3/state", "uav/2/share"}, s["out_of_sync"]
     proxy = s["processes"]["proxy-agent-3"]
     assert proxy["connections"] == 2 and proxy["up_stalled_chunks"] > 0 and proxy["down_stalled_chunks"] > 0
 

@@ -266,6 +266,9 @@ def test_a_killed_agent_is_restarted_rejoins_and_consensus_comes_back(up_factory
     assert s["processes"]["plant"]["failsafe_ticks"] > 0  # the orphan was held while agent 3 was away
     assert s["final_spread_m"] < 0.05, s["final_spread_m"]  # consensus again
     assert s["failures"] == []  # an injected kill that was restarted is not a failure
+    # the new agent 3 hears agent 2 before its first state: out of sync, nothing foreign
+    assert s["rejected"] == {}, (s["rejected"], s["out_of_sync"])
+    assert set(s["out_of_sync"]) <= {"uav/2/share"}, s["out_of_sync"]
     (restart,) = s["restarts"]
     assert restart["process"] == "agent/3" and restart["why"] == "killed by signal 9 (injected: kill)"
     assert (restart["old_pid"], restart["pid"], restart["backoff_s"]) == (old, new, 0.5)
@@ -335,6 +338,10 @@ def test_a_stopped_agent_is_seen_down_within_the_lease_and_comes_back_after_cont
         watch.close()
     s = finished(up)
     assert s["violations"] == 0 and s["failures"] == []
+    # agent 2, continued, sees its own clock and agent 1 ahead by the 3 s: out of sync; the only
+    # broken message on the wire was this test's own half request
+    assert s["rejected"] == {"fault/process": {"malformed": 1}}, (s["rejected"], s["out_of_sync"])
+    assert set(s["out_of_sync"]) <= {"uav/2/state", "uav/1/share"}, s["out_of_sync"]
     assert [r["process"] for r in s["restarts"]] == ["recorder/0", "recorder/0"]  # (a stopped agent is not dead)
     assert all((tmp_path / name).stat().st_size > 0 for name in ("rec.mcap", "rec.1.mcap", "rec.2.mcap"))
     assert s["processes"]["plant"]["failsafe_ticks"] >= 250  # about 3 s of UAV 2 held

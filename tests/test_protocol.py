@@ -100,6 +100,37 @@ def test_realtime_commands_at_once_with_the_newest_share_of_each_neighbour():
     assert [c.tick for c in a.commands] == [0, 1]
 
 
+def test_future_ticks_while_the_own_clock_is_behind_are_out_of_sync_not_rejected():
+    """A restarted agent hears its neighbours before its first state; a stopped one, its
+    clock silent, sees the swarm's ticks ahead by the time it was away. Those are counted
+    apart from what validation rejects; a tick farther ahead than that is rejected."""
+    future = {"future-tick": 1}
+    fresh = Agent(2, lockstep=False)  # restarted at tick 700: no state of its own yet
+    fresh.p.on_share(1, share_of(1, tick=700), now_s=50.0)
+    assert fresh.p.out_of_sync.by_key == {"uav/1/share": future} and fresh.p.rejected.by_key == {}
+    fresh.p.on_state(states(700)[1], now_s=50.01)
+    fresh.p.on_share(1, share_of(1, tick=701), now_s=50.02)  # in sync now: taken
+    assert fresh.p.latest[1].tick == 701 and fresh.p.rejected.by_key == {}
+
+    stopped = Agent(2, lockstep=False)
+    stopped.p.on_state(states(100)[1], now_s=1.0)
+    stopped.p.on_share(1, share_of(1, tick=400), now_s=1.02)  # its clock is current: 3 s ahead is foreign
+    assert stopped.p.rejected.by_key == {"uav/1/share": future}
+    stopped.p.on_share(1, share_of(1, tick=401), now_s=4.0)  # 3 s later, 3 s ahead: the swarm flew on
+    stopped.p.on_share(1, share_of(1, tick=10_000), now_s=4.0)  # 99 s ahead: more than it was away
+    assert stopped.p.out_of_sync.by_key == {"uav/1/share": future}
+    assert stopped.p.rejected.by_key == {"uav/1/share": {"future-tick": 2}}
+    stopped.p.on_state(states(402)[1], now_s=4.0)  # the plant's jump: out of sync, then confirmed
+    stopped.p.on_state(states(403)[1], now_s=4.01)
+    assert stopped.p.newest_state.tick == 403
+    assert stopped.p.out_of_sync.by_key == {"uav/1/share": future, "uav/2/state": future}
+
+    lockstep = Agent(2)  # the plant waits for every agent: a silent clock is no excuse
+    lockstep.p.on_state(states(100)[1], now_s=1.0)
+    lockstep.p.on_share(1, share_of(1, tick=401), now_s=4.0)
+    assert lockstep.p.rejected.by_key == {"uav/1/share": future} and lockstep.p.out_of_sync.by_key == {}
+
+
 def test_shares_kept_per_neighbour_are_bounded():
     a = Agent(2)
     own, share = states(0)[1], share_of(1)

@@ -44,6 +44,17 @@ valid and plausible values, ticks in order per neighbour and within
 ``SHARE_AHEAD_TICKS`` (realtime: ``SHARE_AHEAD_S``) ahead and ``SHARE_BEHIND_S`` behind the
 own newest state.
 
+A future tick is not always foreign: it is what an agent sees while its *own* clock is
+behind the swarm's, before its first state (restarted, or started late, its
+in-neighbours' shares come before the plant's first state for it) or after it heard no
+state for longer than ``SHARE_AHEAD_S`` (stopped by SIGSTOP, its link stalled), by as
+much as the swarm flew on meanwhile. Such a message is dropped all the same, but counted
+in ``out_of_sync``, not ``rejected``: a future tick while the agent has no state, or,
+realtime, one ahead of its newest state by no more than the wall time since it took it
+(the ``now_s`` the caller passes) plus ``SHARE_AHEAD_S``, once that time passed
+``SHARE_AHEAD_S``. Anything farther ahead is rejected as before, and so is every future
+tick to an agent that has a state in lockstep, where the plant waits for every agent.
+
 Realtime: the command answering a state is computed for that state predicted over the
 plant's measured command delay (:mod:`corral.agents.predictor`); lockstep has none to predict over.
 Configurations: newer versions only, well formed.
@@ -63,6 +74,7 @@ from corral.messages import Command, Config, Share, State
 from corral.swarm import SwarmView
 from corral.validate import (
     CONFLICT,
+    FUTURE,
     SHARE_AHEAD_S,
     SHARE_AHEAD_TICKS,
     SHARE_BEHIND_S,
@@ -98,9 +110,11 @@ class AgentProtocol:
         self.limits = limits
         self.ids = tuple(view.ids)
         self.rejected = Rejections()
+        self.out_of_sync = Rejections()  # future ticks dropped while the own clock was behind (docstring)
         self.state_key = keys.uav(self.uav_id, "state")
         self.state_gate = TickGate(resync=True)
         self.newest_state: Optional[State] = None
+        self.newest_state_at_s = 0.0  # the caller's clock when the newest state was taken
         self.share_gates: dict[int, TickGate] = {}  # j -> its ticks
         self.last_share: dict[int, Share] = {}  # j -> the newest share taken
         self.share_behind_ticks = max(KEEP_TICKS, round(SHARE_BEHIND_S / controller.control_period_s))
@@ -150,17 +164,20 @@ class AgentProtocol:
                 high = None if newest is None else newest.tick + STATE_AHEAD_TICKS
                 reason = self.state_gate.admit(state.tick, 0, high)
         if reason is not None:
-            self.rejected.add(self.state_key, reason)
+            behind = reason == FUTURE and self._behind(state.tick, now_s)
+            (self.out_of_sync if behind else self.rejected).add(self.state_key, reason)
             return True
-        self.newest_state = state
+        self.newest_state, self.newest_state_at_s = state, now_s
         if state.config_version != self.version or self.parked:
             self.parked.append(state)
             return False
         self._take(state, now_s)
         return True
 
-    def on_share(self, j: int, share: Share) -> None:
-        """Take in-neighbour ``j``'s share (if valid; else count and drop it)."""
+    def on_share(self, j: int, share: Share, now_s: float = 0.0) -> None:
+        """Take in-neighbour ``j``'s share (if valid; else count and drop it; ``now_s``: the
+        caller's clock, as :meth:`on_state`'s, to tell a share ahead of an agent that fell
+        behind from a foreign one)."""
         tick = share.tick
         reason = check_share(share, self.limits)
         if reason is None:
@@ -177,7 +194,8 @@ class AgentProtocol:
                 own = -1 if self.newest_state is None else self.newest_state.tick
                 reason = gate.admit(tick, own - self.share_behind_ticks, own + self.share_ahead_ticks)
         if reason is not None:
-            self.rejected.add(keys.uav(j, "share"), reason)
+            behind = reason == FUTURE and self._behind(tick, now_s)
+            (self.out_of_sync if behind else self.rejected).add(keys.uav(j, "share"), reason)
             return
         self.last_share[j] = share
         if tick > self.newest_share_tick:
@@ -205,6 +223,17 @@ class AgentProtocol:
             missing.discard(j)
             if not missing:
                 self._command(self._available(tick))
+
+    def _behind(self, tick: int, now_s: float) -> bool:
+        """Whether a future ``tick`` is one the swarm reached while this agent's own clock
+        was behind (the module docstring), not a foreign one."""
+        newest = self.newest_state
+        if newest is None:
+            return True  # no clock of its own yet
+        if self.lockstep:
+            return False  # the plant waits for every agent: the swarm never flies on without one
+        silent_s = now_s - self.newest_state_at_s
+        return silent_s > SHARE_AHEAD_S and (tick - newest.tick) * self.period_s <= silent_s + SHARE_AHEAD_S
 
     def on_config(self, config: Config) -> bool:
         """Keep a configuration version (a newer, well-formed one; the one already kept

@@ -111,7 +111,7 @@ class Agent:
 
         def on_share(share: Share) -> None:
             with lock:
-                protocol.on_share(j, share)
+                protocol.on_share(j, share, time.monotonic())
 
         return on_share
 
@@ -208,6 +208,7 @@ class Agent:
             "received": c.received,
             "malformed": c.malformed,
             "rejected": self.rejected(),
+            "out_of_sync": p.out_of_sync.by_key,  # dropped while its own clock was behind (lockstep.py)
             "missing_shares": p.controller.missing_shares,
             "governor_active_s": p.controller.governor_ticks * self.period_s,
             "saturated_ticks": p.controller.saturated_ticks,

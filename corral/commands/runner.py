@@ -176,7 +176,8 @@ class LockstepSim:
             },
         )
         rejected = combined(self.clock.rejected.by_key, *(a.rejected.by_key for a in self.agents))
-        summary = msgspec.structs.replace(summary, rejected=rejected)
+        out_of_sync = combined(*(a.out_of_sync.by_key for a in self.agents))
+        summary = msgspec.structs.replace(summary, rejected=rejected, out_of_sync=out_of_sync)
         if self.history is not None:
             summary = msgspec.structs.replace(
                 summary,

@@ -446,6 +446,7 @@ class Supervisor:
         processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
         processes.update(self.proxies.counts())
         rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))
+        out_of_sync = combined(*(p.get("out_of_sync", {}) for p in processes.values() if p is not None))
         faults = self.process_faults
         out = msgspec.structs.replace(out, restarts=list(faults.restarts), process_faults=list(faults.injected))
         edge_faults = self.scenario.fault or self.config.faults
@@ -462,7 +463,9 @@ class Supervisor:
                 ),
             )
         failures = list(self.children.failures)
-        out = msgspec.structs.replace(out, processes=processes, failures=failures, rejected=rejected)
+        out = msgspec.structs.replace(
+            out, processes=processes, failures=failures, rejected=rejected, out_of_sync=out_of_sync
+        )
         return judged(out, self.scenario.control_period_s) if plant is not None else out
 
     def shutdown(self) -> None:
