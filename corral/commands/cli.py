@@ -40,13 +40,15 @@ declared in :func:`corral.commands.options.add_zenoh_flags`): ``--connect EP`` (
 process's user and password), ``--tls-ca FILE``.
 
 Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
-1 a failure while running (``corral up``: a process failed; ``corral edit``: the edit was
-refused; any unexpected error, one line ``corral <cmd>: error: <Type>: <message>``, the
-traceback with ``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
+1 a failure while running (``corral up``: a process failed; ``corral faults --realtime``: a
+level's ``corral up`` did not finish; ``corral edit``: the edit was refused; any unexpected
+error, one line ``corral <cmd>: error: <Type>: <message>``, the traceback with
+``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
 (:mod:`corral.commands.args` checks every one), a scenario that does not load, a UAV id not in the
 scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering;
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
-:mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C;
+``corral faults``: at a level of the sweep; :mod:`corral.verdict`; a process failure, 1,
+comes first); 130 interrupted (Ctrl-C;
 ``corral up``: 128 + the signal that stopped it). Bad input is one line on stderr naming the argument,
 ``corral sim: error: argument --duration: must be a finite number > 0, got 'nan'``, and
 no usage text.
