@@ -300,10 +300,15 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
     )
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
+    verdict = "ok: every level flew safely (no flip, no violation, no ground contact); consensus at every level"
+    assert out["verdict"] == verdict and out["flight_failed"] is False
+    assert done.stderr.strip().splitlines()[-1] == verdict  # the last line, after the tolerance's
     rows = {tuple(r["level"].values()): r for r in out["rows"]}
     assert list(rows) == [(0.0, 0.0), (0.0, 0.5), (200.0, 0.0), (200.0, 0.5)]
     for (_, loss), r in rows.items():
         assert r["violations"] == 0 and r["final_spread_m"] < 0.05
+        assert r["flipped"] == {} and r["ground_contact"] == {} and r["flight_failed"] is False
+        assert r["verdict"].startswith("ok: 0 violations, consensus at ")
         if loss == 0.0:  # constant delay alone: the theory applies and holds
             assert r["theory_distance_m"] < 1e-3
         else:
@@ -313,6 +318,65 @@ def test_corral_faults_sweeps_levels_against_the_theory_and_finds_the_tolerance(
     assert t["tried_ms"]["0"] and t["tolerance_ms"] >= 500 and not t["tried_ms"][f"{t['first_failing_ms']:g}"]
     assert t["first_failing_ms"] - t["tolerance_ms"] == pytest.approx(10.0)  # bisected to one tick
     assert figure.stat().st_size > 10_000 and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.process
+def test_corral_faults_of_a_vehicle_that_cannot_hover_names_each_failed_level_and_exits_3(tmp_path):
+    import subprocess
+    import sys
+
+    from corral.verdict import EXIT_FLIGHT_FAILED
+
+    text = paper_text().replace('preset = "crazyflie2"', 'preset = "crazyflie2"\nmax_thrust_per_motor_n = 0.05', 1)
+    weak = tmp_path / "weak.toml"  # motors too weak to hold the vehicle up: every UAV sinks to the floor
+    weak.write_text(text)
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "faults", str(weak), "--sweep", "edge-loss=0,0.5", "--duration", "6"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == EXIT_FLIGHT_FAILED, done.stdout + done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("FAILED: at edge-loss=0: UAVs 1, 2, 3, 4 at the box's floor from "), last
+    assert "; at edge-loss=0.5: UAVs 1, 2, 3, 4 at the box's floor from " in last, last
+    assert last.endswith("; no consensus within 6.0 s at any level"), last
+    head, *lines = done.stdout.strip().splitlines()
+    assert head.split()[-3:] == ["flips", "contact", "flight"]
+    assert len(lines) == 2 and all(row.split()[-1] == "FAILED" and "floor" in row for row in lines), lines
+
+
+def _row(level: dict[str, float], shift_m: float):
+    from corral.commands.edge_fault_sweep import Row
+
+    return Row(
+        level, 0.001, 6.5, shift_m, None, None, "loss", 0.1, 0, 0, [0.0, 0.0, 1.0], 0.1, {}, {}, False, [], "ok: ..."
+    )
+
+
+def test_the_sweep_figure_of_a_loss_sweep_plots_the_shift_against_the_loss_beside_the_spread():
+    import matplotlib.pyplot as plt
+
+    from corral.commands.edge_fault_sweep import figure
+
+    rows = [_row({"edge-loss": p}, shift) for p, shift in ((0.0, 0.001), (0.5, 0.021), (0.8, 0.079))]
+    series = [[(0.0, 1.0), (1.0, 0.01)] for _ in rows]
+    fig = figure(rows, series, load(PAPER))
+    try:
+        spread, shift = fig.axes
+        assert shift.get_title() and shift.get_xlabel() and shift.get_ylabel()  # titled and labelled
+        (runs,) = shift.get_lines()
+        assert list(runs.get_xdata()) == [0.0, 0.5, 0.8] and list(runs.get_ydata()) == [0.001, 0.021, 0.079]
+        assert len(spread.get_lines()) == 3 + 1  # a curve per level and the 5 cm line
+    finally:
+        plt.close(fig)
+    several = [_row({"edge-jitter-ms": j, "edge-loss": p}, 0.01) for j in (0.0, 50.0) for p in (0.0, 0.5)]
+    fig = figure(several, [series[0]] * 4, load(PAPER))
+    try:  # no shift against one value to draw: the spread alone, no empty panel
+        (spread,) = fig.axes
+        assert len(spread.get_lines()) == 4 + 1
+    finally:
+        plt.close(fig)
 
 
 # -- the protocol's fault path: what it must never do -----------------------------------------

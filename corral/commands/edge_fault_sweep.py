@@ -8,15 +8,24 @@ flags). A delay level always adds its ``DelayFault`` (0 ms included, so the theo
 at 0); a jitter or loss of 0 adds nothing. Per level the table shows the final spread, the
 time to consensus, the shift of the final consensus from the no-fault prediction, the
 theory's point (J / (1 + h sum omega_i k1_i a_ij d_ij), from the run's J at onset) and the
-distance to it, the minimum margin and the violations.
+distance to it, the minimum margin, the violations, the flips and ground contacts, and
+whether its flight failed (:mod:`corral.verdict`). The last line is the sweep's verdict
+(:func:`corral.verdict.sweep_line`, on stderr as ``corral sim``'s; in the JSON too); a level
+whose flight failed makes the command exit 3. A level without consensus does not: the
+sweep is there to find where it stops. The ``--tolerance`` runs are not judged either:
+they look for the delay that fails.
 
 ``--tolerance`` finds by bisection (on whole ticks) the largest constant delay on every edge
 that still reaches consensus (spread < 5 cm, held to the end) within the run with 0
 violations; it assumes one threshold (a delay that passes below one that fails).
 
-``--plot PATH.png``: the spread over time of every level (log scale), and the shift against
-the delay: the runs, their exact theory points, and the theory's curve before flight
-(:func:`corral.delay_theory.held_start_point`: the UAVs holding still for the first tau).
+``--plot PATH.png``: the spread over time of every level (log scale), and beside it the
+shift of the consensus from the no-fault prediction: against the delay where levels vary
+the delay alone (the runs, their exact theory points, and the theory's curve before flight,
+:func:`corral.delay_theory.held_start_point`: the UAVs holding still for the first tau);
+against the swept value for a sweep of one other parameter (loss, jitter); and no second
+panel where neither applies (several parameters without delay-alone levels, or no
+predicted point to shift from).
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ from corral.edge_faults import MAX_DELAY_MS, DelayFault, EdgeFault, JitterFault,
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario, with_faults
+from corral.verdict import EXIT_FLIGHT_FAILED, LevelVerdict, contacts, level_verdict, sweep_failed, sweep_line
 
 PARAMETERS = {  # --sweep name -> (fault type, field, highest value)
     "edge-delay-ms": (DelayFault, "delay_ms", MAX_DELAY_MS),
@@ -103,6 +113,11 @@ class Row(msgspec.Struct):
     lost_shares: int
     final_consensus_beta_m: list[float]
     wall_time_s: float
+    flipped: dict[str, Optional[float]]  # UAV id -> when it flipped, s
+    ground_contact: dict[str, tuple[str, float]]  # UAV id -> ("floor" or "ceiling", since when, s)
+    flight_failed: bool  # a flip, a violation or a ground contact (corral.verdict)
+    problems: list[str]  # what failed the flight, a phrase each (corral.verdict.problems)
+    verdict: str  # the level's run's own line (corral.verdict.line)
 
 
 def fly(
@@ -127,6 +142,11 @@ def fly(
         lost_shares=s.lost_shares or 0,
         final_consensus_beta_m=final,
         wall_time_s=s.wall_time_s,
+        flipped={uid: u.flipped_at_s for uid, u in s.uav.items() if u.flipped},
+        ground_contact=contacts(s),
+        flight_failed=bool(s.flight_failed),
+        problems=list(level_verdict(level_name(level), s).problems),
+        verdict=str(s.verdict),
     )
 
 
@@ -175,6 +195,32 @@ def level_name(level: dict[str, float]) -> str:
     return " ".join(f"{k}={v:g}" for k, v in level.items())
 
 
+def flips_cell(flipped: dict[str, Optional[float]]) -> str:
+    """The flips of a level in a table's cell: ``0``, or ``UAV 2 at 3.10 s, ...``."""
+    if not flipped:
+        return "0"
+    return ", ".join(f"UAV {uid}" + ("" if at is None else f" at {at:.2f} s") for uid, at in flipped.items())
+
+
+def contact_cell(touching: dict[str, tuple[str, float]]) -> str:
+    """The ground contacts of a level in a table's cell: ``-``, or ``UAVs 1, 3 floor from 2.10 s``."""
+    cells = []
+    for bound in ("floor", "ceiling"):
+        ids = [uid for uid, (b, _) in touching.items() if b == bound]
+        if ids:
+            since = min(touching[uid][1] for uid in ids)
+            cells.append(("UAV " if len(ids) == 1 else "UAVs ") + ", ".join(ids) + f" {bound} from {since:.2f} s")
+    return "; ".join(cells) or "-"
+
+
+def consensus_cell(time_to_consensus_s: Optional[float]) -> str:
+    return "none" if time_to_consensus_s is None else f"{time_to_consensus_s:.2f}"
+
+
+def judged_levels(rows: list[Row]) -> list[LevelVerdict]:
+    return [LevelVerdict(level_name(r.level), tuple(r.problems), r.time_to_consensus_s is not None) for r in rows]
+
+
 def table(rows: list[Row]) -> str:
     """The readable table of the rows."""
 
@@ -187,6 +233,9 @@ def table(rows: list[Row]) -> str:
         "to theory mm",
         "margin m",
         "viol.",
+        "flips",
+        "contact",
+        "flight",
     ]
     lines = []
     for r in rows:
@@ -195,39 +244,55 @@ def table(rows: list[Row]) -> str:
             [
                 level_name(r.level),
                 number(r.final_spread_m, 100.0),
-                number(r.time_to_consensus_s, digits=2),
+                consensus_cell(r.time_to_consensus_s),
                 number(r.shift_m),
                 point,
                 number(r.theory_distance_m, 1000.0, 4),
                 number(r.min_margin_m),
                 str(r.violations),
+                flips_cell(r.flipped),
+                contact_cell(r.ground_contact),
+                "FAILED" if r.flight_failed else "ok",
             ]
         )
     return columns(head, lines)
 
 
-def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:
-    """The sweep's figure (module docstring)."""
+AXIS_LABELS = {  # --sweep name -> the shift panel's x label
+    "edge-delay-ms": "delay on every edge (ms)",
+    "edge-jitter-ms": "jitter on every edge (ms)",
+    "edge-loss": "probability a share is lost, every edge",
+}
+
+
+def figure(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario):
+    """The sweep's figure (module docstring), a matplotlib Figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    no_fault = predicted_consensus_beta(scenario)
+    delayed = [  # the levels that vary the delay alone
+        r
+        for r in rows
+        if "edge-delay-ms" in r.level and all(v == 0 for k, v in r.level.items() if k != "edge-delay-ms")
+    ]
+    names = {k for r in rows for k in r.level}
+    shift_by = "edge-delay-ms" if delayed else (names.pop() if len(names) == 1 else None)
+    if no_fault is None:
+        shift_by = None
+    fig, axes = plt.subplots(1, 2 if shift_by else 1, figsize=(12, 4.5) if shift_by else (7, 4.5), squeeze=False)
+    ax1 = axes[0][0]
     for r, s in zip(rows, series):
         t, spread = np.asarray(s).T
         ax1.semilogy(t, np.maximum(spread, 1e-9), label=level_name(r.level))
     ax1.axhline(CONSENSUS_SPREAD_M, color="k", linestyle=":", linewidth=1)
     ax1.set(xlabel="t (s)", ylabel="spread of beta (m)", title=f"{scenario.name}: spread per level")
     ax1.legend(fontsize=7)
-    delayed = [  # the levels that vary the delay alone
-        r
-        for r in rows
-        if "edge-delay-ms" in r.level and all(v == 0 for k, v in r.level.items() if k != "edge-delay-ms")
-    ]
-    no_fault = predicted_consensus_beta(scenario)
-    if delayed and no_fault is not None:
+    if shift_by == "edge-delay-ms":
+        ax2 = axes[0][1]
         ms = np.asarray([r.level["edge-delay-ms"] for r in delayed])
         ax2.plot(ms, [r.shift_m for r in delayed], "o", label="runs: final consensus")
         exact = [(m, math.dist(r.theory_beta_m, no_fault)) for m, r in zip(ms, delayed) if r.theory_beta_m]
@@ -243,12 +308,29 @@ def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Sce
             label="theory before flight (UAVs still for tau)",
         )
         ax2.set(
-            xlabel="delay on every edge (ms)",
-            ylabel="shift of the consensus (m)",
-            title="consensus shift against delay",
+            xlabel=AXIS_LABELS[shift_by], ylabel="shift of the consensus (m)", title="consensus shift against delay"
         )
         ax2.legend(fontsize=7)
+    elif shift_by is not None:  # one parameter, not the delay: no theory, the runs
+        ax2 = axes[0][1]
+        kind = shift_by.removeprefix("edge-").removesuffix("-ms")
+        ax2.plot([r.level[shift_by] for r in rows], [r.shift_m for r in rows], "o-", label="runs: final consensus")
+        ax2.set(
+            xlabel=AXIS_LABELS[shift_by],
+            ylabel="shift of the consensus (m)",
+            title=f"consensus shift from the no-fault prediction against {kind}",
+        )
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=7)
     fig.tight_layout()
+    return fig
+
+
+def plot(rows: list[Row], series: list[list[tuple[float, float]]], scenario: Scenario, path: Path) -> None:
+    """Write the sweep's figure to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    fig = figure(rows, series, scenario)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -273,16 +355,24 @@ def main(args: Namespace, scenario: Scenario) -> int:
     if args.plot is not None and rows:
         plot(rows, series, scenario, args.plot)
         out["plot"] = str(args.plot)
+    levels_judged = judged_levels(rows)
+    if rows:
+        out["verdict"] = sweep_line(levels_judged, duration_s)
+        out["flight_failed"] = sweep_failed(levels_judged)
     if args.json:
         print(json.dumps(out, indent=2))
+    else:
+        if rows:
+            print(table(rows))
+        if args.tolerance:
+            t = out["tolerance"]
+            found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms"
+            after = f" (first failing: {t['first_failing_ms']:g} ms)" if "first_failing_ms" in t else ""
+            print(f"delay tolerance: {found}{after}")
+        if args.plot is not None and rows:
+            print(f"figure: {args.plot}")
+    if not rows:
         return 0
-    if rows:
-        print(table(rows))
-    if args.tolerance:
-        t = out["tolerance"]
-        found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms"
-        after = f" (first failing: {t['first_failing_ms']:g} ms)" if "first_failing_ms" in t else ""
-        print(f"delay tolerance: {found}{after}")
-    if args.plot is not None and rows:
-        print(f"figure: {args.plot}")
-    return 0
+    sys.stdout.flush()  # (the verdict is the last line, also where both streams share a pipe)
+    print(out["verdict"], file=sys.stderr)
+    return EXIT_FLIGHT_FAILED if out["flight_failed"] else 0
