@@ -22,7 +22,7 @@ import pytest
 
 from corral.commands import args as valid
 from corral.commands import check as check_command
-from corral.commands import cli
+from corral.commands import cli, run_lock
 from corral.dashboard.exposure import exposure_warning, is_loopback
 from corral.net.session import free_port
 
@@ -40,6 +40,7 @@ class Places(dict):
     def __init__(self, tmp_path: Path) -> None:
         super().__init__(sc=SCENARIO, tmp=str(tmp_path), missing=str(tmp_path / "missing.toml"))
         self.tmp_path = tmp_path
+        self.locks: list[run_lock.RunLock] = []  # held until the row ends
 
     def __missing__(self, name: str) -> str:
         tmp = self.tmp_path
@@ -59,6 +60,8 @@ class Places(dict):
             path.mkdir()
             run = {"router": "tcp/127.0.0.1:9", "swarm": "x", "scenario": SCENARIO}
             (path / "run.json").write_text(json.dumps(run))
+        elif name == "live_run":  # a run dir a live corral up holds (this process, through its lock)
+            self.locks.append(run_lock.take(path, wait_s=0.0))
         elif name == "not_json":
             path.mkdir()
             (path / "run.json").write_text("{ half")
@@ -69,8 +72,11 @@ class Places(dict):
 
 
 @pytest.fixture
-def places(tmp_path: Path) -> Places:
-    return Places(tmp_path)
+def places(tmp_path: Path):
+    made = Places(tmp_path)
+    yield made
+    for lock in made.locks:
+        lock.release()
 
 
 IN, SUB = "in-process", "subprocess"
@@ -120,6 +126,8 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, ["up", "{sc}", "--swarm", ""], "--swarm"),
     (IN, "up {sc} --swarm x$y", "--swarm"),
     (IN, "up {sc} --run-dir {file}", "--run-dir"),
+    (IN, "up {sc} --headless --run-dir {live_run}", "--run-dir"),  # another corral up's: refused before it writes
+    (SUB, "up {sc} --headless --run-dir {live_run} --secure", "--run-dir"),
     (IN, "up {sc} --summary {tmp}", "--summary"),
     (SUB, "up {missing} --headless", "SCENARIO"),
     # dashboard

@@ -3,7 +3,9 @@ is stopped, and what went wrong with them.
 
 Each child is a ``python -m corral ...`` in its own session, so that a terminal's Ctrl-C
 reaches only the supervisor, and holds the supervisor's lifeline
-(:mod:`corral.commands.lifeline`), so that it ends by itself if the supervisor dies. Its
+(:mod:`corral.commands.lifeline`), so that it ends by itself if the supervisor dies, and the
+run dir's lock (:mod:`corral.commands.run_lock`, :attr:`Children.hold_fds`), so that no other
+``corral up`` takes the dir while it may still write there. Its
 stderr (and stdout, but for the roles whose stdout is read: :data:`READ_STDOUT`) goes to
 ``<run dir>/<role>-<id>.log``.
 
@@ -38,15 +40,17 @@ LAST = ("router", "proxy")  # stopped after the others: the links they carry go 
 class Child:
     """One child process: its role (``agent``, ``plant``, ...), id, command and log."""
 
-    def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path) -> None:
+    def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path, hold_fds: tuple[int, ...] = ()) -> None:
         self.role, self.ident, self.argv = role, ident, argv
         self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
+        options = lifeline.child_options()  # it ends when this process ends, by any signal
+        options["pass_fds"] = (*options["pass_fds"], *hold_fds)  # (the run dir's lock: held until it ends)
         self.proc = subprocess.Popen(
             argv,
             stdout=subprocess.PIPE if role in READ_STDOUT else self.log,
             stderr=self.log,
             start_new_session=True,
-            **lifeline.child_options(),  # it ends when this process ends, by any signal
+            **options,
         )
         self.expected_exit = False  # its end is ours (a stop) or accounted for (a fault, a restart)
 
@@ -87,9 +91,10 @@ class Children:
         self.plant: Optional[Child] = None
         self.failures: list[str] = []
         self.lock = threading.RLock()
+        self.hold_fds: tuple[int, ...] = ()  # every child inherits these (the run dir's lock)
 
     def start(self, role: str, ident: Any, argv: list[str], log_name: Optional[str] = None) -> Child:
-        child = Child(role, ident, argv, self.run_dir / (log_name or f"{role}-{ident}.log"))
+        child = Child(role, ident, argv, self.run_dir / (log_name or f"{role}-{ident}.log"), self.hold_fds)
         with self.lock:
             self.all.append(child)
             if role == "plant":
@@ -104,7 +109,7 @@ class Children:
     def replace(self, old: Child, argv: list[str], log_name: str) -> Child:
         """Start ``argv`` in ``old``'s place (``old`` has ended)."""
         old.log.close()
-        new = Child(old.role, old.ident, argv, self.run_dir / log_name)
+        new = Child(old.role, old.ident, argv, self.run_dir / log_name, self.hold_fds)
         with self.lock:
             self.all[self.all.index(old)] = new
             if old is self.plant:

@@ -44,7 +44,8 @@ Exit codes: 0 success (a graph without a spanning tree is a warning, not an erro
 refused; any unexpected error, one line ``corral <cmd>: error: <Type>: <message>``, the
 traceback with ``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
 (:mod:`corral.commands.args` checks every one), a scenario that does not load, a UAV id not in the
-scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering;
+scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering,
+``corral up --run-dir DIR`` while another ``corral up`` holds DIR (:mod:`corral.commands.run_lock`);
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
 :mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C;
 ``corral up``: 128 + the signal that stopped it). Bad input is one line on stderr naming the argument,

@@ -44,6 +44,8 @@ import zenoh
 
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
+from corral.commands import run_lock
+from corral.commands.args import BadInput
 from corral.commands.child_output import first_line
 from corral.commands.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
 from corral.commands.options import DASHBOARD_PORT
@@ -123,6 +125,7 @@ class Supervisor:
         self.router = o.router or ""  # (ours: chosen by prepare)
         self.record = o.record
         self.children = Children(self.run_dir, self.write_run_json)
+        self.dir_lock: Optional[run_lock.RunLock] = None  # (prepare takes it)
         self.stop = threading.Event()
         self.lock = threading.Lock()
         self.config: Config = initial_config(self.scenario)
@@ -156,9 +159,12 @@ class Supervisor:
         )
 
     def prepare(self) -> None:
-        """The run dir, before anything starts: the scenario as flown if the command line
-        changed it, secure mode's secrets and certificates; and our router's endpoint."""
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        """The run dir, before anything starts: its lock first (:mod:`corral.commands.run_lock`;
+        :class:`~corral.commands.run_lock.InUse` if another run holds it, and then nothing is
+        written), the scenario as flown if the command line changed it, secure mode's secrets
+        and certificates; and our router's endpoint."""
+        self.dir_lock = run_lock.take(self.run_dir)
+        self.children.hold_fds = (self.dir_lock.fd,)  # the dir stays ours until the last child ends
         if self.options.changed_scenario:  # every process flies this file
             self.scenario_path = self.run_dir / SCENARIO_FILE
             self.scenario_path.write_text(to_toml(self.scenario))
@@ -483,10 +489,13 @@ def main(options: UpOptions, scenario: Scenario) -> int:
         signalled.append(signum)
         sup.stop.set()
 
+    wall0 = time.perf_counter()
+    try:
+        sup.prepare()
+    except run_lock.InUse as exc:  # (before our signal handlers: nothing of ours has started)
+        raise BadInput("--run-dir", str(exc)) from None
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
-    wall0 = time.perf_counter()
-    sup.prepare()
     try:
         if sup.own_router:
             sup.start_router()

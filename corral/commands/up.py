@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=valid.output_dir,
         default=None,
         metavar="DIR",
-        help="run.json, logs and counts (default runs/up-<time>)",
+        help="run.json, logs and counts (default: a new runs/up-<time>); one corral up at a time "
+        "(a run dir in use is refused)",
     )
     p.add_argument(
         "--router",
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
     up = UpOptions(
         scenario_path=Path(args.scenario),
-        run_dir=args.run_dir or Path("runs") / time.strftime("up-%Y%m%d-%H%M%S"),
+        run_dir=args.run_dir or default_run_dir(),
         swarm=args.swarm or default_swarm(scenario.name),
         clock=args.clock,
         duration_s=args.duration,
@@ -112,6 +113,18 @@ def run(args: argparse.Namespace) -> int:
         changed_scenario=_has_edge_flags(args) or args.seed is not None,
     )
     return main(up, scenario)
+
+
+def default_run_dir(parent: Path = Path("runs")) -> Path:
+    """``runs/up-<time>``, or ``-2``, ``-3`` ... after it if that one is there: a run dir the
+    user did not name is a new one (one they named and another run holds is refused:
+    :mod:`corral.commands.run_lock`)."""
+    stem = time.strftime("up-%Y%m%d-%H%M%S")
+    path, n = parent / stem, 1
+    while path.exists():
+        n += 1
+        path = parent / f"{stem}-{n}"
+    return path
 
 
 def default_swarm(scenario_name: str) -> str:
