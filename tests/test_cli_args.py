@@ -62,6 +62,12 @@ class Places(dict):
             (path / "run.json").write_text(json.dumps(run))
         elif name == "live_run":  # a run dir a live corral up holds (this process, through its lock)
             self.locks.append(run_lock.take(path, wait_s=0.0))
+        elif name == "pem":  # a CA certificate (only its being a file is looked at before connecting)
+            path = tmp / "ca.pem"
+            path.write_text("-----BEGIN CERTIFICATE-----\n")
+        elif name == "agent_1":  # agent 1's credential file, as corral credentials writes it
+            path = tmp / "agent-1.json"
+            path.write_text(json.dumps({"user": "agent-1", "password": "0123abcd"}))
         elif name == "not_json":
             path.mkdir()
             (path / "run.json").write_text("{ half")
@@ -213,6 +219,20 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "router --users {missing}", "--users"),
     (IN, "agent {sc} --id 1 --swarm x --credentials {missing}", "--credentials"),
     (IN, "plant {sc} --swarm x --tls-ca {missing}", "--tls-ca"),
+    # ... secure mode's flags that could not log in, said before any session (which hung, or said a Rust path)
+    (SUB, "agent {sc} --id 3 --swarm x --connect tls/127.0.0.1:7447 --tls-ca {pem}", "--tls-ca"),  # peer
+    (IN, "agent {sc} --id 3 --swarm x --mode client --tls-ca {pem}", "--tls-ca"),
+    (IN, "plant {sc} --swarm x --tls-ca {pem}", "--tls-ca"),
+    (IN, "record {sc} --swarm x --out {tmp}/r.mcap --tls-ca {pem}", "--tls-ca"),
+    (IN, "dashboard {sc} --swarm x --tls-ca {pem}", "--tls-ca"),
+    (SUB, "agent {sc} --id 2 --swarm x --credentials {agent_1} --tls-ca {pem}", "--credentials"),  # agent 1's
+    (IN, "agent {sc} --id 2 --swarm x --mode client --credentials {agent_1}", "--credentials"),
+    (IN, "plant {sc} --swarm x --credentials {agent_1}", "--credentials"),
+    (IN, "record {sc} --swarm x --out {tmp}/r.mcap --credentials {agent_1}", "--credentials"),
+    (IN, "dashboard {sc} --swarm x --credentials {agent_1}", "--credentials"),
+    (IN, "foxglove {sc} --swarm x --credentials {agent_1}", "--credentials"),  # no user in the ACL
+    (IN, "agent {sc} --id 1 --swarm x --credentials {sc}", "--credentials"),  # not a credential file
+    (IN, "agent {sc} --id 1 --swarm x --credentials {pem}", "--credentials"),
     (IN, "certs --out {file}/certs", "--out"),
     (IN, "certs --out {tmp}/certs --days nan", "--days"),
     (IN, "credentials {sc} --swarm a/b --out {tmp}/creds", "--swarm"),
@@ -400,6 +420,15 @@ def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, pl
     assert any(form in errors[0] for form in forms), errors[0]
 
 
+def test_another_uav_s_credentials_name_both_users_and_the_id(places, capsys):
+    argv = _argv("agent {sc} --id 2 --swarm x --credentials {agent_1}", places)
+    code, _out, err = _run_in_process(argv, capsys)
+    assert code == 2 and err == (
+        f"corral agent: error: argument --credentials: {places['agent_1']!r} is the login of agent-1, "
+        "and corral agent --id 2 logs in as agent-2 (its file: credentials/agent-2.json)\n"
+    )
+
+
 @pytest.mark.process
 def test_corral_edit_says_no_supervisor_answered_naming_the_run_dir(places):
     code, _out, err = _run_process(_argv("edit --run-dir {dead_run} pause", places))
@@ -539,6 +568,23 @@ def test_an_unexpected_error_is_one_line_and_exit_1(monkeypatch, capsys):
     code, out, err = _run_in_process(["check", SCENARIO], capsys)
     assert code == 1
     assert err == "corral check: error: RuntimeError: the disk (set CORRAL_DEBUG=1 for the traceback)\n"
+
+
+def test_a_rust_source_path_is_never_shown_and_a_refused_session_is_its_own_line(monkeypatch, capsys):
+    from corral.net.connect import CannotConnect
+
+    monkeypatch.delenv(cli.DEBUG_ENV, raising=False)
+    said = "Unable to connect to any of [Single(tls/127.0.0.1:7447)]!  at /root/.cargo/git/x/orchestrator.rs:447."
+    monkeypatch.setattr(check_command, "run", _raise(RuntimeError(said)))
+    code, _out, err = _run_in_process(["check", SCENARIO], capsys)
+    assert code == 1 and ".rs" not in err and ".cargo" not in err, err
+    assert err.startswith("corral check: error: RuntimeError: Unable to connect to any of [Single(tls/127.0.0.1:7447)]")
+    monkeypatch.setattr(check_command, "run", _raise(CannotConnect("the router at tls/H:1 refused (--credentials)")))
+    assert _run_in_process(["check", SCENARIO], capsys) == (
+        1,
+        "",
+        "corral check: error: the router at tls/H:1 refused (--credentials)\n",
+    )
 
 
 def test_ctrl_c_exits_130_quietly(monkeypatch, capsys):

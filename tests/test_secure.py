@@ -299,6 +299,104 @@ def test_secure_tls_swarm_flies(tmp_path):
     assert summary["sim_time_s"] == pytest.approx(float(DURATION_S)) and summary["failures"] == []
 
 
+# -- credentials fail fast, by name (docs/security.md's recipe by hand) ---------------------------
+FAIL_S = 5.0  # a credential that cannot log in is said within this, in every mode: never a hang
+
+
+@pytest.fixture(scope="module")
+@process_fixture
+def secure_tls_router(tmp_path_factory):
+    """docs/security.md's router by hand: ``corral credentials``, ``corral certs``, a ``tls/``
+    router with the users and the ACL; (its endpoint, the secrets' folder)."""
+    d = tmp_path_factory.mktemp("secure-tls")
+    for argv in (["credentials", str(PAPER), "--swarm", SWARM, "--out", str(d)], ["certs", "--out", str(d / "certs")]):
+        done = subprocess.run([sys.executable, "-m", "corral", *argv], capture_output=True, timeout=TIMEOUT_S)
+        assert done.returncode == 0, done.stderr
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    proc = start_router(
+        "--listen", endpoint, "--users", str(d / USERS_FILE), "--acl", str(d / ACL_FILE),
+        "--tls-cert", str(d / "certs" / "router.pem"), "--tls-key", str(d / "certs" / "router-key.pem"),
+    )  # fmt: skip
+    yield endpoint, d
+    stop(proc)
+
+
+def agent_by_hand(endpoint: str, *flags: str) -> tuple[int, str, float]:
+    """``corral agent`` of paper-sim, started by hand against ``endpoint``: its exit code,
+    stderr and wall seconds (killed, and failed, after 3 FAIL_S: a hang)."""
+    t0 = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "agent", str(PAPER), "--swarm", SWARM, "--connect", endpoint, *flags],
+        capture_output=True,
+        text=True,
+        timeout=3 * FAIL_S,
+    )
+    return done.returncode, done.stderr, time.monotonic() - t0
+
+
+def said_in_one_line(err: str, *names: str) -> str:
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert ".rs:" not in err and ".cargo" not in err, err  # never a Rust source path
+    assert err.startswith("corral agent: error: "), err
+    for name in names:
+        assert name in err, (name, err)
+    return err
+
+
+@pytest.mark.parametrize("mode", ["peer", "client"])
+@pytest.mark.process
+def test_a_ca_without_credentials_or_another_uav_s_credentials_is_bad_input_naming_the_flags(mode, secure_tls_router):
+    """The recipe's hangs: ``--tls-ca`` without ``--credentials`` (peer: silent until killed;
+    client: a ZError with a Rust path), ``--id 2`` with ``agent-1.json`` (silent in both)."""
+    endpoint, d = secure_tls_router
+    ca = str(d / "certs" / "ca.pem")
+    code, err, took_s = agent_by_hand(endpoint, "--id", "3", "--mode", mode, "--tls-ca", ca)
+    assert code == 2 and took_s < FAIL_S, (code, took_s, err)
+    said_in_one_line(err, "argument --tls-ca: needs --credentials")
+    agent_1 = str(credential_path(d, "agent", 1))
+    code, err, took_s = agent_by_hand(endpoint, "--id", "2", "--mode", mode, "--credentials", agent_1, "--tls-ca", ca)
+    assert code == 2 and took_s < FAIL_S, (code, took_s, err)
+    said_in_one_line(err, "argument --credentials: ", "agent-1", "--id 2", "agent-2")
+
+
+@pytest.mark.parametrize("mode", ["peer", "client"])
+@pytest.mark.process
+def test_a_login_the_router_refuses_is_one_line_naming_the_flag_within_5_s(mode, secure_tls_router, secure_router):
+    """What only the router can tell, found by connecting: a wrong password, a CA that did not
+    sign the router's certificate, no credentials at all for a secure router on plain tcp/
+    (peer: silent before); and a router that is not there. Exit 1, one line, under 5 s."""
+    endpoint, d = secure_tls_router
+    ca, wrong = str(d / "certs" / "ca.pem"), d / f"wrong-{mode}.json"
+    wrong.write_text(json.dumps({"user": "agent-3", "password": "not-the-password"}))
+    mine = str(credential_path(d, "agent", 3))
+    nobody = f"tcp/127.0.0.1:{free_port()}"
+    cases = [
+        (endpoint, ["--credentials", str(wrong), "--tls-ca", ca], ("refused the login of agent-3", "--credentials")),
+        (endpoint, ["--credentials", mine, "--tls-ca", str(d / "certs" / "router.pem")], ("--tls-ca",)),
+        (secure_router[0], [], ("refused this session", "--credentials")),
+        (nobody, ["--credentials", mine], ("nothing answers at " + nobody, "--router")) if mode == "client" else None,
+    ]
+    for where, flags, names in filter(None, cases):
+        code, err, took_s = agent_by_hand(where, "--id", "3", "--mode", mode, *flags)
+        assert code == 1 and took_s < FAIL_S, (flags, code, took_s, err)
+        said_in_one_line(err, *names)
+
+
+@pytest.mark.process
+def test_a_peer_with_the_right_login_opens_and_links(secure_tls_router):
+    """The check that finds a refused peer does not refuse a good one: linked at once."""
+    from corral.net.connect import open_session
+    from corral.net.session import ZenohOptions, zenoh_config
+
+    endpoint, d = secure_tls_router
+    mine, ca = str(credential_path(d, "agent", 3)), str(d / "certs" / "ca.pem")
+    options = ZenohOptions(connect=(endpoint,), mode="peer", credentials=mine, tls_ca=ca)
+    t0 = time.monotonic()
+    with open_session(zenoh_config(options, default_mode="peer")) as session:
+        assert list(session.info.routers_zid())
+    assert time.monotonic() - t0 < 1.0
+
+
 # -- the generated ACL (pure) ----------------------------------------------------------------
 IDS = [1, 2, 3, 4]
 ACL = access_control(SWARM, IDS)

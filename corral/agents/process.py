@@ -43,6 +43,7 @@ from corral.agents.rejoin import joins_under_way, rejoin
 from corral.codec import decoder, encode
 from corral.config import initial_config
 from corral.messages import Command, Config, Share, State, Status
+from corral.net.connect import open_session
 from corral.net.plant_watch import PlantWatch
 from corral.net.receive import Counts, get, subscribe
 from corral.scenario import load
@@ -230,7 +231,7 @@ def main(
     """``plant_silence_s``: started by hand, leave at the plant's end of run or after this
     long without it (:mod:`corral.net.plant_watch`; exit 1 after the silence); None: a child of
     ``corral up``, which leaves with its supervisor."""
-    with zenoh.open(conf) as session:
+    with open_session(conf) as session:
         agent = Agent(session, scenario_path, uav_id=uav_id, swarm=swarm, clock=clock)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: agent.stop.set())

@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = options.load_scenario(args)
     if args.id not in scenario.ids:
         raise BadInput("--id", f"UAV {args.id} is not in {args.scenario} (its UAVs: {scenario.ids})")
-    conf = options.zenoh_config_of(args, loop=True)
+    conf = options.zenoh_config_of(args, loop=True, login=("agent", args.id))
     return main(
         conf,
         str(args.scenario),

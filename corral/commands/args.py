@@ -25,6 +25,7 @@ _SWARM_ID = re.compile(r"[A-Za-z0-9_.-]+")
 _NOT_IN_SWARM_ID = re.compile(r"[^A-Za-z0-9_.-]")
 _LABEL = re.compile(r"[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
 _HOSTNAME_MAX = 253
+CREDENTIAL_FORM = '(JSON {"user": ..., "password": ...}, as corral credentials writes)'
 
 
 class BadInput(Exception):
@@ -177,6 +178,30 @@ def existing_file(text: str) -> Path:
     if not os.access(path, os.R_OK):
         raise ArgumentTypeError(f"cannot read {text!r}: permission denied")
     return path
+
+
+def credential_file(text: str) -> Path:
+    """A secure-mode credential file: a readable JSON object with a ``user`` and a
+    ``password``, both non-empty strings, as ``corral credentials`` writes (whose user it is,
+    the command checks: :func:`corral.commands.options.zenoh_config_of`)."""
+    import json
+
+    path = existing_file(text)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ArgumentTypeError(f"not a credential file {CREDENTIAL_FORM}: {text!r} ({exc})") from None
+    fields = (data.get("user"), data.get("password")) if isinstance(data, dict) else (None, None)
+    if not all(isinstance(f, str) and f for f in fields):
+        raise ArgumentTypeError(f"not a credential file {CREDENTIAL_FORM}: {text!r}")
+    return path
+
+
+def credential_user(path: Path) -> str:
+    """The user of a credential file that :func:`credential_file` took."""
+    import json
+
+    return str(json.loads(Path(path).read_text())["user"])
 
 
 def existing_dir(text: str) -> Path:

@@ -41,11 +41,14 @@ process's user and password), ``--tls-ca FILE``.
 
 Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
 1 a failure while running (``corral up``: a process failed; ``corral edit``: the edit was
-refused; any unexpected error, one line ``corral <cmd>: error: <Type>: <message>``, the
-traceback with ``CORRAL_DEBUG=1``); 2 bad input: a flag or value that is not valid
-(:mod:`corral.commands.args` checks every one), a scenario that does not load, a UAV id not in the
-scenario, ``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering,
-``corral up --run-dir DIR`` while another ``corral up`` holds DIR (:mod:`corral.commands.run_lock`);
+refused; a Zenoh session the router refused or nobody answered, one line naming the flags to
+look at, :mod:`corral.net.connect`; any unexpected error, one line ``corral <cmd>: error:
+<Type>: <message>`` without a Rust source path, the traceback with ``CORRAL_DEBUG=1``);
+2 bad input: a flag or value that is not valid (:mod:`corral.commands.args` checks every
+one), a scenario that does not load, a UAV id not in the scenario, secure mode's flags that
+cannot log in (``--tls-ca`` without ``--credentials``, another process's ``--credentials``),
+``corral edit --run-dir DIR`` with no run in DIR or no supervisor answering, ``corral up
+--run-dir DIR`` while another ``corral up`` holds DIR (:mod:`corral.commands.run_lock`);
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
 :mod:`corral.verdict`; a process failure, 1, comes first); 130 interrupted (Ctrl-C;
 ``corral up``: 128 + the signal that stopped it). Bad input is one line on stderr naming the argument,
@@ -58,6 +61,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from collections.abc import Sequence
 from typing import NoReturn, Optional
@@ -148,9 +152,12 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+_RUST_PATH = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")  # what Zenoh's errors end with: never shown
+
+
 def _one_line(exc: BaseException) -> str:
     lines = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
+    return f"{type(exc).__name__}: {_RUST_PATH.sub('', lines[0]).strip()}" if lines else type(exc).__name__
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -172,6 +179,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except Exception as exc:
         if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
             raise
+        if getattr(exc, "one_line", False):  # a failure whose message is the whole line (a session refused)
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return EXIT_FAILURE
         print(f"{prog}: error: {_one_line(exc)} (set {DEBUG_ENV}=1 for the traceback)", file=sys.stderr)
         return EXIT_FAILURE
 

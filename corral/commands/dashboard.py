@@ -29,6 +29,6 @@ def run(args: argparse.Namespace) -> int:
     from corral.dashboard.process import main
 
     options.load_scenario(args)
-    conf, a = options.zenoh_config_of(args, loop=False), args
+    conf, a = options.zenoh_config_of(args, loop=False, login=("dashboard", 0)), args
     view = {"host": a.host, "port": a.port, "clock": a.clock, "draw_hz": a.draw_hz}
     return main(conf, str(a.scenario), swarm=a.swarm, **view, plant_silence_s=a.plant_silence_s)

@@ -28,6 +28,6 @@ def run(args: argparse.Namespace) -> int:
     from corral.commands.foxglove_live import main
 
     options.load_scenario(args)
-    conf, a = options.zenoh_config_of(args, loop=False), args
+    conf, a = options.zenoh_config_of(args, loop=False, login=None), args
     serve = {"host": a.host, "port": a.port, "rate_hz": a.rate_hz}
     return main(conf, str(a.scenario), swarm=a.swarm, **serve, plant_silence_s=a.plant_silence_s)

@@ -45,6 +45,7 @@ from corral.codec import decoder
 from corral.commands.foxglove_model import CONFIG, SCENE, STATIC, SWARM, Telemetry, topic_schemas, uav_topic
 from corral.commands.foxglove_scene import Scene, frame_transform
 from corral.messages import Command, Config, Share, Status
+from corral.net.connect import open_session
 from corral.net.plant_states import ask_states
 from corral.net.plant_watch import PlantWatch
 from corral.net.receive import Counts, get, subscribe
@@ -211,7 +212,7 @@ def main(
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     context = foxglove.Context()
-    with zenoh.open(conf) as session:
+    with open_session(conf) as session:
         bridge = Bridge(session, swarm, scenario, context)
         handles = bridge.start()
         watch = None

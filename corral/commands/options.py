@@ -164,7 +164,7 @@ def add_zenoh_flags(parser: argparse.ArgumentParser) -> None:
     z.add_argument(
         "--credentials",
         default=None,
-        type=valid.existing_file,
+        type=valid.credential_file,
         metavar="FILE",
         help='secure mode: this process\'s credential file {"user": ..., "password": ...} (default mode: client)',
     )
@@ -173,15 +173,21 @@ def add_zenoh_flags(parser: argparse.ArgumentParser) -> None:
         default=None,
         type=valid.existing_file,
         metavar="FILE",
-        help="the CA certificate (PEM) that signed the router's, for tls/ endpoints (corral certs)",
+        help="with --credentials: the CA certificate (PEM) that signed the router's, for tls/ endpoints (corral certs)",
     )
 
 
-def zenoh_config_of(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
+Login = tuple[str, str | int]  # (role, id): the process's user in secure mode's ACL, corral.acl.user_name
+
+
+def zenoh_config_of(args: argparse.Namespace, *, loop: bool, login: Optional[Login]) -> zenoh.Config:
     """The ``zenoh.Config`` of a process's Zenoh flags; ``loop``: a process of the control
-    loop (a peer unless ``--mode client``, on the two-thread runtime); else a client."""
+    loop (a peer unless ``--mode client``, on the two-thread runtime); else a client.
+    ``login``: the user this process is in secure mode's ACL (None: it has none), which its
+    ``--credentials`` must be (:func:`check_login`)."""
     from corral.net.session import DEFAULT_ENDPOINT, ZenohOptions, use_loop_runtime, zenoh_config
 
+    check_login(args, login)
     if loop:
         use_loop_runtime()
     connect = tuple(args.connect) if args.connect else () if args.zenoh_config else (DEFAULT_ENDPOINT,)
@@ -193,6 +199,36 @@ def zenoh_config_of(args: argparse.Namespace, *, loop: bool) -> zenoh.Config:
         connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config, **secure
     )
     return zenoh_config(options, default_mode="peer" if loop else "client")
+
+
+def check_login(args: argparse.Namespace, login: Optional[Login]) -> None:
+    """Secure mode's flags, before any session: ``--tls-ca`` only with ``--credentials``
+    (corral's tls/ links are secure mode's: the router asks every process for its login, and
+    a session without one would be refused, in peer mode silently); and the credentials'
+    user is this process's own (the router would let another's in, and its ACL would then
+    drop everything this process says, silently: agent 2 with agent 1's file hung)."""
+    from corral.acl import user_name
+
+    if args.tls_ca is not None and args.credentials is None:
+        raise BadInput(
+            "--tls-ca",
+            "needs --credentials FILE too: tls/ links are secure mode's, whose router asks every process "
+            "for its login (corral credentials writes them; docs/security.md)",
+        )
+    if args.credentials is None:
+        return
+    prog = f"corral {args.command}"
+    if login is None:
+        raise BadInput("--credentials", f"{prog} has no user in secure mode's access-control list (docs/security.md)")
+    role, ident = login
+    user, expected = valid.credential_user(args.credentials), user_name(role, ident)
+    if user != expected:
+        whose = f"{prog} --id {ident}" if role == "agent" else prog
+        raise BadInput(
+            "--credentials",
+            f"{str(args.credentials)!r} is the login of {user}, and {whose} logs in as {expected} "
+            f"(its file: credentials/{expected}.json)",
+        )
 
 
 def add_plant_silence(parser: argparse.ArgumentParser) -> None:

@@ -27,5 +27,5 @@ def run(args: argparse.Namespace) -> int:
     from corral.plant.process import main
 
     options.load_scenario(args)
-    conf, out = options.zenoh_config_of(args, loop=True), args.summary_out
+    conf, out = options.zenoh_config_of(args, loop=True, login=("plant", 0)), args.summary_out
     return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)

@@ -21,5 +21,5 @@ def run(args: argparse.Namespace) -> int:
     from corral.commands.recorder import main
 
     options.load_scenario(args)
-    conf = options.zenoh_config_of(args, loop=False)
+    conf = options.zenoh_config_of(args, loop=False, login=("recorder", 0))
     return main(conf, str(args.scenario), swarm=args.swarm, out=str(args.out), plant_silence_s=args.plant_silence_s)

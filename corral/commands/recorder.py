@@ -22,6 +22,7 @@ import zenoh
 
 from corral import keys
 from corral.commands.recording import McapRecorder
+from corral.net.connect import open_session
 from corral.net.plant_watch import PlantWatch
 from corral.scenario import load
 
@@ -48,7 +49,7 @@ def main(
     scenario_text = Path(scenario_path).read_text()
     with (
         McapRecorder(out, metadata={"scenario": scenario_text, "runner": "up", "swarm": swarm}) as rec,
-        zenoh.open(conf) as session,
+        open_session(conf) as session,
     ):
         session.declare_subscriber(
             keys.everything(swarm), lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes(), time.time_ns()))

@@ -17,6 +17,7 @@ from typing import Optional
 import zenoh
 
 from corral.commands.args import BadInput
+from corral.net.connect import zenoh_message
 from corral.net.session import client_config
 
 
@@ -55,7 +56,7 @@ def answer(run_dir: Path, argument: str, router: str, swarm: str, ask) -> int:
         with zenoh.open(client_config(router, **secure_files(run_dir))) as session:
             reply = ask(session)
     except zenoh.ZError as exc:
-        first = str(exc).split("  at ", 1)[0].strip()
+        first = zenoh_message(exc)
         raise BadInput(argument, f"no supervisor answered: swarm {swarm}'s router {router}: {first}") from None
     if reply is None:
         raise BadInput(argument, f"no supervisor answered: swarm {swarm} on {router} (has the run ended?)")

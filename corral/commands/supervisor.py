@@ -54,6 +54,7 @@ from corral.commands.runner import write_summary
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
 from corral.edge_faults import describe
 from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
+from corral.net.connect import open_session
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
 from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secrets
@@ -499,7 +500,7 @@ def main(options: UpOptions, scenario: Scenario) -> int:
     try:
         if sup.own_router:
             sup.start_router()
-        with zenoh.open(sup.session_config()) as session:
+        with open_session(sup.session_config()) as session:
             try:
                 sup.start_all(session)
                 print(

@@ -46,6 +46,7 @@ from corral.dashboard.app import DashboardApp
 from corral.dashboard.exposure import exposure_warning
 from corral.dashboard.state import DashboardModel
 from corral.messages import Config, EdgeWeight, Status
+from corral.net.connect import open_session
 from corral.net.edits import request_edit
 from corral.net.plant_states import ask_states
 from corral.net.plant_watch import PlantWatch
@@ -126,7 +127,7 @@ def main(
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(conf) as session:
+    with open_session(conf) as session:
         subscriptions = subscribe_model(session, swarm, model, counts)
         watch = None
         if plant_silence_s is not None:

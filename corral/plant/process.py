@@ -44,6 +44,7 @@ from corral.codec import decoder, encode
 from corral.config import initial_config
 from corral.messages import Command, Config, PlantEnd, RunControl, State, StateSnapshot, Status
 from corral.metrics import SwarmMetrics
+from corral.net.connect import open_session
 from corral.net.receive import Counts, subscribe
 from corral.plant.clock import PlantClock
 from corral.plant.mujoco_plant import MujocoPlant
@@ -313,7 +314,7 @@ def main(
     duration_s: Optional[float] = None,
     summary_out: Optional[str] = None,
 ) -> int:
-    with zenoh.open(conf) as session:
+    with open_session(conf) as session:
         node = PlantNode(session, scenario_path, swarm=swarm, clock=clock)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: node.stop.set())
