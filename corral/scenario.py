@@ -181,6 +181,42 @@ class Failsafe(_Strict):
     max_age_s: float = 0.5
 
 
+class Resilience(_Strict):
+    """Resilient consensus (W-MSR, docs/theory.md#resilient-consensus): with ``f`` >= 1 every
+    agent, per axis, leaves out of (3) up to ``f`` in-neighbours whose value is above its own
+    and up to ``f`` below it (the same neighbours from the position and the velocity sums).
+    0: the paper's law, bit for bit."""
+
+    f: int = 0
+
+
+AdversaryKind = Literal["constant", "ramp", "noise", "frozen"]
+
+
+class Adversary(_Strict):
+    """A UAV whose agent lies on its own keys from ``start_s`` on (simulation time), with
+    valid credentials: its shares claim
+
+    - ``constant``: beta = ``value_m``;
+    - ``ramp``: its true beta plus ``rate_m_s`` * (t - start_s);
+    - ``noise``: its true beta plus Gaussian noise of ``sigma_m`` per axis (seeded by
+      ``seed``);
+    - ``frozen``: its share of ``start_s``, again and again (the tick moving on).
+
+    Its own UAV flies on the honest law (the plant keeps it inside the box either way)."""
+
+    id: int
+    kind: AdversaryKind
+    start_s: float = 0.0
+    value_m: Optional[Vec3] = None  # constant
+    rate_m_s: Optional[Vec3] = None  # ramp
+    sigma_m: Optional[float] = None  # noise
+    seed: int = 0  # noise
+
+
+ADVERSARY_NEEDS = {"constant": "value_m", "ramp": "rate_m_s", "noise": "sigma_m"}  # kind -> its field
+
+
 class Vehicle(_Strict):
     """The quadrotor: a preset plus optional overrides (see corral/plant/README.md)."""
 
@@ -228,9 +264,11 @@ class Scenario(_Strict):
     control: Control = Control()
     vehicle: Vehicle = Vehicle()
     failsafe: Failsafe = Failsafe()
+    resilience: Resilience = Resilience()
     edge: list[Edge] = []
     fault: list[EdgeFault] = []  # edge faults (corral.edge_faults), as [[fault]] tables
     fault_seed: int = 0  # keys the faults' random draws: same seed, same run
+    adversary: list[Adversary] = []  # lying agents, as [[adversary]] tables (tests of resilience)
 
     @property
     def ids(self) -> list[int]:
@@ -375,7 +413,7 @@ def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Kno
                 found.add("$", f"Object missing required field `{key}`")
             continue
         value = raw[key]
-        if key in ("uav", "edge", "fault") and isinstance(value, list):
+        if key in ("uav", "edge", "fault", "adversary") and isinstance(value, list):
             item_type = get_args(info.type)[0]
             items = []
             for k, item in enumerate(value):
@@ -498,6 +536,33 @@ def _check(scenario: Scenario, found: _Problems, known: _Known) -> None:
         if bad is not None:
             field, reason = bad
             found.add(f"$.fault[{k}]" + ("" if field == "$" else f".{field}"), reason)
+    _check_resilience(scenario, ids | known.ids, found)
+
+
+def _check_resilience(s: Scenario, ids: set[int], found: _Problems) -> None:
+    """``[resilience]`` and every ``[[adversary]]``: f >= 0; a known UAV, once; the field its
+    kind needs (and no other kind's); times and sizes not negative."""
+    if s.resilience.f < 0:
+        found.add("$.resilience.f", f"must be an integer >= 0, got {s.resilience.f}")
+    seen: set[int] = set()
+    for k, adv in enumerate(s.adversary):
+        field = f"$.adversary[{k}]"
+        if adv.id not in ids:
+            found.add(f"{field}.id", f"unknown UAV id {adv.id}")
+        elif adv.id in seen:
+            found.add(f"{field}.id", f"UAV {adv.id} has an [[adversary]] already")
+        seen.add(adv.id)
+        if adv.start_s < 0.0:
+            found.add(f"{field}.start_s", f"must be >= 0, got {adv.start_s}")
+        need = ADVERSARY_NEEDS.get(adv.kind)
+        for kind, name in ADVERSARY_NEEDS.items():
+            given = getattr(adv, name) is not None
+            if kind == adv.kind and not given:
+                found.add(f"{field}.{name}", f"a {adv.kind!r} adversary needs {name}")
+            elif kind != adv.kind and given:
+                found.add(f"{field}.{name}", f"a {adv.kind!r} adversary has no {name} (a {kind!r} one has)")
+        if need == "sigma_m" and adv.sigma_m is not None and adv.sigma_m <= 0.0:
+            found.add(f"{field}.sigma_m", f"must be > 0, got {adv.sigma_m}")
 
 
 def _check_clock(s: Scenario, found: _Problems) -> None:

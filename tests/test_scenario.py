@@ -160,6 +160,37 @@ BAD = [
     ),
     ("duplicate edge", MINIMAL + "[[edge]]\nfrom = 1\nto = 2\n", "$.edge[1]", "duplicate edge"),
     ("no uav", 'name = "t"\nuav = []\n', "$.uav", "at least one"),
+    ("negative f", MINIMAL + "[resilience]\nf = -1\n", "$.resilience.f", "must be an integer >= 0"),
+    (
+        "adversary of an unknown UAV",
+        MINIMAL + '[[adversary]]\nid = 7\nkind = "frozen"\n',
+        "$.adversary[0].id",
+        "unknown UAV id 7",
+    ),
+    (
+        "adversary without its kind's field",
+        MINIMAL + '[[adversary]]\nid = 1\nkind = "ramp"\n',
+        "$.adversary[0].rate_m_s",
+        "a 'ramp' adversary needs rate_m_s",
+    ),
+    (
+        "adversary with another kind's field",
+        MINIMAL + '[[adversary]]\nid = 1\nkind = "frozen"\nsigma_m = 0.1\n',
+        "$.adversary[0].sigma_m",
+        "a 'frozen' adversary has no sigma_m",
+    ),
+    (
+        "adversary of an unknown kind",
+        MINIMAL + '[[adversary]]\nid = 1\nkind = "liar"\n',
+        "$.adversary[0].kind",
+        "Invalid enum value 'liar'",
+    ),
+    (
+        "two adversaries on one UAV",
+        MINIMAL + '[[adversary]]\nid = 1\nkind = "frozen"\n[[adversary]]\nid = 1\nkind = "frozen"\n',
+        "$.adversary[1].id",
+        "has an [[adversary]] already",
+    ),
     ("toml syntax", MINIMAL + "[[uav]\n", "(TOML syntax)", ""),
 ]
 
