@@ -6,7 +6,10 @@ and the rate bound; the vehicle's envelope (:mod:`corral.envelope`), each UAV's 
 the start against it, where the governor lands the consensus point (a short ideal-plant
 run, :mod:`corral.commands.governor_shift`; ``--no-shift`` skips it) and a verdict
 (:mod:`corral.feasibility`). A graph without a spanning tree, a UAV that needs the
-governor or a point that will move is a warning, not an error (exit 0). :func:`check` is
+governor or a point that will move is a warning, not an error (exit 0). The graph's
+robustness and whether ``[resilience] f`` is tolerated (:mod:`corral.robustness`): a warning
+naming the two sets at fault, and with ``--strict`` bad input (exit 2) unless tolerated is
+shown (``resilience_ok`` true; f = 0: a spanning tree). :func:`check` is
 pure; :func:`run`, the command, loads the scenario and prints the report as text or, with
 ``--json``, as JSON (``--link-delay-ms``: with the position loop's delay margin,
 :mod:`corral.delay_margin`).
@@ -19,6 +22,7 @@ import json
 from typing import Any
 
 from corral import graph as g
+from corral import robustness as rb
 from corral.commands import link_fault_flags, options
 from corral.commands.args import BadInput
 from corral.delay_theory import delays_of, held_start_point
@@ -43,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip the ideal-plant run that measures where the governor lands the consensus point",
     )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse (exit 2) a scenario whose [resilience] f the graph is not shown to tolerate",
+    )
     options.add_edge_faults(parser)
 
 
@@ -57,15 +66,32 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("SCENARIO", str(exc)) from None
     scenario = options.load_scenario(args)
     report = check(scenario, shift=not args.no_shift)
+    refused = _strict_refusal(report) if args.strict else None
+    if refused is not None:
+        report["errors"] = [refused]
     if args.json:
         if args.link_delay_ms is not None:
             report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
         print(json.dumps(report))
-        return 0
-    _print_report(report)
-    if args.link_delay_ms is not None:
-        _print_link_delay(link_delay_report(scenario, args.link_delay_ms), args.link_delay_ms)
+    else:
+        _print_report(report)
+        if args.link_delay_ms is not None:
+            _print_link_delay(link_delay_report(scenario, args.link_delay_ms), args.link_delay_ms)
+    if refused is not None:
+        raise BadInput("SCENARIO", f"{args.scenario}: {refused}")
     return 0
+
+
+def _strict_refusal(report: dict[str, Any]) -> Any:
+    """Why ``--strict`` refuses the scenario (None: it does not): ``resilience_ok`` not true."""
+    if report["resilience_ok"]:
+        return None
+    f = report["resilience_f"]
+    if f == 0:
+        return "--strict: the graph has no directed spanning tree (1-robustness), which f = 0 needs"
+    if report["resilience_ok"] is None:
+        return f"--strict: [resilience] f = {f} is not shown to be tolerated (robustness not computed)"
+    return f"--strict: [resilience] f = {f} is not tolerated: the graph is {report['robustness']}-robust, below 2f+1"
 
 
 def _print_report(report: dict[str, Any]) -> None:
@@ -79,6 +105,7 @@ def _print_report(report: dict[str, Any]) -> None:
         print(f"  {_landed_line(report['governor_shift'])}")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
+    print(f"  {_robustness_line(report)}")
     env = report["envelope"]
     print(
         f"  vehicle: thrust/weight {env['thrust_to_weight']:.2f}, tilt up to {env['tilt_limit_deg']:.0f} deg: "
@@ -109,6 +136,28 @@ def _print_report(report: dict[str, Any]) -> None:
             est = ", ".join(f"{x:.4f}" for x in faults["estimate_consensus_beta_m"])
             print(f"    with {faults['tau_s']:g} s on every edge: about [{est}] m")
         print(f"    {faults['note']}")
+
+
+def _robustness_line(report: dict[str, Any]) -> str:
+    f, ok = report["resilience_f"], report["resilience_ok"]
+    if report["robustness"] is None:
+        r = f"not computed above {rb.EXACT_MAX_UAVS} UAVs (at most {report['robustness_bound']}-robust)"
+    else:
+        rs = report["robustness_rs"]
+        r = f"{report['robustness']}-robust, " + (
+            f"({rs['r']}, {rs['s']})-robust" if rs["s"] else f"not ({rs['r']}, 1)-robust"
+        )
+    if f == 0:
+        told = f"f = 0, the paper's law: needs 1-robust (a spanning tree): {'yes' if ok else 'NO'}"
+    else:
+        total = report["resilience_total_ok"]
+        told = (
+            f"f = {f}: {'tolerated' if ok else 'NOT tolerated' if ok is False else 'not checked'} "
+            f"with up to f liars among any UAV's in-neighbours (needs {2 * f + 1}-robust), "
+            f"{'tolerated' if total else 'NOT tolerated' if total is False else 'not checked'} "
+            f"with up to f in all (needs ({f + 1}, {f + 1})-robust)"
+        )
+    return f"robustness: {r}; {told}"
 
 
 def _landed_line(shift: dict[str, Any]) -> str:
@@ -164,6 +213,8 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
     acts = [d.uav_id for d in demands if d.governor_acts]
     landed = governor_shift(scenario, run=shift, spanning_tree=bool(root_ids))
     warnings += landed.pop("warnings")
+    tolerance = rb.tolerance(graph, scenario.resilience.f)
+    warnings += rb.warnings_of(graph, tolerance)
     verdict = verdict_of(scenario, env, demands, landed["shift_m"] if landed["estimated"] else None)
     return {
         "scenario": scenario.name,
@@ -175,6 +226,7 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         "predicted_consensus_beta_m": predicted_consensus_beta(scenario),
         "predicted_consensus_yaw_rad": predicted_consensus_yaw(scenario),
         "rate_bound_per_s": g.rate_bound(graph, k1),
+        **robustness_report(tolerance),
         "envelope": {
             "thrust_to_weight": env.thrust_to_weight,
             "tilt_limit_deg": env.tilt_limit_deg,
@@ -202,6 +254,26 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         "errors": [],
         "warnings": warnings,
         "edge_faults": edge_faults(scenario),
+    }
+
+
+def robustness_report(t: rb.Tolerance) -> dict[str, Any]:
+    """The report's robustness fields: ``robustness`` (the largest r, None above
+    :data:`corral.robustness.EXACT_MAX_UAVS` UAVs) with ``robustness_witness``, two sets
+    neither of which is (r+1)-reachable; ``robustness_bound``; ``robustness_rs``, the largest
+    s for r = f+1; ``resilience_ok`` (the f-local model, (2f+1)-robust) and
+    ``resilience_total_ok`` (the f-total model, (f+1, f+1)-robust), None where not computed."""
+    robust, rs = t.robust, t.rs
+    return {
+        "robustness": None if robust is None else robust.r,
+        "robustness_witness": None if robust is None or robust.witness is None else [list(s) for s in robust.witness],
+        "robustness_bound": t.bound,
+        "robustness_rs": None
+        if rs is None
+        else {"r": rs.r, "s": rs.s, "witness": None if rs.witness is None else [list(s) for s in rs.witness]},
+        "resilience_f": t.f,
+        "resilience_ok": t.local_ok,
+        "resilience_total_ok": t.total_ok,
     }
 
 
@@ -275,6 +347,8 @@ def error_report(messages: list[str]) -> dict[str, Any]:
         "omega": None,
         "predicted_consensus_beta_m": None,
         "rate_bound_per_s": None,
+        "robustness": None,
+        "resilience_ok": None,
         "governor_shift": None,
         "verdict": None,
         "errors": list(messages),

@@ -1,0 +1,256 @@
+"""The graph's robustness (corral/robustness.py): exact on digraphs whose r is derived by hand
+here, equal to the 3^n enumeration of every pair of disjoint sets on random digraphs
+(hypothesis), monotone in the edges; and what ``corral check`` reports of it and of
+``[resilience] f`` (the warning naming the two sets at fault, ``--strict``'s exit 2).
+
+Definitions (LeBlanc et al. 2013, module docstring): S is r-reachable if one of its UAVs
+hears r or more UAVs outside S; r-robust: of every pair of nonempty disjoint sets, one is
+r-reachable."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from corral import graph as g
+from corral import robustness as rb
+from corral.commands import cli
+from corral.commands.check import check
+from corral.scenario import load
+
+from conftest import PAPER, TOPOLOGIES
+
+
+def _graph(n: int, pairs) -> g.Graph:
+    return g.Graph.of(range(n), [(j, i, 1.0) for j, i in pairs])
+
+
+def complete(n: int) -> g.Graph:
+    return _graph(n, [(j, i) for i in range(n) for j in range(n) if i != j])
+
+
+def directed_ring(n: int) -> g.Graph:
+    return _graph(n, [(k, (k + 1) % n) for k in range(n)])
+
+
+def leader_star(n: int) -> g.Graph:
+    return _graph(n, [(0, k) for k in range(1, n)])  # UAV 0 is heard by all, hears no one
+
+
+def circulant(n: int, hops) -> g.Graph:
+    """i hears i +- h for every h in ``hops``: an undirected graph, both directions an edge."""
+    return _graph(n, {(i, (i + s * h) % n) for i in range(n) for h in hops for s in (1, -1)})
+
+
+def brute_force(graph: g.Graph) -> int:
+    """The definition, over all 3^n assignments (neither / S1 / S2) of the UAVs."""
+    best = None
+    for where in itertools.product((0, 1, 2), repeat=len(graph.ids)):
+        s1 = {u for u, w in zip(graph.ids, where) if w == 1}
+        s2 = {u for u, w in zip(graph.ids, where) if w == 2}
+        if s1 and s2:
+            worst = max(max(rb.outside(graph, s1).values()), max(rb.outside(graph, s2).values()))
+            best = worst if best is None else min(best, worst)
+    return best
+
+
+def brute_force_s(graph: g.Graph, r: int) -> int:
+    """The largest s (capped at n) for (r, s)-robustness, from the definition: the least
+    |X^r_S1| + |X^r_S2| over the pairs where neither X^r_S is all of S."""
+    n = len(graph.ids)
+    best = n
+    for where in itertools.product((0, 1, 2), repeat=n):
+        s1 = {u for u, w in zip(graph.ids, where) if w == 1}
+        s2 = {u for u, w in zip(graph.ids, where) if w == 2}
+        if s1 and s2:
+            x1 = sum(k >= r for k in rb.outside(graph, s1).values())
+            x2 = sum(k >= r for k in rb.outside(graph, s2).values())
+            if x1 < len(s1) and x2 < len(s2):
+                best = min(best, x1 + x2)
+    return best
+
+
+@st.composite
+def digraphs(draw, max_n: int = 6):
+    n = draw(st.integers(2, max_n))
+    pairs = [(j, i) for i in range(n) for j in range(n) if i != j]
+    return _graph(n, [p for p in pairs if draw(st.booleans())])
+
+
+# -- digraphs whose robustness is derived by hand --------------------------------------------
+
+
+@pytest.mark.parametrize(("n", "r"), [(2, 1), (3, 2), (5, 3), (6, 3), (7, 4), (12, 6)])
+def test_the_complete_digraph_is_ceil_n_over_2_robust(n, r):
+    """In K_n every UAV of S hears the n - |S| UAVs outside S, so reach(S) = n - |S|. Of two
+    disjoint sets the smaller has |S| <= floor(n/2), so it is (n - floor(n/2)) = ceil(n/2)-
+    reachable: K_n is ceil(n/2)-robust; two halves of floor(n/2) and ceil(n/2) UAVs reach
+    only ceil(n/2) and floor(n/2), so it is not (ceil(n/2)+1)-robust, and the witness is two
+    such halves."""
+    found = rb.robustness(complete(n))
+    assert found.r == r
+    first, second = found.witness
+    assert not set(first) & set(second) and sorted(map(len, found.witness)) == [n // 2, n - n // 2]
+    assert not any(rb.is_reachable(complete(n), set(s), r + 1) for s in found.witness)
+
+
+@pytest.mark.parametrize("n", [3, 4, 7, 12])
+def test_a_directed_ring_is_1_robust(n):
+    """Each UAV hears one other: a set's reach is at most 1, so no pair is 2-reachable; any
+    proper nonempty set has an arc entering it (the ring is strongly connected), so it is
+    1-reachable: r = 1."""
+    found = rb.robustness(directed_ring(n))
+    assert found.r == 1 and not any(rb.is_reachable(directed_ring(n), set(s), 2) for s in found.witness)
+
+
+@pytest.mark.parametrize("n", [3, 5, 9])
+def test_a_leader_star_is_1_robust_and_its_witness_is_the_leader_alone(n):
+    """UAV 0 is heard by all and hears no one. {0} reaches 0, so r >= 2 would need every set
+    paired with {0} to be 2-reachable, but the followers hear only 0: r = 1 (it has a
+    spanning tree, so r >= 1). The pair with nothing 2-reachable must contain {0} or a set
+    of followers, which each hear 1 outside."""
+    found = rb.robustness(leader_star(n))
+    assert found.r == 1
+    assert not any(rb.is_reachable(leader_star(n), set(s), 2) for s in found.witness)
+    assert rb.upper_bound(leader_star(n)) == 1  # min in-degree 0, yet the spanning tree gives 1
+
+
+def test_an_undirected_ring_is_1_robust_though_every_uav_hears_two():
+    """Two arcs splitting the ring: each has two ends, each end hears one UAV of the other arc,
+    so neither is 2-reachable: r = 1, while the in-degree bound says 2."""
+    ring = circulant(8, [1])
+    assert rb.robustness(ring).r == 1 and rb.upper_bound(ring) == 2
+
+
+def test_the_circulant_c8_1_2_is_2_robust():
+    """i hears i +- 1, i +- 2 on a ring of 8. Not 3-robust: two arcs of 4 UAVs; an end UAV
+    hears 2 outside (the next two of the other arc), an inner one 1, so each arc reaches 2.
+    2-robust: if S1 is not 2-reachable, a run of S1 of one UAV would hear its 2 ring
+    neighbours outside, so runs have 2 or more; an end i of a run (i+1 not in S1) hears i+1
+    outside, so i+2 and i-2 must be in S1: every gap of S1 is a single UAV, both of whose
+    ring neighbours are in S1. S2 lies in those gaps, so any UAV of S2 hears its 2 ring
+    neighbours outside S2: S2 is 2-reachable."""
+    c8 = circulant(8, [1, 2])
+    found = rb.robustness(c8)
+    assert found.r == 2 and rb.upper_bound(c8) == 4
+    assert not any(rb.is_reachable(c8, set(s), 3) for s in found.witness)
+
+
+def test_fewer_than_two_uavs_have_no_pair_and_robustness_0():
+    assert rb.robustness(_graph(1, [])) == rb.Robust(0, None)
+
+
+def test_the_exact_limit_is_stated_and_above_it_only_the_bound():
+    big = complete(rb.EXACT_MAX_UAVS + 1)
+    with pytest.raises(ValueError, match=f"up to {rb.EXACT_MAX_UAVS} UAVs"):
+        rb.robustness(big)
+    t = rb.tolerance(big, 1)
+    assert t.robust is None and t.bound == 11 and t.local_ok is None and t.total_ok is None
+    assert "not computed above 20 UAVs" in rb.warnings_of(big, t)[0]
+    ring = directed_ring(rb.EXACT_MAX_UAVS + 1)  # the bound (in-degree 1) decides: refused
+    t = rb.tolerance(ring, 1)
+    assert t.local_ok is False and t.total_ok is False and "at most 1-robust" in rb.warnings_of(ring, t)[0]
+
+
+# -- against the definition, on random digraphs ------------------------------------------------
+
+
+@settings(max_examples=150, deadline=None)
+@given(digraphs())
+def test_robustness_is_the_3_to_the_n_enumeration_and_its_witness_is_not_reachable(graph):
+    found = rb.robustness(graph)
+    assert found.r == brute_force(graph)
+    first, second = map(set, found.witness)
+    assert first and second and not first & second
+    assert not rb.is_reachable(graph, first, found.r + 1) and not rb.is_reachable(graph, second, found.r + 1)
+
+
+@settings(max_examples=80, deadline=None)
+@given(digraphs(max_n=5), st.integers(1, 3))
+def test_rs_robustness_is_the_enumeration_and_its_witness_breaks_s_plus_1(graph, r):
+    found = rb.rs_robustness(graph, r)
+    assert found.s == brute_force_s(graph, r)
+    if found.witness is not None:
+        sets = [set(s) for s in found.witness]
+        hearing = [sum(k >= r for k in rb.outside(graph, s).values()) for s in sets]
+        assert all(h < len(s) for h, s in zip(hearing, sets)) and sum(hearing) == found.s
+
+
+@settings(max_examples=150, deadline=None)
+@given(digraphs(max_n=8), st.data())
+def test_adding_an_edge_never_lowers_r(graph, data):
+    """A UAV hearing one more never has fewer in-neighbours outside any set."""
+    have = {(j, i) for j, i, _ in graph.edges}
+    missing = [(j, i) for i in graph.ids for j in graph.ids if i != j and (j, i) not in have]
+    if not missing:
+        return
+    j, i = data.draw(st.sampled_from(missing))
+    more = g.Graph.of(graph.ids, [*graph.edges, (j, i, 1.0)])
+    assert rb.robustness(more).r >= rb.robustness(graph).r
+
+
+@settings(max_examples=150, deadline=None)
+@given(digraphs(max_n=8))
+def test_1_robust_is_a_spanning_tree_and_the_bound_holds(graph):
+    r = rb.robustness(graph).r
+    assert (r >= 1) == g.has_spanning_tree(graph)
+    assert r <= rb.upper_bound(graph)
+    assert (rb.rs_robustness(graph, 1).s >= 1) == (r >= 1)  # (r, 1)-robust is r-robust
+
+
+# -- what corral check reports ---------------------------------------------------------------------
+
+
+def test_check_gives_paper_sims_ring_r_1_and_f_0_is_tolerated():
+    report = check(load(PAPER), shift=False)
+    assert report["robustness"] == 1 and report["robustness_bound"] == 1
+    assert report["resilience_f"] == 0 and report["resilience_ok"] is True
+    assert report["robustness_rs"]["r"] == 1 and report["robustness_rs"]["s"] >= 1
+    assert not any("resilience" in w for w in report["warnings"])
+
+
+def test_f_1_on_the_ring_is_a_warning_naming_the_two_sets_and_strict_refuses_it(tmp_path, capsys):
+    path = tmp_path / "ring-f1.toml"
+    path.write_text(PAPER.read_text() + "\n[resilience]\nf = 1\n")
+    report = check(load(path), shift=False)
+    assert report["resilience_ok"] is False and report["resilience_total_ok"] is False
+    first, second = report["robustness_witness"]
+    warning = next(w for w in report["warnings"] if w.startswith("[resilience] f = 1"))
+    named = "{" + ", ".join(map(str, first)) + "} and {" + ", ".join(map(str, second)) + "}"
+    assert "the graph is 1-robust and W-MSR needs 3-robust" in warning and named in warning
+    assert cli.main(["check", str(path), "--no-shift"]) == 0  # a warning only
+    assert "f = 1: NOT tolerated" in capsys.readouterr().out
+    assert cli.main(["check", str(path), "--no-shift", "--strict", "--json"]) == 2
+    out, err = capsys.readouterr()
+    refusal = "--strict: [resilience] f = 1 is not tolerated: the graph is 1-robust, below 2f+1"
+    assert json.loads(out)["errors"] == [refusal]
+    assert "argument SCENARIO" in err and "--strict" in err
+    assert cli.main(["check", str(PAPER), "--no-shift", "--strict"]) == 0  # f = 0 with a spanning tree
+
+
+def test_f_1_on_k7_is_tolerated_under_both_models(tmp_path):
+    """K_7 is 4-robust >= 2f+1 = 3, so no warning; and (2, 2)-robust (implied)."""
+    t = rb.tolerance(complete(7), 1)
+    assert t.local_ok and t.total_ok and t.robust.r == 4 and t.rs.s >= 2
+    assert rb.warnings_of(complete(7), t) == []
+
+
+def test_the_f_total_model_can_hold_where_the_f_local_one_does_not():
+    """C_8(1,2) is 2-robust, below 3 for f = 1, yet (2, 2)-robust: the warning says both."""
+    c8 = circulant(8, [1, 2])
+    t = rb.tolerance(c8, 1)
+    assert t.local_ok is False and t.total_ok is True
+    assert "with at most 1 in all it is: the graph is (2, 2)-robust" in rb.warnings_of(c8, t)[0]
+
+
+@pytest.mark.parametrize("path", sorted(TOPOLOGIES.glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_scenario_prints_its_robustness(path, capsys):
+    assert cli.main(["check", str(path), "--no-shift"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("robustness:"))
+    report = check(load(path), shift=False)
+    assert line.strip().startswith(f"robustness: {report['robustness']}-robust")
+    assert report["resilience_ok"] is (report["robustness"] >= 2 * report["resilience_f"] + 1)
