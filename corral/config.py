@@ -8,6 +8,9 @@ An edit is refused, with the reason, when
 - it names an unknown UAV, a self loop, an edge that does (add) or does not (remove,
   weight) exist, or a weight that is not a finite number > 0;
 - it would leave the graph without a directed spanning tree, unless ``force`` is set;
+- with ``[resilience] f`` >= 1, it removes edges and lowers the graph's robustness below
+  2f+1, the W-MSR guarantee (:mod:`corral.robustness`), unless ``force`` is set; above
+  :data:`corral.robustness.EXACT_MAX_UAVS` UAVs, only where the upper bound drops below it;
 - it would put some UAV's beta = p - Delta outside the box: the new offset is checked
   against the UAV's current position over a whole period of the new offset;
 - it sets edge faults (:mod:`corral.edge_faults`) on an edge not in the graph, or with a
@@ -24,6 +27,7 @@ from typing import Optional
 import msgspec
 
 from corral import graph as g
+from corral import robustness as rb
 from corral.edge_faults import describe, first_problem
 from corral.messages import (
     AddEdge,
@@ -131,6 +135,9 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         raise Refused(
             "the graph would have no directed spanning tree, so consensus would be impossible (force to apply anyway)"
         )
+    if scenario.resilience.f > 0 and not edit.force and isinstance(edit, (RemoveEdge, SetEdges)):
+        before = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
+        _check_robustness(before, graph, scenario.resilience.f)
     return Config(
         version=config.version + 1,
         edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
@@ -138,6 +145,29 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         forced=not has_tree,
         faults=config.faults,
         fault_seed=config.fault_seed,
+    )
+
+
+def _check_robustness(before: g.Graph, after: g.Graph, f: int) -> None:
+    """Refuse an edit that lowers robustness below 2f+1 (only a drop: an edit of a graph
+    already below that does not lower it further is let through, as the scenario was)."""
+    need = 2 * f + 1
+    if len(after.ids) > rb.EXACT_MAX_UAVS:
+        bound = rb.upper_bound(after)
+        if bound < need and bound < rb.upper_bound(before):
+            raise Refused(
+                f"the graph would be at most {bound}-robust, below 2f+1 = {need} for [resilience] f = {f}: "
+                "W-MSR could be steered by f liars (force to apply anyway)"
+            )
+        return
+    now = rb.robustness(after)
+    if now.r >= need or now.r >= rb.robustness(before).r:
+        return
+    assert now.witness is not None
+    raise Refused(
+        f"the graph would be {now.r}-robust, below 2f+1 = {need} for [resilience] f = {f}: neither of "
+        f"{rb.describe(now.witness)} would be {need}-reachable, so W-MSR could be steered by f liars "
+        "(force to apply anyway)"
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
 import pytest
 from hypothesis import given, settings
@@ -20,6 +21,8 @@ from corral import graph as g
 from corral import robustness as rb
 from corral.commands import cli
 from corral.commands.check import check
+from corral.config import Refused, apply_edit, initial_config
+from corral.messages import AddEdge, EdgeWeight, RemoveEdge, SetEdges
 from corral.scenario import load
 
 from conftest import PAPER, TOPOLOGIES
@@ -254,3 +257,55 @@ def test_every_shipped_scenario_prints_its_robustness(path, capsys):
     report = check(load(path), shift=False)
     assert line.strip().startswith(f"robustness: {report['robustness']}-robust")
     assert report["resilience_ok"] is (report["robustness"] >= 2 * report["resilience_f"] + 1)
+
+
+# -- live edits (corral/config.py apply_edit) --------------------------------------------------
+
+
+def _swarm(n: int, pairs, f: int) -> str:
+    """n UAVs on a circle near the floor, the edges ``pairs`` (j, i): i hears j, and f."""
+    uavs = "".join(
+        f"[[uav]]\nid = {k}\nposition = [{2.0 * math.cos(k):.3f}, {2.0 * math.sin(k):.3f}, 0.2]\n" for k in range(n)
+    )
+    edges = "".join(f"[[edge]]\nfrom = {j}\nto = {i}\n" for j, i in pairs)
+    return (
+        'name = "robust"\nduration_s = 5.0\n[box]\nx = [-3.5, 3.5]\ny = [-3.5, 3.5]\nz = [0.0, 4.0]\n'
+        f"[resilience]\nf = {f}\n{uavs}{edges}"
+    )
+
+
+def _edit(config, edit, scenario):
+    return apply_edit(config, edit, scenario=scenario, positions_m={}, t_s=0.0)
+
+
+def test_a_live_edit_that_drops_robustness_below_2f_plus_1_is_refused_unless_forced(make_scenario):
+    """K_7 with f = 1 (4-robust). UAV 0 may lose in-neighbours while it still hears 3 (the
+    graph stays 3-robust: checked here, not assumed); the 4th removal leaves it hearing 2,
+    and r <= the least in-degree: refused, naming {0} (it hears 2 outside) and a set that is
+    not 3-reachable either; forced, accepted."""
+    k7 = [(j, i) for i in range(7) for j in range(7) if i != j]
+    sc = make_scenario(_swarm(7, k7, f=1))
+    config = initial_config(sc)
+    for j in (1, 2, 3):
+        config = _edit(config, RemoveEdge(j, 0), sc)
+    left = g.Graph.of(sc.ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
+    assert rb.robustness(left).r == 3  # the three removals kept 2f+1
+    with pytest.raises(Refused, match=r"would be 2-robust, below 2f\+1 = 3 for \[resilience\] f = 1") as refused:
+        _edit(config, RemoveEdge(4, 0), sc)
+    assert "{0} and {" in str(refused.value) and "force to apply anyway" in str(refused.value)
+    forced = _edit(config, RemoveEdge(4, 0, force=True), sc)
+    assert forced.version == config.version + 1 and (4, 0) not in {(e.from_id, e.to_id) for e in forced.edges}
+    ring = tuple(EdgeWeight(k, (k + 1) % 7, 1.0) for k in range(7))
+    with pytest.raises(Refused, match="would be 1-robust"):  # a preset: the whole graph at once
+        _edit(config, SetEdges(ring), sc)
+    # an edit that does not lower r is let through, even below 2f+1 (it drops nothing)
+    below = _edit(config, SetEdges(ring, force=True), sc)
+    assert _edit(below, AddEdge(3, 5), sc).version == below.version + 1
+    assert _edit(_edit(below, AddEdge(3, 5), sc), RemoveEdge(3, 5), sc).version == below.version + 2
+
+
+def test_with_f_0_only_the_spanning_tree_guards_an_edit(make_scenario):
+    k7 = [(j, i) for i in range(7) for j in range(7) if i != j]
+    sc = make_scenario(_swarm(7, k7, f=0))
+    ring = tuple(EdgeWeight(k, (k + 1) % 7, 1.0) for k in range(7))
+    assert _edit(initial_config(sc), SetEdges(ring), sc).edges == ring
