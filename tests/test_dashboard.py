@@ -187,6 +187,28 @@ def test_model_edges_processes_and_prediction_follow_tokens_and_configs():
     )  # 2 -> 1: its sender is gone
 
 
+def test_the_topology_tab_states_the_robustness_of_the_graph_in_force_and_whether_f_holds():
+    """paper-sim's directed ring is 1-robust, fine for f = 0 and naming the deficiency for
+    f = 1; (1, 2)-robust: of two disjoint arcs each has one UAV hearing from outside it, and
+    no set fewer. K_4 (every pair both ways) is 2-robust, below 2f+1 = 3, and (2, 4)-robust:
+    a set of 1 or 2 has every UAV hearing 2 outside it, so no pair breaks any s. 1 -> 2 -> 3
+    alone has no spanning tree (1 and 4 hear no one)."""
+    sc = load(PAPER)
+    ring = initial_config(sc)
+    assert panels.robustness_markdown(ring, sc.ids, 0) == (
+        "**robustness** 1-robust · (1, 2)-robust · **f** 0, the paper's law"
+    )
+    text = panels.robustness_markdown(ring, sc.ids, 1)
+    assert "**f** 1: **not tolerated** with up to f liars among any UAV's in-neighbours (needs 3-robust)" in text
+    assert "**not tolerated** with up to f in all (needs (2, 2)-robust)" in text
+    assert "neither of {1} and {2, 3, 4} is 3-reachable" in text
+    k4 = Config(1, tuple(EdgeWeight(j, i, 1.0) for i in sc.ids for j in sc.ids if i != j), ring.offsets)
+    assert panels.robustness_markdown(k4, sc.ids, 1).startswith("**robustness** 2-robust · (2, 4)-robust")
+    assert "with up to f in all" in panels.robustness_markdown(k4, sc.ids, 1)
+    broken = Config(2, ring.edges[:2], ring.offsets)  # 1 -> 2 -> 3; 4 hears no one, nor does 1
+    assert panels.robustness_markdown(broken, sc.ids, 0).endswith("· **no spanning tree**")
+
+
 def test_the_uav_table_shows_each_uav_s_watchdog_step_from_the_plant_s_status():
     sc = load(PAPER)
     model = DashboardModel(sc)

@@ -272,6 +272,7 @@ class DashboardApp:
 
     def _build_topology(self) -> None:
         g = self.server.gui
+        self.robustness_md = g.add_markdown("")
         self.hears_md = g.add_markdown("")
         names = sorted(self.presets)  # scenario files with the same UAV ids
         if names:
@@ -446,6 +447,8 @@ class DashboardApp:
             self.config = snap.config
             self._sync_controls(snap)
             self.faults_tab.sync(snap.config)
+            robustness = panels.robustness_markdown(snap.config, self.ids, self.scenario.resilience.f)
+            self._set_text("robustness", self.robustness_md, robustness)
             self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
         if snap.processes is not None:
             self._draw_text(snap)

@@ -2,7 +2,7 @@
 
 - markdown of the status panel (sim time, real-time factor, clock, the flight's events:
   flips and ground contact; every process alive or not with its message counts), of the
-  per-UAV table and of the "who hears whom" table;
+  per-UAV table, of the "who hears whom" table and of the graph's robustness;
 - the topology editor's candidate edges;
 - the formation editor: :class:`Formation` read from a configuration, and the offsets of
   a :class:`corral.messages.SetOffset` built from one.
@@ -15,6 +15,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
+from corral import graph as g
+from corral import robustness as rb
 from corral.config import offset_for_time
 from corral.dashboard.scene import EdgeState
 from corral.dashboard.state import ProcessRow, Snapshot
@@ -124,6 +126,31 @@ def hears_markdown(config: Config, edges: Mapping[tuple[int, int], EdgeState], i
         wiring = ", ".join(f"{j} → {i} {EDGE_WORDS[edges.get((j, i), 'down')]}" for j in ins + extra) or "–"
         out.append(f"| {i} | {hears} | {wiring} |")
     return "\n".join(out)
+
+
+def robustness_markdown(config: Config, ids: Sequence[int], f: int) -> str:
+    """The graph in force's robustness (:mod:`corral.robustness`) and whether ``[resilience]
+    f`` is tolerated: f-local (2f+1-robust), f-total ((f+1, f+1)-robust); the two sets at
+    fault when it is not; above the exact limit, the bound."""
+    graph = g.Graph.of(ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
+    t = rb.tolerance(graph, f)
+    if t.robust is None:
+        head = f"**robustness** not computed above {rb.EXACT_MAX_UAVS} UAVs (at most {t.bound}-robust)"
+    else:
+        assert t.rs is not None
+        rs = f"({t.rs.r}, {t.rs.s})-robust" if t.rs.s else f"not ({t.rs.r}, 1)-robust"
+        head = f"**robustness** {t.robust.r}-robust · {rs}"
+    if f == 0:
+        return head + " · **f** 0, the paper's law" + ("" if t.local_ok else " · **no spanning tree**")
+    words = {True: "tolerated", False: "**not tolerated**", None: "not checked"}
+    lines = [
+        head,
+        f"**f** {f}: {words[t.local_ok]} with up to f liars among any UAV's in-neighbours "
+        f"(needs {2 * f + 1}-robust) · {words[t.total_ok]} with up to f in all (needs ({f + 1}, {f + 1})-robust)",
+    ]
+    if t.local_ok is False and t.robust is not None and t.robust.witness is not None:
+        lines.append(f"neither of {rb.describe(t.robust.witness)} is {2 * f + 1}-reachable")
+    return "  \n".join(lines)
 
 
 def candidate_edges(ids: Sequence[int], *edge_sets: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
