@@ -30,7 +30,7 @@ from corral import graph as g
 if TYPE_CHECKING:
     import numpy as np
 
-EXACT_MAX_UAVS = 20  # 2^20 subsets: arrays of a few MB and about a second (bench/robustness_speed.py)
+EXACT_MAX_UAVS = 20  # 2^20 subsets: arrays of tens of MB and 0.2 s (bench/robustness_speed.py)
 _NONE = 255  # "no such set", above every count (at most 19 in-neighbours outside a set of 20)
 
 
@@ -94,8 +94,9 @@ def robustness(graph: g.Graph) -> Robust:
         return Robust(0, None)
     masks, counts = _outside_counts(graph)
     reach = np.zeros(1 << n, dtype=np.uint8)
-    for k in range(n):
-        np.maximum(reach, np.where((masks >> np.uint32(k)) & 1 == 1, counts[k], 0).astype(np.uint8), out=reach)
+    for k in range(n):  # over the subsets holding k: [:, 1, :] of the view split at bit k
+        held = reach.reshape(-1, 2, 1 << k)[:, 1, :]
+        np.maximum(held, counts[k].reshape(-1, 2, 1 << k)[:, 1, :], out=held)
     reach[0] = _NONE  # the empty set is no S1 or S2
     least, which = _least_over_subsets(reach, n)
     rest = masks ^ np.uint32((1 << n) - 1)
@@ -117,7 +118,7 @@ def rs_robustness(graph: g.Graph, r: int) -> RSRobust:
     masks, counts = _outside_counts(graph)
     hearing = np.zeros(1 << n, dtype=np.uint8)  # |X^r_S|: UAVs of S with r in-neighbours outside S
     for k in range(n):
-        hearing += (((masks >> np.uint32(k)) & 1 == 1) & (counts[k] >= r)).astype(np.uint8)
+        hearing.reshape(-1, 2, 1 << k)[:, 1, :] += counts[k].reshape(-1, 2, 1 << k)[:, 1, :] >= r
     whole = hearing == np.bitwise_count(masks)  # X^r_S = S: (a) or (b) holds for this set
     hearing[whole] = _NONE  # (the empty set among them)
     least, which = _least_over_subsets(hearing, n)
@@ -161,8 +162,8 @@ def _least_over_subsets(value: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarr
     for k in range(n):
         lo, lw = least.reshape(-1, 2, 1 << k), which.reshape(-1, 2, 1 << k)  # [:, 1, :]: bit k set
         better = lo[:, 0, :] < lo[:, 1, :]
-        lo[:, 1, :][better] = lo[:, 0, :][better]
-        lw[:, 1, :][better] = lw[:, 0, :][better]
+        np.copyto(lo[:, 1, :], lo[:, 0, :], where=better)
+        np.copyto(lw[:, 1, :], lw[:, 0, :], where=better)
     return least, which
 
 
