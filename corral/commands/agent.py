@@ -12,7 +12,9 @@ from corral.commands.args import BadInput
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_scenario(parser)
-    parser.add_argument("--id", type=valid.uav_id, required=True, metavar="I")
+    parser.add_argument(
+        "--id", type=valid.uav_id, required=True, metavar="I", help="the UAV this agent flies (its id in the scenario)"
+    )
     options.add_swarm_flags(parser)
     options.add_clock(parser)
     parser.add_argument(

@@ -104,7 +104,13 @@ def make_certs(out: Path, hosts: Sequence[str] = (), *, days: int = 30) -> dict[
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
+    parser.add_argument(
+        "--out",
+        type=valid.output_dir,
+        required=True,
+        metavar="DIR",
+        help="folder for the CA and the router's certificate and key",
+    )
     parser.add_argument(
         "--host",
         action="append",

@@ -12,8 +12,16 @@ from corral.commands import options
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_scenario(parser)
-    parser.add_argument("--swarm", required=True, type=valid.swarm_id)
-    parser.add_argument("--out", type=valid.output_dir, required=True, metavar="DIR")
+    parser.add_argument(
+        "--swarm", required=True, type=valid.swarm_id, help="swarm id: the key prefix corral/<swarm>/ of the ACL"
+    )
+    parser.add_argument(
+        "--out",
+        type=valid.output_dir,
+        required=True,
+        metavar="DIR",
+        help="folder for every process's credential file, the router's users and its ACL",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

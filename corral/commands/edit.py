@@ -76,22 +76,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="apply even if the graph loses its spanning tree")
     what = p.add_subparsers(dest="edit", required=True, metavar="EDIT")
     e = what.add_parser("add-edge", help="FROM TO [--weight W]: TO starts hearing FROM")
-    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
-    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
-    e.add_argument("--weight", type=valid.positive_number, default=1.0)
-    e = what.add_parser("remove-edge", help="FROM TO")
-    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
-    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
-    e = what.add_parser("set-weight", help="FROM TO W")
-    e.add_argument("from_id", type=valid.uav_id, metavar="FROM")
-    e.add_argument("to_id", type=valid.uav_id, metavar="TO")
-    e.add_argument("weight", type=valid.positive_number, metavar="W")
+    _edge(e)
+    e.add_argument("--weight", type=valid.positive_number, default=1.0, metavar="W", help="its weight a_ij (default 1)")
+    e = what.add_parser("remove-edge", help="FROM TO: TO stops hearing FROM")
+    _edge(e)
+    e = what.add_parser("set-weight", help="FROM TO W: the edge's new weight")
+    _edge(e)
+    e.add_argument("weight", type=valid.positive_number, metavar="W", help="the weight a_ij, a finite number > 0")
     e = what.add_parser("offset", help="ID (--constant X Y Z | --circle RADIUS RATE PHASE | --none)")
-    e.add_argument("uav_id", type=valid.uav_id, metavar="ID")
+    e.add_argument("uav_id", type=valid.uav_id, metavar="ID", help="the UAV whose formation offset changes")
     g = e.add_mutually_exclusive_group(required=True)
-    g.add_argument("--constant", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"))
-    g.add_argument("--circle", type=valid.finite_number, nargs=3, metavar=("RADIUS", "RATE", "PHASE"))
-    g.add_argument("--none", action="store_true")
+    g.add_argument("--constant", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"), help="a fixed offset, m")
+    g.add_argument(
+        "--circle",
+        type=valid.finite_number,
+        nargs=3,
+        metavar=("RADIUS", "RATE", "PHASE"),
+        help="a turning circle: radius m, rate rad/s, phase rad",
+    )
+    g.add_argument("--none", action="store_true", help="no offset")
     e.add_argument(
         "--transition", type=valid.positive_number, default=2.0, metavar="S", help="blend time (default 2 s)"
     )
@@ -110,6 +113,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     options.add_edge_faults(e, with_seed=False)
     e.add_argument("--clear", action="store_true", help="remove every edge fault")
+
+
+def _edge(parser: argparse.ArgumentParser) -> None:
+    """The edge FROM -> TO: TO hears FROM's shares."""
+    parser.add_argument("from_id", type=valid.uav_id, metavar="FROM", help="the UAV whose shares are heard")
+    parser.add_argument("to_id", type=valid.uav_id, metavar="TO", help="the UAV that hears them")
 
 
 def check_ids(args: argparse.Namespace) -> None:

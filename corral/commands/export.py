@@ -160,7 +160,9 @@ def _agent_status(topic: str) -> str | None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", type=valid.mcap_file, metavar="RUN.mcap")
+    parser.add_argument(
+        "recording", type=valid.mcap_file, metavar="RUN.mcap", help="a recording of corral sim or corral up (--record)"
+    )
     parser.add_argument(
         "--foxglove", type=valid.output_file, required=True, metavar="OUT.mcap", help="the MCAP file to write"
     )

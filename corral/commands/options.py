@@ -46,7 +46,9 @@ def dest(flag: str) -> str:
 
 def add_scenario(parser: argparse.ArgumentParser) -> None:
     """The positional ``SCENARIO`` (loaded by :func:`load_scenario`)."""
-    parser.add_argument("scenario", type=Path, metavar="SCENARIO")
+    parser.add_argument(
+        "scenario", type=Path, metavar="SCENARIO", help="the scenario, a TOML file (topologies/README.md)"
+    )
 
 
 def load_scenario(args: argparse.Namespace) -> Scenario:
@@ -79,6 +81,10 @@ def add_clock(
     help: Optional[str] = None,
 ) -> None:
     """``--clock lockstep|realtime``."""
+    if help is None:
+        help = (
+            f"lockstep: every tick waits for every message (reproducible); realtime: the wall clock (default {default})"
+        )
     parser.add_argument("--clock", choices=choices, default=default, help=help)
 
 
@@ -95,7 +101,9 @@ def add_summary(parser: argparse.ArgumentParser) -> None:
 
 def add_plant(parser: argparse.ArgumentParser) -> None:
     """``--plant mujoco|ideal``: the plant of a run in this process."""
-    parser.add_argument("--plant", choices=PLANTS, default="mujoco")
+    parser.add_argument(
+        "--plant", choices=PLANTS, default="mujoco", help="MuJoCo physics, or the paper's model (1) (default mujoco)"
+    )
 
 
 def add_bind(parser: argparse.ArgumentParser, port: int, *, server: Optional[str] = None) -> None:

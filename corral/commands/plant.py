@@ -13,7 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_scenario(parser)
     options.add_swarm_flags(parser)
     options.add_clock(parser)
-    options.add_duration(parser, help=None)
+    options.add_duration(parser)
     parser.add_argument(
         "--summary-out",
         default=None,

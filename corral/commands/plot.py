@@ -140,7 +140,12 @@ def _save(fig, path: Path) -> Path:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("recording", type=valid.mcap_file, metavar="RECORDING.mcap")
+    parser.add_argument(
+        "recording",
+        type=valid.mcap_file,
+        metavar="RECORDING.mcap",
+        help="a recording of corral sim or corral up (--record)",
+    )
     parser.add_argument(
         "--out",
         type=valid.output_dir,

@@ -13,7 +13,9 @@ from corral.commands import options
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_scenario(parser)
     options.add_swarm_flags(parser)
-    parser.add_argument("--out", type=valid.output_file, required=True, metavar="FILE.mcap")
+    parser.add_argument(
+        "--out", type=valid.output_file, required=True, metavar="FILE.mcap", help="the MCAP file to write"
+    )
     options.add_plant_silence(parser)
 
 

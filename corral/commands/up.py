@@ -23,7 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_duration(p)
     options.add_clock(p)
     options.add_summary(p)
-    p.add_argument("--record", type=valid.output_file, default=None, metavar="PATH.mcap")
+    p.add_argument(
+        "--record", type=valid.output_file, default=None, metavar="PATH.mcap", help="record every message to MCAP"
+    )
     p.add_argument(
         "--run-dir",
         type=valid.output_dir,
