@@ -7,7 +7,7 @@ CHROMIUM := /usr/bin/chromium
 DOCKER_COMPOSE := /usr/bin/docker-compose
 PYTEST_ARGS ?=
 
-.PHONY: setup demo lint test test-fast bench clean
+.PHONY: setup demo lint docs docs-serve test test-fast bench clean
 
 setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 
@@ -15,7 +15,7 @@ setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,docs]'
 	touch $(STAMP)
 
 # The browser tests drive Debian's chromium (Playwright's own browser download cannot work
@@ -42,11 +42,21 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/lint-imports
 
+# The documentation site (mkdocs.yml) into site/, offline, any warning an error (a link to a
+# page, an anchor or an image that is not there; a page outside the nav; a docstring the API
+# pages cannot render). NO_MKDOCS_2_WARNING: Material's banner about MkDocs 2, not a warning.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
+# The site on http://127.0.0.1:8000, rebuilt on every change.
+docs-serve: setup
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs serve
+
 # Every test, in two runs that together are the whole suite (tests/conftest.py, tiers): the
 # unit tier on both cores, then the process and browser tiers one at a time (they fly in real
 # time and must not share the cores). Either run failing, or collecting nothing (exit 5), fails.
 # Each prints its ten slowest tests, so CI's log shows where the suite's time goes.
-test: lint
+test: lint docs
 	$(PY) -m pytest -m unit -n 2 --durations=10 $(PYTEST_ARGS)
 	$(PY) -m pytest -m "not unit" --durations=10 $(PYTEST_ARGS)
 
@@ -58,4 +68,4 @@ bench: setup
 	$(PY) bench/sim_speed.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis runs
+	rm -rf $(VENV) .pytest_cache .hypothesis runs site

@@ -1,5 +1,5 @@
 """The layout as documented is the layout on disk: docs/design.md#layers lists every module
-of every package (and none that is gone), the README's layout names every package,
+of every package (and none that is gone), its layout section names every package,
 pyproject.toml's two forbidden contracts name the same core modules as its layer contract,
 no test imports a benchmark, and the distribution installs exactly one import name,
 ``corral`` (read from a wheel built from this tree)."""
@@ -49,8 +49,8 @@ def test_the_design_doc_lists_every_module_of_every_package():
     assert table == _packages()
 
 
-def test_the_readme_layout_names_every_package():
-    text = (ROOT / "README.md").read_text()
+def test_the_design_docs_layout_names_every_package():
+    text = (ROOT / "docs" / "design.md").read_text()
     layout = text.split("## Layout\n", 1)[1].split("\n## ", 1)[0]
     named = set(re.findall(r"^(corral/(?:\w+/)?)\s", layout, re.M))
     assert named == set(_packages())

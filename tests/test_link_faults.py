@@ -558,14 +558,23 @@ def test_corral_link_says_when_no_proxy_answers(tmp_path):
 # -- the README's example -------------------------------------------------------------------------
 
 
+def _example_lines(page: str) -> list[str]:
+    text = (ROOT / page).read_text()
+    return [x for x in text.splitlines() if x.startswith("corral up ") and "--link-stall" in x]
+
+
 def _readme_example() -> list[str]:
     """The README's link-fault example, as written (its line in a code block)."""
     import shlex
 
-    text = (ROOT / "README.md").read_text()
-    lines = [x for x in text.splitlines() if x.startswith("corral up ") and "--link-stall" in x]
+    lines = _example_lines("README.md")
     assert len(lines) == 1, lines
     return shlex.split(lines[0])[1:]
+
+
+def test_the_fault_page_shows_the_readme_example_as_written():
+    """docs/faults.md tells the same flight in full: the same command, character for character."""
+    assert _example_lines("docs/faults.md") == _example_lines("README.md")
 
 
 def _fly_example(tmp_path: Path, argv: list[str]) -> tuple[int, str, dict]:
