@@ -3,7 +3,7 @@ been silent for a while. Pure: the events and the clock are the caller's
 (:mod:`corral.net.plant_watch` feeds it from Zenoh).
 
 A child of ``corral up`` leaves with its supervisor (:mod:`corral.commands.lifeline`); an agent,
-recorder, dashboard or Foxglove bridge started by hand (README, "Several machines") has no
+recorder, dashboard or Foxglove bridge started by hand (docs/machines.md, "Several machines") has no
 supervisor, and without this it would wait for a plant forever. It leaves
 
 - at the end: a valid :class:`corral.messages.PlantEnd` on ``plant/end``

@@ -4,7 +4,7 @@ One Struct for both runners; a field that does not apply to a runner is left UNS
 omitted from the JSON, so a ``corral sim`` summary holds no process counts and a
 ``corral up`` summary no recording count. The plant process
 writes its part (:class:`PlantPart`) for the supervisor to merge. Fields are documented in
-the README ("The summary"). Pure: no I/O.
+docs/commands.md ("The summary"). Pure: no I/O.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The documentation: the command-line reference is the parser,
+"""The documentation: the README is a front door, the command-line reference is the parser,
 and the site's build fails on a broken link.
 
 - ``reference/cli.md`` is rendered from the parser by ``docs/cli_page.py`` when the site is
@@ -155,6 +155,14 @@ def test_help_text_on_the_page_is_escaped():
 
 
 # -- the README and the site's links --------------------------------------------------------------
+
+
+def test_the_readme_is_a_front_door_with_the_dashboard_on_it():
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 180, len(lines)
+    shot = "![the dashboard mid-flight](docs/figures/dashboard.png)"
+    assert shot in lines[:15]
+    assert any(x.startswith("make demo ") for x in lines) and any(x.startswith("make test ") for x in lines)
 
 
 def test_links_written_for_github_go_to_the_sites_pages():

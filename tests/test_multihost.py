@@ -11,7 +11,7 @@ into a bridge that lives in a fifth namespace: addresses 10.77.0.1-4 exist only 
 no namespace has a default route and nothing is connected to the host's interfaces. The
 router is in the first, the plant and the recorder in the second, agents 1, 2 in the third,
 3, 4 in the fourth; every process is started by ``ip netns exec NS python -m corral ...``.
-Once with the README's commands by hand (peers listening on their namespace's address),
+Once with the commands of docs/machines.md by hand (peers listening on their namespace's address),
 once with the compose file's commands but the dashboard's (the router's name resolved
 through the namespace's ``/etc/hosts``, peers on ``tcp/0.0.0.0:0``, ``corral router`` for
 zenohd). Lockstep equals ``corral sim`` bit for bit (one machine, one run), the agents' peers link across namespaces,
@@ -309,7 +309,7 @@ def procs(hosts, tmp_path):
 
 
 def _hand_commands(hosts: Hosts, swarm: str, runs: Path) -> dict[str, tuple[str, list[str]]]:
-    """The README's commands for machines by hand: name -> (host, argv after corral)."""
+    """docs/machines.md's commands for machines by hand: name -> (host, argv after corral)."""
     router = f"tcp/{hosts.addr['router']}:{compose.ROUTER_PORT}"
     scen = str(PAPER)
     out = {"router": ("router", ["router", "--listen", router, "--swarm", swarm])}
@@ -391,7 +391,7 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
     runs.mkdir()
     swarm = f"multihost-{how}"
     commands = _hand_commands(hosts, swarm, runs) if how == "by-hand" else _compose_commands(swarm, runs)
-    if how == "by-hand":  # exactly the README's flags: --connect the router, --listen this host
+    if how == "by-hand":  # exactly docs/machines.md's flags: --connect the router, --listen this host
         assert all(
             "--connect" in argv and "tcp/10.77.0.1:7447" in argv for n, (_, argv) in commands.items() if n != "router"
         )

@@ -325,7 +325,7 @@ def test_sigkill_of_corral_up_in_lockstep_leaves_no_child(up_factory):
 
 
 class ByHand:
-    """A swarm started by hand as the README's "Several machines" does: ``corral router``,
+    """A swarm started by hand as docs/machines.md ("Several machines") does: ``corral router``,
     the four agents (realtime), optionally a recorder and a dashboard, each a command of its
     own with ``--plant-silence-s``; then the plant. Everything is stopped at the end by PID."""
 

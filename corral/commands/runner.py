@@ -225,7 +225,7 @@ def run(
     spread_series: Optional[list[tuple[float, float]]] = None,
     interruptible: bool = False,
 ) -> RunSummary:
-    """Fly the scenario in one process; return the summary (see README). ``spread_series``:
+    """Fly the scenario in one process; return the summary (docs/commands.md#the-summary). ``spread_series``:
     a list to append (t_s, spread of beta in m) to at every tick (for ``corral faults``' figure).
     ``interruptible``: Ctrl-C ends the run at the next tick and the summary says so
     (``interrupted``), as ``corral sim`` wants; otherwise it raises KeyboardInterrupt, as a
