@@ -45,8 +45,9 @@ lint: setup
 # The documentation site (mkdocs.yml) into site/, offline, any warning an error (a link to a
 # page, an anchor or an image that is not there; a page outside the nav; a docstring the API
 # pages cannot render). NO_MKDOCS_2_WARNING: Material's banner about MkDocs 2, not a warning.
+# Not --quiet: it drops the warnings before --strict counts them, and the build passes.
 docs: setup
-	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
 
 # The site on http://127.0.0.1:8000, rebuilt on every change.
 docs-serve: setup

@@ -9,19 +9,19 @@ and the site's build fails on a broken link.
   something for each.
 - ``docs/hooks.py`` maps links written for GitHub to the site's pages; its rewrite is pure.
 - The strict build itself runs in ``make docs`` (and so in ``make test``); the process test
-  here builds a copy of the tree with one broken link and one broken anchor and checks that
-  the build fails naming exactly those two.
+  here runs ``make docs`` on a copy of the tree with one broken link and one broken anchor
+  and checks that it fails naming exactly those two.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
-import os
 import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -190,31 +190,30 @@ def test_links_written_for_github_go_to_the_sites_pages():
 
 
 @pytest.mark.process
-def test_a_broken_link_or_anchor_fails_the_strict_build(tmp_path):
+def test_a_broken_link_or_anchor_fails_make_docs(tmp_path):
     """A copy of what the site is built from, with one link to a page that is not there and
-    one to an anchor that is not there: ``mkdocs build --strict`` fails, and the warnings it
-    names are exactly those two (so the tree as it is builds clean)."""
+    one to an anchor that is not there: ``make docs``, the recipe ``make test`` runs, fails,
+    and the warnings it names are exactly those two (so the tree as it is builds clean).
+    Through make, not mkdocs directly: ``mkdocs build --strict --quiet`` drops the warnings
+    before ``--strict`` counts them and passes."""
     tree = tmp_path / "tree"
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
     shutil.copytree(DOCS, tree / "docs", ignore=ignore)
     shutil.copytree(ROOT / "corral", tree / "corral", ignore=ignore)  # the API pages' sources
     shutil.copytree(ROOT / "topologies", tree / "topologies")
-    for path in ROOT.iterdir():  # mkdocs.yml, README.md and the files the pages name (docker-compose.yml, ...)
+    for path in ROOT.iterdir():  # Makefile, mkdocs.yml, README.md and the files the pages name
         if path.is_file():
             shutil.copy(path, tree / path.name)
     page = tree / "docs" / "faults.md"
     page.write_text(page.read_text() + "\nSee [the tolerances](tolerances.md) and [the sweep](design.md#the-sweep).\n")
+    venv = Path(sys.executable).parent.parent  # the one running the tests; -o setup: not set up again
     done = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
-        cwd=tree,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+        ["make", "-o", "setup", "docs", f"VENV={venv}"], cwd=tree, capture_output=True, text=True, timeout=300
     )
-    warnings = [x for x in done.stderr.splitlines() if x.startswith("WARNING")]
-    assert done.returncode == 1, done.stderr[-3000:]
+    out = done.stdout + done.stderr
+    warnings = [x for x in out.splitlines() if x.startswith("WARNING")]
+    assert done.returncode == 2, out[-3000:]  # make's code for a recipe that failed
     assert len(warnings) == 2, "\n".join(warnings)
-    assert "'faults.md' contains a link 'tolerances.md'" in warnings[0] + warnings[1]
+    assert "'faults.md' contains a link 'tolerances.md', but the target is not found" in warnings[0] + warnings[1]
     assert "the doc 'design.md' does not contain an anchor '#the-sweep'" in warnings[0] + warnings[1]
-    assert "Aborted with 2 warnings in strict mode!" in done.stdout + done.stderr
+    assert "Aborted with 2 warnings in strict mode!" in out
