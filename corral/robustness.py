@@ -12,7 +12,9 @@ W-MSR with parameter f (:class:`corral.scenario.Resilience`) reaches consensus a
 honest UAVs, inside the range of their initial values, if the digraph is (2f+1)-robust and
 at most f liars are among any UAV's in-neighbours (the f-local model: sufficient); with at
 most f liars in all (the f-total model) (f+1, f+1)-robustness is necessary and sufficient
-(LeBlanc, Zhang, Koutsoukos, Sundaram, IEEE JSAC 31(4), 2013, Theorems 2 and 6).
+(LeBlanc, Zhang, Koutsoukos, Sundaram, "Resilient asymptotic consensus in robust
+networks", IEEE JSAC 31(4), 2013; for malicious agents, which send every neighbour the
+same value, as a share on its own key is).
 
 Exact, not sampled: over the 3^n ordered pairs of disjoint sets, through a subset dynamic
 programme of O(n 2^n) on bitmasks (numpy, imported by the functions that need it): the
