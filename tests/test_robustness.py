@@ -12,6 +12,8 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import subprocess
+import sys
 
 import pytest
 from hypothesis import given, settings
@@ -25,7 +27,8 @@ from corral.config import Refused, apply_edit, initial_config
 from corral.messages import AddEdge, EdgeWeight, RemoveEdge, SetEdges
 from corral.scenario import load
 
-from conftest import PAPER, TOPOLOGIES
+from conftest import PAPER, TOPOLOGIES, Watcher
+from procs import TIMEOUT_S, wait_for
 
 
 def _graph(n: int, pairs) -> g.Graph:
@@ -262,10 +265,11 @@ def test_every_shipped_scenario_prints_its_robustness(path, capsys):
 # -- live edits (corral/config.py apply_edit) --------------------------------------------------
 
 
-def _swarm(n: int, pairs, f: int) -> str:
-    """n UAVs on a circle near the floor, the edges ``pairs`` (j, i): i hears j, and f."""
+def _swarm(n: int, pairs, f: int, *, first: int = 0) -> str:
+    """UAVs ``first`` ... on a circle near the floor, the edges ``pairs`` (j, i): i hears j, and f."""
     uavs = "".join(
-        f"[[uav]]\nid = {k}\nposition = [{2.0 * math.cos(k):.3f}, {2.0 * math.sin(k):.3f}, 0.2]\n" for k in range(n)
+        f"[[uav]]\nid = {k}\nposition = [{2.0 * math.cos(k):.3f}, {2.0 * math.sin(k):.3f}, 0.2]\n"
+        for k in range(first, first + n)
     )
     edges = "".join(f"[[edge]]\nfrom = {j}\nto = {i}\n" for j, i in pairs)
     return (
@@ -309,3 +313,32 @@ def test_with_f_0_only_the_spanning_tree_guards_an_edit(make_scenario):
     sc = make_scenario(_swarm(7, k7, f=0))
     ring = tuple(EdgeWeight(k, (k + 1) % 7, 1.0) for k in range(7))
     assert _edit(initial_config(sc), SetEdges(ring), sc).edges == ring
+
+
+def test_corral_edit_refuses_a_removal_that_drops_robustness_and_force_applies_it(up_factory, tmp_path):
+    """K_5 (UAVs 1-5) with f = 1 is 3-robust: 2 -> 1 removed leaves it 3-robust (accepted);
+    3 -> 1 then leaves UAV 1 hearing 2, so 2-robust, below 2f+1: refused with exit 1 and the
+    two sets, {1} and {2, 3, 4, 5}; --force applies it."""
+    path = tmp_path / "k5-f1.toml"
+    path.write_text(_swarm(5, [(j, i) for i in range(1, 6) for j in range(1, 6) if i != j], f=1, first=1))
+    up = up_factory("--clock", "lockstep", "--duration", "600", scenario=path)
+    watch = Watcher(up.info["router"], up.info["swarm"], scenario=path)
+
+    def edit(*args: str) -> subprocess.CompletedProcess:
+        command = [sys.executable, "-m", "corral", "edit", "--run-dir", str(up.run_dir), *args]
+        return subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S)
+
+    try:
+        wait_for(lambda: watch.tick > 10, what="ticks of flight")
+        out = edit("remove-edge", "2", "1")
+        assert out.returncode == 0 and out.stdout == "accepted: version 1\n", out.stdout + out.stderr
+        refused = edit("remove-edge", "3", "1")
+        assert refused.returncode == 1, refused.stdout + refused.stderr
+        assert refused.stdout.startswith("refused: the graph would be 2-robust, below 2f+1 = 3 for [resilience] f = 1")
+        assert "neither of {1} and {2, 3, 4, 5} would be 3-reachable" in refused.stdout
+        forced = edit("--force", "remove-edge", "3", "1")
+        assert forced.returncode == 0 and forced.stdout == "accepted: version 2\n", forced.stdout + forced.stderr
+    finally:
+        watch.close()
+    code, err = up.interrupt()
+    assert code == 130, err
