@@ -232,7 +232,9 @@ def warnings_of(graph: g.Graph, t: Tolerance) -> list[str]:
             f"{min(len(v) for v in in_neighbours(graph).values())} others, or there are too few UAVs), "
             f"and W-MSR needs {need}-robust (2f+1); robustness is not computed exactly above {EXACT_MAX_UAVS} UAVs"
         ]
-    assert t.robust.witness is not None and t.rs is not None
+    if t.robust.witness is None:  # (one UAV)
+        return [f"{head} is not tolerated: a single UAV has no neighbour to outvote a liar"]
+    assert t.rs is not None
     out = (
         f"{head} is not tolerated with up to {f} liar{'s' if f > 1 else ''} among any UAV's in-neighbours: "
         f"the graph is {t.robust.r}-robust and W-MSR needs {need}-robust (2f+1); "
@@ -240,7 +242,7 @@ def warnings_of(graph: g.Graph, t: Tolerance) -> list[str]:
     )
     if t.total_ok:
         return [out + f"; with at most {f} in all it is: the graph is ({f + 1}, {f + 1})-robust"]
-    assert t.rs.witness is not None
+    assert t.rs.witness is not None  # (s < f + 1 <= n: some pair breaks it)
     return [
         out + f"; nor with at most {f} in all: ({f + 1}, {f + 1})-robustness fails at {describe(t.rs.witness)} "
         f"(not every UAV of either hears {f + 1} outside it, and {t.rs.s} of them together do, fewer than {f + 1})"

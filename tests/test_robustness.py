@@ -147,7 +147,12 @@ def test_the_circulant_c8_1_2_is_2_robust():
 
 
 def test_fewer_than_two_uavs_have_no_pair_and_robustness_0():
-    assert rb.robustness(_graph(1, [])) == rb.Robust(0, None)
+    one = _graph(1, [])
+    assert rb.robustness(one) == rb.Robust(0, None) and rb.rs_robustness(one, 2) == rb.RSRobust(2, 0, None)
+    assert rb.tolerance(one, 0).local_ok  # f = 0 asks only for a spanning tree, which one UAV has
+    assert rb.warnings_of(one, rb.tolerance(one, 1)) == [
+        "[resilience] f = 1 is not tolerated: a single UAV has no neighbour to outvote a liar"
+    ]
 
 
 def test_the_exact_limit_is_stated_and_above_it_only_the_bound():
