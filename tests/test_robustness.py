@@ -265,6 +265,8 @@ def test_every_shipped_scenario_prints_its_robustness(path, capsys):
     report = check(load(path), shift=False)
     assert line.strip().startswith(f"robustness: {report['robustness']}-robust")
     assert report["resilience_ok"] is (report["robustness"] >= 2 * report["resilience_f"] + 1)
+    if report["resilience_f"] > 0:  # a shipped resilient scenario (W-MSR) is one its graph tolerates
+        assert report["resilience_ok"] and not any(w.startswith("[resilience]") for w in report["warnings"])
 
 
 # -- live edits (corral/config.py apply_edit) --------------------------------------------------
