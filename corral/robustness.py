@@ -121,7 +121,7 @@ def rs_robustness(graph: g.Graph, r: int) -> RSRobust:
     hearing = np.zeros(1 << n, dtype=np.uint8)  # |X^r_S|: UAVs of S with r in-neighbours outside S
     for k in range(n):
         hearing.reshape(-1, 2, 1 << k)[:, 1, :] += counts[k].reshape(-1, 2, 1 << k)[:, 1, :] >= r
-    whole = hearing == np.bitwise_count(masks)  # X^r_S = S: (a) or (b) holds for this set
+    whole = hearing == popcount(masks)  # X^r_S = S: (a) or (b) holds for this set
     hearing[whole] = _NONE  # (the empty set among them)
     least, which = _least_over_subsets(hearing, n)
     rest = masks ^ np.uint32((1 << n) - 1)
@@ -151,7 +151,27 @@ def _outside_counts(graph: g.Graph) -> tuple[np.ndarray, list[np.ndarray]]:
         heard[index[i]] |= 1 << index[j]
     masks = np.arange(1 << n, dtype=np.uint32)
     rest = masks ^ np.uint32((1 << n) - 1)
-    return masks, [np.bitwise_count(rest & np.uint32(h)).astype(np.uint8) for h in heard]
+    return masks, [popcount(rest & np.uint32(h)).astype(np.uint8) for h in heard]
+
+
+def popcount(x: np.ndarray) -> np.ndarray:
+    """The set bits of each uint32: numpy's own from 2.0 on, else the same by bit halving
+    (pyproject.toml allows numpy 1.26)."""
+    import numpy as np
+
+    if hasattr(np, "bitwise_count"):
+        return np.bitwise_count(x)
+    return swar_popcount(x)
+
+
+def swar_popcount(x: np.ndarray) -> np.ndarray:
+    """The set bits of each uint32, summed in pairs, nibbles, then bytes."""
+    import numpy as np
+
+    x = x - ((x >> np.uint32(1)) & np.uint32(0x55555555))
+    x = (x & np.uint32(0x33333333)) + ((x >> np.uint32(2)) & np.uint32(0x33333333))
+    x = (x + (x >> np.uint32(4))) & np.uint32(0x0F0F0F0F)
+    return ((x * np.uint32(0x01010101)) >> np.uint32(24)).astype(np.uint8)
 
 
 def _least_over_subsets(value: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

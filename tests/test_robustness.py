@@ -170,6 +170,18 @@ def test_the_exact_limit_is_stated_and_above_it_only_the_bound():
 # -- against the definition, on random digraphs ------------------------------------------------
 
 
+def test_the_popcount_without_numpy_2_counts_bits(monkeypatch):
+    """numpy 1.26 (allowed by pyproject.toml) has no bitwise_count: the fallback must agree,
+    and the robustness computed with it too."""
+    import numpy as np
+
+    x = np.array([0, 1, 3, 0x80000000, 0xFFFFFFFF, 0x12345678, *range(1000, 1100)], dtype=np.uint32)
+    assert rb.swar_popcount(x).tolist() == [bin(int(v)).count("1") for v in x]
+    monkeypatch.setattr(rb, "popcount", rb.swar_popcount)
+    assert rb.robustness(complete(7)).r == 4 and rb.robustness(circulant(8, [1, 2])).r == 2
+    assert rb.rs_robustness(circulant(8, [1, 2]), 2).s == brute_force_s(circulant(8, [1, 2]), 2)
+
+
 @settings(max_examples=150, deadline=None)
 @given(digraphs())
 def test_robustness_is_the_3_to_the_n_enumeration_and_its_witness_is_not_reachable(graph):
