@@ -32,7 +32,7 @@ from corral import graph as g
 if TYPE_CHECKING:
     import numpy as np
 
-EXACT_MAX_UAVS = 20  # 2^20 subsets: arrays of tens of MB and 0.2 s (bench/robustness_speed.py)
+EXACT_MAX_UAVS = 20  # 2^20 subsets: arrays of tens of MB, under 0.5 s (bench/robustness_speed.py)
 _NONE = 255  # "no such set", above every count (at most 19 in-neighbours outside a set of 20)
 
 
