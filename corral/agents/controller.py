@@ -27,6 +27,7 @@ from typing import Optional
 
 from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
+from corral.agents.msr import resilient_sums
 from corral.envelope import envelope
 from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
@@ -78,8 +79,13 @@ class Controller:
         offset: AnyOffset = None,
         neighbours: Optional[Mapping[int, float]] = None,
         rigid_body: bool = True,
+        resilience_f: int = 0,
     ) -> None:
         self.uav_id = uav_id
+        # W-MSR's F (agents.msr): per axis, up to F larger and F smaller neighbour values left
+        # out of (3); 0 is the paper's law, flown by the inlined loop of command() unchanged
+        self.resilience_f = resilience_f
+        self.trimmed: dict[int, int] = {}  # j -> values of j that W-MSR left out (per axis and tick)
         self.gains, self.control, self.vehicle, self.bounds = gains, control, vehicle, bounds
         self.offset = offset
         self.neighbours: dict[int, float] = dict(neighbours or {})  # j -> a_ij
@@ -223,30 +229,40 @@ class Controller:
         droll, dpitch, dyaw = obs.euler_rate
 
         # (3a), (3b): law.reference_rates and law.yaw_reference_rates in one pass
-        rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = 0.0
         frozen, band = self._frozen, self._dead_band_m
-        band_on = band > 0.0
-        for j, a in self.neighbours.items():
-            n = shares.get(j)
-            if n is None:
-                self.missing_shares += 1
-                continue
-            jx, jy, jz = n.pbar
-            dx, dy, dz = a * (jx - px), a * (jy - py), a * (jz - pz)
-            rx += dx
-            ry += dy
-            rz += dz
-            if band_on:  # the spread is only needed for the dead band
-                sx += abs(dx)
-                sy += abs(dy)
-                sz += abs(dz)
-            jx, jy, jz = n.pbar_dot
-            ax += a * (jx - vx)
-            ay += a * (jy - vy)
-            az += a * (jz - vz)
-            dyaw_j = n.yaw_rad - yaw  # wrap_angle, skipped when already in [-pi, pi)
-            yr += a * (dyaw_j if NEG_PI <= dyaw_j < PI else wrap_angle(dyaw_j))
-            ya += a * (n.yaw_rate_rad_s - dyaw)
+        if self.resilience_f:  # W-MSR (agents.msr): the same sums over the neighbours it keeps
+            sums, missing, trimmed = resilient_sums(
+                self.neighbours, shares, obs.pbar, obs.pbar_dot, yaw, dyaw, self.resilience_f
+            )
+            rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya = sums
+            self.missing_shares += missing
+            counts = self.trimmed
+            for j, n in trimmed.items():
+                counts[j] = counts.get(j, 0) + n
+        else:  # the paper's law
+            rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = 0.0
+            band_on = band > 0.0
+            for j, a in self.neighbours.items():
+                n = shares.get(j)
+                if n is None:
+                    self.missing_shares += 1
+                    continue
+                jx, jy, jz = n.pbar
+                dx, dy, dz = a * (jx - px), a * (jy - py), a * (jz - pz)
+                rx += dx
+                ry += dy
+                rz += dz
+                if band_on:  # the spread is only needed for the dead band
+                    sx += abs(dx)
+                    sy += abs(dy)
+                    sz += abs(dz)
+                jx, jy, jz = n.pbar_dot
+                ax += a * (jx - vx)
+                ay += a * (jy - vy)
+                az += a * (jz - vz)
+                dyaw_j = n.yaw_rad - yaw  # wrap_angle, skipped when already in [-pi, pi)
+                yr += a * (dyaw_j if NEG_PI <= dyaw_j < PI else wrap_angle(dyaw_j))
+                ya += a * (n.yaw_rate_rad_s - dyaw)
         k1 = g.k1
         rx, ry, rz = k1 * rx, k1 * ry, k1 * rz  # (two triples: CPython builds no tuple for these)
         ax, ay, az = k1 * ax, k1 * ay, k1 * az
@@ -474,4 +490,5 @@ def from_scenario(scenario: Scenario, index: int, *, rigid_body: bool = True) ->
         offset=uav.offset,
         neighbours={e.from_: e.weight for e in scenario.edge if e.to == uav.id},
         rigid_body=rigid_body,
+        resilience_f=scenario.resilience.f,
     )
