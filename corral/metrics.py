@@ -5,6 +5,8 @@
   (None if the last tick is not below it).
 - margin = min over UAVs and bounded axes of the distance of beta to the box (m);
   a violation is a tick whose margin is <= 0.
+- the normals (with ``[[adversary]]`` agents: the UAVs that are not one): their own
+  spread, time to consensus and mean beta, the same way (W-MSR's claim is about them).
 - tilt = the angle between a UAV's body z axis and the world's (deg); a UAV has *flipped*
   if its tilt ever passed 90 deg.
 The summary takes them as :class:`corral.summary.Outcome`. Pure: no I/O.
@@ -67,8 +69,19 @@ class SwarmMetrics:
     """Accumulates the per-tick figures of one run. ``predicted_beta_m``: the predicted
     consensus point, if known; a floor or ceiling it lies at counts no contact."""
 
-    def __init__(self, bounds: Bounds, n_uav: int = 0, predicted_beta_m: Optional[Sequence[float]] = None) -> None:
+    def __init__(
+        self,
+        bounds: Bounds,
+        n_uav: int = 0,
+        predicted_beta_m: Optional[Sequence[float]] = None,
+        normals: Optional[Sequence[int]] = None,
+    ) -> None:
+        """``normals``: the indices (scenario order) of the UAVs whose agents are honest, when
+        some are not; their figures are kept apart (None: no adversary)."""
         self.bounds = bounds
+        self.normals = None if normals is None else list(normals)
+        self.normals_spread_m = math.inf
+        self.normals_settled_since_s: Optional[float] = 0.0
         self.flip_t_s: list[Optional[float]] = [None] * n_uav  # when each UAV first tilted past 90 deg
         self.contact: list[Optional[tuple[str, float]]] = [None] * n_uav  # ("floor"|"ceiling", since when)
         self._near: list[Optional[tuple[str, float]]] = [None] * n_uav  # the bound it touches now, since when
@@ -108,6 +121,12 @@ class SwarmMetrics:
             self.settled_since_s = t_s
         self.final_spread_m = s
         self._last = (betas, yaws)
+        if self.normals is not None:
+            ns = self.normals_spread_m = spread([betas[k] for k in self.normals])
+            if ns >= CONSENSUS_SPREAD_M:
+                self.normals_settled_since_s = None
+            elif self.normals_settled_since_s is None:
+                self.normals_settled_since_s = t_s
         if self._z_bounds:
             self._observe_contacts(t_s, betas)
         return s, m
@@ -164,6 +183,15 @@ class SwarmMetrics:
         if self._last is None:
             return (math.nan, math.nan, math.nan)
         betas = self._last[0]
+        n = len(betas)
+        return tuple(sum(b[k] for b in betas) / n for k in range(3))  # type: ignore[return-value]
+
+    @property
+    def normals_mean_beta_m(self) -> Vec3:
+        """The normals' mean beta at the last tick (all UAVs' without ``normals``), m."""
+        if self._last is None or self.normals is None:
+            return self.final_mean_beta_m
+        betas = [self._last[0][k] for k in self.normals]
         n = len(betas)
         return tuple(sum(b[k] for b in betas) / n for k in range(3))  # type: ignore[return-value]
 

@@ -57,3 +57,14 @@ def predicted_consensus_yaw(scenario: Scenario) -> Optional[float]:
 
     w = g.omega(scenario_graph(scenario), [scenario.gains_of(u).k2 for u in scenario.uav])
     return None if w is None else float(w @ np.asarray([u.yaw_reference for u in scenario.uav]))
+
+
+def initial_range_beta(scenario: Scenario, ids: list[int]) -> list[tuple[float, float]]:
+    """Per axis x, y, z, (min, max) over the UAVs ``ids`` of beta_d(0), the inverse transform
+    of p-bar_d(0), m: the range W-MSR keeps the normals' consensus inside
+    (docs/theory.md#resilient-consensus)."""
+    bounds = scenario.box.bounds
+    refs = [initial_reference(scenario, u) for u in scenario.uav if u.id in ids]
+    return [
+        (min(beta_of(r[k], bounds[k]) for r in refs), max(beta_of(r[k], bounds[k]) for r in refs)) for k in range(3)
+    ]

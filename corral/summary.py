@@ -14,7 +14,7 @@ from typing import Any, Optional, TypeVar, Union
 import msgspec
 from msgspec import UNSET, UnsetType
 
-from corral.metrics import SwarmMetrics
+from corral.metrics import CONSENSUS_SPREAD_M, SwarmMetrics
 
 Vec3 = tuple[float, float, float]
 T = TypeVar("T")
@@ -46,6 +46,10 @@ class UavResult(msgspec.Struct):
     # and the age of the state its commands answered when flown (the median of the last 15) at the end, s
     watchdog_ticks: Maybe[dict[str, int]] = UNSET
     command_delay_s: Maybe[float] = UNSET
+    # W-MSR ([resilience] f >= 1, corral.agents.msr): the values this UAV's agent left out of (3),
+    # per in-neighbour (one per axis x, y, z, yaw and tick); an [[adversary]]: the shares it lied in
+    trimmed_from: Maybe[dict[str, int]] = UNSET
+    lies: Maybe[int] = UNSET
 
 
 class Latency(msgspec.Struct):
@@ -78,6 +82,65 @@ class Outcome(msgspec.Struct):
         )
 
 
+class Normals(msgspec.Struct):
+    """With ``[resilience] f >= 1`` or an ``[[adversary]]``: the normal agents (those that do
+    not lie) and what W-MSR's theorem is about (docs/theory.md#resilient-consensus): whether
+    they agree, where, and whether that point lies inside their initial range, per axis, of
+    the consensus variable: the references' beta_d(0) = the inverse transform of p-bar_d(0)
+    (the transform is monotone per axis, so its range is p-bar_d(0)'s)."""
+
+    f: int
+    adversaries: list[str]  # "UAV 7: constant from 0 s", one each
+    normal_ids: list[int]
+    final_spread_m: float  # the normals' spread at the end, m (corral.metrics.spread)
+    consensus_beta_m: Vec3  # their mean beta at the end, m
+    time_to_consensus_s: Optional[float]  # their spread below 5 cm from then on; None: not at the end
+    initial_range_m: list[tuple[float, float]]  # per axis x, y, z: min and max of their beta_d(0), m
+    inside_initial_range: list[bool]  # per axis: the consensus point within it
+    initial_range_margin_m: list[float]  # per axis: distance inside its nearer end (negative: outside), m
+    trimmed_values: Optional[int] = None  # values the normals' agents left out, summed (None: not known)
+
+    @property
+    def inside(self) -> bool:
+        return all(self.inside_initial_range)
+
+
+def normals_of(scenario: Any, metrics: SwarmMetrics, trimmed_values: Optional[int] = None) -> Optional[Normals]:
+    """The :class:`Normals` of a run of ``scenario`` (None: f = 0 and no adversary), from the
+    metrics that kept the normals apart (:func:`normal_indices`)."""
+    indices = normal_indices(scenario)
+    if indices is None:
+        return None
+    from corral.prediction import initial_range_beta
+
+    ids = [scenario.ids[k] for k in indices]
+    ranges = initial_range_beta(scenario, ids)
+    point = metrics.normals_mean_beta_m
+    margins = [min(point[k] - lo, hi - point[k]) for k, (lo, hi) in enumerate(ranges)]
+    time = metrics.normals_settled_since_s if metrics.normals_spread_m < CONSENSUS_SPREAD_M else None
+    return Normals(
+        f=scenario.resilience.f,
+        adversaries=[f"UAV {a.id}: {a.kind} from {a.start_s:g} s" for a in scenario.adversary],
+        normal_ids=ids,
+        final_spread_m=metrics.normals_spread_m,
+        consensus_beta_m=point,
+        time_to_consensus_s=time,
+        initial_range_m=ranges,
+        inside_initial_range=[m >= 0.0 for m in margins],
+        initial_range_margin_m=margins,
+        trimmed_values=trimmed_values,
+    )
+
+
+def normal_indices(scenario: Any) -> Optional[list[int]]:
+    """The scenario-order indices of the UAVs whose agents do not lie, where the run keeps
+    them apart (``[resilience] f >= 1`` or an ``[[adversary]]``); None otherwise."""
+    if not scenario.adversary and scenario.resilience.f == 0:
+        return None
+    liars = {a.id for a in scenario.adversary}
+    return [k for k, i in enumerate(scenario.ids) if i not in liars]
+
+
 class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realtime only
     """The plant process's part of a ``corral up`` summary (``plant.json`` in the run dir)."""
 
@@ -89,6 +152,7 @@ class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realt
     uav: dict[str, UavResult]
     counts: dict[str, Any]
     control_latency_us: Optional[Latency] = None  # realtime only
+    normals: Optional[Normals] = None  # with W-MSR or an adversary (the agents' trimming: the supervisor's)
 
 
 class Restart(msgspec.Struct):
@@ -173,6 +237,9 @@ class RunSummary(msgspec.Struct):
     verdict: Maybe[str] = UNSET
     flight_failed: Maybe[bool] = UNSET
     interrupted: Maybe[str] = UNSET  # the signal that stopped the run early ("SIGINT"), if one did
+    # with [resilience] f >= 1 or an [[adversary]]: the normals' outcome (Normals); the trimming per
+    # UAV is in ``uav`` (trimmed_from, lies)
+    resilience: Maybe[Normals] = UNSET
 
 
 def with_outcome(summary: RunSummary, outcome: Outcome) -> RunSummary:

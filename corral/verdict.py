@@ -13,6 +13,11 @@ which levels failed their flight and how, then where consensus came. Only a leve
 flight failed (or whose run did not finish: a process failure) fails the sweep; a level
 without consensus does not, since finding where consensus stops is what a sweep is for.
 
+With ``[resilience] f >= 1`` or an ``[[adversary]]`` the consensus part speaks of the
+normals (the UAVs whose agents do not lie, :class:`corral.summary.Normals`): their
+consensus, and whether its point lies inside their initial range; the predicted point is
+left out, since W-MSR's trimming and a liar both move it (docs/theory.md#resilient-consensus).
+
 Pure: a summary in, a string out.
 """
 
@@ -22,7 +27,7 @@ from typing import NamedTuple, Optional
 
 import msgspec
 
-from corral.summary import RunSummary
+from corral.summary import Normals, RunSummary
 from corral.watchdog import FLOWN, WAITING
 
 EXIT_FLIGHT_FAILED = 3  # a flip, a violation or a ground contact (1 is a process that failed)
@@ -89,6 +94,10 @@ def line(summary: RunSummary, period_s: float) -> str:
     failsafe = _failsafe_s(summary, period_s)
     if failsafe:
         parts.append(f"failsafe {failsafe:.2f} s (the longest of any UAV)")
+    normals = summary.resilience
+    if isinstance(normals, Normals):  # W-MSR or a liar: the claim is about the normals
+        parts.append(_normals_phrase(summary, normals))
+        return f"{'FAILED' if failed(summary) else 'ok'}: " + ", ".join(parts)
     spread_cm = summary.final_spread_m * 100 if isinstance(summary.final_spread_m, float) else float("nan")
     if isinstance(summary.time_to_consensus_s, float):
         parts.append(f"consensus at {summary.time_to_consensus_s:.2f} s (spread {spread_cm:.3f} cm)")
@@ -100,6 +109,25 @@ def line(summary: RunSummary, period_s: float) -> str:
         parts.append(f"{shift:.3f} m from the predicted point")
     head = "FAILED" if failed(summary) else "ok"
     return f"{head}: " + ", ".join(parts)
+
+
+def _normals_phrase(summary: RunSummary, normals: Normals) -> str:
+    """Where the normals (the UAVs whose agents do not lie) came: consensus or not, and
+    whether inside their initial range (the range of their beta_d(0), per axis)."""
+    who = "the normals" if normals.adversaries else "all UAVs (no adversary)"
+    lying = [uid for uid in summary.uav if int(uid) not in normals.normal_ids]
+    liars = f" ({_uavs(lying)} lying)" if lying else ""
+    spread_cm = normals.final_spread_m * 100
+    if normals.time_to_consensus_s is not None:
+        head = f"{who}{liars} at consensus at {normals.time_to_consensus_s:.2f} s (spread {spread_cm:.3f} cm)"
+    else:
+        run_s = summary.sim_time_s if isinstance(summary.sim_time_s, float) else 0.0
+        head = f"{who}{liars}: no consensus within {run_s:.1f} s (spread {spread_cm:.3f} cm)"
+    outside = [axis for axis, ok in zip("xyz", normals.inside_initial_range) if not ok]
+    if not outside:
+        return head + ", inside their initial range"
+    worst = -min(normals.initial_range_margin_m)
+    return head + f", outside their initial range on {', '.join(outside)} (by up to {worst:.3f} m)"
 
 
 def _failsafe_s(summary: RunSummary, period_s: float) -> Optional[float]:

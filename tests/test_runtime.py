@@ -25,8 +25,10 @@ from corral.net.session import client_config
 from corral.offsets import ConstantOffset
 from corral.scenario import load
 
-from conftest import PAPER, Up, Watcher  # noqa: F401  (Up, Watcher: for the tests that import them from here)
+from conftest import PAPER, TOPOLOGIES, Up, Watcher  # noqa: F401  (Up, Watcher: for the tests that import them from here)
 from procs import TIMEOUT_S, pid_alive, wait_for
+
+RESILIENT_ADVERSARY = TOPOLOGIES / "resilient-7-adversary.toml"
 
 
 def test_lockstep_up_reproduces_sim(up_factory):
@@ -50,6 +52,27 @@ def test_lockstep_up_reproduces_sim(up_factory):
         if name.startswith("agent"):
             assert counts["missing_shares"] == 0 and counts["malformed"] == 0
     assert not any(pid_alive(p) for p in up.pids())
+
+
+def test_lockstep_up_with_a_lying_agent_reproduces_sim(up_factory):
+    """resilient-7-adversary: W-MSR (f = 1) in every agent and UAV 7's agent lying from the
+    start. Its lies come from the same code in the agent process as in corral sim
+    (agents.lockstep with agents.adversary), so the flight is the same, bit for bit, and so
+    is every agent's trimming."""
+    up = up_factory("--clock", "lockstep", "--duration", "2", scenario=RESILIENT_ADVERSARY)
+    code, err = up.finish()
+    assert code == 0, err
+    distributed = json.loads(up.summary.read_text())
+    local = run(load(RESILIENT_ADVERSARY), plant="mujoco", duration_s=2.0)
+    for uid, uav in local.uav.items():
+        mine = distributed["uav"][uid]
+        assert mine["final_position_m"] == list(uav.final_position_m)  # one machine, one run: bit for bit
+        assert mine["trimmed_from"] == uav.trimmed_from and sum(uav.trimmed_from.values()) > 0
+    assert distributed["uav"]["7"]["lies"] == local.uav["7"].lies == 200
+    assert "lies" not in distributed["uav"]["1"]
+    assert distributed["resilience"] == json.loads(msgspec.json.encode(local.resilience))
+    assert distributed["resilience"]["normal_ids"] == [1, 2, 3, 4, 5, 6]
+    assert "the normals (UAV 7 lying)" in distributed["verdict"]
 
 
 def test_lockstep_up_through_the_router_reproduces_sim(up_factory):

@@ -30,7 +30,7 @@ to = 2
 
 def test_shipped_scenarios_exist():
     names = {p.stem for p in SCENARIO_FILES}
-    assert {"paper-sim", "paper-sim-leader", "paper-experiment"} <= names
+    assert {"paper-sim", "paper-sim-leader", "paper-experiment", "resilient-7", "resilient-7-adversary"} <= names
     assert any(len(load(p).uav) >= 8 and any(e.weight != 1.0 for e in load(p).edge) for p in SCENARIO_FILES)
 
 

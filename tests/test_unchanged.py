@@ -20,7 +20,11 @@ grown too loose fails. Comparisons within one run on one machine stay exact
 
 That code flew the paper's law literally, so these runs do too: ``governor = "off"``,
 ``torque_map = "euler"``, the vehicle's Euler-angle attitude controller, and
-swarm-12-weighted at the k1 = 0.5 its file had then (it ships at k1 = 1 with the governor)."""
+swarm-12-weighted at the k1 = 0.5 its file had then (it ships at k1 = 1 with the governor).
+
+A scenario that flies W-MSR (``[resilience] f >= 1``) or has a lying agent is not the
+paper's law, which that code flew, so it has no stored positions; its tests are
+``tests/test_resilience.py`` and ``tests/test_msr.py`` (F = 0 bit for bit there)."""
 
 from __future__ import annotations
 
@@ -35,10 +39,11 @@ from corral.scenario import GainsOverride, Scenario, load
 
 from conftest import SCENARIO_FILES
 
+PAPERS_LAW_FILES = [p for p in SCENARIO_FILES if load(p).resilience.f == 0 and not load(p).adversary]
 STORED = json.loads((Path(__file__).parent / "data" / "final_positions.json").read_text())
 TOLERANCE_M = 1e-12  # per coordinate; the module docstring says why
 CASES = [
-    pytest.param(path, plant, id=f"{path.stem}-{plant}") for path in SCENARIO_FILES for plant in ("mujoco", "ideal")
+    pytest.param(path, plant, id=f"{path.stem}-{plant}") for path in PAPERS_LAW_FILES for plant in ("mujoco", "ideal")
 ]
 
 
@@ -63,7 +68,7 @@ def deviation_m(sc: Scenario, plant: str, stored: dict[str, list[float]]) -> flo
 
 
 def test_every_shipped_scenario_is_stored():
-    assert sorted(STORED) == sorted(f"{p.name}:{plant}" for p in SCENARIO_FILES for plant in ("mujoco", "ideal"))
+    assert sorted(STORED) == sorted(f"{p.name}:{plant}" for p in PAPERS_LAW_FILES for plant in ("mujoco", "ideal"))
 
 
 @pytest.mark.parametrize(("path", "plant"), CASES)

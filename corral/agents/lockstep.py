@@ -55,6 +55,10 @@ realtime, one ahead of its newest state by no more than the wall time since it t
 ``SHARE_AHEAD_S``. Anything farther ahead is rejected as before, and so is every future
 tick to an agent that has a state in lockstep, where the plant waits for every agent.
 
+A lying agent (an ``[[adversary]]``, :mod:`corral.agents.adversary`) sends its
+:class:`~corral.agents.adversary.Liar`'s share in place of the honest one (and the same one
+again to a re-sent state); its commands come from its true state as any agent's.
+
 Realtime: the command answering a state is computed for that state predicted over the
 plant's measured command delay (:mod:`corral.agents.predictor`); lockstep has none to predict over.
 Configurations: newer versions only, well formed.
@@ -66,6 +70,7 @@ from collections.abc import Callable
 from typing import Optional
 
 from corral import keys
+from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
 from corral.agents.predictor import Predictor
 from corral.config import neighbours_of
@@ -103,8 +108,12 @@ class AgentProtocol:
         lockstep: bool,
         send_share: Callable[[Share], None],
         send_command: Callable[[Command], None],
+        liar: Optional[Liar] = None,
     ) -> None:
         self.controller = controller
+        # an [[adversary]] (agents.adversary): its shares lie from start_s on; its commands do not
+        self.liar = liar
+        self.true_share: Optional[Share] = None  # the honest share of the newest tick taken
         self.uav_id = controller.uav_id
         self.view = view
         self.limits = limits
@@ -347,7 +356,9 @@ class AgentProtocol:
             self.wired_at = dict.fromkeys(self.controller.neighbours, state.tick)
         if self.current is not None:  # a newer state overtakes one still waiting
             self._command(self._available(self.current.tick))
-        share = self.controller.share(state)
+        share = self.true_share = self.controller.share(state)
+        if self.liar is not None:
+            share = self.liar.lie(share)
         self.send_share(share)
         answered = self.answered
         answered[state.tick] = (share, None)

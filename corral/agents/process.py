@@ -37,6 +37,7 @@ from typing import Optional
 import zenoh
 
 from corral import keys
+from corral.agents.adversary import Liar, adversary_of
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.agents.rejoin import joins_under_way, rejoin
@@ -62,6 +63,7 @@ class Agent:
         scenario = load(scenario_path)
         self.session, self.uav_id, self.swarm = session, uav_id, swarm
         controller = from_scenario(scenario, scenario.ids.index(uav_id))
+        adversary = adversary_of(scenario, uav_id)  # the scenario's [[adversary]] for this UAV: a lying agent
         self.period_s = scenario.control_period_s
         view = SwarmView(scenario.ids, initial_config(scenario))
         self.protocol = AgentProtocol(
@@ -71,6 +73,7 @@ class Agent:
             lockstep=clock == "lockstep",
             send_share=self._send_share,
             send_command=self._send_command,
+            liar=None if adversary is None else Liar(adversary, scenario.box.bounds),
         )
         self.counts = Counts()
         self.stop = threading.Event()
@@ -84,8 +87,10 @@ class Agent:
 
     # -- sending (called by the protocol, with the lock held) ------------------------------
     def _send_share(self, share: Share) -> None:
+        wire = share
         if self.first_share:  # (the protocol sends a tick's share before it computes the command)
             self.first_share = False
+            share = self.protocol.true_share or share  # (a liar's own UAV rejoins where it truly is)
             if joins_under_way(share):  # a restarted agent: its reference starts where its UAV is
                 rejoin(self.protocol.controller, share)
                 print(
@@ -94,7 +99,7 @@ class Agent:
                     file=sys.stderr,
                     flush=True,
                 )
-        self.share_pub.put(encode(share))
+        self.share_pub.put(encode(wire))
         self.counts.sent += 1
 
     def _send_command(self, command: Command) -> None:
@@ -215,6 +220,9 @@ class Agent:
             "saturated_ticks": p.controller.saturated_ticks,
             "max_thrust_fraction": p.controller.max_thrust_fraction,
             "lost_shares": p.lost_shares(),  # by the edge faults
+            # W-MSR (agents.msr): the values this agent left out, per in-neighbour; a liar's lies sent
+            "trimmed_from": {str(j): n for j, n in sorted(p.controller.trimmed.items())},
+            "lies": 0 if p.liar is None else p.liar.lies,
             "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 

@@ -28,6 +28,7 @@ from typing import Optional
 import msgspec
 
 from corral import keys
+from corral.agents.adversary import Liar, adversary_of
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
@@ -39,7 +40,7 @@ from corral.metrics import SwarmMetrics
 from corral.plant.clock import PlantClock
 from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
-from corral.summary import Outcome, RunSummary, UavResult, with_outcome
+from corral.summary import Outcome, RunSummary, UavResult, normal_indices, normals_of, with_outcome
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
 from corral.verdict import judged
@@ -95,7 +96,9 @@ class LockstepSim:
         self.agents = [self._agent(k, config, limits) for k in range(len(ids))]
         self.controllers = [a.controller for a in self.agents]
         self.hears = {uid: [a for a in self.agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
-        self.metrics = SwarmMetrics(scenario.box.bounds, len(ids), predicted_consensus_beta(scenario))
+        self.metrics = SwarmMetrics(
+            scenario.box.bounds, len(ids), predicted_consensus_beta(scenario), normals=normal_indices(scenario)
+        )
         self.hover_n = self.plant.params.hover_thrust_n
         self.history: Optional[list] = [] if scenario.fault else None  # per tick, for corral.delay_theory
 
@@ -106,6 +109,7 @@ class LockstepSim:
             self.commands[uid] = command
             self.clock.on_command(uid, command, 0)
 
+        adversary = adversary_of(self.scenario, uid)  # a lying agent, as corral agent flies it
         return AgentProtocol(
             from_scenario(self.scenario, index, rigid_body=self.plant_kind != "ideal"),
             SwarmView(self.ids, config),
@@ -113,6 +117,7 @@ class LockstepSim:
             lockstep=True,
             send_share=lambda share: self.sent_shares.append((uid, share)),
             send_command=send_command,
+            liar=None if adversary is None else Liar(adversary, self.scenario.box.bounds),
         )
 
     def observe(self) -> list:
@@ -177,6 +182,13 @@ class LockstepSim:
                 for k, (i, c, s) in enumerate(zip(ids, self.controllers, final_states))
             },
         )
+        normals = normals_of(scenario, metrics, trimmed_values(self.agents, metrics.normals))
+        if normals is not None:
+            summary = msgspec.structs.replace(
+                summary,
+                resilience=normals,
+                uav={uid: resilient_result(u, a) for (uid, u), a in zip(summary.uav.items(), self.agents)},
+            )
         rejected = combined(self.clock.rejected.by_key, *(a.rejected.by_key for a in self.agents))
         out_of_sync = combined(*(a.out_of_sync.by_key for a in self.agents))
         summary = msgspec.structs.replace(summary, rejected=rejected, out_of_sync=out_of_sync)
@@ -292,6 +304,20 @@ def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, 
         saturated_ticks=controller.saturated_ticks,
         governor_active_s=controller.governor_ticks * period_s,
         **metrics.events(index),
+    )
+
+
+def trimmed_values(agents: list[AgentProtocol], normals: Optional[list[int]]) -> int:
+    """The values the normals' agents (indices ``normals``) left out of (3), summed."""
+    return sum(sum(agents[k].controller.trimmed.values()) for k in normals or [])
+
+
+def resilient_result(result: UavResult, agent: AgentProtocol) -> UavResult:
+    """``result`` with the agent's W-MSR trimming per in-neighbour and, for a liar, its lies."""
+    return msgspec.structs.replace(
+        result,
+        trimmed_from={str(j): n for j, n in sorted(agent.controller.trimmed.items())},
+        lies=msgspec.UNSET if agent.liar is None else agent.liar.lies,
     )
 
 

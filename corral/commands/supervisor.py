@@ -433,6 +433,12 @@ class Supervisor:
                     uav[str(u.id)],
                     **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
                 )
+                if plant is not None and plant.normals is not None:  # W-MSR's trimming, a liar's lies
+                    uav[str(u.id)] = msgspec.structs.replace(
+                        uav[str(u.id)],
+                        trimmed_from=agent.get("trimmed_from", {}),
+                        lies=agent["lies"] if any(a.id == u.id for a in self.scenario.adversary) else msgspec.UNSET,
+                    )
         if plant is not None:
             processes = {"plant": plant.counts, **processes}
             out = msgspec.structs.replace(
@@ -444,6 +450,12 @@ class Supervisor:
                 control_latency_us=plant.control_latency_us or msgspec.UNSET,
             )
             out = with_outcome(out, plant.outcome)
+            if plant.normals is not None:  # the normals' trimming, from their agents' counts
+                known = [processes.get(f"agent-{i}") for i in plant.normals.normal_ids]
+                trimmed = None if None in known else sum(sum(a.get("trimmed_from", {}).values()) for a in known)
+                out = msgspec.structs.replace(
+                    out, resilience=msgspec.structs.replace(plant.normals, trimmed_values=trimmed)
+                )
         processes["supervisor"] = {"malformed": self.counts.malformed, "rejected": self.counts.rejections.by_key}
         processes.update(self.proxies.counts())
         rejected = combined(*(p.get("rejected", {}) for p in processes.values() if p is not None))

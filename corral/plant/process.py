@@ -57,7 +57,7 @@ from corral.plant.mujoco_plant import MujocoPlant
 from corral.prediction import predicted_consensus_beta
 from corral.rotation import euler_from_quat
 from corral.scenario import load
-from corral.summary import Latency, Outcome, PlantPart, UavResult
+from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of
 from corral.swarm import SwarmView
 from corral.validate import COMMAND_BEHIND_S, combined, limits_of
 
@@ -167,7 +167,12 @@ class PlantNode:
                 self.cond.wait(0.1)
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
-        metrics = SwarmMetrics(self.scenario.box.bounds, len(self.ids), predicted_consensus_beta(self.scenario))
+        metrics = SwarmMetrics(
+            self.scenario.box.bounds,
+            len(self.ids),
+            predicted_consensus_beta(self.scenario),
+            normals=normal_indices(self.scenario),  # (with W-MSR or a liar: corral.summary.Normals)
+        )
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
         t0 = time.monotonic_ns()
@@ -323,6 +328,7 @@ class PlantNode:
             uav,
             counts,
             latency,
+            normals_of(self.scenario, metrics),  # (the agents' trimming: the supervisor adds it)
         )
 
 
