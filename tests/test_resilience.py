@@ -9,7 +9,9 @@ import msgspec
 import pytest
 
 from corral.agents.adversary import Liar, adversary_of
+from corral.commands.runner import run
 from corral.messages import Share
+from corral.prediction import predicted_consensus_beta
 from corral.scenario import Adversary, load
 from corral.transform import CLAMP_FRACTION, beta_of, c_of, pbar_of
 from corral.validate import check_share, limits_of
@@ -92,3 +94,106 @@ def test_the_shipped_twin_has_one_constant_liar_far_beyond_the_normals():
     assert s.resilience.f == twin.resilience.f == 1 and not s.adversary
     assert adversary_of(twin, 7) is not None and adversary_of(twin, 1) is None
     assert msgspec.structs.replace(twin, adversary=[], name=s.name, description=s.description) == s
+
+
+# -- W-MSR against each kind of liar, on resilient-7 ------------------------------------------
+LIARS = {  # UAV 7 (heard by 1 to 4), each far outside what an honest UAV would share
+    "constant": Adversary(id=7, kind="constant", value_m=(3.0, -3.0, 3.6)),
+    "ramp": Adversary(id=7, kind="ramp", start_s=2.0, rate_m_s=(0.25, 0.25, 0.1)),
+    "noise": Adversary(id=7, kind="noise", sigma_m=2.0, seed=1),
+    "frozen": Adversary(id=7, kind="frozen", start_s=0.0),  # a stubborn UAV at its beta(0), y = 1.6 m
+}
+FLIGHT_S = 12.0
+
+
+def _with(f: int, kind: str):
+    s = load(RESILIENT)
+    return msgspec.structs.replace(s, resilience=msgspec.structs.replace(s.resilience, f=f), adversary=[LIARS[kind]])
+
+
+def _flown(f: int, kind: str, plant: str = "ideal"):
+    return run(_with(f, kind), plant=plant, duration_s=FLIGHT_S)
+
+
+def _held(summary) -> None:
+    """W-MSR's claim: the normals agree (< 5 cm), inside their initial range per axis, safely."""
+    n = summary.resilience
+    assert n.normal_ids == [1, 2, 3, 4, 5, 6]
+    assert n.final_spread_m < 0.05 and n.time_to_consensus_s is not None
+    assert n.inside_initial_range == [True, True, True], n.initial_range_margin_m
+    assert summary.violations == 0 and not summary.flight_failed
+    start_s = next(
+        a.start_s for a in LIARS.values() if summary.resilience.adversaries[0].startswith(f"UAV 7: {a.kind}")
+    )
+    assert summary.uav["7"].lies == round((FLIGHT_S - start_s) / PERIOD_S)  # a lie a tick from start_s
+    assert summary.uav["1"].trimmed_from["7"] > 0  # the liar is heard, and left out
+
+
+def _normals_shift_m(summary, reference) -> float:
+    return math.dist(summary.resilience.consensus_beta_m, reference)
+
+
+@pytest.mark.parametrize("kind", list(LIARS))
+def test_with_f_1_no_liar_moves_the_normals_out_of_their_initial_range(kind):
+    _held(_flown(1, kind))
+
+
+@pytest.mark.parametrize("kind", ["constant", "ramp"])
+def test_with_f_0_a_constant_or_ramp_liar_drags_the_normals_more_than_a_metre(kind):
+    honest = predicted_consensus_beta(load(RESILIENT))  # f = 0 without a liar: the omega point
+    s = _flown(0, kind)
+    assert s.resilience.final_spread_m < 0.05  # they agree ...
+    assert _normals_shift_m(s, honest) > 1.0  # ... where the liar wants them
+    assert s.resilience.inside_initial_range == [False, False, False]
+    assert s.resilience.trimmed_values == 0  # (f = 0: the paper's law trims nothing)
+
+
+def test_with_f_0_a_noisy_liar_keeps_the_normals_from_converging():
+    paper, resilient = _flown(0, "noise"), _flown(1, "noise")
+    assert paper.resilience.time_to_consensus_s is None and paper.resilience.final_spread_m >= 0.05
+    assert paper.resilience.final_spread_m > 100 * resilient.resilience.final_spread_m
+    assert "no consensus" in paper.verdict and "outside their initial range" in paper.verdict
+
+
+def test_with_f_0_a_frozen_liar_leads_the_normals_to_where_it_stopped():
+    s = _flown(0, "frozen")
+    assert s.resilience.consensus_beta_m == pytest.approx((0.6, 1.6, 2.4), abs=0.05)  # its beta(0)
+    assert s.resilience.inside_initial_range == [True, False, True]  # y 1.6 m: beyond the normals' 1.3
+
+
+MUJOCO_NOISE = Adversary(id=7, kind="noise", sigma_m=1.0, seed=1)  # (at 2 m W-MSR holds on model (1) only)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["constant", "noise"])
+def test_on_mujoco_f_1_holds_and_f_0_does_not(kind):
+    """On the rigid body with motor limits. The noisy liar is 1 m here: at 2 m its values that
+    fall inside the normals' range (kept, as W-MSR keeps them) jump every tick, and the
+    reference rate's jumps tilted UAV 4 to 50 deg and into the x wall (measured;
+    docs/theory.md#what-is-only-measured)."""
+
+    def flown(f: int):
+        s = _with(f, kind)
+        if kind == "noise":
+            s = msgspec.structs.replace(s, adversary=[MUJOCO_NOISE])
+        return run(s, plant="mujoco", duration_s=FLIGHT_S)
+
+    resilient = flown(1)
+    _held(resilient)
+    paper = flown(0)
+    if kind == "constant":
+        assert _normals_shift_m(paper, predicted_consensus_beta(load(RESILIENT))) > 1.0
+    else:
+        assert paper.resilience.time_to_consensus_s is None and paper.violations > 0
+        assert paper.resilience.final_spread_m > 100 * resilient.resilience.final_spread_m
+
+
+def test_the_shipped_adversary_twin_holds_and_its_verdict_speaks_of_the_normals():
+    s = run(load(ADVERSARY), plant="ideal", duration_s=FLIGHT_S)
+    _held(s)
+    assert s.verdict.startswith("ok: 0 violations, the normals (UAV 7 lying) at consensus at ")
+    assert s.verdict.endswith("inside their initial range") and "predicted point" not in s.verdict
+    honest = run(load(RESILIENT), plant="ideal", duration_s=FLIGHT_S)
+    assert honest.resilience.normal_ids == list(range(1, 8)) and honest.resilience.adversaries == []
+    assert "all UAVs (no adversary) at consensus" in honest.verdict
+    assert all("lies" not in msgspec.to_builtins(u) for u in honest.uav.values())
