@@ -17,6 +17,12 @@ Defaults: paper-sim.toml (torque mode) and paper-experiment.toml (attitude mode)
 one JSON object per line, then a table::
 
     python -m bench.law_speed [--scenario topologies/paper-sim.toml ...] [--ticks 2000]
+
+``--f 0 1`` times each scenario with ``[resilience] f`` set to each value (W-MSR's trimming,
+:mod:`corral.agents.msr`; each flown in its own closed loop) and adds, per scenario, one
+JSON object and a table row with the figures side by side::
+
+    python -m bench.law_speed --scenario topologies/resilient-7.toml --f 0 1
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Optional
 
 import msgspec
 
@@ -96,8 +103,11 @@ def time_once(scenario, ticks: list[list[tuple]], warmup: int) -> tuple[float, f
     return share_s, command_s
 
 
-def measure(path: str, warmup: int, n_ticks: int, repeats: int) -> dict:
+def measure(path: str, warmup: int, n_ticks: int, repeats: int, f: Optional[int] = None) -> dict:
+    """The figures of one scenario (``f``: its ``[resilience] f`` replaced; None: as shipped)."""
     scenario = load(ROOT / path if not Path(path).is_absolute() else path)
+    if f is not None:
+        scenario = msgspec.structs.replace(scenario, resilience=msgspec.structs.replace(scenario.resilience, f=f))
     ticks = record_states(scenario, warmup + n_ticks)
     n_uav = len(scenario.uav)
     per = 1e6 / (n_ticks * n_uav)
@@ -106,6 +116,7 @@ def measure(path: str, warmup: int, n_ticks: int, repeats: int) -> dict:
     return {
         "scenario": scenario.name,
         "mode": scenario.control.mode,
+        "f": scenario.resilience.f,
         "n_uav": n_uav,
         "ticks": n_ticks,
         "repeats": repeats,
@@ -117,15 +128,30 @@ def measure(path: str, warmup: int, n_ticks: int, repeats: int) -> dict:
     }
 
 
-def main(scenarios: list[str], warmup: int, ticks: int, repeats: int) -> list[dict]:
+def main(scenarios: list[str], warmup: int, ticks: int, repeats: int, fs: Optional[list[int]] = None) -> list[dict]:
     print(json.dumps({"python": platform.python_version(), "cpus": os.cpu_count()}), flush=True)
     rows = []
+    pairs = []
     for path in scenarios:
-        row = measure(path, warmup, ticks, repeats)
-        print(json.dumps(row), flush=True)
-        rows.append(row)
-    columns = ("scenario", "mode", "n_uav", "us_per_uav_tick", "us_min", "us_max", "share_us", "command_us")
+        mine = []
+        for f in fs or [None]:
+            row = measure(path, warmup, ticks, repeats, f)
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+            mine.append(row)
+        if len(mine) > 1:  # side by side: each f's median, and its ratio to the first's
+            base = mine[0]["us_per_uav_tick"]
+            pair = {"scenario": mine[0]["scenario"], "n_uav": mine[0]["n_uav"]}
+            for row in mine:
+                pair[f"f{row['f']}_us"] = row["us_per_uav_tick"]
+            for row in mine[1:]:
+                pair[f"f{row['f']}_over_f{mine[0]['f']}"] = round(row["us_per_uav_tick"] / base, 2)
+            print(json.dumps(pair), flush=True)
+            pairs.append(pair)
+    columns = ("scenario", "mode", "f", "n_uav", "us_per_uav_tick", "us_min", "us_max", "share_us", "command_us")
     print_table("the law per UAV tick", rows, " | ".join(columns))
+    if pairs:
+        print_table("W-MSR against the paper's law, us per UAV tick (medians)", pairs, " | ".join(pairs[0]))
     return rows
 
 
@@ -135,5 +161,6 @@ if __name__ == "__main__":
     parser.add_argument("--warmup", type=int, default=50)
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--f", type=int, nargs="+", default=None, help="[resilience] f values to time (W-MSR)")
     args = parser.parse_args()
-    main(args.scenario, args.warmup, args.ticks, args.repeats)
+    main(args.scenario, args.warmup, args.ticks, args.repeats, args.f)

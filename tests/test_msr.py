@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import msgspec
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from corral.agents import controller as controller_module
 from corral.agents import msr
@@ -41,6 +43,13 @@ def test_ties_at_the_cut_are_broken_by_id():
     assert msr.left_out([(4, -1.0), (2, -1.0), (7, -0.5)], 1) == [2]
     # the order the neighbours come in does not matter
     assert msr.left_out([(2, 1.0), (4, 1.0)], 1) == msr.left_out([(4, 1.0), (2, 1.0)], 1)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.sampled_from([-1.0, -0.5, 0.0, 0.5, 1.0, 2.0])), max_size=7))
+def test_the_one_pass_rule_for_f_1_is_the_sorted_rule(pairs):
+    diffs = list({j: d for j, d in pairs}.items())  # (one value per id)
+    assert sorted(j for j in msr.left_out_one(diffs) if j is not None) == sorted(msr.left_out(diffs, 1))
 
 
 def test_kept_is_the_rule_on_values():

@@ -25,6 +25,7 @@ Theory: docs/theory.md#resilient-consensus. Pure: no I/O.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Optional
 
 from corral.messages import Share
 from corral.rotation import wrap_angle
@@ -43,6 +44,20 @@ def left_out(differences: Sequence[tuple[int, float]], f: int) -> list[int]:
     above = sorted((d, j) for j, d in differences if d > 0.0)
     below = sorted((d, j) for j, d in differences if d < 0.0)
     return [j for _, j in above[max(0, len(above) - f) :]] + [j for _, j in below[:f]]
+
+
+def left_out_one(differences: Sequence[tuple[int, float]]) -> tuple[Optional[int], Optional[int]]:
+    """:func:`left_out` for f = 1 in one pass: (the id of the largest positive difference,
+    the id of the smallest negative one), None where there is none; ties as there."""
+    hi = lo = None
+    d_hi = d_lo = 0.0
+    for j, d in differences:
+        if d > 0.0:
+            if hi is None or d > d_hi or (d == d_hi and j > hi):
+                hi, d_hi = j, d
+        elif d < 0.0 and (lo is None or d < d_lo or (d == d_lo and j < lo)):
+            lo, d_lo = j, d
+    return hi, lo
 
 
 def kept(own: float, neighbours: Sequence[tuple[int, float, float]], f: int) -> list[tuple[int, float, float]]:
@@ -85,18 +100,22 @@ def resilient_sums(
             present.append((j, a, n))
     trimmed: dict[int, int] = {}
     if f > 0 and present:
-        cut = (
-            left_out([(j, n.pbar[0] - px) for j, _, n in present], f),
-            left_out([(j, n.pbar[1] - py) for j, _, n in present], f),
-            left_out([(j, n.pbar[2] - pz) for j, _, n in present], f),
-            left_out([(j, _wrapped(n.yaw_rad - yaw_rad)) for j, _, n in present], f),
+        diffs = (
+            [(j, n.pbar[0] - px) for j, _, n in present],
+            [(j, n.pbar[1] - py) for j, _, n in present],
+            [(j, n.pbar[2] - pz) for j, _, n in present],
+            [(j, _wrapped(n.yaw_rad - yaw_rad)) for j, _, n in present],
         )
+        if f == 1:  # (the usual case: one pass per axis, no sorting)
+            cut = tuple([j for j in left_out_one(d) if j is not None] for d in diffs)
+        else:
+            cut = tuple(left_out(d, f) for d in diffs)
         for axis in cut:
             for j in axis:
                 trimmed[j] = trimmed.get(j, 0) + 1
-        out_x, out_y, out_z, out_yaw = (set(c) for c in cut)
+        out_x, out_y, out_z, out_yaw = cut
     else:
-        out_x = out_y = out_z = out_yaw = set()
+        out_x = out_y = out_z = out_yaw = ()
     rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = 0.0
     for j, a, n in present:  # the inlined loop's arithmetic, axis by axis
         jx, jy, jz = n.pbar
