@@ -122,6 +122,8 @@ def fault_theory(
     rates (-1: never); J is conserved only after it, so the onset is the later of that
     and the longest delay."""
     delays, why = delays_of(scenario)
+    if scenario.resilience.f > 0 or scenario.adversary:  # (docs/theory.md#resilient-consensus)
+        delays, why = None, "W-MSR's trimming or a lying agent: omega^T p-bar_d is not conserved"
     out: dict = {"applies": False, "why_not": why, "delay_ticks": None, "tau_s": None}
     if delays is None:
         return out
