@@ -23,7 +23,9 @@ with the p-bar-dot said below; the tick and time stay the true ones (the lie mus
 A claimed beta is kept inside the box on a bounded axis, at least
 ``transform.CLAMP_FRACTION`` of the width from a wall (where the validator's p-bar bound
 is: a share beyond would be rejected, and so would not lie at all); a ramp that reaches it
-stays there, its p-bar-dot then 0. Yaw is the true one except when frozen.
+stays there, its p-bar-dot then 0. Yaw is the true one except when frozen. A liar's agent
+restarted by ``corral up --restart`` lies again from its first share (``frozen``: it freezes
+anew there); its UAV rejoins at its true p-bar (agents.process).
 """
 
 from __future__ import annotations
