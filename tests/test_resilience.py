@@ -208,3 +208,11 @@ def test_the_delayed_invariant_is_not_claimed_under_w_msr():
     resilient = load(RESILIENT)
     paper = msgspec.structs.replace(resilient, resilience=msgspec.structs.replace(resilient.resilience, f=0))
     assert run(with_faults(paper, [DelayFault(delay_ms=50)]), plant="ideal", duration_s=3.0).fault_theory["applies"]
+
+
+def test_a_200_ms_delay_on_every_edge_does_not_let_the_liar_through():
+    """Measured, not proved: W-MSR compares the delayed neighbour values with the own current
+    one; with 200 ms on every edge the normals still agree inside their initial range."""
+    s = run(with_faults(load(ADVERSARY), [DelayFault(delay_ms=200)]), plant="ideal", duration_s=FLIGHT_S)
+    assert s.resilience.final_spread_m < 0.05 and s.resilience.inside_initial_range == [True, True, True]
+    assert s.violations == 0 and s.lost_shares == 0

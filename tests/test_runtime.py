@@ -75,6 +75,20 @@ def test_lockstep_up_with_a_lying_agent_reproduces_sim(up_factory):
     assert "the normals (UAV 7 lying)" in distributed["verdict"]
 
 
+def test_a_liar_with_valid_credentials_is_accepted_by_secure_mode_and_trimmed(up_factory):
+    """--secure --tls: UAV 7's agent may put on uav/7/share (its own key), so its lies pass the
+    ACL and validation (nothing rejected); W-MSR is what bounds them, the same as in corral sim."""
+    up = up_factory("--clock", "lockstep", "--duration", "2", "--secure", "--tls", scenario=RESILIENT_ADVERSARY)
+    code, err = up.finish()
+    assert code == 0, err
+    distributed = json.loads(up.summary.read_text())
+    local = run(load(RESILIENT_ADVERSARY), plant="mujoco", duration_s=2.0)
+    assert distributed["rejected"] == {} and distributed["uav"]["7"]["lies"] == 200
+    for uid, uav in local.uav.items():
+        assert distributed["uav"][uid]["final_position_m"] == list(uav.final_position_m)
+        assert distributed["uav"][uid]["trimmed_from"] == uav.trimmed_from
+
+
 def test_lockstep_up_through_the_router_reproduces_sim(up_factory):
     """--links routed (the default above 16 UAVs): every message through the router."""
     up = up_factory("--clock", "lockstep", "--duration", "5", "--links", "routed")
