@@ -208,6 +208,10 @@ class Controller:
         :meth:`Governor.yaw_torque_idle`, that the exact check would leave the tick alone.
         Where one holds its exact check is skipped; where it fails the exact check runs, as it
         would without the test. They decide nothing, so they change no float.
+
+        With ``resilience_f`` >= 1 the sums of (3a), (3b) come from
+        :func:`corral.agents.msr.resilient_sums` (W-MSR's trimming, in the same arithmetic)
+        instead of the inlined loop, which F = 0 keeps; everything after the sums is shared.
         """
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
