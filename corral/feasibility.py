@@ -175,6 +175,11 @@ def verdict_of(scenario: Scenario, env: Envelope, demands: list[Demand], shift_m
         )
     if shift_m is not None:
         parts.append(f"an ideal-plant run lands {shift_m:.3f} m from the predicted point")
+        if scenario.resilience.f > 0:  # the prediction is the paper's law's; W-MSR's trimming moves the point
+            parts.append(
+                f"with [resilience] f = {scenario.resilience.f} the trimming moves it too "
+                "(the omega prediction is the paper's law's, docs/theory.md#resilient-consensus)"
+            )
     elif fast:
         parts.append("how far it moves: corral check without --no-shift")
     if not parts:

@@ -101,7 +101,9 @@ def _print_report(report: dict[str, Any]) -> None:
         omega = ", ".join(f"{k}: {v:.4g}" for k, v in report["omega"].items())
         print(f"  omega: {omega}")
         beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
-        print(f"  predicted consensus beta: [{beta}] m")
+        f = report["resilience_f"]
+        law = f" (the paper's law; W-MSR with f = {f} lands elsewhere)" if f else ""
+        print(f"  predicted consensus beta: [{beta}] m{law}")
         print(f"  {_landed_line(report['governor_shift'])}")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
