@@ -7,7 +7,7 @@ CHROMIUM := /usr/bin/chromium
 DOCKER_COMPOSE := /usr/bin/docker-compose
 PYTEST_ARGS ?=
 
-.PHONY: setup demo lint test test-fast bench clean
+.PHONY: setup demo lint test test-fast bench figures clean
 
 setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 
@@ -53,6 +53,14 @@ test: lint
 # A contributor's quick answer: the pure tests without the long sweeps (no process, no socket).
 test-fast: setup
 	$(PY) -m pytest -m "unit and not slow" -n 2 $(PYTEST_ARGS)
+
+# Every figure the docs show, made again from real runs (docs/make_figures.py): the dashboard
+# mid-flight in headless Chromium, corral plot's four of a corral sim recording, the two
+# corral faults sweeps; figures.json says how and when. About 18 min on 2 cores, most of it
+# the realtime link-delay sweep; run it with nothing else on the machine.
+# tests/browser/test_figures.py runs the same script --quick and checks every image.
+figures: setup
+	$(PY) docs/make_figures.py --out docs/figures
 
 bench: setup
 	$(PY) bench/sim_speed.py
