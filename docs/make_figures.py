@@ -21,9 +21,11 @@ repository's root on ``topologies/paper-sim.toml``:
 ``--quick`` flies the same commands shorter (an 8 s simulation, two levels per sweep, no
 bisection; the dashboard as in the full run), about 1.5 minutes: ``tests/browser/test_figures.py``
 runs it and checks every image. ``DIR/figures.json`` records, per figure, the commands, their
-exit codes, the date, commit and machine, and for the dashboard what the page showed when it
-was captured (the canvas's and the plots' places, the status text, the UAVs' paths over the
-last seconds from the swarm's own states), which the test checks the screenshot against.
+exit codes, the date, commit and machine, the time it took and the 1-minute load average
+before and after (a realtime run shares the 2 cores with whatever else runs), and for the
+dashboard what the page showed when it was captured (the canvas's and the plots' places,
+the status text, the UAVs' paths over the last seconds from the swarm's own states), which
+the test checks the screenshot against.
 
 Every wait is on a condition with a timeout; nothing sleeps. Not part of the installed
 package: a script of the repository, run with the project's venv.
@@ -361,14 +363,22 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="corral-figures-") as tmp_name:
         tmp = Path(tmp_name)
         for group in (g for g in GROUPS if g in only):  # the paper's first: it is quick and needs no browser
-            t0 = time.monotonic()
+            t0, load_before = time.monotonic(), os.getloadavg()[0]
             made = {"paper": lambda: paper(out, tmp, args.quick), "sweeps": lambda: sweeps(out, args.quick)}.get(
                 group, lambda: dashboard(out, tmp)
             )()
             seconds = round(time.monotonic() - t0, 1)
+            load = [round(load_before, 2), round(os.getloadavg()[0], 2)]  # others' work on the cores shows here
             when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
             for name, entry in made.items():
-                manifest["figures"][name] = {"group": group, "made": when, "seconds": seconds, **common, **entry}
+                manifest["figures"][name] = {
+                    "group": group,
+                    "made": when,
+                    "seconds": seconds,
+                    "load_average": load,
+                    **common,
+                    **entry,
+                }
                 print(out / name)
             print(f"{group}: {seconds} s", file=sys.stderr, flush=True)
     manifest["figures"] = {n: manifest["figures"][n] for n in FIGURES if n in manifest["figures"]}
