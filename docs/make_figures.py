@@ -25,7 +25,8 @@ exit codes, the date, commit and machine, the time it took and the 1-minute load
 before and after (a realtime run shares the 2 cores with whatever else runs), and for the
 dashboard what the page showed when it was captured (the canvas's and the plots' places,
 the status text, the UAVs' paths over the last seconds from the swarm's own states), which
-the test checks the screenshot against.
+the test checks the screenshot against. (The two sweeps are timed each; the paper's four
+figures share one time, their simulation's.)
 
 Every wait is on a condition with a timeout; nothing sleeps. Not part of the installed
 package: a script of the repository, run with the project's venv.
@@ -142,10 +143,18 @@ def sweeps(out: Path, quick: bool) -> dict[str, dict]:
         ),
     ):
         argv = [*argv, "--plot", str(out / name)]
+        t0, load = time.monotonic(), os.getloadavg()[0]
         done = run(argv, ok=(0, 3))  # 3: a level failed, the sweep's verdict (the figure shows it)
         if not (out / name).is_file():
             raise FigureError(f"{shown(argv)} wrote no {name}")
-        made[name] = {"commands": [shown(argv)], "exit_codes": [done.returncode], "output": done.stdout.splitlines()}
+        made[name] = {
+            "made": utc_now(),
+            "seconds": round(time.monotonic() - t0, 1),
+            "load_average": [round(load, 2), round(os.getloadavg()[0], 2)],
+            "commands": [shown(argv)],
+            "exit_codes": [done.returncode],
+            "output": done.stdout.splitlines(),
+        }
     return made
 
 
@@ -322,6 +331,10 @@ def dashboard(out: Path, tmp: Path) -> dict[str, dict]:
 
 
 # -- the manifest ----------------------------------------------------------------------------
+def utc_now() -> str:
+    return datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
 def machine() -> str:
     model = platform.processor() or platform.machine()
     try:
@@ -369,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
             )()
             seconds = round(time.monotonic() - t0, 1)
             load = [round(load_before, 2), round(os.getloadavg()[0], 2)]  # others' work on the cores shows here
-            when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+            when = utc_now()
             for name, entry in made.items():
                 manifest["figures"][name] = {
                     "group": group,
