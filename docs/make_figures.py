@@ -350,7 +350,11 @@ def machine() -> str:
 def commit() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True)
+        dirty = subprocess.run(  # the figures themselves, being made again, do not count
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":!docs/figures"],
+            cwd=ROOT,
+            capture_output=True,
+        )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
