@@ -56,7 +56,7 @@ test-fast: setup
 
 # Every figure the docs show, made again from real runs (docs/make_figures.py): the dashboard
 # mid-flight in headless Chromium, corral plot's four of a corral sim recording, the two
-# corral faults sweeps; figures.json says how and when. About 18 min on 2 cores, most of it
+# corral faults sweeps; figures.json says how and when. About 10 min on 2 cores, most of it
 # the realtime link-delay sweep; run it with nothing else on the machine.
 # tests/browser/test_figures.py runs the same script --quick and checks every image.
 figures: setup

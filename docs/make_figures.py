@@ -15,8 +15,9 @@ repository's root on ``topologies/paper-sim.toml``:
   every process of it is checked gone.
 - ``sweeps``: ``corral faults`` as the README describes them: the edge-delay sweep in
   simulation time (``fault-sweep.png``) and the realtime link-delay sweep with its bisection
-  (``link-delay-sweep.png``, about 16 minutes on 2 cores). A sweep with a failing level exits
-  3, its verdict; its figure is still the sweep's and is kept.
+  (``link-delay-sweep.png``, about 10 minutes on 2 cores). A sweep with a failed flight (a flip,
+  a violation, a ground contact) exits 3, its verdict; its figure is still the sweep's and is
+  kept.
 
 ``--quick`` flies the same commands shorter (an 8 s simulation, two levels per sweep, no
 bisection; the dashboard as in the full run), about 1.5 minutes: ``tests/browser/test_figures.py``
@@ -144,7 +145,7 @@ def sweeps(out: Path, quick: bool) -> dict[str, dict]:
     ):
         argv = [*argv, "--plot", str(out / name)]
         t0, load = time.monotonic(), os.getloadavg()[0]
-        done = run(argv, ok=(0, 3))  # 3: a level failed, the sweep's verdict (the figure shows it)
+        done = run(argv, ok=(0, 3))  # 3: a level's flight failed, the sweep's verdict (the figure shows it)
         if not (out / name).is_file():
             raise FigureError(f"{shown(argv)} wrote no {name}")
         made[name] = {
