@@ -17,6 +17,7 @@ hooks:
 exclude_docs: |
   *.py
   __pycache__/
+  figures/figures.json
 
 theme:
   name: material

@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import logging
 import posixpath
 import re
 from pathlib import Path
@@ -23,27 +22,13 @@ from pathlib import Path
 import cli_page  # docs/cli_page.py: mkdocs has docs/ on sys.path while it loads this file
 from mkdocs.structure.files import File
 
-log = logging.getLogger("mkdocs.hooks.corral")
-
 ROOT = Path(__file__).resolve().parent.parent
-DOCS = ROOT / "docs"
 INCLUDED = {  # a file of the repository outside docs/ -> its page in the site
     "README.md": "index.md",
     "topologies/README.md": "scenarios.md",
     "corral/plant/README.md": "vehicle.md",
 }
 CLI_PAGE = "reference/cli.md"
-# Figures that `make figures` (docs/make_figures.py) writes and that are not in this tree
-# until it has run: while one is missing the build puts a placeholder image in its place
-# (and says so at INFO level). Every other missing image fails the build.
-PENDING_FIGURES = (
-    "figures/dashboard.png",
-    "figures/positions_3d.png",
-    "figures/beta_x.png",
-    "figures/beta_y.png",
-    "figures/spread_margin.png",
-)
-
 _LINK = re.compile(r"(!?)\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(([^()\s]+)\)")
 _FENCE = re.compile(r"^\s*(```|~~~)")
 
@@ -52,10 +37,6 @@ def on_files(files, config):
     for source, page in INCLUDED.items():
         files.append(File.generated(config, page, content=(ROOT / source).read_text()))
     files.append(File.generated(config, CLI_PAGE, content=cli_page.page()))
-    for figure in PENDING_FIGURES:
-        if not (DOCS / figure).exists():
-            log.info("%s is not made yet (make figures): a placeholder in the site", figure)
-            files.append(File.generated(config, figure, content=placeholder(figure)))
     return files
 
 
@@ -91,19 +72,3 @@ def _link(m: re.Match, source: str, page: str) -> str:
         return m.group(0)  # not there: mkdocs says so
     relative = posixpath.relpath(site, posixpath.dirname(page) or ".")
     return f"{bang}[{label}]({relative}{'#' + fragment if fragment else ''})"
-
-
-def placeholder(figure: str) -> bytes:
-    """A PNG saying which figure is not made yet."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(6, 2.2), dpi=80)
-    fig.text(0.5, 0.5, f"{figure}\nnot made yet: make figures", ha="center", va="center", fontsize=14)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    return buf.getvalue()
