@@ -8,9 +8,10 @@ docs_dir: docs
 site_dir: site
 strict: true
 
-# The hooks add the generated pages (docs/hooks.py): the home page from README.md, the
-# command-line reference from the parser itself, the scenario format and the vehicle model
-# from their READMEs beside the code; and they map links to those files to their pages.
+# The hooks fill the pages that are pointers in docs/ (docs/hooks.py): the home page with
+# README.md, the command-line reference with what the parser itself renders, the scenario
+# format and the vehicle model with their READMEs beside the code; and they map links to
+# those files to their pages.
 hooks:
   - docs/hooks.py
 

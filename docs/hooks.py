@@ -2,9 +2,10 @@
 
 - The home page is ``README.md``, the scenario format ``topologies/README.md`` and the
   vehicle model ``corral/plant/README.md``: each stays beside what it documents (the plant's
-  ships in the wheel, next to the code whose numbers it sources) and the site includes it as
-  a page (:data:`INCLUDED`).
-- ``reference/cli.md`` is rendered from the parser (``docs/cli_page.py``).
+  ships in the wheel, next to the code whose numbers it sources) and the site's page of it
+  (:data:`INCLUDED`), a one-line pointer in ``docs/``, gets its text when the site is built.
+- The command-line reference (:data:`CLI_PAGE`, a pointer in ``docs/`` too) gets the page
+  rendered from the parser (``docs/cli_page.py``).
 - Links are written to work on GitHub, relative to the file they are in; in the site, a link
   to an included file goes to its page, one into ``docs/`` to that page, and one to a file of
   the repository that the site does not have (``docker-compose.yml``, a module) becomes its
@@ -20,7 +21,6 @@ import re
 from pathlib import Path
 
 import cli_page  # docs/cli_page.py: mkdocs has docs/ on sys.path while it loads this file
-from mkdocs.structure.files import File
 
 ROOT = Path(__file__).resolve().parent.parent
 INCLUDED = {  # a file of the repository outside docs/ -> its page in the site
@@ -33,16 +33,14 @@ _LINK = re.compile(r"(!?)\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(([^()\s]+)\)")
 _FENCE = re.compile(r"^\s*(```|~~~)")
 
 
-def on_files(files, config):
-    for source, page in INCLUDED.items():
-        files.append(File.generated(config, page, content=(ROOT / source).read_text()))
-    files.append(File.generated(config, CLI_PAGE, content=cli_page.page()))
-    return files
-
-
 def on_page_markdown(markdown, page, config, files):
-    source = {v: k for k, v in INCLUDED.items()}.get(page.file.src_uri, f"docs/{page.file.src_uri}")
-    return rewrite(markdown, source, page.file.src_uri)
+    uri = page.file.src_uri
+    if uri == CLI_PAGE:
+        return cli_page.page()
+    source = {v: k for k, v in INCLUDED.items()}.get(uri)
+    if source is not None:  # the pointer's place: the text of the file it points to
+        markdown = (ROOT / source).read_text()
+    return rewrite(markdown, source or f"docs/{uri}", uri)
 
 
 def rewrite(markdown: str, source: str, page: str) -> str:

@@ -165,18 +165,26 @@ def test_the_readme_is_a_front_door_with_the_dashboard_on_it():
     assert any(x.startswith("make demo ") for x in lines) and any(x.startswith("make test ") for x in lines)
 
 
+def _absent_page() -> str:
+    """The name of a page that docs/ does not have (for the links that must stay broken)."""
+    name = "absent-page"
+    assert not (DOCS / f"{name}.md").exists()
+    return name
+
+
 def test_links_written_for_github_go_to_the_sites_pages():
     hooks = _load("hooks")
+    gone = _absent_page()
     readme = (
         "[faults](docs/faults.md#link-faults-wall-time) ![shot](docs/figures/dashboard.png) "
-        "[scenarios](topologies/README.md) [compose](docker-compose.yml) [gone](docs/nowhere.md) "
+        f"[scenarios](topologies/README.md) [compose](docker-compose.yml) [gone](docs/{gone}.md) "
         "[web](https://example.org/x.md) [here](#figures)\n```\n[kept](docs/faults.md)\n```\n"
     )
     assert hooks.rewrite(readme, "README.md", "index.md") == (
         "[faults](faults.md#link-faults-wall-time) ![shot](figures/dashboard.png) "
-        "[scenarios](scenarios.md) compose [gone](nowhere.md) "
+        f"[scenarios](scenarios.md) compose [gone]({gone}.md) "
         "[web](https://example.org/x.md) [here](#figures)\n```\n[kept](docs/faults.md)\n```\n"
-    )  # (nowhere.md: mkdocs reports it, as a page of the site that is not there)
+    )  # (the page that is not there: mkdocs reports it, as a page of the site that is missing)
     plant = "[design](../../docs/design.md#wrenches-not-actuators) [bad](../docs/design.md)"
     assert hooks.rewrite(plant, "corral/plant/README.md", "vehicle.md") == (
         "[design](design.md#wrenches-not-actuators) [bad](../docs/design.md)"
@@ -204,8 +212,8 @@ def test_a_broken_link_or_anchor_fails_make_docs(tmp_path):
     for path in ROOT.iterdir():  # Makefile, mkdocs.yml, README.md and the files the pages name
         if path.is_file():
             shutil.copy(path, tree / path.name)
-    page = tree / "docs" / "faults.md"
-    page.write_text(page.read_text() + "\nSee [the tolerances](tolerances.md) and [the sweep](design.md#the-sweep).\n")
+    page, gone = tree / "docs" / "faults.md", _absent_page()
+    page.write_text(page.read_text() + f"\nSee [the tolerances]({gone}.md) and [the sweep](design.md#the-sweep).\n")
     venv = Path(sys.executable).parent.parent  # the one running the tests; -o setup: not set up again
     done = subprocess.run(
         ["make", "-o", "setup", "docs", f"VENV={venv}"], cwd=tree, capture_output=True, text=True, timeout=300
@@ -214,6 +222,6 @@ def test_a_broken_link_or_anchor_fails_make_docs(tmp_path):
     warnings = [x for x in out.splitlines() if x.startswith("WARNING")]
     assert done.returncode == 2, out[-3000:]  # make's code for a recipe that failed
     assert len(warnings) == 2, "\n".join(warnings)
-    assert "'faults.md' contains a link 'tolerances.md', but the target is not found" in warnings[0] + warnings[1]
+    assert f"'faults.md' contains a link '{gone}.md', but the target is not found" in warnings[0] + warnings[1]
     assert "the doc 'design.md' does not contain an anchor '#the-sweep'" in warnings[0] + warnings[1]
     assert "Aborted with 2 warnings in strict mode!" in out
