@@ -9,6 +9,7 @@ This module computes p-bar_d(0) as the scenario sets it up (the runner, the agen
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Optional
 
 from corral import graph as g
@@ -38,12 +39,19 @@ def initial_reference(scenario: Scenario, uav: Uav) -> Vec3:
 
 def predicted_consensus_beta(scenario: Scenario) -> Optional[list[float]]:
     """Inverse transform of omega^T p-bar_d(0) per axis, m; None without a spanning tree."""
+    return consensus_beta(scenario, [initial_reference(scenario, u) for u in scenario.uav])
+
+
+def consensus_beta(scenario: Scenario, pbar_d: Sequence[Sequence[float]]) -> Optional[list[float]]:
+    """Inverse transform of omega^T p-bar_d per axis, m, for the references ``pbar_d`` (one
+    per UAV, scenario order: p-bar_d(0) for the prediction, or a run's now); None without a
+    spanning tree."""
     w = g.omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])
     if w is None:
         return None
     import numpy as np  # only here: an agent process, which needs none of this, does not load it
 
-    pbar = w @ np.asarray([initial_reference(scenario, u) for u in scenario.uav])
+    pbar = w @ np.asarray(pbar_d)
     bounds = scenario.box.bounds
     return [beta_of(float(pbar[k]), bounds[k]) for k in range(3)]
 

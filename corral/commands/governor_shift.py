@@ -24,11 +24,9 @@ import math
 import time
 from typing import NamedTuple, Optional
 
-from corral import graph as g
 from corral.metrics import CONSENSUS_SPREAD_M
-from corral.prediction import predicted_consensus_beta, scenario_graph
+from corral.prediction import consensus_beta, predicted_consensus_beta
 from corral.scenario import Scenario
-from corral.transform import beta_of
 
 Vec3 = tuple[float, float, float]
 # No reference scaled for this long (and the swarm at consensus): the governor is done with (3a).
@@ -64,8 +62,7 @@ def estimate(scenario: Scenario) -> Optional[Shift]:
     from corral.commands.runner import LockstepSim  # (the runner loads the plant: only when asked)
 
     predicted = predicted_consensus_beta(scenario)
-    omega = g.omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])
-    if predicted is None or omega is None:
+    if predicted is None:
         return None
     period_s = scenario.control_period_s
     n_ticks = round(scenario.duration_s / period_s)
@@ -88,12 +85,10 @@ def estimate(scenario: Scenario) -> Optional[Shift]:
         sim.step()
     wall_s = time.perf_counter() - wall0
     metrics = sim.metrics
-    if early:
-        bounds = scenario.box.bounds
-        import numpy as np
-
-        pbar_d = omega @ np.asarray([c.pbar_d for c in sim.controllers])  # as corral.prediction computes it
-        landed = tuple(beta_of(float(pbar_d[k]), bounds[k]) for k in range(3))
+    if early:  # omega^T p-bar_d now, as the prediction takes it at the start
+        now = consensus_beta(scenario, [c.pbar_d for c in sim.controllers])
+        assert now is not None, "the spanning tree the prediction needed"
+        landed = tuple(now)
     else:
         landed = metrics.final_mean_beta_m
     pred = tuple(predicted)
