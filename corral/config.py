@@ -14,7 +14,13 @@ An edit is refused, with the reason, when
 - it would put some UAV's beta = p - Delta outside the box: the new offset is checked
   against the UAV's current position over a whole period of the new offset;
 - it sets edge faults (:mod:`corral.edge_faults`) on an edge not in the graph, or with a
-  parameter out of range. Faults never change the graph, so they need no spanning-tree check.
+  parameter out of range. Faults never change the graph, so they need no spanning-tree check;
+- it makes an agent lie (:class:`corral.messages.Lie`, an adversary as in a scenario's
+  ``[[adversary]]``) where the liars it leaves are not tolerated, unless ``force`` is set:
+  with ``f`` = 0 (the paper's law trims nothing) always; with f >= 1 unless the graph is
+  (2f+1)-robust and no UAV hears more than f liars (the f-local model), or it is
+  (f+1, f+1)-robust and there are at most f liars in all (the f-total model). A live lie
+  starts at the tick its version is adopted: its ``start_s`` is set to the edit's time.
 An accepted offset change takes effect through a quintic transition of
 ``transition_s`` seconds, starting at the tick where the plant adopts the version.
 """
@@ -35,6 +41,8 @@ from corral.messages import (
     ConfigOffset,
     EdgeWeight,
     Edit,
+    Honest,
+    Lie,
     OffsetTransition,
     Pause,
     RemoveEdge,
@@ -45,7 +53,7 @@ from corral.messages import (
     SetWeight,
 )
 from corral.offsets import AnyOffset, CircleOffset, Offset, Transition, offset_at, settled
-from corral.scenario import Box, Scenario
+from corral.scenario import Adversary, Box, Scenario, adversary_problems
 
 Vec3 = tuple[float, float, float]
 
@@ -61,6 +69,7 @@ def initial_config(scenario: Scenario) -> Config:
         offsets={u.id: u.offset for u in scenario.uav},
         faults=tuple(scenario.fault),
         fault_seed=scenario.fault_seed,
+        adversaries=tuple(scenario.adversary),
     )
 
 
@@ -121,10 +130,26 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
                 },
                 faults=start.faults,
                 fault_seed=config.fault_seed,
+                adversaries=start.adversaries,
             )
         case SetFaults():
             check_faults_edit(edit, set(edges))
             return msgspec.structs.replace(config, version=config.version + 1, faults=tuple(edit.faults))
+        case Lie(adversary=adv):
+            for name, reason in adversary_problems(adv, known):
+                raise Refused(f"adversary {name}: {reason}")
+            adv = msgspec.structs.replace(adv, start_s=max(adv.start_s, t_s))  # (from its adoption, at the latest)
+            liars = tuple(a for a in config.adversaries if a.id != adv.id) + (adv,)
+            if not edit.force:
+                _check_liars(scenario, config, liars)
+            return msgspec.structs.replace(config, version=config.version + 1, adversaries=liars)
+        case Honest(uav_id=uid):
+            if uid not in known:
+                raise Refused(f"unknown UAV id {uid}")
+            if all(a.id != uid for a in config.adversaries):
+                raise Refused(f"UAV {uid}'s agent is not lying")
+            liars = tuple(a for a in config.adversaries if a.id != uid)
+            return msgspec.structs.replace(config, version=config.version + 1, adversaries=liars)
         case Pause():
             raise Refused("pause is not a configuration edit")
         case _:
@@ -145,7 +170,39 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         forced=not has_tree,
         faults=config.faults,
         fault_seed=config.fault_seed,
+        adversaries=config.adversaries,
     )
+
+
+def _check_liars(scenario: Scenario, config: Config, liars: tuple[Adversary, ...]) -> None:
+    """Refuse liars that ``[resilience] f`` and the graph in force do not tolerate (module
+    docstring): the reason names the model that fails and why."""
+    f = scenario.resilience.f
+    ids = sorted(a.id for a in liars)
+    who = f"UAV{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))} lying"
+    if f == 0:
+        raise Refused(
+            f"{who} would steer the swarm: with [resilience] f = 0 the paper's law trims nothing "
+            "(force to apply anyway)"
+        )
+    graph = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
+    t = rb.tolerance(graph, f)
+    hears = rb.in_neighbours(graph)
+    most, at = max(((len(hears[i] & set(ids)), i) for i in scenario.ids if i not in ids), default=(0, None))
+    local = t.local_ok is True and most <= f
+    total = t.total_ok is True and len(ids) <= f
+    if local or total:
+        return
+    why = []
+    if t.local_ok is not True:
+        why.append(f"the graph is {'not shown to be' if t.local_ok is None else 'not'} {2 * f + 1}-robust (2f+1)")
+    elif most > f:
+        why.append(f"UAV {at} would hear {most} liars, more than f = {f}")
+    if len(ids) > f:
+        why.append(f"{len(ids)} liars are more than f = {f} in all")
+    elif t.total_ok is not True:
+        why.append(f"the graph is {'not shown to be' if t.total_ok is None else 'not'} ({f + 1}, {f + 1})-robust")
+    raise Refused(f"{who} would not be tolerated: {'; '.join(why)} (force to apply anyway)")
 
 
 def _check_robustness(before: g.Graph, after: g.Graph, f: int) -> None:

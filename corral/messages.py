@@ -24,6 +24,7 @@ import msgspec
 
 from corral.edge_faults import EdgeFault
 from corral.offsets import CircleOffset, ConstantOffset, Offset
+from corral.scenario import Adversary
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -171,6 +172,8 @@ class Config(msgspec.Struct, frozen=True):
     forced: bool = False  # accepted with force: may lack a spanning tree
     faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.edge_faults), in order
     fault_seed: int = 0  # keys every fault's random draws (corral.edge_line)
+    # the lying agents in force (corral.agents.adversary): the scenario's [[adversary]] and live lies
+    adversaries: tuple[Adversary, ...] = ()
 
 
 class AddEdge(msgspec.Struct, frozen=True, tag="add_edge"):
@@ -222,13 +225,29 @@ class SetFaults(msgspec.Struct, frozen=True, tag="set_faults"):
     force: bool = False  # (not needed: faults never break the graph; kept for a uniform edit)
 
 
+class Lie(msgspec.Struct, frozen=True, tag="lie"):
+    """Make UAV ``adversary.id``'s agent lie from the tick its version is adopted (a test of
+    resilience: ``corral fault RUN-DIR lie``). Refused, unless forced, where the graph and
+    ``[resilience] f`` do not tolerate the liars it makes (corral.config)."""
+
+    adversary: Adversary
+    force: bool = False
+
+
+class Honest(msgspec.Struct, frozen=True, tag="honest"):
+    """UAV ``uav_id``'s agent stops lying (``corral fault RUN-DIR honest``)."""
+
+    uav_id: int
+    force: bool = False  # (not needed: an honest agent never weakens the swarm; kept for a uniform edit)
+
+
 class Pause(msgspec.Struct, frozen=True, tag="pause"):
     """Hold (paused=True) or release the simulation clock (either clock); not a configuration change."""
 
     paused: bool = True
 
 
-Edit = Union[AddEdge, RemoveEdge, SetWeight, SetOffset, SetEdges, Reset, SetFaults, Pause]
+Edit = Union[AddEdge, RemoveEdge, SetWeight, SetOffset, SetEdges, Reset, SetFaults, Lie, Honest, Pause]
 
 
 class EditReply(msgspec.Struct, frozen=True):

@@ -102,6 +102,16 @@ class SwarmMetrics:
         self.final_spread_m = math.inf
         self._last: Optional[tuple[Sequence[Sequence[float]], Sequence[float]]] = None  # the last tick's betas, yaws
 
+    def set_normals(self, normals: Optional[Sequence[int]]) -> None:
+        """The normals from now on (a live lie made one more UAV a liar). Time to their
+        consensus goes on from the swarm's or the former normals' (a subset of UAVs that
+        agreed agrees), and is taken anew at the next tick."""
+        if normals is None or (self.normals is not None and list(normals) == self.normals):
+            return
+        if self.normals is None:
+            self.normals_settled_since_s = self.settled_since_s
+        self.normals = list(normals)
+
     def observe(
         self, t_s: float, betas: Sequence[Sequence[float]], yaws: Sequence[float]
     ) -> tuple[float, Optional[float]]:

@@ -547,22 +547,34 @@ def _check_resilience(s: Scenario, ids: set[int], found: _Problems) -> None:
     seen: set[int] = set()
     for k, adv in enumerate(s.adversary):
         field = f"$.adversary[{k}]"
-        if adv.id not in ids:
-            found.add(f"{field}.id", f"unknown UAV id {adv.id}")
-        elif adv.id in seen:
+        if adv.id in seen:
             found.add(f"{field}.id", f"UAV {adv.id} has an [[adversary]] already")
         seen.add(adv.id)
-        if adv.start_s < 0.0:
-            found.add(f"{field}.start_s", f"must be >= 0, got {adv.start_s}")
-        need = ADVERSARY_NEEDS.get(adv.kind)
-        for kind, name in ADVERSARY_NEEDS.items():
-            given = getattr(adv, name) is not None
-            if kind == adv.kind and not given:
-                found.add(f"{field}.{name}", f"a {adv.kind!r} adversary needs {name}")
-            elif kind != adv.kind and given:
-                found.add(f"{field}.{name}", f"a {adv.kind!r} adversary has no {name} (a {kind!r} one has)")
-        if need == "sigma_m" and adv.sigma_m is not None and adv.sigma_m <= 0.0:
-            found.add(f"{field}.sigma_m", f"must be > 0, got {adv.sigma_m}")
+        for name, reason in adversary_problems(adv, ids):
+            found.add(f"{field}.{name}", reason)
+
+
+def adversary_problems(adv: Adversary, ids: set[int]) -> list[tuple[str, str]]:
+    """What is wrong with one adversary, as (its field, the reason): a known UAV; the field
+    its kind needs (and no other kind's), finite; times and sizes not negative. The scenario
+    loader and a live ``Lie`` edit (corral.config) both ask this."""
+    found: list[tuple[str, str]] = []
+    if adv.id not in ids:
+        found.append(("id", f"unknown UAV id {adv.id}"))
+    if not (math.isfinite(adv.start_s) and adv.start_s >= 0.0):
+        found.append(("start_s", f"must be a finite number >= 0, got {adv.start_s}"))
+    need = ADVERSARY_NEEDS.get(adv.kind)
+    for kind, name in ADVERSARY_NEEDS.items():
+        value = getattr(adv, name)
+        if kind == adv.kind and value is None:
+            found.append((name, f"a {adv.kind!r} adversary needs {name}"))
+        elif kind != adv.kind and value is not None:
+            found.append((name, f"a {adv.kind!r} adversary has no {name} (a {kind!r} one has)"))
+        elif value is not None and not all(map(math.isfinite, value if isinstance(value, tuple) else (value,))):
+            found.append((name, f"must be finite, got {value}"))
+    if need == "sigma_m" and adv.sigma_m is not None and not adv.sigma_m > 0.0:
+        found.append(("sigma_m", f"must be > 0, got {adv.sigma_m}"))
+    return found
 
 
 def _check_clock(s: Scenario, found: _Problems) -> None:

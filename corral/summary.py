@@ -132,6 +132,19 @@ def normals_of(scenario: Any, metrics: SwarmMetrics, trimmed_values: Optional[in
     )
 
 
+def with_liars(scenario: Any, liars: Any) -> Any:
+    """``scenario`` with every UAV that lied during the run as an adversary: its own
+    ``[[adversary]]`` and those of live lies (``corral fault lie``: the configurations'
+    ``adversaries``, the first of each UAV), so that the normals are those that never lied."""
+    known = {a.id for a in scenario.adversary}
+    extra = [a for a in liars if a.id not in known]
+    if not extra:
+        return scenario
+    import msgspec
+
+    return msgspec.structs.replace(scenario, adversary=[*scenario.adversary, *extra])
+
+
 def normal_indices(scenario: Any) -> Optional[list[int]]:
     """The scenario-order indices of the UAVs whose agents do not lie, where the run keeps
     them apart (``[resilience] f >= 1`` or an ``[[adversary]]``); None otherwise."""

@@ -47,7 +47,7 @@ from corral.messages import (
     TorqueCommand,
 )
 from corral.offsets import CircleOffset, ConstantOffset
-from corral.scenario import Scenario
+from corral.scenario import Scenario, adversary_problems
 from corral.transform import CLAMP_FRACTION
 from corral.vehicle import GRAVITY_M_S2, vehicle_params
 from corral.watchdog import STEPS
@@ -256,6 +256,9 @@ def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> O
     if not config.forced and not graph.has_spanning_tree(graph.Graph.of(ids, edges)):
         return BAD_CONFIG
     if first_problem(config.faults, {(j, i) for j, i, _ in edges}) is not None:  # (an agent builds its lines of them)
+        return BAD_CONFIG
+    liars = [a.id for a in config.adversaries]
+    if len(set(liars)) != len(liars) or any(adversary_problems(a, known) for a in config.adversaries):
         return BAD_CONFIG
     return None
 

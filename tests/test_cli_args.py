@@ -262,6 +262,17 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "fault {tmp} kill uav/3", "TARGET"),
     (IN, "fault {tmp} stop agent/1 --for 0", "--for"),
     (IN, "fault {dead_run} kill agent/1 --for 2", "--for"),
+    # live lies: corral fault RUN-DIR lie|honest agent/<i> (the fields of an [[adversary]])
+    (IN, "fault {tmp} lie agent/1", "--kind"),
+    (IN, "fault {tmp} lie plant --kind frozen", "TARGET"),
+    (IN, "fault {tmp} lie agent/1 --kind ramp", "--rate-m-s"),
+    (IN, "fault {tmp} lie agent/1 --kind frozen --sigma-m 1", "--sigma-m"),
+    (IN, "fault {tmp} lie agent/1 --kind noise --sigma-m 0", "--sigma-m"),
+    (IN, "fault {tmp} lie agent/1 --kind constant --value-m 1 2 nan", "--value-m"),
+    (IN, "fault {tmp} lie agent/1 --kind liar", "--kind"),
+    (IN, "fault {tmp} kill agent/1 --kind frozen", "--kind"),
+    (IN, "fault {tmp} honest agent/1 --force", "--force"),
+    (IN, "fault {tmp} honest agent/1 --for 2", "--for"),
     # edge faults (corral/commands/edge_fault_flags.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim

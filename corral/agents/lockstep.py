@@ -55,9 +55,11 @@ realtime, one ahead of its newest state by no more than the wall time since it t
 ``SHARE_AHEAD_S``. Anything farther ahead is rejected as before, and so is every future
 tick to an agent that has a state in lockstep, where the plant waits for every agent.
 
-A lying agent (an ``[[adversary]]``, :mod:`corral.agents.adversary`) sends its
+A lying agent (an adversary of the configuration in force: the scenario's ``[[adversary]]``
+or a live ``corral fault lie``, :mod:`corral.agents.adversary`) sends its
 :class:`~corral.agents.adversary.Liar`'s share in place of the honest one (and the same one
-again to a re-sent state); its commands come from its true state as any agent's.
+again to a re-sent state); its commands come from its true state as any agent's. A version
+that changes this UAV's adversary switches its lie at the version's tick, like the graph.
 
 Realtime: the command answering a state is computed for that state predicted over the
 plant's measured command delay (:mod:`corral.agents.predictor`); lockstep has none to predict over.
@@ -69,6 +71,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Optional
 
+import msgspec
+
 from corral import keys
 from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
@@ -76,7 +80,9 @@ from corral.agents.predictor import Predictor
 from corral.config import neighbours_of
 from corral.edge_line import EdgeLine
 from corral.messages import Command, Config, Share, State
+from corral.scenario import Adversary
 from corral.swarm import SwarmView
+from corral.transform import Bounds
 from corral.validate import (
     CONFLICT,
     FUTURE,
@@ -108,11 +114,16 @@ class AgentProtocol:
         lockstep: bool,
         send_share: Callable[[Share], None],
         send_command: Callable[[Command], None],
-        liar: Optional[Liar] = None,
+        bounds: Optional[tuple[Bounds, Bounds, Bounds]] = None,
     ) -> None:
         self.controller = controller
-        # an [[adversary]] (agents.adversary): its shares lie from start_s on; its commands do not
-        self.liar = liar
+        # an adversary of the configuration (agents.adversary): its shares lie from start_s on; its
+        # commands do not. ``bounds``: the box's, where a lie stays (None: unbounded)
+        self.bounds = bounds if bounds is not None else (None, None, None)
+        self.liar: Optional[Liar] = None
+        self.adversary: Optional[Adversary] = None
+        self.past_lies = 0  # lies of the liars before this one (a lie changed or stopped live)
+        self.ever_lied = False  # whether any configuration made this agent a liar
         self.true_share: Optional[Share] = None  # the honest share of the newest tick taken
         self.uav_id = controller.uav_id
         self.view = view
@@ -159,6 +170,27 @@ class AgentProtocol:
         self.keep_ticks = KEEP_TICKS
         self.used: tuple[int, dict[int, Share]] = (-1, {})  # the last command's tick and shares
         self._set_lines(view.configs[self.version], first_tick=0)
+        self._set_liar(view.configs[self.version], at_s=0.0)
+
+    @property
+    def lies(self) -> int:
+        """Shares this agent sent that were not the honest one, over the run."""
+        return self.past_lies + (self.liar.lies if self.liar is not None else 0)
+
+    def _set_liar(self, config: Config, at_s: float) -> None:
+        """The lie of ``config`` for this UAV from ``at_s`` (the version's adoption) on; the
+        same adversary as before goes on as it was (a frozen share stays frozen)."""
+        adversary = next((a for a in config.adversaries if a.id == self.uav_id), None)
+        if adversary == self.adversary:
+            return
+        self.past_lies = self.lies
+        self.adversary = adversary
+        if adversary is None:
+            self.liar = None
+            return
+        self.ever_lied = True
+        start = adversary if adversary.start_s >= at_s else msgspec.structs.replace(adversary, start_s=at_s)
+        self.liar = Liar(start, self.bounds)
 
     # -- events -------------------------------------------------------------------------
     def on_state(self, state: State, now_s: float = 0.0) -> bool:
@@ -299,6 +331,7 @@ class AgentProtocol:
         self.controller.offset = self.view.offset(self.uav_id, version)
         self.version = version
         self._set_lines(self.view.configs[version], first_tick=self.parked[0].tick)
+        self._set_liar(self.view.configs[version], at_s=self.parked[0].t_s)
         current = self.current
         if current is not None and self.lockstep:  # the state still waiting: for its new neighbours
             shares = self.shares

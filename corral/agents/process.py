@@ -37,7 +37,6 @@ from typing import Optional
 import zenoh
 
 from corral import keys
-from corral.agents.adversary import Liar, adversary_of
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.agents.rejoin import joins_under_way, rejoin
@@ -63,7 +62,6 @@ class Agent:
         scenario = load(scenario_path)
         self.session, self.uav_id, self.swarm = session, uav_id, swarm
         controller = from_scenario(scenario, scenario.ids.index(uav_id))
-        adversary = adversary_of(scenario, uav_id)  # the scenario's [[adversary]] for this UAV: a lying agent
         self.period_s = scenario.control_period_s
         view = SwarmView(scenario.ids, initial_config(scenario))
         self.protocol = AgentProtocol(
@@ -73,7 +71,7 @@ class Agent:
             lockstep=clock == "lockstep",
             send_share=self._send_share,
             send_command=self._send_command,
-            liar=None if adversary is None else Liar(adversary, scenario.box.bounds),
+            bounds=scenario.box.bounds,  # (a lying agent's: its lies come with the configuration)
         )
         self.counts = Counts()
         self.stop = threading.Event()
@@ -222,7 +220,7 @@ class Agent:
             "lost_shares": p.lost_shares(),  # by the edge faults
             # W-MSR (agents.msr): the values this agent left out, per in-neighbour; a liar's lies sent
             "trimmed_from": {str(j): n for j, n in sorted(p.controller.trimmed.items())},
-            "lies": 0 if p.liar is None else p.liar.lies,
+            "lies": p.lies if p.ever_lied else None,  # (None: never a liar)
             "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 

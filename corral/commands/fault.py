@@ -1,4 +1,6 @@
-"""``corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]``: inject a process fault.
+"""``corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]``: inject a process fault;
+``corral fault RUN-DIR lie agent/<i> --kind KIND ...`` and ``honest agent/<i>``: make an
+agent lie, or stop.
 
 Reads ``RUN-DIR/run.json`` for the router, the swarm id and the run's processes, sends one
 :class:`corral.messages.ProcessFault` to the supervisor's ``fault/process`` queryable
@@ -8,6 +10,13 @@ credentials, as ``corral edit``) and prints the reply: ``accepted: killed agent/
 it owns the children and so knows the death was injected. A target the run does not have,
 a run directory without a run, or a supervisor that does not answer is bad input (one
 line naming RUN-DIR or TARGET, exit 2).
+
+``lie`` and ``honest`` go the edit path instead (:class:`corral.messages.Lie`,
+:class:`corral.messages.Honest` on ``config/edit``, as ``corral edit``): the agent, holding
+its valid credentials, lies from the tick its version is adopted, with the kinds and fields
+of a scenario's ``[[adversary]]`` (constant ``--value-m``, ramp ``--rate-m-s``, noise
+``--sigma-m`` and ``--seed``, frozen). The supervisor refuses a lie the graph and
+``[resilience] f`` do not tolerate (:mod:`corral.config`), unless ``--force``.
 """
 
 from __future__ import annotations
@@ -18,9 +27,14 @@ import json
 from corral.commands import args as valid
 from corral.commands.args import BadInput
 from corral.commands.run_dir import answer, read_run
-from corral.messages import ProcessFault
+from corral.messages import Honest, Lie, ProcessFault
+from corral.net.edits import request_edit
 from corral.net.process_faults import request_fault
 from corral.process_faults import parse_target
+from corral.scenario import ADVERSARY_NEEDS, Adversary
+
+LIE_ACTIONS = ("lie", "honest")
+KIND_FLAGS = {"value_m": "--value-m", "rate_m_s": "--rate-m-s", "sigma_m": "--sigma-m"}  # field -> its flag
 
 
 def _run_processes(run_dir) -> set[str]:
@@ -34,7 +48,10 @@ def _run_processes(run_dir) -> set[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", type=valid.existing_dir, metavar="RUN-DIR", help="the run dir of corral up")
     parser.add_argument(
-        "action", choices=("kill", "stop", "cont", "restart"), metavar="ACTION", help="kill|stop|cont|restart"
+        "action",
+        choices=("kill", "stop", "cont", "restart", *LIE_ACTIONS),
+        metavar="ACTION",
+        help="kill|stop|cont|restart a process; lie|honest: an agent lies on its own share, or stops",
     )
     parser.add_argument(
         "target",
@@ -50,20 +67,80 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="stop only: the supervisor continues the process after S seconds (needed to stop the router)",
     )
+    lie = parser.add_argument_group("lie", "what the agent claims (the fields of a scenario's [[adversary]])")
+    lie.add_argument(
+        "--kind",
+        choices=("constant", "ramp", "noise", "frozen"),
+        help="constant: beta = --value-m; ramp: its beta + --rate-m-s * t; noise: + N(0, --sigma-m); "
+        "frozen: its share of now",
+    )
+    lie.add_argument("--value-m", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"), help="constant: beta, m")
+    lie.add_argument(
+        "--rate-m-s", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"), help="ramp: per axis, m/s"
+    )
+    lie.add_argument("--sigma-m", type=valid.positive_number, metavar="S", help="noise: per axis, m")
+    lie.add_argument("--seed", type=int, default=0, metavar="N", help="noise: its draws (default 0)")
+    lie.add_argument(
+        "--force", action="store_true", help="lie even where the graph and [resilience] f do not tolerate it"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    target = str(parse_target(args.target))
+    edit = lie_of(args, target) if args.action in LIE_ACTIONS else None  # (its flags first: no run needed)
+    if edit is None:
+        _only_with_lie(args)
+        if args.for_s is not None and args.action != "stop":
+            raise BadInput("--for", f"goes with stop only, not {args.action}")
     try:
         router, swarm = read_run(args.run_dir)
     except BadInput as exc:
         raise BadInput("RUN-DIR", exc.message) from None
-    target = str(parse_target(args.target))
     processes = _run_processes(args.run_dir)
     if processes and target not in processes:
         raise BadInput(
             "TARGET", f"no process {target} in the run in {str(args.run_dir)!r} (it has {', '.join(sorted(processes))})"
         )
-    if args.for_s is not None and args.action != "stop":
-        raise BadInput("--for", f"goes with stop only, not {args.action}")
+    if edit is not None:
+        return answer(args.run_dir, "RUN-DIR", router, swarm, lambda session: request_edit(session, swarm, edit))
     fault = ProcessFault(args.action, target, args.for_s)
     return answer(args.run_dir, "RUN-DIR", router, swarm, lambda session: request_fault(session, swarm, fault))
+
+
+def lie_of(args: argparse.Namespace, target: str) -> Lie | Honest:
+    """The edit of ``lie``/``honest``; bad input naming the flag that is wrong or missing."""
+    role, _, ident = target.partition("/")
+    if role != "agent":
+        raise BadInput("TARGET", f"only an agent lies: agent/<i>, got {target}")
+    uid = int(ident)
+    if args.action == "honest":
+        _only_with_lie(args)
+        if args.for_s is not None:
+            raise BadInput("--for", "goes with stop only, not honest")
+        return Honest(uid)
+    if args.for_s is not None:
+        raise BadInput("--for", "goes with stop only, not lie")
+    if args.kind is None:
+        raise BadInput("--kind", "lie needs a kind: constant, ramp, noise or frozen")
+    need = ADVERSARY_NEEDS.get(args.kind)
+    for field, flag in KIND_FLAGS.items():
+        given = getattr(args, field) is not None
+        if field == need and not given:
+            raise BadInput(flag, f"a {args.kind} lie needs {flag}")
+        if field != need and given:
+            raise BadInput(flag, f"goes with a {_kind_of(field)} lie, not {args.kind}")
+    fields = {} if need is None else {need: tuple(v) if isinstance(v := getattr(args, need), list) else v}
+    return Lie(Adversary(id=uid, kind=args.kind, seed=args.seed, **fields), force=args.force)
+
+
+def _kind_of(field: str) -> str:
+    return next(kind for kind, name in ADVERSARY_NEEDS.items() if name == field)
+
+
+def _only_with_lie(args: argparse.Namespace) -> None:
+    """The lie's flags on another action are bad input."""
+    for dest, flag in (("kind", "--kind"), *KIND_FLAGS.items()):
+        if getattr(args, dest) is not None:
+            raise BadInput(flag, f"goes with lie, not {args.action}")
+    if args.force:
+        raise BadInput("--force", f"goes with lie, not {args.action}")

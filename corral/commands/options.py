@@ -51,6 +51,24 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def resilience_warnings(scenario: Scenario) -> list[str]:
+    """What ``corral sim`` and ``corral up`` warn of before they fly, as ``corral check``
+    does: a ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
+    at fault, :func:`corral.robustness.warnings_of`), and ``[[adversary]]`` liars under
+    f = 0, whom the paper's law does not trim."""
+    from corral import graph as g
+    from corral import robustness as rb
+
+    f = scenario.resilience.f
+    if f == 0:
+        ids = ", ".join(str(a.id) for a in scenario.adversary)
+        if not ids:
+            return []
+        return [f"[resilience] f = 0: the paper's law trims nothing, so the liars (UAV {ids}) steer the swarm"]
+    graph = g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
+    return rb.warnings_of(graph, rb.tolerance(graph, f))
+
+
 def load_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario of ``args``, with the faults of its ``--edge-*`` flags if it has them;
     one that does not load is bad input naming the file and every problem's field, one a

@@ -28,7 +28,6 @@ from typing import Optional
 import msgspec
 
 from corral import keys
-from corral.agents.adversary import Liar, adversary_of
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
@@ -109,7 +108,6 @@ class LockstepSim:
             self.commands[uid] = command
             self.clock.on_command(uid, command, 0)
 
-        adversary = adversary_of(self.scenario, uid)  # a lying agent, as corral agent flies it
         return AgentProtocol(
             from_scenario(self.scenario, index, rigid_body=self.plant_kind != "ideal"),
             SwarmView(self.ids, config),
@@ -117,7 +115,7 @@ class LockstepSim:
             lockstep=True,
             send_share=lambda share: self.sent_shares.append((uid, share)),
             send_command=send_command,
-            liar=None if adversary is None else Liar(adversary, self.scenario.box.bounds),
+            bounds=self.scenario.box.bounds,  # (where a lying agent's lies stay, as corral agent flies it)
         )
 
     def observe(self) -> list:
@@ -317,7 +315,7 @@ def resilient_result(result: UavResult, agent: AgentProtocol) -> UavResult:
     return msgspec.structs.replace(
         result,
         trimmed_from={str(j): n for j, n in sorted(agent.controller.trimmed.items())},
-        lies=msgspec.UNSET if agent.liar is None else agent.liar.lies,
+        lies=agent.lies if agent.ever_lied else msgspec.UNSET,
     )
 
 

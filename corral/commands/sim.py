@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
     from corral.verdict import EXIT_FLIGHT_FAILED
 
     scenario = options.load_scenario(args)
+    for warning in options.resilience_warnings(scenario):
+        print(f"corral sim: warning: {warning}", file=sys.stderr, flush=True)
     summary = fly(
         scenario,
         plant=args.plant,

@@ -53,7 +53,7 @@ from corral.commands.process_faults import ProcessFaults
 from corral.commands.runner import write_summary
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config
 from corral.edge_faults import describe
-from corral.messages import Config, Edit, EditReply, Pause, RunControl, SetOffset, Status
+from corral.messages import Config, Edit, EditReply, Lie, Pause, RunControl, SetOffset, Status
 from corral.net.connect import open_session
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
@@ -370,6 +370,8 @@ class Supervisor:
                 except Refused as exc:
                     return EditReply(False, str(exc), self.config.version)
                 self._refresh_positions()
+            case Lie():
+                self._refresh_positions()  # (the simulation time: the live lie's start_s)
         with self.lock:
             try:
                 new = apply_edit(
@@ -437,7 +439,7 @@ class Supervisor:
                     uav[str(u.id)] = msgspec.structs.replace(
                         uav[str(u.id)],
                         trimmed_from=agent.get("trimmed_from", {}),
-                        lies=agent["lies"] if any(a.id == u.id for a in self.scenario.adversary) else msgspec.UNSET,
+                        lies=msgspec.UNSET if agent.get("lies") is None else agent["lies"],  # (None: never a liar)
                     )
         if plant is not None:
             processes = {"plant": plant.counts, **processes}

@@ -85,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     from corral.dashboard.exposure import exposure_warning
 
     scenario = options.load_scenario(args)
+    for warning in options.resilience_warnings(scenario):
+        print(f"corral up: warning: {warning}", file=sys.stderr, flush=True)
     if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
         print(warning, file=sys.stderr, flush=True)
     if args.tls and not args.secure:

@@ -56,8 +56,8 @@ from corral.plant.clock import PlantClock
 from corral.plant.mujoco_plant import MujocoPlant
 from corral.prediction import predicted_consensus_beta
 from corral.rotation import euler_from_quat
-from corral.scenario import load
-from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of
+from corral.scenario import Adversary, load
+from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of, with_liars
 from corral.swarm import SwarmView
 from corral.validate import COMMAND_BEHIND_S, combined, limits_of
 
@@ -86,6 +86,7 @@ class PlantNode:
         self.lockstep = clock == "lockstep"
         self.plant = MujocoPlant(self.scenario)
         self.view = SwarmView(self.ids, initial_config(self.scenario))
+        self.liars: dict[int, Adversary] = {}  # every UAV whose agent lied in the run, its first lie
         period_s = self.scenario.control_period_s
         stale_ticks = max(1, round((STALE_S if self.lockstep else COMMAND_BEHIND_S) / period_s))
         self.protocol = PlantClock(
@@ -175,10 +176,16 @@ class PlantNode:
         )
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
+        adopted = 0  # the version in force (0: the scenario's)
         t0 = time.monotonic_ns()
         for tick in range(n_ticks + 1):
             with self.cond:
                 version = self.protocol.adopt_newest(self.plant.t_s)
+            if version != adopted:  # a live lie: the normals are those that never lied
+                adopted = version
+                for a in self.view.configs[version].adversaries:
+                    self.liars.setdefault(a.id, a)
+                metrics.set_normals(normal_indices(with_liars(self.scenario, self.liars.values())))
             if self.lockstep:
                 states = [msgspec.structs.replace(x, config_version=version) for x in self.plant.states()]
             else:  # each UAV's command delay, for its agent to predict over
@@ -328,7 +335,7 @@ class PlantNode:
             uav,
             counts,
             latency,
-            normals_of(self.scenario, metrics),  # (the agents' trimming: the supervisor adds it)
+            normals_of(with_liars(self.scenario, self.liars.values()), metrics),  # (the trimming: the supervisor's)
         )
 
 
