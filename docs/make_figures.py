@@ -13,6 +13,13 @@ repository's root on ``topologies/paper-sim.toml``:
   9 s or later (mid-flight: the square turning at one β, the plots showing the whole
   approach): ``dashboard.png``. Then the run is stopped with SIGINT (Ctrl-C; it exits 130) and
   every process of it is checked gone.
+- ``resilience``: ``topologies/resilient-7-adversary.toml`` (UAV 7 lying) with ``[resilience]
+  f = 1`` (W-MSR, as shipped) and ``f = 0`` (the paper's law), each ``corral sim --record``
+  and ``corral plot``: ``resilience-f1.png``, ``resilience-f0.png`` (the normals' beta, the
+  liar's claim, the normals' initial range). And the table the README quotes: ``corral sim
+  --summary`` of one liar of each kind (``KINDS``) against both laws on the shipped plant
+  (MuJoCo), with the normals' point's shift from the same law's flight without a liar;
+  kept in ``figures.json`` under ``resilience-f1.png``'s ``table``.
 - ``sweeps``: ``corral faults`` as the README describes them: the edge-delay sweep in
   simulation time (``fault-sweep.png``) and the realtime link-delay sweep with its bisection
   (``link-delay-sweep.png``, about 10 minutes on 2 cores). A sweep with a failed flight (a flip,
@@ -52,13 +59,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = "topologies/paper-sim.toml"
-GROUPS = ("paper", "dashboard", "sweeps")
+GROUPS = ("paper", "resilience", "dashboard", "sweeps")
 FIGURES = {  # file name -> the group that makes it
     "dashboard.png": "dashboard",
     "positions_3d.png": "paper",
     "beta_x.png": "paper",
     "beta_y.png": "paper",
     "spread_margin.png": "paper",
+    "resilience-f1.png": "resilience",
+    "resilience-f0.png": "resilience",
     "fault-sweep.png": "sweeps",
     "link-delay-sweep.png": "sweeps",
 }
@@ -129,6 +138,77 @@ def paper(out: Path, tmp: Path, quick: bool) -> dict[str, dict]:
         raise FigureError(f"corral plot wrote {written}, not {missing}")
     entry = {"commands": [shown(sim), shown(plot)], "exit_codes": [0, 0]}
     return {n: entry for n in names}
+
+
+# -- resilience: corral sim, corral plot, on resilient-7 with a liar ---------------------------
+RESILIENT = ROOT / "topologies" / "resilient-7.toml"
+TWIN = ROOT / "topologies" / "resilient-7-adversary.toml"
+KINDS = {  # the liar (UAV 7, heard by UAVs 1 to 4) of each row: its [[adversary]] table
+    "constant [3, -3, 3.6] m": 'kind = "constant"\nvalue_m = [3.0, -3.0, 3.6]',
+    "ramp from 2 s, [0.25, 0.25, 0.1] m/s": 'kind = "ramp"\nstart_s = 2.0\nrate_m_s = [0.25, 0.25, 0.1]',
+    "noise, sigma 1 m": 'kind = "noise"\nsigma_m = 1.0\nseed = 1',
+    "noise, sigma 2 m": 'kind = "noise"\nsigma_m = 2.0\nseed = 1',
+    "frozen from the start": 'kind = "frozen"',
+}
+
+
+def scenario_text(f: int, adversary: str | None) -> str:
+    """resilient-7 with ``[resilience] f`` and UAV 7's ``[[adversary]]`` table (None: honest)."""
+    text = RESILIENT.read_text().replace("\n[resilience]\nf = 1\n", f"\n[resilience]\nf = {f}\n")
+    assert f"\nf = {f}\n" in text, "resilient-7.toml's [resilience] table moved"
+    return text if adversary is None else text + f"\n[[adversary]]\nid = 7\n{adversary}\n"
+
+
+def resilience(out: Path, tmp: Path, quick: bool) -> dict[str, dict]:
+    duration = ("--duration", "8") if quick else ("--duration", "20")
+    commands, codes = [], []
+    for f in (1, 0):
+        path = tmp / f"resilient-7-adversary-f{f}.toml"
+        path.write_text(TWIN.read_text().replace("\n[resilience]\nf = 1\n", f"\n[resilience]\nf = {f}\n"))
+        recording, plots = tmp / f"resilience-f{f}.mcap", tmp / f"plots-f{f}"
+        sim = corral("sim", str(path), "--record", str(recording), "--quiet", *duration)
+        plot = corral("plot", str(recording), "--out", str(plots))
+        run(sim)
+        run(plot)
+        if not (plots / "resilience.png").is_file():
+            raise FigureError(f"{shown(plot)} wrote no resilience.png")
+        (plots / "resilience.png").replace(out / f"resilience-f{f}.png")
+        commands += [shown(sim), shown(plot)]
+        codes += [0, 0]
+    table = []
+    for f in (1, 0):
+        honest, _ = summary_of(tmp, f"honest-f{f}", scenario_text(f, None), duration)
+        for kind, adversary in KINDS.items():
+            s, command = summary_of(tmp, f"{len(table)}-f{f}", scenario_text(f, adversary), duration)
+            n = s["resilience"]
+            point = honest["resilience"]["consensus_beta_m"] if f else honest["final_consensus_beta_m"]  # (all honest)
+            shift = sum((a - b) ** 2 for a, b in zip(n["consensus_beta_m"], point))
+            table.append(
+                {
+                    "liar": kind,
+                    "f": f,
+                    "plant": s["plant"],
+                    "normals_spread_m": n["final_spread_m"],
+                    "consensus": n["time_to_consensus_s"] is not None,
+                    "shift_m": round(shift**0.5, 3),
+                    "inside_initial_range": n["inside_initial_range"],
+                    "violations": s["violations"],
+                    "verdict": s["verdict"],
+                    "command": command,
+                }
+            )
+    entry = {"commands": commands, "exit_codes": codes, "duration_s": float(duration[1])}
+    return {"resilience-f1.png": {**entry, "table": table}, "resilience-f0.png": entry}
+
+
+def summary_of(tmp: Path, name: str, text: str, duration: tuple[str, str]) -> tuple[dict, str]:
+    """``corral sim``'s summary of scenario ``text`` (exit 3, a failed flight, is a row too),
+    and the command."""
+    path, summary = tmp / f"{name}.toml", tmp / f"{name}.json"
+    path.write_text(text)
+    argv = corral("sim", str(path), "--summary", str(summary), "--quiet", *duration)
+    run(argv, ok=(0, 3))
+    return json.loads(summary.read_text()), shown(argv)
 
 
 # -- sweeps: corral faults ---------------------------------------------------------------------
@@ -382,9 +462,11 @@ def main(argv: list[str] | None = None) -> int:
         tmp = Path(tmp_name)
         for group in (g for g in GROUPS if g in only):  # the paper's first: it is quick and needs no browser
             t0, load_before = time.monotonic(), os.getloadavg()[0]
-            made = {"paper": lambda: paper(out, tmp, args.quick), "sweeps": lambda: sweeps(out, args.quick)}.get(
-                group, lambda: dashboard(out, tmp)
-            )()
+            made = {
+                "paper": lambda: paper(out, tmp, args.quick),
+                "resilience": lambda: resilience(out, tmp, args.quick),
+                "sweeps": lambda: sweeps(out, args.quick),
+            }.get(group, lambda: dashboard(out, tmp))()
             seconds = round(time.monotonic() - t0, 1)
             load = [round(load_before, 2), round(os.getloadavg()[0], 2)]  # others' work on the cores shows here
             when = utc_now()

@@ -164,3 +164,18 @@ def test_missing_shares_are_counted_and_not_trimmed():
     assert c.missing_shares == 2
     assert c.trimmed == {2: 3}  # the only one, above on x, y, z: left out (yaw equal: kept)
     assert c.pbar_d_rate == [0.0, 0.0, 0.0]
+
+
+def test_the_reference_rate_under_w_msr_moves_at_most_a_step_in_beta_space():
+    """agents.controller.slew_limited: within the step the rate is (3a)'s own; beyond it, it
+    moves from the last tick's towards (3a)'s by exactly the step, measured in beta space
+    (each axis' p-bar-dot over its c)."""
+    from corral.agents.controller import slew_limited
+
+    last, c = (0.1, -0.2, 0.0), (2.0, 1.0, 4.0)
+    near = (0.1 + 2.0 * 0.003, -0.2 - 0.004, 0.0)  # 0.005 in beta space
+    assert slew_limited(near, last, c, 0.01) == near
+    far = (0.1 + 2.0 * 0.3, -0.2, 4.0 * 0.4)  # 0.5 in beta space, along (0.6, 0, 0.8)
+    got = slew_limited(far, last, c, 0.01)
+    moved = [(g - x) / k for g, x, k in zip(got, last, c)]
+    assert moved == pytest.approx([0.006, 0.0, 0.008], abs=1e-12)

@@ -162,31 +162,25 @@ def test_with_f_0_a_frozen_liar_leads_the_normals_to_where_it_stopped():
     assert s.resilience.inside_initial_range == [True, False, True]  # y 1.6 m: beyond the normals' 1.3
 
 
-MUJOCO_NOISE = Adversary(id=7, kind="noise", sigma_m=1.0, seed=1)  # (at 2 m W-MSR holds on model (1) only)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["constant", "noise"])
+@pytest.mark.parametrize("kind", list(LIARS))
 def test_on_mujoco_f_1_holds_and_f_0_does_not(kind):
-    """On the rigid body with motor limits. The noisy liar is 1 m here: at 2 m its values that
-    fall inside the normals' range (kept, as W-MSR keeps them) jump every tick, and the
-    reference rate's jumps tilted UAV 4 to 50 deg and into the x wall (measured;
-    docs/theory.md#what-is-only-measured)."""
-
-    def flown(f: int):
-        s = _with(f, kind)
-        if kind == "noise":
-            s = msgspec.structs.replace(s, adversary=[MUJOCO_NOISE])
-        return run(s, plant="mujoco", duration_s=FLIGHT_S)
-
-    resilient = flown(1)
+    """On the rigid body with motor limits, the same liars as on model (1), the noisy one at
+    2 m too: its values that fall inside the normals' range are kept (as W-MSR keeps them)
+    and jump every tick; without the slew limit on W-MSR's reference rate
+    (agents.controller.slew_limited) the rate's jumps tilted UAV 4 to 50 deg and into the x
+    wall (35 violations, measured; docs/theory.md#what-is-only-measured)."""
+    resilient = _flown(1, kind, plant="mujoco")
     _held(resilient)
-    paper = flown(0)
-    if kind == "constant":
-        assert _normals_shift_m(paper, predicted_consensus_beta(load(RESILIENT))) > 1.0
-    else:
+    paper = _flown(0, kind, plant="mujoco")
+    honest = predicted_consensus_beta(load(RESILIENT))
+    if kind in ("constant", "ramp"):
+        assert _normals_shift_m(paper, honest) > 1.0
+    elif kind == "noise":
         assert paper.resilience.time_to_consensus_s is None and paper.violations > 0
         assert paper.resilience.final_spread_m > 100 * resilient.resilience.final_spread_m
+    else:  # frozen: led out of their range on y, to the liar's beta(0)
+        assert paper.resilience.inside_initial_range == [True, False, True]
 
 
 def test_the_shipped_adversary_twin_holds_and_its_verdict_speaks_of_the_normals():

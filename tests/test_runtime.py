@@ -54,21 +54,38 @@ def test_lockstep_up_reproduces_sim(up_factory):
     assert not any(pid_alive(p) for p in up.pids())
 
 
-def test_lockstep_up_with_a_lying_agent_reproduces_sim(up_factory):
-    """resilient-7-adversary: W-MSR (f = 1) in every agent and UAV 7's agent lying from the
-    start. Its lies come from the same code in the agent process as in corral sim
+LIES = {  # UAV 7's [[adversary]] of each kind in place of the twin's constant one, and its start, s
+    "constant": (None, 0.0),
+    "ramp": ('kind = "ramp"\nstart_s = 1.0\nrate_m_s = [0.25, 0.25, 0.1]', 1.0),
+    "noise": ('kind = "noise"\nsigma_m = 2.0\nseed = 1', 0.0),
+    "frozen": ('kind = "frozen"\nstart_s = 0.5', 0.5),
+}
+
+
+@pytest.mark.parametrize("kind", list(LIES))
+def test_lockstep_up_with_a_lying_agent_reproduces_sim(up_factory, tmp_path, kind):
+    """resilient-7-adversary: W-MSR (f = 1) in every agent and UAV 7's agent lying, each kind
+    of liar. Its lies come from the same code in the agent process as in corral sim
     (agents.lockstep with agents.adversary), so the flight is the same, bit for bit, and so
     is every agent's trimming."""
-    up = up_factory("--clock", "lockstep", "--duration", "2", scenario=RESILIENT_ADVERSARY)
+    table, start_s = LIES[kind]
+    path = RESILIENT_ADVERSARY
+    if table is not None:
+        text = RESILIENT_ADVERSARY.read_text()
+        constant = 'kind = "constant"\nstart_s = 0.0\nvalue_m = [3.0, -3.0, 3.6]'
+        assert constant in text
+        path = tmp_path / f"resilient-7-{kind}.toml"
+        path.write_text(text.replace(constant, table))
+    up = up_factory("--clock", "lockstep", "--duration", "2", scenario=path)
     code, err = up.finish()
     assert code == 0, err
     distributed = json.loads(up.summary.read_text())
-    local = run(load(RESILIENT_ADVERSARY), plant="mujoco", duration_s=2.0)
+    local = run(load(path), plant="mujoco", duration_s=2.0)
     for uid, uav in local.uav.items():
         mine = distributed["uav"][uid]
         assert mine["final_position_m"] == list(uav.final_position_m)  # one machine, one run: bit for bit
         assert mine["trimmed_from"] == uav.trimmed_from and sum(uav.trimmed_from.values()) > 0
-    assert distributed["uav"]["7"]["lies"] == local.uav["7"].lies == 200
+    assert distributed["uav"]["7"]["lies"] == local.uav["7"].lies == round((2.0 - start_s) * 100)
     assert "lies" not in distributed["uav"]["1"]
     assert distributed["resilience"] == json.loads(msgspec.json.encode(local.resilience))
     assert distributed["resilience"]["normal_ids"] == [1, 2, 3, 4, 5, 6]

@@ -7,6 +7,10 @@ and writes PNG figures with matplotlib (Agg backend, no screen needed):
 - ``positions_3d.png``   3D paths of the UAVs and the box (the paper's Figs. 4 and 8)
 - ``beta_x.png``, ``beta_y.png``  beta = p - Delta per UAV over time (Figs. 5-6, 9-10)
 - ``spread_margin.png``  spread of beta and the minimum margin to the box over time
+- ``resilience.png``  only for a run with a lying agent (a scenario's ``[[adversary]]`` or a
+  live ``corral fault lie``): per axis, the normals' beta, the liar's own beta and the beta
+  it claims (its shares' p-bar, inverse-transformed), and the normals' initial range, which
+  W-MSR (``[resilience] f`` >= 1) keeps their consensus inside
 
 beta is computed as the plant and the dashboard compute it (:class:`corral.swarm.SwarmView`):
 each state under the offsets of the configuration version it carries, a version's offset
@@ -34,6 +38,7 @@ from corral.metrics import margin, spread
 from corral.offsets import offset_at
 from corral.scenario import ScenarioError, decode
 from corral.swarm import SwarmView
+from corral.transform import beta_of
 
 
 def load_tracks(path: str | Path):
@@ -154,6 +159,62 @@ def spread_figure(scenario, tracks):
     return fig
 
 
+def load_claims(path: str | Path, scenario) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """{liar id: (t_s (K,), the beta it claimed (K, 3))}: the shares of every UAV that is an
+    adversary in the scenario or in a configuration version of the recording; empty when
+    none is."""
+    records = list(recording.read(path))
+    liars = {a.id for a in scenario.adversary}
+    for r in records:
+        if r.kind == "config":
+            liars |= {a.id for a in r.message.adversaries}
+    bounds = scenario.box.bounds
+    rows: dict[int, set] = {uid: set() for uid in liars}
+    for r in records:
+        if r.kind == "share" and r.uav_id in rows:
+            sh = r.message
+            rows[r.uav_id].add((sh.t_s, *(beta_of(sh.pbar[k], bounds[k]) for k in range(3))))
+    claims = {}
+    for uid, got in rows.items():
+        a = np.asarray(sorted(got), dtype=float).reshape(-1, 4)
+        claims[uid] = (a[:, 0], a[:, 1:])
+    return claims
+
+
+def resilience_figure(scenario, tracks, claims):
+    """Per axis: the normals' beta, each liar's own beta (dotted) and its claim (dashed),
+    and the band of the normals' initial range."""
+    import matplotlib.pyplot as plt
+
+    from corral.prediction import initial_range_beta
+
+    colour = colours(tracks)
+    normals = [uid for uid in tracks if uid not in claims]
+    ranges = initial_range_beta(scenario, normals)
+    f = scenario.resilience.f
+    law = f"[resilience] f = {f}: W-MSR" if f else "[resilience] f = 0: the paper's law"
+    liars = ", ".join(str(uid) for uid in claims)
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(_width_in(len(tracks) + len(claims)), 7.5))
+    for axis, ax in enumerate(axes):
+        letter = "xyz"[axis]
+        lo, hi = ranges[axis]
+        ax.axhspan(lo, hi, color="0.5", alpha=0.15, lw=0, label="normals' initial range")
+        for uid in normals:
+            t, _, beta = tracks[uid]
+            ax.plot(t, beta[:, axis], color=colour[uid], lw=1.2, label=f"UAV {uid}")
+        for uid, (t, claimed) in claims.items():
+            t_own, _, beta = tracks[uid]
+            ax.plot(t_own, beta[:, axis], color=colour[uid], lw=1.0, ls=":", label=f"UAV {uid} (liar), its beta")
+            ax.plot(t, claimed[:, axis], color="red", lw=1.4, ls="--", label=f"UAV {uid} claims")
+        ax.set_ylabel(f"beta_{letter} (m)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title(f"{scenario.name}: {law}; UAV {liars} lying")
+    _legend_outside(axes[0], len(tracks) + 2 * len(claims))
+    fig.tight_layout()
+    return fig
+
+
 def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of recording ``path`` into ``out_dir``; return their paths."""
     import matplotlib
@@ -167,6 +228,9 @@ def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
     for axis in (0, 1):
         written.append(_save(beta_figure(scenario.name, tracks, axis), out / f"beta_{'xy'[axis]}.png"))
     written.append(_save(spread_figure(scenario, tracks), out / "spread_margin.png"))
+    claims = load_claims(path, scenario)
+    if claims:
+        written.append(_save(resilience_figure(scenario, tracks, claims), out / "resilience.png"))
     return written
 
 

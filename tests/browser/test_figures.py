@@ -41,10 +41,21 @@ SIZES = {
     "beta_x.png": (869, 385),
     "beta_y.png": (869, 385),
     "spread_margin.png": (770, 385),
+    "resilience-f1.png": (869, 825),  # three axes, 7.5 in high; the legend of 6 normals and the liar's 2
+    "resilience-f0.png": (869, 825),
     "fault-sweep.png": (1320, 495),
     "link-delay-sweep.png": (1320, 495),
 }
-PANELS = {"beta_x.png": 1, "beta_y.png": 1, "spread_margin.png": 1, "fault-sweep.png": 2, "link-delay-sweep.png": 2}
+PANELS = {
+    "beta_x.png": 1,
+    "beta_y.png": 1,
+    "spread_margin.png": 1,
+    "resilience-f1.png": 1,  # (three stacked, STACKED: each spans the width)
+    "resilience-f0.png": 1,
+    "fault-sweep.png": 2,
+    "link-delay-sweep.png": 2,
+}
+STACKED = {"resilience-f1.png": 3, "resilience-f0.png": 3}  # axes one above the other (x, y, z)
 # the curves' colours: matplotlib's cycle is Tableau 10, which is also uav_colour's first ten;
 # less its brown and grey, which anti-aliased black text matches too (an empty axes: 83 and 554 px)
 CYCLE = tuple(uav_colour(k) for k in (0, 1, 2, 3, 4, 6, 8, 9))
@@ -53,6 +64,8 @@ CURVE_COLOURS = {  # figure -> how many distinct colours of the cycle its curves
     "beta_x.png": 4,
     "beta_y.png": 4,
     "spread_margin.png": 2,  # spread and margin
+    "resilience-f1.png": 4,  # the six normals (less the two colours left out of CYCLE)
+    "resilience-f0.png": 4,
     "fault-sweep.png": 2,  # one curve per level (at least two levels)
     "link-delay-sweep.png": 2,  # the runs' markers and the watchdog's steps as bars
 }
@@ -92,7 +105,7 @@ def check_matplotlib(name: str, rgb: np.ndarray) -> None:
     if name in PANELS:  # each 2D axes' frame: black spines, one pixel, the length of its axes
         dark = rgb.max(axis=2) < 100
         rows = np.flatnonzero(has_run(dark, int(0.25 * w)))  # top and bottom spines (and none else that long)
-        cols = np.flatnonzero(has_run(dark.T, int(0.4 * h)))  # left and right spines of every panel
+        cols = np.flatnonzero(has_run(dark.T, int(0.4 * h / STACKED.get(name, 1))))  # every panel's left, right
         assert len(rows) >= 2 and rows.max() - rows.min() > 0.5 * h, f"no axes' top and bottom: rows {rows}"
         assert len(cols) >= 2 * PANELS[name], f"fewer than {PANELS[name]} axes' frames: columns {cols}"
     else:  # positions_3d: mplot3d's three light-grey panes, a third of the picture (measured 30 %)
