@@ -84,8 +84,9 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
     """The next version after ``edit``, or raise :class:`Refused` with the reason.
 
     ``positions_m`` are the UAVs' current positions and ``t_s`` the current simulation
-    time (for the box check of offset edits). :class:`Reset` goes back to the scenario's
-    graph and, through a transition, its offsets. :class:`Pause` is not a configuration
+    time (for the box check of offset edits, and the start of a live lie). :class:`Reset`
+    goes back to the scenario's graph, edge faults and liars and, through a transition, its
+    offsets. :class:`Pause` is not a configuration
     change (the supervisor sends it to the plant) and is refused here.
     """
     known = set(scenario.ids)
