@@ -19,8 +19,10 @@ An edit is refused, with the reason, when
   ``[[adversary]]``) where the liars it leaves are not tolerated, unless ``force`` is set:
   with ``f`` = 0 (the paper's law trims nothing) always; with f >= 1 unless the graph is
   (2f+1)-robust and no UAV hears more than f liars (the f-local model), or it is
-  (f+1, f+1)-robust and there are at most f liars in all (the f-total model). A live lie
-  starts at the tick its version is adopted: its ``start_s`` is set to the edit's time.
+  (f+1, f+1)-robust and there are at most f liars in all (the f-total model); and a graph
+  edit after which the liars in force would no longer be tolerated, unless ``force`` is set.
+  A lie that would leave no normal UAV is refused even with ``force``. A live lie starts at
+  the tick its version is adopted: its ``start_s`` is the edit's time (or a later one asked).
 An accepted offset change takes effect through a quintic transition of
 ``transition_s`` seconds, starting at the tick where the plant adopts the version.
 """
@@ -139,10 +141,12 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         case Lie(adversary=adv):
             for name, reason in adversary_problems(adv, known):
                 raise Refused(f"adversary {name}: {reason}")
-            adv = msgspec.structs.replace(adv, start_s=max(adv.start_s, t_s))  # (from its adoption, at the latest)
+            adv = msgspec.structs.replace(adv, start_s=max(adv.start_s, t_s))  # (from now, or later if asked)
             liars = tuple(a for a in config.adversaries if a.id != adv.id) + (adv,)
+            if len(liars) == len(known):
+                raise Refused("every UAV would lie: no normal UAV would be left to agree (even with force)")
             if not edit.force:
-                _check_liars(scenario, config, liars)
+                _refuse_untolerated(scenario, config.edges, liars)
             return msgspec.structs.replace(config, version=config.version + 1, adversaries=liars)
         case Honest(uav_id=uid):
             if uid not in known:
@@ -164,6 +168,12 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
     if scenario.resilience.f > 0 and not edit.force and isinstance(edit, (RemoveEdge, SetEdges)):
         before = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
         _check_robustness(before, graph, scenario.resilience.f)
+    if config.adversaries and not edit.force:  # the liars in force, on the new graph
+        new_edges = tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items())
+        if untolerated_liars(scenario, new_edges, config.adversaries) and not untolerated_liars(
+            scenario, config.edges, config.adversaries
+        ):
+            _refuse_untolerated(scenario, new_edges, config.adversaries, after_edit=True)
     return Config(
         version=config.version + 1,
         edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
@@ -175,25 +185,22 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
     )
 
 
-def _check_liars(scenario: Scenario, config: Config, liars: tuple[Adversary, ...]) -> None:
-    """Refuse liars that ``[resilience] f`` and the graph in force do not tolerate (module
-    docstring): the reason names the model that fails and why."""
+def untolerated_liars(scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: tuple[Adversary, ...]) -> Optional[str]:
+    """Why the liars ``liars`` (adversaries: their ``id``) on the graph ``edges`` are not
+    tolerated by ``[resilience] f`` (module docstring), or None where they are; the reason
+    names the model that fails and why."""
+    if not liars:
+        return None
     f = scenario.resilience.f
-    ids = sorted(a.id for a in liars)
-    who = f"UAV{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))} lying"
     if f == 0:
-        raise Refused(
-            f"{who} would steer the swarm: with [resilience] f = 0 the paper's law trims nothing "
-            "(force to apply anyway)"
-        )
-    graph = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])
+        return "with [resilience] f = 0 the paper's law trims nothing"
+    ids = {a.id for a in liars}
+    graph = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in edges])
     t = rb.tolerance(graph, f)
     hears = rb.in_neighbours(graph)
-    most, at = max(((len(hears[i] & set(ids)), i) for i in scenario.ids if i not in ids), default=(0, None))
-    local = t.local_ok is True and most <= f
-    total = t.total_ok is True and len(ids) <= f
-    if local or total:
-        return
+    most, at = max(((len(hears[i] & ids), i) for i in scenario.ids if i not in ids), default=(0, None))
+    if (t.local_ok is True and most <= f) or (t.total_ok is True and len(ids) <= f):
+        return None
     why = []
     if t.local_ok is not True:
         why.append(f"the graph is {'not shown to be' if t.local_ok is None else 'not'} {2 * f + 1}-robust (2f+1)")
@@ -203,7 +210,22 @@ def _check_liars(scenario: Scenario, config: Config, liars: tuple[Adversary, ...
         why.append(f"{len(ids)} liars are more than f = {f} in all")
     elif t.total_ok is not True:
         why.append(f"the graph is {'not shown to be' if t.total_ok is None else 'not'} ({f + 1}, {f + 1})-robust")
-    raise Refused(f"{who} would not be tolerated: {'; '.join(why)} (force to apply anyway)")
+    return "; ".join(why)
+
+
+def _refuse_untolerated(
+    scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: tuple[Adversary, ...], *, after_edit: bool = False
+) -> None:
+    """Raise :class:`Refused` naming the liars and why they are not tolerated (if they are not)."""
+    why = untolerated_liars(scenario, edges, liars)
+    if why is None:
+        return
+    ids = sorted(a.id for a in liars)
+    who = f"UAV{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))} lying"
+    if scenario.resilience.f == 0:
+        raise Refused(f"{who} would steer the swarm: {why} (force to apply anyway)")
+    then = " after this edit" if after_edit else ""
+    raise Refused(f"{who} would not be tolerated{then}: {why} (force to apply anyway)")
 
 
 def _check_robustness(before: g.Graph, after: g.Graph, f: int) -> None:

@@ -131,7 +131,7 @@ class SwarmMetrics:
             self.settled_since_s = t_s
         self.final_spread_m = s
         self._last = (betas, yaws)
-        if self.normals is not None:
+        if self.normals:  # (None: no liar; never empty, the loader and the edits leave a normal)
             ns = self.normals_spread_m = spread([betas[k] for k in self.normals])
             if ns >= CONSENSUS_SPREAD_M:
                 self.normals_settled_since_s = None

@@ -552,6 +552,8 @@ def _check_resilience(s: Scenario, ids: set[int], found: _Problems) -> None:
         seen.add(adv.id)
         for name, reason in adversary_problems(adv, ids):
             found.add(f"{field}.{name}", reason)
+    if ids and ids <= seen:
+        found.add("$.adversary", "every UAV lies: no normal UAV is left to agree")
 
 
 def adversary_problems(adv: Adversary, ids: set[int]) -> list[tuple[str, str]]:

@@ -47,7 +47,8 @@ class UavResult(msgspec.Struct):
     watchdog_ticks: Maybe[dict[str, int]] = UNSET
     command_delay_s: Maybe[float] = UNSET
     # W-MSR ([resilience] f >= 1, corral.agents.msr): the values this UAV's agent left out of (3),
-    # per in-neighbour (one per axis x, y, z, yaw and tick); an [[adversary]]: the shares it lied in
+    # per in-neighbour (one per axis x, y, z, yaw and tick); a liar (an [[adversary]], a live lie):
+    # the shares it lied in (corral up: its agent's last process's)
     trimmed_from: Maybe[dict[str, int]] = UNSET
     lies: Maybe[int] = UNSET
 
@@ -140,8 +141,6 @@ def with_liars(scenario: Any, liars: Any) -> Any:
     extra = [a for a in liars if a.id not in known]
     if not extra:
         return scenario
-    import msgspec
-
     return msgspec.structs.replace(scenario, adversary=[*scenario.adversary, *extra])
 
 

@@ -273,6 +273,8 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "fault {tmp} kill agent/1 --kind frozen", "--kind"),
     (IN, "fault {tmp} honest agent/1 --force", "--force"),
     (IN, "fault {tmp} honest agent/1 --for 2", "--for"),
+    (IN, "fault {tmp} lie agent/1 --kind frozen --seed 3", "--seed"),
+    (IN, "fault {tmp} honest agent/1 --seed 3", "--seed"),
     # edge faults (corral/commands/edge_fault_flags.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim

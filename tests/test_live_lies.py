@@ -14,8 +14,10 @@ import pytest
 
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
+from corral.commands import recording
 from corral.config import Refused, apply_edit, initial_config
 from corral.messages import AddEdge, Honest, Lie, Reset
+from corral.offsets import offset_at
 from corral.plant.ideal import IdealPlant
 from corral.scenario import Adversary, load
 from corral.swarm import SwarmView
@@ -83,6 +85,35 @@ def test_below_2f_plus_1_robust_one_liar_is_refused(make_scenario):
         "UAV 2 lying would not be tolerated: the graph is not 3-robust (2f+1); "
         "the graph is not (2, 2)-robust (force to apply anyway)"
     )
+
+
+def test_two_liars_no_normal_hears_both_are_tolerated_until_an_edge_makes_one_hear_both(make_scenario):
+    """C_9(1, 2, 3, 4): UAV i hears i - 1, ..., i - 4 (mod 9), 3-robust (checked). Liars 0
+    and 4: no normal hears both (0 is heard by 1-4, 4 by 5-8), so the f-local model holds
+    with f = 1 though there are 2 in all: accepted. The edge 0 -> 5 would have UAV 5 hear
+    both: refused, naming it; forced, applied. And 9 liars of 9 are refused even forced."""
+    from corral import graph as g
+    from corral import robustness as rb
+
+    uavs = "".join(f"[[uav]]\nid = {k}\nposition = [{k * 0.5 - 2.0}, 0.0, 1.0]\n" for k in range(9))
+    edges = "".join(f"[[edge]]\nfrom = {(i - d) % 9}\nto = {i}\n" for i in range(9) for d in (1, 2, 3, 4))
+    c9 = make_scenario(f'name = "c9"\n[box]\nx = [-3.0, 3.0]\n[resilience]\nf = 1\n{uavs}{edges}')
+    assert rb.robustness(g.Graph.of(c9.ids, [(e.from_, e.to, 1.0) for e in c9.edge])).r == 3
+    config = _edit(initial_config(c9), Lie(Adversary(id=0, kind="frozen")), scenario=c9)
+    config = _edit(config, Lie(Adversary(id=4, kind="frozen")), scenario=c9)
+    assert {a.id for a in config.adversaries} == {0, 4}
+    with pytest.raises(Refused) as refused:
+        _edit(config, AddEdge(0, 5), scenario=c9)
+    assert str(refused.value) == (
+        "UAVs 0, 4 lying would not be tolerated after this edit: UAV 5 would hear 2 liars, more than f = 1; "
+        "2 liars are more than f = 1 in all (force to apply anyway)"
+    )
+    assert _edit(config, AddEdge(0, 5, force=True), scenario=c9).version == config.version + 1
+    for uid in range(1, 9):
+        if uid != 4 and uid != 8:
+            config = _edit(config, Lie(Adversary(id=uid, kind="frozen"), force=True), scenario=c9)
+    with pytest.raises(Refused, match=r"^every UAV would lie: no normal UAV would be left"):
+        _edit(config, Lie(Adversary(id=8, kind="frozen"), force=True), scenario=c9)
 
 
 @pytest.mark.parametrize(
@@ -167,6 +198,27 @@ def test_the_agent_lies_from_the_tick_its_version_is_adopted_and_stops_at_honest
     assert agent.controller.neighbours.get(1) == 1.0  # (version 2 was adopted too)
 
 
+def test_a_live_ramp_counts_from_the_edits_time_and_starts_at_its_versions_tick():
+    """The supervisor's time (0.03 s) is the ramp's start_s; the version is adopted at tick 5
+    (0.05 s): honest before, and the first lie is the true beta + rate * 0.02 s."""
+    sent: list = []
+    agent, plant = _agent_7(sent), IdealPlant(RESILIENT)
+    ramp = Adversary(id=7, kind="ramp", rate_m_s=(0.5, 0.0, -0.25))
+    v1 = _edit(initial_config(RESILIENT), Lie(ramp), t_s=0.03)
+    assert v1.adversaries[0].start_s == 0.03
+    agent.on_config(v1)
+    for tick in range(8):
+        _take(agent, plant, 0 if tick < 5 else 1)
+    bounds, k = RESILIENT.box.bounds, RESILIENT.ids.index(7)
+    delta = offset_at(RESILIENT.uav[k].offset, 0.0).value  # (a fixed heptagon: rate 0)
+    true = [plant.x[k][a] - delta[a] for a in range(3)]  # (the plant stands still)
+    claimed = [[beta_of(sh.pbar[a], bounds[a]) for a in range(3)] for sh in sent]
+    assert claimed[4] == pytest.approx(true, abs=1e-9)
+    for tick in (5, 6, 7):
+        since_s = tick * RESILIENT.control_period_s - 0.03
+        assert claimed[tick] == pytest.approx([true[0] + 0.5 * since_s, true[1], true[2] - 0.25 * since_s], abs=1e-9)
+
+
 def test_a_frozen_lie_freezes_at_its_adoption_and_stays_frozen_across_versions():
     sent: list = []
     agent, plant = _agent_7(sent), IdealPlant(RESILIENT)
@@ -182,12 +234,13 @@ def test_a_frozen_lie_freezes_at_its_adoption_and_stays_frozen_across_versions()
 
 
 # -- corral up ---------------------------------------------------------------------------
-def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_it_out(up_factory):
+def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_it_out(up_factory, tmp_path):
     """resilient-7 in lockstep, paused while the lie is asked (so it comes at a known
     point): UAV 7 claims a point far beyond the others; a second liar is refused (exit 1,
     the reason); ``honest`` ends the lie. The normals (UAVs 1 to 6) agree inside their
     initial range, and the summary names UAV 7's lie."""
-    up = up_factory("--clock", "lockstep", "--duration", "12", scenario=RESILIENT_PATH)
+    recorded = tmp_path / "lie.mcap"
+    up = up_factory("--clock", "lockstep", "--duration", "12", "--record", str(recorded), scenario=RESILIENT_PATH)
     watch = Watcher(up.info["router"], up.info["swarm"], scenario=RESILIENT_PATH)
 
     def corral(*args: str) -> subprocess.CompletedProcess:
@@ -231,7 +284,19 @@ def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_i
     n = s["resilience"]
     assert n["normal_ids"] == [1, 2, 3, 4, 5, 6] and n["adversaries"][0].startswith("UAV 7: constant from ")
     assert n["final_spread_m"] < 0.05 and n["inside_initial_range"] == [True, True, True]
-    assert 300 <= s["uav"]["7"]["lies"] < 1200 and "lies" not in s["uav"]["1"]
+    assert s["uav"]["7"]["lies"] >= 300 and "lies" not in s["uav"]["1"]
+    # the recording: UAV 7 honest at first, then the claim, then honest again to the end
+    bounds = RESILIENT.box.bounds
+    claims = {}
+    for r in recording.read(recorded):
+        if r.kind == "share" and r.uav_id == 7:
+            claims[r.message.tick] = tuple(round(beta_of(r.message.pbar[k], bounds[k]), 6) for k in range(3))
+    ticks = sorted(claims)
+    lied = [t for t in ticks if claims[t] == FAR.value_m]
+    assert lied and ticks[0] < lied[0] and lied[-1] < ticks[-1]  # (some honest before, some after)
+    assert lied == list(range(lied[0], lied[-1] + 1))  # one stretch, as long as the agent counted
+    assert all(claims[t] != FAR.value_m for t in ticks if t > lied[-1])
+    assert len(lied) == s["uav"]["7"]["lies"]  # (a share of each tick recorded, lockstep: none lost)
     assert s["uav"]["1"]["trimmed_from"]["7"] > 0 and s["violations"] == 0
     assert "the normals (UAV 7 lying)" in s["verdict"] and s["verdict"].startswith("ok: ")
     assert not any(pid_alive(p) for p in up.pids())
@@ -239,16 +304,23 @@ def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_i
 
 # -- warned before flight --------------------------------------------------------------------
 @pytest.mark.process
-def test_sim_and_up_warn_of_liars_the_scenario_does_not_tolerate(tmp_path):
-    """As corral check says: f = 0 with an [[adversary]] (nothing trims it), f = 2 on the
-    3-robust circulant (naming the two sets); the shipped twin, tolerated, says nothing."""
+def test_the_warnings_before_flight_name_liars_the_scenario_does_not_tolerate(tmp_path):
+    """What corral sim and corral up print first (options.resilience_warnings), as corral
+    check says: f = 0 with an [[adversary]] (nothing trims it), two liars where f = 1 (as a
+    live lie would be refused), f = 2 on the 3-robust circulant (naming the two sets); the
+    shipped twin, tolerated, says nothing. corral sim prints it, as a process."""
     from corral.commands.options import resilience_warnings
 
     twin = load(TOPOLOGIES / "resilient-7-adversary.toml")
     assert resilience_warnings(twin) == [] and resilience_warnings(load(PAPER)) == []
     paper_law = msgspec.structs.replace(twin, resilience=msgspec.structs.replace(twin.resilience, f=0))
     assert resilience_warnings(paper_law) == [
-        "[resilience] f = 0: the paper's law trims nothing, so the liars (UAV 7) steer the swarm"
+        "the liars (UAV 7) steer the swarm: with [resilience] f = 0 the paper's law trims nothing"
+    ]
+    two = msgspec.structs.replace(twin, adversary=[*twin.adversary, Adversary(id=6, kind="frozen")])
+    assert resilience_warnings(two) == [  # (what the supervisor would say of the same two live)
+        "the liars (UAV 6, 7) are not tolerated: UAV 3 would hear 2 liars, more than f = 1; "
+        "2 liars are more than f = 1 in all"
     ]
     f2 = msgspec.structs.replace(twin, resilience=msgspec.structs.replace(twin.resilience, f=2))
     (warning,) = resilience_warnings(f2)
@@ -262,5 +334,5 @@ def test_sim_and_up_warn_of_liars_the_scenario_does_not_tolerate(tmp_path):
         timeout=TIMEOUT_S,
     )
     assert out.returncode == 0 and out.stderr.splitlines()[0] == (
-        "corral sim: warning: [resilience] f = 0: the paper's law trims nothing, so the liars (UAV 7) steer the swarm"
+        "corral sim: warning: the liars (UAV 7) steer the swarm: with [resilience] f = 0 the paper's law trims nothing"
     )

@@ -167,10 +167,10 @@ def test_missing_shares_are_counted_and_not_trimmed():
 
 
 def test_the_reference_rate_under_w_msr_moves_at_most_a_step_in_beta_space():
-    """agents.controller.slew_limited: within the step the rate is (3a)'s own; beyond it, it
+    """agents.msr.slew_limited: within the step the rate is (3a)'s own; beyond it, it
     moves from the last tick's towards (3a)'s by exactly the step, measured in beta space
     (each axis' p-bar-dot over its c)."""
-    from corral.agents.controller import slew_limited
+    from corral.agents.msr import slew_limited
 
     last, c = (0.1, -0.2, 0.0), (2.0, 1.0, 4.0)
     near = (0.1 + 2.0 * 0.003, -0.2 - 0.004, 0.0)  # 0.005 in beta space
@@ -179,3 +179,43 @@ def test_the_reference_rate_under_w_msr_moves_at_most_a_step_in_beta_space():
     got = slew_limited(far, last, c, 0.01)
     moved = [(g - x) / k for g, x, k in zip(got, last, c)]
     assert moved == pytest.approx([0.006, 0.0, 0.008], abs=1e-12)
+
+
+def _first_two_rates(f: int, jump_m: float):
+    """UAV 1 of resilient-7 (hearing 4, 5, 6, 7) with ``[resilience] f``: at tick 0 every
+    neighbour shares UAV 1's own p-bar (the rate (3a) is 0); at tick 1 UAVs 5 and 6 share it
+    ``jump_m`` higher on x (W-MSR with f = 1 leaves out one of them and keeps the other).
+    Returns (the reference rate after tick 1, the raw rate (3a) of tick 1, beta-space c)."""
+    from conftest import TOPOLOGIES
+
+    scenario = load(TOPOLOGIES / "resilient-7.toml")
+    scenario = msgspec.structs.replace(scenario, resilience=msgspec.structs.replace(scenario.resilience, f=f))
+    c = from_scenario(scenario, scenario.ids.index(1))
+    plant = IdealPlant(scenario)
+    period = scenario.control_period_s
+    raw = None
+    for tick in range(2):
+        plant.tick, plant.t_s = tick, tick * period
+        state = plant.states()[0]
+        own = c.share(state)
+        shares = {}
+        for j in c.neighbours:
+            up = jump_m if tick == 1 and j in (5, 6) else 0.0
+            shares[j] = Share(tick, state.t_s, (own.pbar[0] + up, *own.pbar[1:]), own.pbar_dot, own.yaw_rad, 0.0)
+        if tick == 1:
+            sums, _, _ = msr.resilient_sums(c.neighbours, shares, own.pbar, own.pbar_dot, own.yaw_rad, 0.0, max(f, 1))
+            raw = scenario.gains.k1 * sums[0] if f else scenario.gains.k1 * 2 * jump_m
+        c.command(state, shares)
+    return c.pbar_d_rate, raw, c.governor.accel_m_s2 * period, c._obs.c
+
+
+def test_w_msr_s_reference_rate_is_slew_limited_and_the_papers_law_s_is_not():
+    """A 0.2 m jump of a kept neighbour: (3a) asks 0.1 m/s at once; with f = 1 the rate moves
+    by the governor's acceleration times the step (in beta space), with f = 0 it is (3a)'s
+    own, 0.2 m/s from both (the paper's law, which the limit never touches; below the
+    governor's cruise speed, so (1.) leaves it alone too)."""
+    rate, raw, step, c = _first_two_rates(1, 0.2)
+    assert raw == pytest.approx(0.5 * 0.2)  # one of the two kept: k1 a (p-bar_j - p-bar_i)
+    assert abs(rate[0] / c[0]) == pytest.approx(step, rel=1e-9) and step < abs(raw / c[0])
+    rate, raw, _, _ = _first_two_rates(0, 0.2)
+    assert rate[0] == pytest.approx(raw, rel=1e-12) and raw == pytest.approx(0.5 * 0.2 * 2)

@@ -168,7 +168,7 @@ def test_on_mujoco_f_1_holds_and_f_0_does_not(kind):
     """On the rigid body with motor limits, the same liars as on model (1), the noisy one at
     2 m too: its values that fall inside the normals' range are kept (as W-MSR keeps them)
     and jump every tick; without the slew limit on W-MSR's reference rate
-    (agents.controller.slew_limited) the rate's jumps tilted UAV 4 to 50 deg and into the x
+    (agents.msr.slew_limited) the rate's jumps tilted UAV 4 to 50 deg and into the x
     wall (35 violations, measured; docs/theory.md#what-is-only-measured)."""
     resilient = _flown(1, kind, plant="mujoco")
     _held(resilient)

@@ -22,12 +22,12 @@ Pure: no I/O, no clocks.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Optional
 
 from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
-from corral.agents.msr import resilient_sums
+from corral.agents.msr import resilient_sums, slew_limited
 from corral.envelope import envelope
 from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
@@ -59,23 +59,6 @@ class Observation:
         )
         # euler_from_quat, euler_rates_from_body (and sin, cos of roll and pitch)
         self.euler, self.euler_rate, self.trig = euler_rates_trig(state.quat_wxyz, state.rate_body_rad_s)
-
-
-def slew_limited(rate: Vec3, last: Sequence[float], c: Vec3, step_m_s: float) -> Vec3:
-    """W-MSR's reference rate (3a), moved from the ``last`` tick's by at most ``step_m_s``
-    (the governor's reference acceleration times the step) in beta space (a p-bar-dot over
-    c, per axis). The neighbours W-MSR keeps change from tick to tick, and a liar's value it
-    keeps, inside the normals' range, may jump every tick (noise): the rate (3a) then jumps,
-    and the tracking loop turns each jump into a tilt (docs/theory.md#what-is-only-measured).
-    Bounded so, the reference accelerates no faster than the governor lets it; the rate
-    still goes where (3a) points, a few ticks later. Only with ``[resilience] f`` >= 1."""
-    lx, ly, lz = last
-    dx, dy, dz = (rate[0] - lx) / c[0], (rate[1] - ly) / c[1], (rate[2] - lz) / c[2]
-    d2 = dx * dx + dy * dy + dz * dz
-    if d2 <= step_m_s * step_m_s:
-        return rate
-    k = step_m_s / math.sqrt(d2)
-    return lx + k * (rate[0] - lx), ly + k * (rate[1] - ly), lz + k * (rate[2] - lz)
 
 
 class Controller:
@@ -287,6 +270,8 @@ class Controller:
         k1 = g.k1
         rx, ry, rz = k1 * rx, k1 * ry, k1 * rz  # (two triples: CPython builds no tuple for these)
         ax, ay, az = k1 * ax, k1 * ay, k1 * az
+        if self.resilience_f and dt > 0.0 and self.governor is not None:  # (before the dead band: it still stops)
+            rx, ry, rz = slew_limited((rx, ry, rz), self.pbar_d_rate, obs.c, self.governor.accel_m_s2 * dt)
         if self._freezing:  # (no fixed axis and no dead band: sx <= -inf is never true)
             if frozen[0] or sx <= band:
                 rx = ax = 0.0
@@ -295,8 +280,6 @@ class Controller:
             if frozen[2] or sz <= band:
                 rz = az = 0.0
         cx, cy, cz = obs.c
-        if self.resilience_f and dt > 0.0 and self.governor is not None:
-            rx, ry, rz = slew_limited((rx, ry, rz), self.pbar_d_rate, obs.c, self.governor.accel_m_s2 * dt)
         erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         governor = self.governor
         shaped = False

@@ -71,8 +71,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Optional
 
-import msgspec
-
 from corral import keys
 from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
@@ -170,16 +168,18 @@ class AgentProtocol:
         self.keep_ticks = KEEP_TICKS
         self.used: tuple[int, dict[int, Share]] = (-1, {})  # the last command's tick and shares
         self._set_lines(view.configs[self.version], first_tick=0)
-        self._set_liar(view.configs[self.version], at_s=0.0)
+        self._set_liar(view.configs[self.version])
 
     @property
     def lies(self) -> int:
         """Shares this agent sent that were not the honest one, over the run."""
         return self.past_lies + (self.liar.lies if self.liar is not None else 0)
 
-    def _set_liar(self, config: Config, at_s: float) -> None:
-        """The lie of ``config`` for this UAV from ``at_s`` (the version's adoption) on; the
-        same adversary as before goes on as it was (a frozen share stays frozen)."""
+    def _set_liar(self, config: Config) -> None:
+        """The lie of ``config`` for this UAV, from the version's tick on (its ``start_s``,
+        which the supervisor set to the edit's time, counts the ramp; a restarted agent
+        ramps on from there as the scenario's liar does); the same adversary as before goes
+        on as it was (a frozen share stays frozen)."""
         adversary = next((a for a in config.adversaries if a.id == self.uav_id), None)
         if adversary == self.adversary:
             return
@@ -189,8 +189,7 @@ class AgentProtocol:
             self.liar = None
             return
         self.ever_lied = True
-        start = adversary if adversary.start_s >= at_s else msgspec.structs.replace(adversary, start_s=at_s)
-        self.liar = Liar(start, self.bounds)
+        self.liar = Liar(adversary, self.bounds)
 
     # -- events -------------------------------------------------------------------------
     def on_state(self, state: State, now_s: float = 0.0) -> bool:
@@ -331,7 +330,7 @@ class AgentProtocol:
         self.controller.offset = self.view.offset(self.uav_id, version)
         self.version = version
         self._set_lines(self.view.configs[version], first_tick=self.parked[0].tick)
-        self._set_liar(self.view.configs[version], at_s=self.parked[0].t_s)
+        self._set_liar(self.view.configs[version])
         current = self.current
         if current is not None and self.lockstep:  # the state still waiting: for its new neighbours
             shares = self.shares

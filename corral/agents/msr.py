@@ -18,12 +18,14 @@ values the smallest go first and, among equal ones, the smaller id (sorting (d, 
 :func:`left_out` is the rule on one axis; :func:`kept` is its form on values (the brief
 form of the rule); :func:`resilient_sums` is what the controller's F >= 1 path computes
 per tick: the raw sums of (3a) and (3b) over the kept neighbours, in the inlined loop's
-own arithmetic and order (so with F = 0 it gives that loop's floats bit for bit).
+own arithmetic and order (so with F = 0 it gives that loop's floats bit for bit);
+:func:`slew_limited` bounds how fast the resulting reference rate may change.
 Theory: docs/theory.md#resilient-consensus. Pure: no I/O.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Optional
 
@@ -139,3 +141,20 @@ def resilient_sums(
             yr += a * _wrapped(n.yaw_rad - yaw_rad)
             ya += a * (n.yaw_rate_rad_s - yaw_rate_rad_s)
     return (rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya), missing, trimmed
+
+
+def slew_limited(rate: Vec3, last: Sequence[float], c: Vec3, step_m_s: float) -> Vec3:
+    """W-MSR's reference rate (3a), moved from the ``last`` tick's by at most ``step_m_s``
+    (the governor's reference acceleration times the step; the governor off, no limit) in beta space (a p-bar-dot over
+    c, per axis). The neighbours W-MSR keeps change from tick to tick, and a liar's value it
+    keeps, inside the normals' range, may jump every tick (noise): the rate (3a) then jumps,
+    and the tracking loop turns each jump into a tilt (docs/theory.md#what-is-only-measured).
+    Bounded so, the reference accelerates no faster than the governor lets it; the rate
+    still goes where (3a) points, a few ticks later. Only with ``[resilience] f`` >= 1."""
+    lx, ly, lz = last
+    dx, dy, dz = (rate[0] - lx) / c[0], (rate[1] - ly) / c[1], (rate[2] - lz) / c[2]
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 <= step_m_s * step_m_s:
+        return rate
+    k = step_m_s / math.sqrt(d2)
+    return lx + k * (rate[0] - lx), ly + k * (rate[1] - ly), lz + k * (rate[2] - lz)

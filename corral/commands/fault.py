@@ -79,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--rate-m-s", type=valid.finite_number, nargs=3, metavar=("X", "Y", "Z"), help="ramp: per axis, m/s"
     )
     lie.add_argument("--sigma-m", type=valid.positive_number, metavar="S", help="noise: per axis, m")
-    lie.add_argument("--seed", type=int, default=0, metavar="N", help="noise: its draws (default 0)")
+    lie.add_argument("--seed", type=int, default=None, metavar="N", help="noise: its draws (default 0)")
     lie.add_argument(
         "--force", action="store_true", help="lie even where the graph and [resilience] f do not tolerate it"
     )
@@ -129,8 +129,10 @@ def lie_of(args: argparse.Namespace, target: str) -> Lie | Honest:
             raise BadInput(flag, f"a {args.kind} lie needs {flag}")
         if field != need and given:
             raise BadInput(flag, f"goes with a {_kind_of(field)} lie, not {args.kind}")
+    if args.seed is not None and args.kind != "noise":
+        raise BadInput("--seed", f"goes with a noise lie, not {args.kind}")
     fields = {} if need is None else {need: tuple(v) if isinstance(v := getattr(args, need), list) else v}
-    return Lie(Adversary(id=uid, kind=args.kind, seed=args.seed, **fields), force=args.force)
+    return Lie(Adversary(id=uid, kind=args.kind, seed=args.seed or 0, **fields), force=args.force)
 
 
 def _kind_of(field: str) -> str:
@@ -139,7 +141,7 @@ def _kind_of(field: str) -> str:
 
 def _only_with_lie(args: argparse.Namespace) -> None:
     """The lie's flags on another action are bad input."""
-    for dest, flag in (("kind", "--kind"), *KIND_FLAGS.items()):
+    for dest, flag in (("kind", "--kind"), ("seed", "--seed"), *KIND_FLAGS.items()):
         if getattr(args, dest) is not None:
             raise BadInput(flag, f"goes with lie, not {args.action}")
     if args.force:

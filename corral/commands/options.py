@@ -54,19 +54,24 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
 def resilience_warnings(scenario: Scenario) -> list[str]:
     """What ``corral sim`` and ``corral up`` warn of before they fly, as ``corral check``
     does: a ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
-    at fault, :func:`corral.robustness.warnings_of`), and ``[[adversary]]`` liars under
-    f = 0, whom the paper's law does not trim."""
+    at fault, :func:`corral.robustness.warnings_of`), and ``[[adversary]]`` liars the
+    supervisor would refuse as a live lie (:func:`corral.config.untolerated_liars`: any
+    under f = 0, whom the paper's law does not trim; more than f, or heard too often)."""
     from corral import graph as g
     from corral import robustness as rb
+    from corral.config import initial_config, untolerated_liars
 
-    f = scenario.resilience.f
-    if f == 0:
-        ids = ", ".join(str(a.id) for a in scenario.adversary)
-        if not ids:
-            return []
-        return [f"[resilience] f = 0: the paper's law trims nothing, so the liars (UAV {ids}) steer the swarm"]
-    graph = g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
-    return rb.warnings_of(graph, rb.tolerance(graph, f))
+    f, liars = scenario.resilience.f, tuple(scenario.adversary)
+    out = []
+    if f >= 1:
+        graph = g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
+        out += rb.warnings_of(graph, rb.tolerance(graph, f))
+    why = untolerated_liars(scenario, initial_config(scenario).edges, liars)
+    if why is not None and not (f >= 1 and out and why.startswith("the graph is")):  # (said above already)
+        ids = ", ".join(str(i) for i in sorted(a.id for a in liars))
+        steer = "steer the swarm" if f == 0 else "are not tolerated"
+        out.append(f"the liars (UAV {ids}) {steer}: {why}")
+    return out
 
 
 def load_scenario(args: argparse.Namespace) -> Scenario:

@@ -161,12 +161,17 @@ def spread_figure(scenario, tracks):
 
 def load_claims(path: str | Path, scenario) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """{liar id: (t_s (K,), the beta it claimed (K, 3))}: the shares of every UAV that is an
-    adversary in the scenario or in a configuration version of the recording; empty when
-    none is."""
+    adversary in the scenario or in a configuration version of the recording that is well
+    formed (as an agent checks it) and that some state carried (the plant adopted it);
+    empty when none is."""
+    from corral.validate import check_config
+
     records = list(recording.read(path))
+    ids = tuple(scenario.ids)
+    adopted = {r.message.config_version for r in records if r.kind == "state"}
     liars = {a.id for a in scenario.adversary}
     for r in records:
-        if r.kind == "config":
+        if r.kind == "config" and r.message.version in adopted and check_config(r.message, ids, -1) is None:
             liars |= {a.id for a in r.message.adversaries}
     bounds = scenario.box.bounds
     rows: dict[int, set] = {uid: set() for uid in liars}
@@ -202,15 +207,16 @@ def resilience_figure(scenario, tracks, claims):
         for uid in normals:
             t, _, beta = tracks[uid]
             ax.plot(t, beta[:, axis], color=colour[uid], lw=1.2, label=f"UAV {uid}")
-        for uid, (t, claimed) in claims.items():
+        for uid, (t, claimed) in claims.items():  # (one liar: its claim in red; more: each in its colour)
             t_own, _, beta = tracks[uid]
             ax.plot(t_own, beta[:, axis], color=colour[uid], lw=1.0, ls=":", label=f"UAV {uid} (liar), its beta")
-            ax.plot(t, claimed[:, axis], color="red", lw=1.4, ls="--", label=f"UAV {uid} claims")
+            claim_colour = "red" if len(claims) == 1 else colour[uid]
+            ax.plot(t, claimed[:, axis], color=claim_colour, lw=1.4, ls="--", label=f"UAV {uid} claims")
         ax.set_ylabel(f"beta_{letter} (m)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(f"{scenario.name}: {law}; UAV {liars} lying")
-    _legend_outside(axes[0], len(tracks) + 2 * len(claims))
+    _legend_outside(axes[0], len(tracks) + len(claims) + 1)  # (the normals, each liar's two lines, the band)
     fig.tight_layout()
     return fig
 

@@ -61,7 +61,7 @@ from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secre
 from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, routed
 from corral.prediction import predicted_consensus_beta
 from corral.process_faults import DEFAULT_POLICY
-from corral.scenario import Scenario, to_toml
+from corral.scenario import Scenario, adversary_problems, to_toml
 from corral.summary import PlantPart, RunSummary, with_outcome
 from corral.validate import combined
 from corral.verdict import EXIT_FLIGHT_FAILED, judged
@@ -370,7 +370,9 @@ class Supervisor:
                 except Refused as exc:
                     return EditReply(False, str(exc), self.config.version)
                 self._refresh_positions()
-            case Lie():
+            case Lie(adversary=adv):
+                for name, reason in adversary_problems(adv, set(self.scenario.ids)):  # (no query for a bad one)
+                    return EditReply(False, f"adversary {name}: {reason}", self.config.version)
                 self._refresh_positions()  # (the simulation time: the live lie's start_s)
         with self.lock:
             try:
@@ -439,7 +441,8 @@ class Supervisor:
                     uav[str(u.id)] = msgspec.structs.replace(
                         uav[str(u.id)],
                         trimmed_from=agent.get("trimmed_from", {}),
-                        lies=msgspec.UNSET if agent.get("lies") is None else agent["lies"],  # (None: never a liar)
+                        # a liar (the plant's: every UAV a version made one): the lies of its last process
+                        lies=(agent.get("lies") or 0) if u.id not in plant.normals.normal_ids else msgspec.UNSET,
                     )
         if plant is not None:
             processes = {"plant": plant.counts, **processes}

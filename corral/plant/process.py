@@ -181,9 +181,10 @@ class PlantNode:
         for tick in range(n_ticks + 1):
             with self.cond:
                 version = self.protocol.adopt_newest(self.plant.t_s)
+                config = self.view.configs[version]
             if version != adopted:  # a live lie: the normals are those that never lied
                 adopted = version
-                for a in self.view.configs[version].adversaries:
+                for a in config.adversaries:
                     self.liars.setdefault(a.id, a)
                 metrics.set_normals(normal_indices(with_liars(self.scenario, self.liars.values())))
             if self.lockstep:
