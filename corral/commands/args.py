@@ -88,6 +88,17 @@ def whole_number(text: str) -> int:
     return _whole(text, "an integer >= 0")
 
 
+ROS_DOMAIN_MAX = 232  # ROS 2's largest ROS_DOMAIN_ID (docs.ros.org, "The ROS_DOMAIN_ID")
+
+
+def ros_domain(text: str) -> int:
+    """A ROS 2 domain id, an integer 0..232."""
+    value = _whole(text, f"a ROS 2 domain id (an integer 0..{ROS_DOMAIN_MAX})")
+    if value > ROS_DOMAIN_MAX:
+        raise ArgumentTypeError(f"must be a ROS 2 domain id (an integer 0..{ROS_DOMAIN_MAX}), got {text!r}")
+    return value
+
+
 def _port_number(text: str, lowest: int) -> int:
     try:
         value = int(text)

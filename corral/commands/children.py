@@ -31,7 +31,7 @@ from corral.process_faults import how_it_ended
 
 GRACE_S = 5.0  # a stop's SIGTERM, then SIGKILL
 READY_S = 30.0  # longest wait for a child's first stdout line (the router's "listening")
-READ_STDOUT = ("router", "dashboard", "proxy", "foxglove")  # roles that say something on stdout
+READ_STDOUT = ("router", "dashboard", "proxy", "foxglove", "ros2")  # roles that say something on stdout
 ROUTER_READY = b"corral router listening"
 DASHBOARD_URL = b"dashboard: "
 LAST = ("router", "proxy")  # stopped after the others: the links they carry go last

@@ -10,7 +10,7 @@ the subcommand being parsed is imported (``corral --help`` imports none).
     corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
               [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
     corral plot RECORDING.mcap [--out DIR]
-    corral export RUN.mcap --foxglove OUT.mcap
+    corral export RUN.mcap --foxglove OUT.mcap | --ros2 OUT
     corral router [--listen tcp/127.0.0.1:7447] [--swarm ID] [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
@@ -23,13 +23,14 @@ the subcommand being parsed is imported (``corral --help`` imports none).
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--plant-silence-s 10]
     corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
+    corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 30] [--plant-silence-s 10]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
               agent, record: [--plant-silence-s 10]
 
 A child of ``corral up`` ends with it, however it ends (:mod:`corral.commands.lifeline`, set up in
-:func:`main`); an agent, recorder, dashboard or Foxglove bridge started by hand leaves with
+:func:`main`); an agent, recorder, dashboard, Foxglove or ROS 2 bridge started by hand leaves with
 the plant instead: at its end of run, or after ``--plant-silence-s`` without it
 (:mod:`corral.plant_presence`).
 
@@ -106,7 +107,14 @@ COMMANDS = {  # name -> (its module, its line in corral --help), in corral --hel
         "corral.commands.foxglove",
         "stream a running swarm to the Foxglove app (corral up --foxglove starts it)",
     ),
-    "export": ("corral.commands.export", "write a recording as Foxglove reads it (well-known encodings, named fields)"),
+    "ros2": (
+        "corral.commands.ros2",
+        "publish a running swarm on ROS 2 topics in rmw_zenoh's format (corral up --ros2 starts it)",
+    ),
+    "export": (
+        "corral.commands.export",
+        "write a recording as Foxglove (well-known encodings, named fields) or ROS 2 (a rosbag2 bag) reads it",
+    ),
     "proxy": ("corral.commands.proxy", "a link-fault proxy in front of a router (corral up --link-* starts them)"),
     "link": ("corral.commands.link", "change a running link-fault proxy's settings, or show them"),
     "edit": ("corral.commands.edit", "send a configuration edit to a running swarm"),

@@ -5,7 +5,7 @@ reaches only the supervisor, which then stops them in order; each holds the supe
 lifeline, :mod:`corral.commands.lifeline`, and ends by itself within about 2 s if the supervisor
 dies, SIGKILL included):
 router (unless ``--router`` names one), the dashboard (unless ``--headless``), the Foxglove
-bridge (``--foxglove``), plant, one agent per UAV, recorder (``--record``). Writes
+bridge (``--foxglove``), ROS 2 bridge (``--ros2``), plant, one agent per UAV, recorder (``--record``). Writes
 ``DIR/run.json`` (swarm id, router endpoint,
 every process's role, id and PID, recording path, dashboard URL once it serves) and, at the
 end, the summary. Stops everything on SIGINT/SIGTERM or when
@@ -87,6 +87,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     link_faults: dict[str, Any] = msgspec.field(default_factory=dict)  # target -> its LinkSettings
     restart: str = DEFAULT_POLICY
     foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
+    ros2_domain: Optional[int] = None  # --ros2: the ROS 2 bridge's domain
     changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
 
 
@@ -251,6 +252,11 @@ class Supervisor:
 
             net = ["--connect", self.router, "--swarm", self.swarm]
             start_foxglove(self._start, net, scen, self.options.foxglove_port)
+        if self.options.ros2_domain is not None:  # the ROS 2 bridge: a client off the loop, like the dashboard
+            from corral.commands.ros2_child import start_ros2
+
+            net = ["--connect", self.router, "--swarm", self.swarm]
+            start_ros2(self._start, net, scen, self.options.ros2_domain, self.router)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)

@@ -1,5 +1,5 @@
 """``corral up SCENARIO``: the whole swarm as processes (router, plant, agents, recorder,
-dashboard, Foxglove bridge, link-fault proxies), started and watched by
+dashboard, Foxglove and ROS 2 bridges, link-fault proxies), started and watched by
 :func:`corral.commands.supervisor.main`. This module checks the flags that do not go
 together, warns before a dashboard binds anything but loopback, and picks the swarm id."""
 
@@ -78,6 +78,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also stream the swarm to the Foxglove app over its WebSocket protocol, on 127.0.0.1:PORT "
         f"(default {options.FOXGLOVE_PORT}; the next free one if busy)",
     )
+    p.add_argument(
+        "--ros2",
+        nargs="?",
+        const=0,
+        default=None,
+        type=valid.ros_domain,
+        metavar="DOMAIN",
+        help="also publish the swarm on ROS 2 topics in rmw_zenoh's format, in ROS_DOMAIN_ID DOMAIN "
+        "(default 0), for ROS 2 machines connected to the run's router (docs/ros2.md)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
     link_faults = _link_faults(args, scenario.ids)
     if args.foxglove is not None and args.secure:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
+    if args.ros2 is not None and args.secure:
+        raise BadInput("--ros2", "is not built for --secure (the ROS 2 bridge has no user in its ACL)")
     up = UpOptions(
         scenario_path=Path(args.scenario),
         run_dir=args.run_dir or default_run_dir(),
@@ -112,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         link_faults=link_faults,
         restart=args.restart,
         foxglove_port=args.foxglove,
+        ros2_domain=args.ros2,
         changed_scenario=_has_edge_flags(args) or args.seed is not None,
     )
     return main(up, scenario)

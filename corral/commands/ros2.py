@@ -1,0 +1,47 @@
+"""``corral ros2 SCENARIO --swarm ID [ZENOH] [--domain N] [--rate-hz HZ]``: a running swarm
+published on ROS 2 topics in rmw_zenoh's wire format, as a process
+(:mod:`corral.commands.ros2_live`; ``corral up --ros2`` starts it)."""
+
+from __future__ import annotations
+
+import argparse
+
+from corral.commands import args as valid
+from corral.commands import options
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from corral.ros2_keys import DEFAULT_DOMAIN
+
+    options.add_scenario(parser)
+    options.add_swarm_flags(parser)
+    parser.add_argument(
+        "--domain",
+        type=valid.ros_domain,
+        default=DEFAULT_DOMAIN,
+        metavar="N",
+        help=f"the ROS_DOMAIN_ID the ROS 2 machines use (default {DEFAULT_DOMAIN})",
+    )
+    parser.add_argument(
+        "--rate-hz",
+        type=valid.positive_number,
+        default=30.0,
+        metavar="HZ",
+        help="plant/states queries per second of wall time, each a message on every topic (default 30)",
+    )
+    options.add_plant_silence(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.commands.ros2_live import main
+
+    options.load_scenario(args)
+    conf = options.zenoh_config_of(args, loop=False, login=None)
+    return main(
+        conf,
+        str(args.scenario),
+        swarm=args.swarm,
+        domain=args.domain,
+        rate_hz=args.rate_hz,
+        plant_silence_s=args.plant_silence_s,
+    )
