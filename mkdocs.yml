@@ -85,6 +85,7 @@ nav:
       - Several machines and containers: machines.md
       - Secure mode: security.md
       - Foxglove: foxglove.md
+      - ROS 2: ros2.md
   - Reference:
       - Command line: reference/cli.md
       - The wire and validation: wire.md

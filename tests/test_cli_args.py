@@ -314,6 +314,19 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "up {sc} --foxglove 0", "--foxglove"),
     (IN, "up {sc} --foxglove port", "--foxglove"),
     (IN, "up {sc} --secure --foxglove", "--foxglove"),
+    # ROS 2: corral export --ros2, corral ros2, corral up --ros2
+    (IN, "export {fake_mcap} --foxglove {tmp}/out.mcap --ros2 {tmp}/bag", "--ros2"),  # one or the other
+    (IN, "export {fake_mcap} --ros2 {fake_mcap}", "--ros2"),  # a file, not a folder
+    (IN, "export {fake_mcap} --ros2 {tmp}", "--ros2"),  # holds the recording
+    (IN, "export {fake_mcap} --ros2 {tmp}/bag", "RUN.mcap"),  # MCAP without a scenario
+    (IN, "ros2 {sc} --swarm x --domain 233", "--domain"),
+    (IN, "ros2 {sc} --swarm x --domain -1", "--domain"),
+    (IN, "ros2 {sc} --swarm x --rate-hz 0", "--rate-hz"),
+    (IN, "ros2 {sc} --swarm a/b", "--swarm"),
+    (IN, "ros2 {missing} --swarm x", "SCENARIO"),
+    (SUB, "ros2 {sc} --swarm x --domain zero", "--domain"),
+    (IN, "up {sc} --ros2 300", "--ros2"),
+    (IN, "up {sc} --secure --ros2", "--ros2"),
 ]
 
 
@@ -365,6 +378,7 @@ COVERED = {
     "compose",
     "export",
     "foxglove",
+    "ros2",
 }
 
 
@@ -438,7 +452,12 @@ def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, pr
     errors = [line for line in lines if "error:" in line]
     assert len(errors) == 1, err
     assert errors[0].startswith(f"corral {argv[0]}") or argv[0] == "fly", errors[0]
-    forms = (f"argument {name}", f"arguments are required: {name}", f"unrecognized arguments: {name}")
+    forms = (
+        f"argument {name}",
+        f"arguments are required: {name}",
+        f"unrecognized arguments: {name}",
+        f"one of the arguments {name}",  # a required group (corral export: --foxglove or --ros2)
+    )
     assert any(form in errors[0] for form in forms), errors[0]
 
 
@@ -522,6 +541,7 @@ def test_the_good_values_still_parse():
             ],
         ),
         (valid.listen_endpoint, {"tcp/127.0.0.1:0": "tcp/127.0.0.1:0"}, ["tcp/127.0.0.1:-1", "tcp/0.0.0.0"]),
+        (valid.ros_domain, {"0": 0, "42": 42, "232": 232}, ["-1", "233", "1.5", "zero", ""]),
         (
             valid.swarm_id,
             {s: s for s in ("paper-sim-3fa2c1", "a_b.c", "X9")},

@@ -455,11 +455,12 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
                 s = by_position[i][(p.x, p.y, p.z)]  # exactly a state the plant sent (KeyError if not)
                 q = m.pose.orientation
                 assert (q.w, q.x, q.y, q.z) == s.quat_wxyz and m.header.frame_id == "world"
-            elif msgtype == "tf2_msgs/msg/TFMessage":
-                (tr,) = m.transforms
-                i = int(tr.child_frame_id.removeprefix("uav_"))
-                t = tr.transform.translation
-                assert (t.x, t.y, t.z) in by_position[i]
+            elif msgtype == "tf2_msgs/msg/TFMessage":  # live: one a poll, every UAV's transform
+                assert [tr.child_frame_id for tr in m.transforms] == [f"uav_{i}" for i in IDS]
+                for i, tr in zip(IDS, m.transforms):
+                    t, r = tr.transform.translation, tr.transform.rotation
+                    assert tr.header.frame_id == "world"
+                    assert (r.w, r.x, r.y, r.z) == by_position[i][(t.x, t.y, t.z)].quat_wxyz
             elif msgtype == "std_msgs/msg/String":
                 value = json.loads(m.data)
                 assert set(value) >= {"tick", "t_s", "config_version", "spread_m", "mean_beta_m", "margin_m"}

@@ -23,7 +23,7 @@ the subcommand being parsed is imported (``corral --help`` imports none).
     corral credentials SCENARIO --swarm ID --out DIR
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--plant-silence-s 10]
     corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
-    corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 30] [--plant-silence-s 10]
+    corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 10] [--plant-silence-s 10]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)

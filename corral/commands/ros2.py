@@ -9,6 +9,8 @@ import argparse
 from corral.commands import args as valid
 from corral.commands import options
 
+RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (bench/ros2_cost.py: 30 takes ~9 % of a core)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from corral.ros2_keys import DEFAULT_DOMAIN
@@ -25,9 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate-hz",
         type=valid.positive_number,
-        default=30.0,
+        default=RATE_HZ,
         metavar="HZ",
-        help="plant/states queries per second of wall time, each a message on every topic (default 30)",
+        help=f"plant/states queries per second of wall time while a subscriber watches, each a message on "
+        f"every watched topic (default {RATE_HZ:g}: under 2 %% of a 2-core machine; 30 takes about 9 %% of a core)",
     )
     options.add_plant_silence(parser)
 

@@ -174,14 +174,14 @@ class Ros2Model:
         ]
 
     # -- per complete tick
-    def tick(self, stamp_ns: int) -> list[tuple[str, Any]]:
-        """``/corral/markers`` and ``/corral/swarm`` of the newest tick whose states have all
-        come (once); [] if there is none."""
+    def tick(self, stamp_ns: int, *, markers: bool = True) -> list[tuple[str, Any]]:
+        """``/corral/markers`` (unless not ``markers``) and ``/corral/swarm`` of the newest tick
+        whose states have all come (once); [] if there is none."""
         tick = self.telemetry.complete_tick()
         if tick is None:
             return []
-        swarm = self.T["String"](data=_encode_json(self.telemetry.swarm(tick)).decode())
-        return [(MARKERS, self.markers(tick, stamp_ns)), (SWARM, swarm)]
+        swarm = [(SWARM, self.T["String"](data=_encode_json(self.telemetry.swarm(tick)).decode()))]
+        return ([(MARKERS, self.markers(tick, stamp_ns))] if markers else []) + swarm
 
     def _marker(self, header, ns: str, ident: int, kind: int, **fields):
         T = self.T
