@@ -128,6 +128,8 @@ def main() -> int:
             "rtf_min": min(values),
             "rtf_max": max(values),
             "cost_percent": 100.0 * (1.0 - statistics.median(values) / alone),
+            # each repeat's runs are back to back: the median of their ratios drifts less
+            "paired_cost_percent": statistics.median(100.0 * (1.0 - v / a) for v, a in zip(values, rtf["alone"])),
             "bridge_cpu": statistics.median(cpu[mode]) if cpu.get(mode) else None,
         }
         for mode, values in rtf.items()
@@ -147,6 +149,7 @@ def main() -> int:
     if not args.json_only:
         columns = (
             "mode | RTF median=rtf_median:.2f | min=rtf_min:.2f | max=rtf_max:.2f | cost %=cost_percent:.1f"
+            " | paired cost %=paired_cost_percent:.1f"
             " | bridge CPU % of a core=bridge_cpu:.1f"
         )
         title = f"lockstep corral up --headless, paper-sim, {args.duration:g} s, median of {args.repeats}"

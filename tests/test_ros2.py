@@ -7,7 +7,8 @@ part of the format is checked against an implementation that is not corral's:
   the QoS strings against zenoh-ros2-sdk's encoder, the attachment against zenoh-ext's
   serialiser (``zenoh.ext.z_serialize``, what rmw_zenoh's ``attachment_helpers.cpp`` uses),
   the type hashes against rosbags' and zenoh-ros2-sdk's own REP 2011 computations;
-- a real lockstep ``corral up --ros2 --record`` watched by a plain Zenoh subscriber on
+- a real lockstep ``corral up --ros2 --record`` watched first by a plain Zenoh subscriber
+  of ``/corral/uav_1/pose`` alone (the other topics send nothing meanwhile), then by one on
   ``0/**`` (every topic's key), a liveliness query on ``@ros2_lv/0/**`` (the node and
   publisher tokens), rosbags' CDR deserialiser (the values are the recorded states), and
   zenoh-ros2-sdk's subscriber (an independent rmw_zenoh client in Python, offline: the
@@ -64,6 +65,7 @@ from conftest import PAPER, ROOT, process_fixture
 from procs import pid_alive, wait_for
 
 IDS = (1, 2, 3, 4)
+POSE = "geometry_msgs/msg/PoseStamped"
 TIMEOUT_S = 60.0
 STORE = get_typestore(Stores.ROS2_JAZZY)
 STRING_HASH = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"  # rmw_zenoh's docs/design.md
@@ -386,6 +388,10 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         assert line.strip() == f"ros2: node /{node}, domain 0, 11 topics, router {router}"
         assert router.startswith("tcp/127.0.0.1:")
         session = _client(router)
+        pose_1 = data_key(0, "/corral/uav_1/pose", POSE, STORE.hash_rihs01(POSE))
+        early: list = []
+        first = session.declare_subscriber(pose_1, lambda s: early.append(decode(s.attachment.to_bytes())))
+        wait_for(lambda: len(early) >= 3, TIMEOUT_S, "/corral/uav_1/pose alone")
         sub = session.declare_subscriber(
             "0/**",
             lambda s: got.setdefault(str(s.key_expr), []).append(
@@ -403,6 +409,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         assert set(got) == set(wanted)  # nothing else under the domain
         tokens = [str(r.ok.key_expr) for r in session.liveliness().get("@ros2_lv/0/**", timeout=5.0) if r.ok]
         sub.undeclare()
+        first.undeclare()
     finally:
         if sdk is not None:
             sdk.close()
@@ -443,7 +450,9 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         attachments = [decode(a) for _, a in got[key]]
         assert all(a is not None for a in attachments)
         seqs = [a.sequence_number for a in attachments]
-        assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and seqs[0] >= 1  # from 1, one a message
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one a message
+        # a topic nobody watched sent nothing: its first message is the first subscriber's
+        assert seqs[0] > 1 if key == pose_1 else seqs[0] == 1, (topic, seqs[0])
         assert all(t0_ns <= a.source_timestamp_ns <= time.time_ns() for a in attachments)  # the wall clock
         (gid,) = {a.source_gid for a in attachments}
         gids.add(gid)

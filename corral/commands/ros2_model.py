@@ -12,7 +12,8 @@ and the rosbag2 export (:mod:`corral.commands.ros2_bag`) both feed a :class:`Ros
   state is exact, and nothing here estimates it);
 - ``/corral/markers``  ``visualization_msgs/msg/MarkerArray``, one per tick whose states all
   came: a ``DELETEALL`` first (edges come and go with the configuration), then ``box``
-  (LINE_LIST, the constraint box on beta), ``beta`` (a sphere per UAV at beta_i = p_i -
+  (LINE_LIST, the constraint box on beta; these two, when the box is bounded on every axis,
+  built once and stamped 0), ``beta`` (a sphere per UAV at beta_i = p_i -
   Delta_i, id i, the UAV's colour), ``mean_beta``, ``predicted_beta`` (the scenario's
   predicted consensus beta, gold, only while the graph in force is the scenario's),
   ``edges`` (an ARROW j -> i per edge, green) and ``faulted_edges`` (purple: an edge fault
@@ -113,6 +114,7 @@ class Ros2Model:
         self.scenario_edges = {(e.from_, e.to): e.weight for e in scenario.edge}
         self.colours = {i: uav_colour(k) for k, i in enumerate(self.ids)}
         self.T = {name.rsplit("/", 1)[1]: self.store.types[name] for name in _CLASSES}
+        self._static: list | None = None  # the markers that never change (DELETEALL, a bounded box)
         self._zeros36 = np.zeros(36, dtype=np.float64)
         self._no_bytes = np.zeros(0, dtype=np.uint8)
 
@@ -222,15 +224,13 @@ class Ros2Model:
         M = self.T["Marker"]
         header = self._header(stamp_ns)
         positions = {i: tick.states[i].pos_world_m for i in self.ids}
-        out = [self._marker(header, "", 0, M.ARROW, action=M.DELETEALL)]
-        lo, hi = box_extent(self.bounds, positions.values())
-        box_points = [self._point(p) for p in box_edges(lo, hi).reshape(-1, 3)]
-        out.append(
-            self._marker(
-                header, "box", 0, M.LINE_LIST, scale=self._vector((BOX_LINE_M, 0.0, 0.0)),
-                color=self._colour(BOX_COLOUR), points=box_points,
-            )
-        )  # fmt: skip
+        if self._static is None:  # built once: stamp 0 (they do not move; RViz2 takes 0 as "the latest")
+            self._static = [self._marker(self._header(0), "", 0, M.ARROW, action=M.DELETEALL)]
+            if all(b is not None for b in self.bounds):
+                self._static.append(self._box(self._header(0), positions))
+        out = list(self._static)
+        if len(out) == 1:  # a box with an unbounded axis spans the UAVs: it moves with them
+            out.append(self._box(header, positions))
         for i in self.ids:
             out.append(self._sphere(header, "beta", i, tick.betas_m[i], BETA_DIAMETER_M, self.colours[i]))
         n = len(self.ids)
@@ -240,6 +240,12 @@ class Ros2Model:
             out.append(self._sphere(header, "predicted_beta", 0, self.predicted_m, PREDICTED_DIAMETER_M, PREDICTED_RGB))
         out.extend(self._edges(header, tick, positions))
         return self.T["MarkerArray"](markers=out)
+
+    def _box(self, header, positions: dict[int, Sequence[float]]):
+        lo, hi = box_extent(self.bounds, positions.values())
+        points = [self._point(p) for p in box_edges(lo, hi).reshape(-1, 3)]
+        scale, colour = self._vector((BOX_LINE_M, 0.0, 0.0)), self._colour(BOX_COLOUR)
+        return self._marker(header, "box", 0, self.T["Marker"].LINE_LIST, scale=scale, color=colour, points=points)
 
     def _scenario_graph(self, tick: Tick) -> bool:
         return {(e.from_id, e.to_id): e.weight for e in tick.config.edges} == self.scenario_edges
