@@ -457,6 +457,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         (gid,) = {a.source_gid for a in attachments}
         gids.add(gid)
         for payload, _ in got[key]:
+            assert payload[:4] == b"\x00\x01\x00\x00"  # the encapsulation header of little-endian CDR
             m = STORE.deserialize_cdr(payload, msgtype)
             if msgtype == "geometry_msgs/msg/PoseStamped":
                 i = int(topic.split("/")[2].removeprefix("uav_"))

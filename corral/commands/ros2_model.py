@@ -120,7 +120,7 @@ class Ros2Model:
 
     def serialize(self, message: Any, msgtype: str) -> bytes:
         """CDR, little-endian (rosbags' serialiser)."""
-        return bytes(self.store.serialize_cdr(message, msgtype))
+        return bytes(self.store.serialize_cdr(message, msgtype, little_endian=True))
 
     # -- the small types
     def _header(self, stamp_ns: int, frame_id: str = WORLD):
