@@ -32,6 +32,7 @@ import sys
 import threading
 import time
 
+import msgspec
 import numpy as np
 import pytest
 import zenoh
@@ -43,8 +44,13 @@ from rosbags.typesys import Stores, get_typestore
 from zenoh_ros2_sdk.qos import QosDurability, QosHistoryKind, QosProfile, QosReliability
 from zenoh_ros2_sdk.utils import compute_type_hash_from_msg
 
+from corral import keys
+from corral.codec import encode as encode_message
 from corral.commands import recording
+from corral.commands.recording import McapRecorder
+from corral.commands.ros2_bag import export_bag
 from corral.commands.ros2_model import topics
+from corral.messages import State
 from corral.offsets import offset_at
 from corral.ros2_attachment import SIZE, Attachment, decode, encode, gid_of
 from corral.ros2_keys import (
@@ -319,6 +325,32 @@ def test_export_ros2_refuses_a_folder_that_is_not_a_bag_and_replaces_a_bag(bag, 
     assert not (again / "stale.txt").exists() and (again / "metadata.yaml").is_file()
 
 
+def test_broken_states_are_left_out_of_the_bag_and_counted(tmp_path):
+    good = State(0, 0.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    src = tmp_path / "broken.mcap"
+    with McapRecorder(src, metadata={"scenario": PAPER.read_text(), "runner": "test", "swarm": "s"}) as rec:
+        rec.write(keys.state("s", 1), encode_message(good), log_time_ns=0)
+        nan = State(1, 0.01, (math.nan, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        rec.write(keys.state("s", 1), encode_message(nan), log_time_ns=10_000_000)
+        rec.write(keys.state("s", 2), b"\x93not a state", log_time_ns=10_000_000)
+        rec.write(keys.state("s", 1), encode_message(good), log_time_ns=20_000_000)  # a re-send of tick 0
+        later = msgspec.structs.replace(good, tick=3, t_s=0.03, pos_world_m=(0.5, 0.0, 1.0))
+        rec.write(keys.state("s", 1), encode_message(later), log_time_ns=30_000_000)
+        rec.write(
+            keys.state("s", 1), encode_message(msgspec.structs.replace(good, tick=2, t_s=0.02)), log_time_ns=40_000_000
+        )
+    result = export_bag(src, tmp_path / "bag")
+    assert result.rejected == {"uav/1/state": {"non-finite": 1, "out-of-order": 1}, "uav/2/state": {"malformed": 1}}
+    assert result.by_topic == {"/tf": 2, "/corral/uav_1/pose": 2, "/corral/uav_1/odom": 2}  # no tick had all 4
+    with Reader(tmp_path / "bag") as reader:
+        poses = [
+            (t, STORE.deserialize_cdr(raw, c.msgtype).pose.position.x)
+            for c, t, raw in reader.messages()
+            if c.topic == "/corral/uav_1/pose"
+        ]
+    assert poses == [(0, 0.0), (30_000_000, 0.5)]
+
+
 # -- live: corral up --ros2 ----------------------------------------------------------------------
 
 
@@ -388,6 +420,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         assert line.strip() == f"ros2: node /{node}, domain 0, 11 topics, router {router}"
         assert router.startswith("tcp/127.0.0.1:")
         session = _client(router)
+        session.put(keys.config(swarm), b"\x93not a config")  # on the wire: counted and dropped by the bridge
         pose_1 = data_key(0, "/corral/uav_1/pose", POSE, STORE.hash_rihs01(POSE))
         early: list = []
         first = session.declare_subscriber(pose_1, lambda s: early.append(decode(s.attachment.to_bytes())))
@@ -428,6 +461,9 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
                 if pid_alive(p["pid"]):
                     os.kill(p["pid"], signal.SIGKILL)
     assert code == 130
+    log = (run_dir / "ros2-0.log").read_text()
+    assert "corral ros2: rejected {}, malformed 1" in log, log
+    assert "% of a core" in log
     # the graph: our node and one publisher a topic, in rmw_zenoh's format; the SDK's own
     # node and subscription are there too (kind NN / MS), named as it names them
     ours = [t for t in tokens if f"/{node}" in t]
