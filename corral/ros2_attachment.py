@@ -9,22 +9,25 @@ publisher's GID as zenoh-ext serializes a 16-byte array: its length as one LEB12
 has the same layout, packed). ``tests/test_ros2.py`` checks both directions against
 zenoh-ext's own ``z_serialize`` / ``z_deserialize``.
 
-rmw_zenoh makes a GID from the XXH3-128 hash of the publisher's liveliness token; corral
-takes the first 16 bytes of its SHA-256 (:func:`gid_of`): as unique per publisher, and
-no receiver recomputes it (rmw_zenoh hands it on as the message's publisher GID).
+The GID is rmw_zenoh's (:func:`gid_of`, ``liveliness_utils.cpp``, ``Entity::Entity``): the
+XXH3-128 hash of the publisher's liveliness token (``simplified_xxhash3.cpp``: xxHash's
+XXH3_128bits, default secret, no seed), its low 64 bits then its high 64 bits, each
+little-endian (a ``memcpy`` of the two ``uint64_t`` on a little-endian machine), so that
+a subscriber that looks a message's publisher up in its graph by GID finds it.
 """
 
 from __future__ import annotations
 
-import hashlib
 import struct
 from typing import Optional
 
 import msgspec
+import xxhash
 
 GID_BYTES = 16
 SIZE = 8 + 8 + 1 + GID_BYTES
 _LAYOUT = struct.Struct(f"<qqB{GID_BYTES}s")
+_LOW64 = (1 << 64) - 1
 
 
 class Attachment(msgspec.Struct, frozen=True):
@@ -48,5 +51,6 @@ def decode(data: bytes) -> Optional[Attachment]:
 
 
 def gid_of(token: str) -> bytes:
-    """A publisher's 16-byte GID, from its liveliness token."""
-    return hashlib.sha256(token.encode()).digest()[:GID_BYTES]
+    """A publisher's 16-byte GID, from its liveliness token, as rmw_zenoh makes it."""
+    value = xxhash.xxh3_128_intdigest(token.encode())
+    return (value & _LOW64).to_bytes(8, "little") + (value >> 64).to_bytes(8, "little")

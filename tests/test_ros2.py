@@ -169,6 +169,17 @@ def test_the_attachment_is_zenoh_exts_serialisation_both_ways():
     assert decode(ours) == a
 
 
+def test_a_gid_is_rmw_zenohs_xxh3_128_of_the_token_low_half_first():
+    # xxHash's own sanity value for the empty input: XXH3_128bits("") = {low 0x6001C324468D497F,
+    # high 0x99AA06D3014798D8}; rmw_zenoh copies low64 then high64, little-endian
+    assert gid_of("") == bytes.fromhex("7f498d4624c30160d8984701d306aa99")
+    a, b = (
+        gid_of("@ros2_lv/0/z/0/1/MP/%/%/n/%tf/t/h/::,100:,:,:,,"),
+        gid_of("@ros2_lv/0/z/0/2/MP/%/%/n/%tf/t/h/::,:,:,:,,"),
+    )
+    assert len(a) == len(b) == 16 and a != b
+
+
 def test_a_malformed_attachment_decodes_to_none():
     good = encode(Attachment(1, 2, bytes(16)))
     assert decode(good[:-1]) is None
@@ -469,11 +480,12 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
     ours = [t for t in tokens if f"/{node}" in t]
     (zid,) = {t.split("/")[2] for t in ours}
     assert node_token(0, zid, 0, node) in ours
-    expected = set()
+    expected = {}
     for entity_id, (topic, msgtype) in enumerate(topics(IDS).items(), start=1):
         qos = Qos(depth=100 if topic == "/tf" else 10)
-        expected.add(publisher_token(0, zid, 0, entity_id, node, topic, msgtype, STORE.hash_rihs01(msgtype), qos))
-    assert set(ours) == expected | {node_token(0, zid, 0, node)}
+        h = STORE.hash_rihs01(msgtype)
+        expected[topic] = publisher_token(0, zid, 0, entity_id, node, topic, msgtype, h, qos)
+    assert set(ours) == set(expected.values()) | {node_token(0, zid, 0, node)}
     sdk_tokens = [t for t in tokens if "/sdk_listener" in t]
     assert {t.split("/")[5] for t in sdk_tokens} == {"NN", "MS"}
     assert any(t.split("/")[5] == "MS" and t.split("/")[9] == "%corral%uav_1%pose" for t in sdk_tokens)
@@ -491,6 +503,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         assert seqs[0] > 1 if key == pose_1 else seqs[0] == 1, (topic, seqs[0])
         assert all(t0_ns <= a.source_timestamp_ns <= time.time_ns() for a in attachments)  # the wall clock
         (gid,) = {a.source_gid for a in attachments}
+        assert gid == gid_of(expected[topic])  # rmw_zenoh's: the XXH3-128 of the publisher's token
         gids.add(gid)
         for payload, _ in got[key]:
             assert payload[:4] == b"\x00\x01\x00\x00"  # the encapsulation header of little-endian CDR
