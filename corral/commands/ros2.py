@@ -1,0 +1,50 @@
+"""``corral ros2 SCENARIO --swarm ID [ZENOH] [--domain N] [--rate-hz HZ]``: a running swarm
+published on ROS 2 topics in rmw_zenoh's wire format, as a process
+(:mod:`corral.commands.ros2_live`; ``corral up --ros2`` starts it)."""
+
+from __future__ import annotations
+
+import argparse
+
+from corral.commands import args as valid
+from corral.commands import options
+
+RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (bench/ros2_cost.py: 30 takes ~9 % of a core)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from corral.ros2_keys import DEFAULT_DOMAIN
+
+    options.add_scenario(parser)
+    options.add_swarm_flags(parser)
+    parser.add_argument(
+        "--domain",
+        type=valid.ros_domain,
+        default=DEFAULT_DOMAIN,
+        metavar="N",
+        help=f"the ROS_DOMAIN_ID the ROS 2 machines use (default {DEFAULT_DOMAIN})",
+    )
+    parser.add_argument(
+        "--rate-hz",
+        type=valid.positive_number,
+        default=RATE_HZ,
+        metavar="HZ",
+        help=f"plant/states queries per second of wall time while a subscriber watches, each a message on "
+        f"every watched topic (default {RATE_HZ:g}: under 2 %% of a 2-core machine; 30 takes about 9 %% of a core)",
+    )
+    options.add_plant_silence(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from corral.commands.ros2_live import main
+
+    options.load_scenario(args)
+    conf = options.zenoh_config_of(args, loop=False, login=None)
+    return main(
+        conf,
+        str(args.scenario),
+        swarm=args.swarm,
+        domain=args.domain,
+        rate_hz=args.rate_hz,
+        plant_silence_s=args.plant_silence_s,
+    )
