@@ -43,9 +43,9 @@ from corral.commands.foxglove_model import Tick, frame
 from corral.dashboard.scene import (
     BOX_COLOUR,
     EDGE_COLOURS,
-    arrow_points,
     box_edges,
     box_extent,
+    config_edge_arrows,
     quad_body_segments,
     uav_colour,
 )
@@ -190,14 +190,6 @@ class Scene:
     def _arrows(tick: Tick, positions: dict[int, Sequence[float]]) -> list[ArrowPrimitive]:
         edges = {(e.from_id, e.to_id) for e in tick.config.edges}
         acting = [f for f in tick.config.faults if f.active_at(tick.t_s)]
-        arrows = []
-        for j, i in sorted(edges):
-            if j not in positions or i not in positions:
-                continue
-            lateral = EDGE_LATERAL_M if (i, j) in edges else 0.0
-            pts = arrow_points(positions[j], positions[i], clearance_m=EDGE_CLEARANCE_M, lateral_m=lateral)
-            if pts is None:
-                continue
-            faulty = any(f.applies_to(j, i) for f in acting)
-            arrows.append(_arrow(pts[0], pts[1], FAULT_RGB if faulty else EDGE_COLOURS["wired"]))
-        return arrows
+        faulted = {(j, i) for j, i in edges if any(f.applies_to(j, i) for f in acting)}
+        arrows = config_edge_arrows(edges, positions, faulted, clearance_m=EDGE_CLEARANCE_M, lateral_m=EDGE_LATERAL_M)
+        return [_arrow(pts[0], pts[1], FAULT_RGB if faulty else EDGE_COLOURS["wired"]) for _, pts, faulty in arrows]

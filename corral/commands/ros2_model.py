@@ -41,9 +41,9 @@ from corral.dashboard.scene import (
     BOX_COLOUR,
     EDGE_COLOURS,
     FAULT_COLOUR,
-    arrow_points,
     box_edges,
     box_extent,
+    config_edge_arrows,
     uav_colour,
 )
 from corral.messages import State
@@ -254,16 +254,11 @@ class Ros2Model:
         M = self.T["Marker"]
         edges = {(e.from_id, e.to_id) for e in tick.config.edges}
         acting = [f for f in tick.config.faults if f.active_at(tick.t_s)]
+        faulted = {(j, i) for j, i in edges if any(f.applies_to(j, i) for f in acting)}
         scale = self._vector((SHAFT_DIAMETER_M, HEAD_DIAMETER_M, HEAD_LENGTH_M))
         out = []
-        for k, (j, i) in enumerate(sorted(edges)):
-            if j not in positions or i not in positions:
-                continue
-            lateral = EDGE_LATERAL_M if (i, j) in edges else 0.0
-            pts = arrow_points(positions[j], positions[i], clearance_m=EDGE_CLEARANCE_M, lateral_m=lateral)
-            if pts is None:
-                continue
-            faulty = any(f.applies_to(j, i) for f in acting)
+        arrows = config_edge_arrows(edges, positions, faulted, clearance_m=EDGE_CLEARANCE_M, lateral_m=EDGE_LATERAL_M)
+        for k, pts, faulty in arrows:
             ns, rgb = ("faulted_edges", FAULT_COLOUR) if faulty else ("edges", EDGE_COLOURS["wired"])
             points = [self._point(pts[0]), self._point(pts[1])]
             out.append(self._marker(header, ns, k, M.ARROW, scale=scale, color=self._colour(rgb), points=points))

@@ -9,6 +9,8 @@ the shapes viser's primitives take (line segments and arrows: ``(N, 2, 3)``).
 - :func:`quad_body_segments` / :func:`quad_segments`: a quadrotor's X frame (two arms, a
   rotor ring at each motor, a nose tick along body x), in the body frame or posed by a
   position and a quaternion wxyz (body to world).
+- :func:`config_edge_arrows`: the same arrows of a configuration's edges, faulted ones
+  marked, for the Foxglove and ROS 2 bridges.
 - :func:`edge_state`, :func:`edge_arrows` (:func:`edge_arrow_points`, :func:`arrow_arrays`):
   the directed edges j -> i coloured by what the liveliness tokens say, as arrows shortened
   so they stop at the UAV markers, and pushed sideways when both directions exist so the
@@ -202,6 +204,30 @@ def arrow_points(
     side = side / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
     shift = side * lateral_m
     return np.stack([a + u * clearance_m + shift, b - u * clearance_m + shift])
+
+
+def config_edge_arrows(
+    edges: set[tuple[int, int]],
+    positions_m: Mapping[int, Sequence[float]],
+    faulted: set[tuple[int, int]],
+    *,
+    clearance_m: float = 0.25,
+    lateral_m: float = 0.06,
+) -> list[tuple[int, np.ndarray, bool]]:
+    """The bridges' edge arrows (``corral foxglove``, ``corral ros2``): for each edge (j, i)
+    of ``edges`` in sorted order, (its index k in that order, the start and end (2, 3) of its
+    arrow j -> i as :func:`arrow_points` makes it, j -> i and i -> j side by side, whether
+    it is in ``faulted``); an edge whose ends have no position, or are too close for an
+    arrow, is left out (its index with it)."""
+    out = []
+    for k, (j, i) in enumerate(sorted(edges)):
+        if j not in positions_m or i not in positions_m:
+            continue
+        lateral = lateral_m if (i, j) in edges else 0.0
+        pts = arrow_points(positions_m[j], positions_m[i], clearance_m=clearance_m, lateral_m=lateral)
+        if pts is not None:
+            out.append((k, pts, (j, i) in faulted))
+    return out
 
 
 def edge_arrow_points(
