@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -41,9 +42,10 @@ from corral.swarm import SwarmView
 from corral.transform import beta_of
 
 
-def load_tracks(path: str | Path):
+def load_tracks(path: str | Path, records: Optional[list] = None):
     """(scenario, {uav id: (t_s (K,), pos_world_m (K, 3), beta_m (K, 3))}) of a recording,
-    beta under the configuration version each state carries (see the module docstring)."""
+    beta under the configuration version each state carries (see the module docstring).
+    ``records``: the recording's, already read (:func:`plot` reads it once)."""
     meta = recording.metadata(path)
     if not meta.get("scenario"):
         raise ScenarioError(str(path), "metadata.scenario", "the recording carries no scenario")
@@ -51,7 +53,7 @@ def load_tracks(path: str | Path):
     view = SwarmView(scenario.ids, initial_config(scenario))
     raw: dict[int, set] = {u.id: set() for u in scenario.uav}  # a set: a re-sent state counts once
     adopted_at_s: dict[int, float] = {}  # version -> time of the first state carrying it
-    for r in recording.read(path):
+    for r in recording.read(path) if records is None else records:
         if r.kind == "state" and r.uav_id in raw:
             s = r.message
             raw[r.uav_id].add((s.t_s, *s.pos_world_m, s.config_version))
@@ -159,14 +161,15 @@ def spread_figure(scenario, tracks):
     return fig
 
 
-def load_claims(path: str | Path, scenario) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def load_claims(path: str | Path, scenario, records: Optional[list] = None) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """{liar id: (t_s (K,), the beta it claimed (K, 3))}: the shares of every UAV that is an
     adversary in the scenario or in a configuration version of the recording that is well
     formed (as an agent checks it) and that some state carried (the plant adopted it);
-    empty when none is."""
+    empty when none is. ``records``: as for :func:`load_tracks`."""
     from corral.validate import check_config
 
-    records = list(recording.read(path))
+    if records is None:
+        records = list(recording.read(path))
     ids = tuple(scenario.ids)
     adopted = {r.message.config_version for r in records if r.kind == "state"}
     liars = {a.id for a in scenario.adversary}
@@ -227,14 +230,15 @@ def plot(path: str | Path, out_dir: str | Path) -> list[Path]:
 
     matplotlib.use("Agg")
 
-    scenario, tracks = load_tracks(path)
+    records = list(recording.read(path))  # (once, for the tracks and the liars' claims)
+    scenario, tracks = load_tracks(path, records)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = [_save(positions_figure(scenario, tracks), out / "positions_3d.png")]
     for axis in (0, 1):
         written.append(_save(beta_figure(scenario.name, tracks, axis), out / f"beta_{'xy'[axis]}.png"))
     written.append(_save(spread_figure(scenario, tracks), out / "spread_margin.png"))
-    claims = load_claims(path, scenario)
+    claims = load_claims(path, scenario, records)
     if claims:
         written.append(_save(resilience_figure(scenario, tracks, claims), out / "resilience.png"))
     return written
