@@ -146,7 +146,9 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
             if len(liars) == len(known):
                 raise Refused("every UAV would lie: no normal UAV would be left to agree (even with force)")
             if not edit.force:
-                _refuse_untolerated(scenario, config.edges, liars)
+                why = untolerated_liars(scenario, config.edges, liars)
+                if why is not None:
+                    raise _refused(scenario, liars, why)
             return msgspec.structs.replace(config, version=config.version + 1, adversaries=liars)
         case Honest(uav_id=uid):
             if uid not in known:
@@ -170,10 +172,9 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         _check_robustness(before, graph, scenario.resilience.f)
     if config.adversaries and not edit.force:  # the liars in force, on the new graph
         new_edges = tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items())
-        if untolerated_liars(scenario, new_edges, config.adversaries) and not untolerated_liars(
-            scenario, config.edges, config.adversaries
-        ):
-            _refuse_untolerated(scenario, new_edges, config.adversaries, after_edit=True)
+        why = untolerated_liars(scenario, new_edges, config.adversaries)
+        if why is not None and untolerated_liars(scenario, config.edges, config.adversaries) is None:
+            raise _refused(scenario, config.adversaries, why, after_edit=True)
     return Config(
         version=config.version + 1,
         edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
@@ -185,10 +186,16 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
     )
 
 
-def untolerated_liars(scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: tuple[Adversary, ...]) -> Optional[str]:
+def untolerated_liars(
+    scenario: Scenario,
+    edges: tuple[EdgeWeight, ...],
+    liars: tuple[Adversary, ...],
+    tolerance: Optional[rb.Tolerance] = None,
+) -> Optional[str]:
     """Why the liars ``liars`` (adversaries: their ``id``) on the graph ``edges`` are not
     tolerated by ``[resilience] f`` (module docstring), or None where they are; the reason
-    names the model that fails and why."""
+    names the model that fails and why. ``tolerance``: the graph's, if the caller has it
+    (:func:`corral.robustness.tolerance`, the dear part)."""
     if not liars:
         return None
     f = scenario.resilience.f
@@ -196,7 +203,7 @@ def untolerated_liars(scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: 
         return "with [resilience] f = 0 the paper's law trims nothing"
     ids = {a.id for a in liars}
     graph = g.Graph.of(scenario.ids, [(e.from_id, e.to_id, e.weight) for e in edges])
-    t = rb.tolerance(graph, f)
+    t = tolerance if tolerance is not None else rb.tolerance(graph, f)
     hears = rb.in_neighbours(graph)
     most, at = max(((len(hears[i] & ids), i) for i in scenario.ids if i not in ids), default=(0, None))
     if (t.local_ok is True and most <= f) or (t.total_ok is True and len(ids) <= f):
@@ -213,19 +220,14 @@ def untolerated_liars(scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: 
     return "; ".join(why)
 
 
-def _refuse_untolerated(
-    scenario: Scenario, edges: tuple[EdgeWeight, ...], liars: tuple[Adversary, ...], *, after_edit: bool = False
-) -> None:
-    """Raise :class:`Refused` naming the liars and why they are not tolerated (if they are not)."""
-    why = untolerated_liars(scenario, edges, liars)
-    if why is None:
-        return
+def _refused(scenario: Scenario, liars: tuple[Adversary, ...], why: str, *, after_edit: bool = False) -> Refused:
+    """The refusal naming the liars and ``why`` they are not tolerated."""
     ids = sorted(a.id for a in liars)
     who = f"UAV{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))} lying"
     if scenario.resilience.f == 0:
-        raise Refused(f"{who} would steer the swarm: {why} (force to apply anyway)")
+        return Refused(f"{who} would steer the swarm: {why} (force to apply anyway)")
     then = " after this edit" if after_edit else ""
-    raise Refused(f"{who} would not be tolerated{then}: {why} (force to apply anyway)")
+    return Refused(f"{who} would not be tolerated{then}: {why} (force to apply anyway)")
 
 
 def _check_robustness(before: g.Graph, after: g.Graph, f: int) -> None:

@@ -62,11 +62,12 @@ def resilience_warnings(scenario: Scenario) -> list[str]:
     from corral.config import initial_config, untolerated_liars
 
     f, liars = scenario.resilience.f, tuple(scenario.adversary)
-    out = []
+    out, tolerance = [], None
     if f >= 1:
         graph = g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
-        out += rb.warnings_of(graph, rb.tolerance(graph, f))
-    why = untolerated_liars(scenario, initial_config(scenario).edges, liars)
+        tolerance = rb.tolerance(graph, f)  # (once: the liars' check below takes it)
+        out += rb.warnings_of(graph, tolerance)
+    why = untolerated_liars(scenario, initial_config(scenario).edges, liars, tolerance)
     if why is not None and not (f >= 1 and out and why.startswith("the graph is")):  # (said above already)
         ids = ", ".join(str(i) for i in sorted(a.id for a in liars))
         steer = "steer the swarm" if f == 0 else "are not tolerated"
