@@ -18,9 +18,7 @@ from __future__ import annotations
 import base64
 import json
 import math
-import os
 import queue
-import signal
 import struct
 import subprocess
 import sys
@@ -45,7 +43,7 @@ from corral.offsets import ConstantOffset, offset_at
 from corral.scenario import load
 
 from conftest import PAPER, ROOT, process_fixture
-from procs import free_port, pid_alive
+from procs import free_port, stop_up
 
 DURATION_S = 2.0
 IDS = (1, 2, 3, 4)
@@ -430,15 +428,6 @@ def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp
     finally:
         if client is not None:
             client.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(TIMEOUT_S)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            info = run_dir / "run.json"
-            for p in json.loads(info.read_text())["processes"] if info.exists() else ():
-                if pid_alive(p["pid"]):
-                    os.kill(p["pid"], signal.SIGKILL)
+        code = stop_up(proc, run_dir)
     assert code == 130  # (stopped by SIGINT, as Ctrl-C)
     assert "foxglove" in {p["role"] for p in json.loads((run_dir / "run.json").read_text())["processes"]}

@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import queue
-import signal
 import subprocess
 import sys
 import threading
@@ -68,7 +66,7 @@ from corral.ros2_keys import (
 from corral.scenario import load
 
 from conftest import PAPER, ROOT, process_fixture
-from procs import pid_alive, wait_for
+from procs import stop_up, wait_for
 
 IDS = (1, 2, 3, 4)
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -461,16 +459,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
             sdk_session.close()
         if session is not None:
             session.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(TIMEOUT_S)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            info = run_dir / "run.json"
-            for p in json.loads(info.read_text())["processes"] if info.exists() else ():
-                if pid_alive(p["pid"]):
-                    os.kill(p["pid"], signal.SIGKILL)
+        code = stop_up(proc, run_dir)
     assert code == 130
     log = (run_dir / "ros2-0.log").read_text()
     assert "corral ros2: rejected {}, malformed 1" in log, log
