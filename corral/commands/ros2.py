@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=RATE_HZ,
         metavar="HZ",
         help=f"plant/states queries per second of wall time while a subscriber watches, each a message on "
-        f"every watched topic (default {RATE_HZ:g}: under 2 %% of a 2-core machine; 30 takes about 9 %% of a core)",
+        f"every watched topic (default {RATE_HZ:g}: about 4 %% of a core while watched; 30 takes about 9 %%)",
     )
     options.add_plant_silence(parser)
 
