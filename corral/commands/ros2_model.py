@@ -117,6 +117,27 @@ class Ros2Model:
         self._static: list | None = None  # the markers that never change (DELETEALL, a bounded box)
         self._zeros36 = np.zeros(36, dtype=np.float64)
         self._no_bytes = np.zeros(0, dtype=np.uint8)
+        # A marker's fields that never change, built once and shared by every marker (the
+        # serialiser only reads them; the live bridge sends a MarkerArray at every poll)
+        T = self.T
+        self._marker_defaults = {
+            "pose": self._pose((0.0, 0.0, 0.0)),
+            "scale": self._vector((1.0, 1.0, 1.0)),
+            "color": self._colour((255, 255, 255)),
+            "text": "",
+            "lifetime": T["Duration"](sec=0, nanosec=0),
+            "frame_locked": False,
+            "texture_resource": "",
+            # (an unused texture's header: stamp 0, as the static markers; RViz2 reads the
+            # texture only for a TRIANGLE_LIST with a texture_resource)
+            "texture": T["CompressedImage"](header=self._header(0), format="", data=self._no_bytes),
+            "uv_coordinates": [],
+            "mesh_resource": "",
+            "mesh_file": T["MeshFile"](filename="", data=self._no_bytes),
+            "mesh_use_embedded_materials": False,
+        }
+        self._sizes: dict[float, Any] = {}  # a sphere's scale, by diameter
+        self._colours: dict[tuple, Any] = {}  # ColorRGBA, by (rgb, alpha)
 
     def serialize(self, message: Any, msgtype: str) -> bytes:
         """CDR, little-endian (rosbags' serialiser)."""
@@ -143,6 +164,13 @@ class Ros2Model:
 
     def _colour(self, rgb: Sequence[int], alpha: float = 1.0):
         return self.T["ColorRGBA"](r=rgb[0] / 255.0, g=rgb[1] / 255.0, b=rgb[2] / 255.0, a=alpha)
+
+    def _shared_colour(self, rgb: Sequence[int], alpha: float = 1.0):
+        """:meth:`_colour`, built once per colour (never modified: it is shared)."""
+        key = (tuple(rgb), alpha)
+        if key not in self._colours:
+            self._colours[key] = self._colour(rgb, alpha)
+        return self._colours[key]
 
     # -- per state
     def state(self, uav_id: int, state: State, stamp_ns: int) -> list[tuple[str, Any]]:
@@ -186,37 +214,31 @@ class Ros2Model:
         return ([(MARKERS, self.markers(tick, stamp_ns))] if markers else []) + swarm
 
     def _marker(self, header, ns: str, ident: int, kind: int, **fields):
-        T = self.T
-        M = T["Marker"]
-        values = {
-            "pose": self._pose((0.0, 0.0, 0.0)),
-            "scale": self._vector((1.0, 1.0, 1.0)),
-            "color": self._colour((255, 255, 255)),
-            "points": [],
-            "colors": [],
-            "text": "",
-        } | fields
+        M = self.T["Marker"]
+        values = self._marker_defaults | fields
+        action = values.pop("action", M.ADD)
         return M(
             header=header,
             ns=ns,
             id=ident,
             type=kind,
-            action=values.pop("action", M.ADD),
-            lifetime=T["Duration"](sec=0, nanosec=0),
-            frame_locked=False,
-            texture_resource="",
-            texture=T["CompressedImage"](header=header, format="", data=self._no_bytes),
-            uv_coordinates=[],
-            mesh_resource="",
-            mesh_file=T["MeshFile"](filename="", data=self._no_bytes),
-            mesh_use_embedded_materials=False,
+            action=action,
+            points=values.pop("points", []),
+            colors=[],
             **values,
         )
 
     def _sphere(self, header, ns: str, ident: int, p: Sequence[float], diameter_m: float, rgb: Sequence[int]):
-        size = self._vector((diameter_m, diameter_m, diameter_m))
+        if diameter_m not in self._sizes:
+            self._sizes[diameter_m] = self._vector((diameter_m, diameter_m, diameter_m))
         return self._marker(
-            header, ns, ident, self.T["Marker"].SPHERE, pose=self._pose(p), scale=size, color=self._colour(rgb)
+            header,
+            ns,
+            ident,
+            self.T["Marker"].SPHERE,
+            pose=self._pose(p),
+            scale=self._sizes[diameter_m],
+            color=self._shared_colour(rgb),
         )
 
     def markers(self, tick: Tick, stamp_ns: int):
@@ -244,7 +266,7 @@ class Ros2Model:
     def _box(self, header, positions: dict[int, Sequence[float]]):
         lo, hi = box_extent(self.bounds, positions.values())
         points = [self._point(p) for p in box_edges(lo, hi).reshape(-1, 3)]
-        scale, colour = self._vector((BOX_LINE_M, 0.0, 0.0)), self._colour(BOX_COLOUR)
+        scale, colour = self._vector((BOX_LINE_M, 0.0, 0.0)), self._shared_colour(BOX_COLOUR)
         return self._marker(header, "box", 0, self.T["Marker"].LINE_LIST, scale=scale, color=colour, points=points)
 
     def _scenario_graph(self, tick: Tick) -> bool:
@@ -261,7 +283,7 @@ class Ros2Model:
         for k, pts, faulty in arrows:
             ns, rgb = ("faulted_edges", FAULT_COLOUR) if faulty else ("edges", EDGE_COLOURS["wired"])
             points = [self._point(pts[0]), self._point(pts[1])]
-            out.append(self._marker(header, ns, k, M.ARROW, scale=scale, color=self._colour(rgb), points=points))
+            out.append(self._marker(header, ns, k, M.ARROW, scale=scale, color=self._shared_colour(rgb), points=points))
         return out
 
 

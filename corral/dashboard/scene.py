@@ -193,17 +193,25 @@ def arrow_points(
     Both ends are pulled in by ``clearance_m`` so the arrow does not pierce the markers;
     ``lateral_m`` shifts it sideways (horizontal normal to its direction, to the right of
     travel seen from above), so j -> i and i -> j sit side by side."""
-    a, b = np.asarray(p_from_m, dtype=float), np.asarray(p_to_m, dtype=float)
-    d = b - a
-    length = float(np.linalg.norm(d))
+    # (scalar arithmetic: on 3-vectors numpy's per-call overhead is most of the cost, and
+    # the bridges draw every edge at every poll)
+    ax, ay, az = float(p_from_m[0]), float(p_from_m[1]), float(p_from_m[2])
+    bx, by, bz = float(p_to_m[0]), float(p_to_m[1]), float(p_to_m[2])
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
     if length <= 2.0 * clearance_m:
         return None
-    u = d / length
-    side = np.cross(u, [0.0, 0.0, 1.0])
-    n = float(np.linalg.norm(side))
-    side = side / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
-    shift = side * lateral_m
-    return np.stack([a + u * clearance_m + shift, b - u * clearance_m + shift])
+    ux, uy, uz = dx / length, dy / length, dz / length
+    n = math.sqrt(uy * uy + ux * ux)  # |u x z|, the side (uy, -ux, 0) before it is made unit
+    sx, sy = (uy / n, -ux / n) if n > 1e-9 else (1.0, 0.0)
+    shift = (sx * lateral_m, sy * lateral_m, 0.0)
+    cx, cy, cz = ux * clearance_m, uy * clearance_m, uz * clearance_m
+    return np.array(
+        [
+            [ax + cx + shift[0], ay + cy + shift[1], az + cz + shift[2]],
+            [bx - cx + shift[0], by - cy + shift[1], bz - cz + shift[2]],
+        ]
+    )
 
 
 def config_edge_arrows(
