@@ -47,7 +47,7 @@ from corral.codec import encode as encode_message
 from corral.commands import recording
 from corral.commands.recording import McapRecorder
 from corral.commands.ros2_bag import export_bag
-from corral.commands.ros2_model import topics
+from corral.commands.ros2_model import Ros2Model, topics
 from corral.messages import State
 from corral.offsets import offset_at
 from corral.ros2_attachment import SIZE, Attachment, decode, encode, gid_of
@@ -358,6 +358,19 @@ def test_broken_states_are_left_out_of_the_bag_and_counted(tmp_path):
             if c.topic == "/corral/uav_1/pose"
         ]
     assert poses == [(0, 0.0), (30_000_000, 0.5)]
+
+
+def test_a_state_builds_only_the_topics_wanted_and_is_kept_for_the_tick_all_the_same():
+    model = Ros2Model(load(PAPER))
+    state = State(0, 0.0, (0.5, 0.0, 1.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.2))
+    only_pose = model.state(1, state, 7, lambda topic: topic == "/corral/uav_1/pose")
+    assert [topic for topic, _ in only_pose] == ["/corral/uav_1/pose"]
+    assert only_pose[0][1].pose.position.x == 0.5
+    assert model.state(2, state, 7, lambda topic: False) == []  # nothing built ...
+    assert [t for t, _ in model.state(3, state, 7)] == ["/tf", "/corral/uav_3/pose", "/corral/uav_3/odom"]
+    assert model.state(4, state, 7, lambda topic: topic == "/tf")[0][1].transforms[0].child_frame_id == "uav_4"
+    swarm = dict(model.tick(7))["/corral/swarm"]  # ... but UAV 2's state counts in the tick
+    assert json.loads(swarm.data)["tick"] == 0
 
 
 # -- live: corral up --ros2 ----------------------------------------------------------------------

@@ -142,7 +142,7 @@ class Ros2Bridge:
         self.counts.received += len(states)
         t_ns, now_s = time.time_ns(), time.monotonic()
         with self.lock:
-            out = [pair for i, s in zip(self.ids, states) for pair in self.model.state(i, s, t_ns)]
+            out = [pair for i, s in zip(self.ids, states) for pair in self.model.state(i, s, t_ns, self.watched)]
             ticked = self.model.tick(t_ns, markers=self.watched(MARKERS) and now_s >= self.next_markers_s)
         if any(topic == MARKERS for topic, _ in ticked):
             self.next_markers_s = now_s + 1.0 / MARKERS_HZ
@@ -150,7 +150,7 @@ class Ros2Bridge:
         if transforms and self.watched(TF):  # one /tf message a poll, with every UAV's transform
             self.publish(TF, self.model.T["TFMessage"](transforms=transforms))
         for topic, message in out + ticked:
-            if topic != TF and self.watched(topic):
+            if topic != TF and self.watched(topic):  # (out holds only watched topics; ticked may not)
                 self.publish(topic, message)
 
     def close(self) -> None:

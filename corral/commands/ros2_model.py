@@ -29,8 +29,8 @@ Every stamp is the caller's ``stamp_ns``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Optional
 
 import msgspec
 import numpy as np
@@ -173,35 +173,43 @@ class Ros2Model:
         return self._colours[key]
 
     # -- per state
-    def state(self, uav_id: int, state: State, stamp_ns: int) -> list[tuple[str, Any]]:
+    def state(
+        self, uav_id: int, state: State, stamp_ns: int, wanted: Optional[Callable[[str], bool]] = None
+    ) -> list[tuple[str, Any]]:
         """``/tf``, ``/corral/uav_<i>/pose``, ``/corral/uav_<i>/odom`` of a valid state of a
-        new tick (topic, message); [] if it is refused, a re-send or of no UAV here."""
+        new tick (topic, message), only the topics ``wanted`` says yes to (None: all); [] if
+        it is refused, a re-send or of no UAV here. The state is validated and kept for the
+        tick's markers and swarm whatever is wanted."""
         if self.telemetry.state(uav_id, state) is None:
             return []
         T = self.T
         header = self._header(stamp_ns)
         p, q = state.pos_world_m, state.quat_wxyz
-        transform = T["TransformStamped"](
-            header=header,
-            child_frame_id=frame(uav_id),
-            transform=T["Transform"](translation=self._vector(p), rotation=self._quat(q)),
-        )
+        pose_topic, odom_topic = uav_topic(uav_id, "pose"), uav_topic(uav_id, "odom")
+        out = []
+        if wanted is None or wanted(TF):
+            transform = T["TransformStamped"](
+                header=header,
+                child_frame_id=frame(uav_id),
+                transform=T["Transform"](translation=self._vector(p), rotation=self._quat(q)),
+            )
+            out.append((TF, T["TFMessage"](transforms=[transform])))
         pose = self._pose(p, q)
-        v_body = _rotate(_conjugate(q), state.vel_world_m_s)
-        odom = T["Odometry"](
-            header=header,
-            child_frame_id=frame(uav_id),
-            pose=T["PoseWithCovariance"](pose=pose, covariance=self._zeros36),
-            twist=T["TwistWithCovariance"](
-                twist=T["Twist"](linear=self._vector(v_body), angular=self._vector(state.rate_body_rad_s)),
-                covariance=self._zeros36,
-            ),
-        )
-        return [
-            (TF, T["TFMessage"](transforms=[transform])),
-            (uav_topic(uav_id, "pose"), T["PoseStamped"](header=header, pose=pose)),
-            (uav_topic(uav_id, "odom"), odom),
-        ]
+        if wanted is None or wanted(pose_topic):
+            out.append((pose_topic, T["PoseStamped"](header=header, pose=pose)))
+        if wanted is None or wanted(odom_topic):
+            v_body = _rotate(_conjugate(q), state.vel_world_m_s)
+            odom = T["Odometry"](
+                header=header,
+                child_frame_id=frame(uav_id),
+                pose=T["PoseWithCovariance"](pose=pose, covariance=self._zeros36),
+                twist=T["TwistWithCovariance"](
+                    twist=T["Twist"](linear=self._vector(v_body), angular=self._vector(state.rate_body_rad_s)),
+                    covariance=self._zeros36,
+                ),
+            )
+            out.append((odom_topic, odom))
+        return out
 
     # -- per complete tick
     def tick(self, stamp_ns: int, *, markers: bool = True) -> list[tuple[str, Any]]:
