@@ -10,15 +10,29 @@ or without a bridge (both are off the loop): the final positions are compared to
 ROS 2 bridge's own CPU while it serves (its log's last line, ``corral/commands/ros2_live.py``)
 is the steadier figure on a busy machine: what it takes from the cores the loop runs on.
 
-    python bench/ros2_cost.py [--duration 20] [--repeats 5] [--json-only]
+Between runs the real-time factor swings by tens of percent here, more than the few
+percent a bridge costs, so ``--windows N`` (default 24) adds one more lockstep run with
+``--ros2`` in which this process's watcher subscribes and unsubscribes in turn, every
+``--window-s`` (2 s) of wall time, and reads the plant's tick (one ``plant/states`` query)
+at each window's start and end, ``SETTLE_S`` after the change, so that the bridge's
+matching listener has seen it. Each watched window is compared with the mean of the
+unwatched windows either side: the median of those ratios is the cost of watching, free
+of the machine's drift, which moves both alike. Nobody watching, the bridge's own cost is
+the unwatched row's (it holds tokens and asks nothing). The watcher here counts the
+samples in Python on the same cores; a ROS 2 viewer would be on another machine, so the
+figure includes a little more than the bridge.
 
-Prints one JSON line per run, one JSON line of medians, then a table.
+    python bench/ros2_cost.py [--duration 20] [--repeats 5] [--windows 24] [--window-s 2] [--json-only]
+
+Prints one JSON line per run, one JSON line per toggled window, one JSON line of
+medians, then the tables.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import statistics
 import sys
@@ -34,6 +48,8 @@ from corral.net.session import free_port  # noqa: E402
 
 MODES = ("alone", "ros2", "ros2-watched", "foxglove")
 WATCH_TIMEOUT_S = 60.0
+SETTLE_S = 0.3  # after a (un)subscribe, before a window's first tick is read
+TOGGLE_SIM_S = 100_000.0  # the toggled run's --duration: longer than its windows; it is stopped by SIGINT
 
 
 def flags_of(mode: str) -> list[str]:
@@ -71,33 +87,172 @@ def run_once(mode: str, duration_s: float, tmp: Path) -> tuple[dict, float | Non
     return json.loads(summary.read_text()), bridge_cpu(run_dir)
 
 
-def watch(run_dir: Path, proc) -> tuple[object, list[int]]:
-    """A Zenoh client of the run's router subscribed to ``0/**`` as soon as run.json names
-    the router (before the plant flies: the supervisor writes it before it starts the
-    children); the session and its count of samples."""
+def client_of(run_dir: Path, proc):
+    """A Zenoh client of the run's router as soon as run.json names the router (before the
+    plant flies: the supervisor writes it before it starts the children); the session and
+    run.json's contents."""
     import zenoh
 
     info, deadline = run_dir / "run.json", time.monotonic() + WATCH_TIMEOUT_S
     while not info.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)  # (a bench, not a test: polling a file that appears once)
+    run = json.loads(info.read_text())
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([json.loads(info.read_text())["router"]]))
+    conf.insert_json5("connect/endpoints", json.dumps([run["router"]]))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(conf)
+    return zenoh.open(conf), run
+
+
+def watch(run_dir: Path, proc) -> tuple[object, list[int]]:
+    """A client of the run's router subscribed to ``0/**`` (:func:`client_of`); the
+    session and its count of samples."""
+    session, _ = client_of(run_dir, proc)
     received = [0]
+    session.declare_subscriber("0/**", counter(received))
+    return session, received
+
+
+def counter(received: list[int]):
+    """A subscriber's callback that counts its samples in ``received[0]``."""
 
     def count(_sample) -> None:
         received[0] += 1
 
-    session.declare_subscriber("0/**", count)
-    return session, received
+    return count
+
+
+def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
+    """One lockstep ``corral up --ros2`` of paper-sim, watched in every other window (the
+    module docstring); per window: watched or not, ticks a second, samples received."""
+    import signal
+
+    from corral.net.plant_states import ask_states
+    from corral.net.receive import Counts
+
+    run_dir = tmp / f"run-toggled-{time.monotonic_ns()}"
+    scenario = ROOT / "topologies" / "paper-sim.toml"
+    proc = start_up(
+        scenario,
+        clock="lockstep",
+        duration_s=TOGGLE_SIM_S,
+        run_dir=run_dir,
+        summary=run_dir / "summary.json",
+        flags=["--headless", "--ros2"],
+    )
+    session, run = client_of(run_dir, proc)
+    counts = Counts()
+
+    def tick() -> int:
+        deadline = time.monotonic() + WATCH_TIMEOUT_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            states = ask_states(session, run["swarm"], timeout_s=1.0, counts=counts)
+            if states:
+                return states[0].tick
+        raise RuntimeError("the plant did not answer plant/states")
+
+    out: list[dict] = []
+    try:
+        tick()  # (the plant flies: every process has started, and run.json names them)
+        roles = {
+            f"{p['role']}-{p['id']}": p["pid"] for p in json.loads((run_dir / "run.json").read_text())["processes"]
+        }
+        roles["watcher"] = os.getpid()
+        for w in range(windows + 1):  # unwatched first and last: every watched window has both neighbours
+            watched, received = w % 2 == 1, [0]
+            sub = session.declare_subscriber("0/**", counter(received)) if watched else None
+            time.sleep(SETTLE_S)  # (a bench: the matching status reaches the bridge)
+            t0, k0, cpu0, machine0 = time.monotonic(), tick(), cpu_s(roles), machine_jiffies()
+            time.sleep(window_s)
+            t1, k1, cpu1, machine1 = time.monotonic(), tick(), cpu_s(roles), machine_jiffies()
+            if sub is not None:
+                sub.undeclare()
+            out.append(
+                {
+                    "window": w,
+                    "watched": watched,
+                    "ticks_per_s": (k1 - k0) / (t1 - t0),
+                    "received": received[0],
+                    "wall_s": t1 - t0,
+                    "cpu_s": {r: cpu1[r] - cpu0[r] for r in roles},
+                    **{f"machine_{k}_percent": v for k, v in machine_shares(machine0, machine1).items()},
+                }
+            )
+            print(json.dumps({"bench": "ros2_cost", "toggled": True, **out[-1]}), flush=True)
+    finally:
+        session.close()
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=120)
+    if any(w["watched"] and w["received"] == 0 for w in out):
+        raise RuntimeError("a watched window received nothing")
+    return out
+
+
+def cpu_s(roles: dict[str, int]) -> dict[str, float]:
+    """Each process's CPU time so far (user + system, every thread), s, by role."""
+    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+    out = {}
+    for role, pid in roles.items():
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        out[role] = (int(fields[11]) + int(fields[12])) * tick_s  # utime, stime (fields 14, 15 of proc(5))
+    return out
+
+
+def machine_jiffies() -> list[int]:
+    """/proc/stat's first line: user nice system idle iowait irq softirq steal ..."""
+    return [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:9]]
+
+
+def machine_shares(before: list[int], after: list[int]) -> dict[str, float]:
+    """What the machine's cores did between two :func:`machine_jiffies`, % of all of them:
+    busy, idle (with iowait), stolen by the hypervisor."""
+    d = [b - a for a, b in zip(before, after)]
+    total = sum(d) or 1
+    idle, steal = d[3] + d[4], d[7]
+    return {
+        "busy": 100.0 * (total - idle - steal) / total,
+        "idle": 100.0 * idle / total,
+        "steal": 100.0 * steal / total,
+    }
+
+
+def toggled_cost(windows: list[dict]) -> dict:
+    """The median over watched windows of 1 - its rate / the mean rate of the unwatched
+    windows either side, %, with the rates' medians."""
+    costs = [
+        100.0 * (1.0 - w["ticks_per_s"] / (0.5 * (windows[k - 1]["ticks_per_s"] + windows[k + 1]["ticks_per_s"])))
+        for k, w in enumerate(windows)
+        if w["watched"]
+    ]
+
+    # CPU pooled over each set of windows: /proc counts in 10 ms ticks, too coarse for one
+    # 2 s window; the sets alternate, so the machine's drift falls on both alike
+    def pooled(watched: bool) -> dict[str, float]:
+        chosen = [w for w in windows if w["watched"] == watched]
+        wall_s = sum(w["wall_s"] for w in chosen)
+        return {r: 100.0 * sum(w["cpu_s"][r] for w in chosen) / wall_s for r in chosen[0]["cpu_s"]}
+
+    on, off = pooled(True), pooled(False)
+    cpu = {r: {"unwatched": off[r], "watched": on[r]} for r in on}
+    return {
+        "cpu_percent_of_a_core": cpu,
+        "extra_cpu_percent_of_the_machine": (sum(on.values()) - sum(off.values())) / (os.cpu_count() or 1),
+        "machine_idle_percent": statistics.median(w["machine_idle_percent"] for w in windows),
+        "machine_steal_percent": statistics.median(w["machine_steal_percent"] for w in windows),
+        "watched_ticks_per_s": statistics.median(w["ticks_per_s"] for w in windows if w["watched"]),
+        "unwatched_ticks_per_s": statistics.median(w["ticks_per_s"] for w in windows if not w["watched"]),
+        "paired_cost_percent": statistics.median(costs),
+        "cost_percent_quartiles": statistics.quantiles(costs, n=4) if len(costs) > 1 else costs * 3,
+        "pairs": len(costs),
+    }
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--windows", type=int, default=24, help="watched windows of the toggled run (0: none)")
+    ap.add_argument("--window-s", type=float, default=2.0, help="wall seconds per toggled window (default 2)")
     ap.add_argument("--json-only", action="store_true")
     args = ap.parse_args()
     rtf: dict[str, list[float]] = {mode: [] for mode in MODES}
@@ -114,6 +269,7 @@ def main() -> int:
                     cpu.setdefault(mode, []).append(bridge)
                     line["bridge_cpu_percent_of_a_core"] = bridge
                 print(json.dumps(line), flush=True)
+        toggle = toggled(2 * args.windows, args.window_s, Path(tmp_name)) if args.windows else []
     same = max(
         abs(a - b)
         for mode in MODES[1:]
@@ -143,6 +299,7 @@ def main() -> int:
                 "repeats": args.repeats,
                 "rows": rows,
                 "max_final_position_difference_m": same,
+                "toggled": toggled_cost(toggle) if toggle else None,
             }
         )
     )
@@ -155,6 +312,43 @@ def main() -> int:
         title = f"lockstep corral up --headless, paper-sim, {args.duration:g} s, median of {args.repeats}"
         print_table(title, rows, columns)
         print(f"final positions with a bridge vs alone: max difference {same:.1e} m")
+        if toggle:
+            c = toggled_cost(toggle)
+            q1, _, q3 = c["cost_percent_quartiles"]
+            title = f"one lockstep corral up --headless --ros2, paper-sim, watched in turn, {args.window_s:g} s windows"
+            rows = [
+                {
+                    "windows": "unwatched",
+                    "n": sum(not w["watched"] for w in toggle),
+                    "rate": c["unwatched_ticks_per_s"],
+                    "cost": None,
+                    "q": None,
+                },
+                {
+                    "windows": "watched",
+                    "n": c["pairs"],
+                    "rate": c["watched_ticks_per_s"],
+                    "cost": c["paired_cost_percent"],
+                    "q": f"{q1:.1f} to {q3:.1f}",
+                },
+            ]
+            print_table(
+                title, rows, "windows | n=n:d | ticks/s median=rate:.0f | paired cost %=cost:.1f | quartiles %=q"
+            )
+            cpu_rows = [
+                {"process": r, "off": v["unwatched"], "on": v["watched"], "extra": v["watched"] - v["unwatched"]}
+                for r, v in c["cpu_percent_of_a_core"].items()
+            ]
+            print_table(
+                "CPU of each process, % of a core, over all the windows of each kind",
+                cpu_rows,
+                "process | unwatched=off:.2f | watched=on:.2f | extra=extra:.2f",
+            )
+            print(
+                f"watching took {c['extra_cpu_percent_of_the_machine']:.2f} % more of the machine's {os.cpu_count()}"
+                f" cores (all processes and this watcher); the cores were idle"
+                f" {c['machine_idle_percent']:.0f} % and stolen {c['machine_steal_percent']:.0f} % of the time"
+            )
     return 0
 
 
