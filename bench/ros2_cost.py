@@ -1,28 +1,35 @@
-"""What the live bridges cost the loop: the lockstep real-time factor of the same headless
-``corral up`` of paper-sim (4 UAVs, MuJoCo) alone; with ``--ros2`` and nobody watching
-(the ROS 2 bridge then only holds its tokens and asks nothing); with ``--ros2`` watched
-(``ros2-watched``: a plain Zenoh subscriber in this process on the domain's every key, as
-``ros2 topic echo`` or RViz2 would be, so the bridge asks ``plant/states`` 30 times a
-second and sends all 11 topics); and with ``--foxglove`` (the Foxglove bridge, which asks
-30 times a second whether a client is connected or not; none is), interleaved in one run
-of this script, median of ``--repeats`` (5). Lockstep flies the same floats with
-or without a bridge (both are off the loop): the final positions are compared too. The
-ROS 2 bridge's own CPU while it serves (its log's last line, ``corral/commands/ros2_live.py``)
-is the steadier figure on a busy machine: what it takes from the cores the loop runs on.
+"""What the live bridges cost the loop, two ways.
 
-Between runs the real-time factor swings by tens of percent here, more than the few
-percent a bridge costs, so ``--windows N`` (default 24) adds one more lockstep run with
-``--ros2`` in which this process's watcher subscribes and unsubscribes in turn, every
-``--window-s`` (2 s) of wall time, and reads the plant's tick (one ``plant/states`` query)
-at each window's start and end, ``SETTLE_S`` after the change, so that the bridge's
-matching listener has seen it. Each watched window is compared with the mean of the
-unwatched windows either side: the median of those ratios is the cost of watching, free
-of the machine's drift, which moves both alike. Nobody watching, the bridge's own cost is
-the unwatched row's (it holds tokens and asks nothing). The watcher here counts the
-samples in Python on the same cores; a ROS 2 viewer would be on another machine, so the
-figure includes a little more than the bridge.
+Between runs: the lockstep real-time factor of the same headless ``corral up`` of
+paper-sim (4 UAVs, MuJoCo) alone; with ``--ros2`` and nobody watching (the ROS 2 bridge
+then only holds its tokens and asks nothing); with ``--ros2`` watched (``ros2-watched``: a
+plain Zenoh subscriber in this process on the domain's every key, as ``ros2 topic echo``
+or RViz2 would be, so the bridge asks ``plant/states`` at its default rate and sends all
+11 topics); and with ``--foxglove`` (the Foxglove bridge, which asks 30 times a second
+whether a client is connected or not; none is), interleaved, median of ``--repeats`` (5).
+Lockstep flies the same floats with or without a bridge (both are off the loop): the final
+positions are compared too. The ROS 2 bridge's CPU while it served is read from its log's
+last line (``corral/commands/ros2_live.py``); in a 20 s run it includes its first polls,
+when rosbags builds its serialisers.
 
-    python bench/ros2_cost.py [--duration 20] [--repeats 5] [--windows 24] [--window-s 2] [--json-only]
+Within one run: the real-time factor swings by tens of percent between runs here, more
+than the few percent a bridge costs. So ``--windows N`` (16) adds one lockstep ``corral
+up`` with one ``corral ros2`` started by hand per rate of ``--rates-hz`` (10 and 5), each in
+its own ROS domain, and this process's watcher subscribes to one domain's every key or to
+none, in turn, every ``--window-s`` (2 s) of wall time: unwatched, the first rate,
+unwatched, the next, ... It reads the plant's tick (one ``plant/states`` query) at each
+window's start and end, ``SETTLE_S`` after the change (the bridge's matching listener has
+seen it), and every process's CPU time from /proc. A watched window is compared with the
+unwatched ones either side: the median of 1 - its tick rate / theirs is the loop's cost
+measured in time. The CPU is the steadier figure: pooled over each kind of window, what
+the bridges, the router (the loop's links are peer to peer) and the watcher take more
+while watched, as a share of the machine's cores, and the plant's and agents' CPU a tick
+(the plant answers the queries). The watcher counts the samples in Python on the same
+cores; a ROS 2 viewer would be on another machine, so the figure holds a little more
+than the bridge's.
+
+    python bench/ros2_cost.py [--duration 20] [--repeats 5] [--windows 16] [--window-s 2]
+                              [--rates-hz 10 5] [--json-only]
 
 Prints one JSON line per run, one JSON line per toggled window, one JSON line of
 medians, then the tables.
@@ -35,6 +42,7 @@ import json
 import os
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -122,9 +130,23 @@ def counter(received: list[int]):
     return count
 
 
-def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
-    """One lockstep ``corral up --ros2`` of paper-sim, watched in every other window (the
-    module docstring); per window: watched or not, ticks a second, samples received."""
+def start_bridge(scenario: Path, run: dict, domain: int, rate_hz: float) -> subprocess.Popen:
+    """``corral ros2`` started by hand on the run's router, in ROS domain ``domain``, at
+    ``rate_hz``; returned once it has printed its first line (its tokens are declared)."""
+    argv = [sys.executable, "-m", "corral", "ros2", str(scenario), "--swarm", run["swarm"]]
+    argv += ["--connect", run["router"], "--domain", str(domain), "--rate-hz", f"{rate_hz:g}"]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    line = proc.stdout.readline()
+    if not line.startswith("ros2: node"):
+        raise RuntimeError(f"corral ros2 --rate-hz {rate_hz:g} did not start: {line!r}")
+    return proc
+
+
+def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> list[dict]:
+    """One lockstep ``corral up`` of paper-sim with one ``corral ros2`` per rate, each in its
+    own ROS domain, watched in turn (the module docstring): unwatched, the first rate's
+    domain, unwatched, the next's, ... ``windows`` watched windows a rate. Per window: the
+    rate watched (None: none), ticks a second, samples received, each process's CPU."""
     import signal
 
     from corral.net.plant_states import ask_states
@@ -138,10 +160,11 @@ def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
         duration_s=TOGGLE_SIM_S,
         run_dir=run_dir,
         summary=run_dir / "summary.json",
-        flags=["--headless", "--ros2"],
+        flags=["--headless"],
     )
     session, run = client_of(run_dir, proc)
     counts = Counts()
+    bridges: list[subprocess.Popen] = []
 
     def tick() -> int:
         deadline = time.monotonic() + WATCH_TIMEOUT_S
@@ -157,10 +180,16 @@ def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
         roles = {
             f"{p['role']}-{p['id']}": p["pid"] for p in json.loads((run_dir / "run.json").read_text())["processes"]
         }
+        for domain, rate_hz in enumerate(rates_hz):
+            bridges.append(start_bridge(scenario, run, domain, rate_hz))
+            roles[f"ros2 {rate_hz:g} Hz"] = bridges[-1].pid
         roles["watcher"] = os.getpid()
-        for w in range(windows + 1):  # unwatched first and last: every watched window has both neighbours
-            watched, received = w % 2 == 1, [0]
-            sub = session.declare_subscriber("0/**", counter(received)) if watched else None
+        for w in range(
+            2 * windows * len(rates_hz) + 1
+        ):  # unwatched first and last: each watched one has both neighbours
+            domain = (w // 2) % len(rates_hz) if w % 2 else None
+            received = [0]
+            sub = session.declare_subscriber(f"{domain}/**", counter(received)) if domain is not None else None
             time.sleep(SETTLE_S)  # (a bench: the matching status reaches the bridge)
             t0, k0, cpu0, machine0 = time.monotonic(), tick(), cpu_s(roles), machine_jiffies()
             time.sleep(window_s)
@@ -170,7 +199,7 @@ def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
             out.append(
                 {
                     "window": w,
-                    "watched": watched,
+                    "watched_rate_hz": None if domain is None else rates_hz[domain],
                     "ticks_per_s": (k1 - k0) / (t1 - t0),
                     "received": received[0],
                     "wall_s": t1 - t0,
@@ -181,9 +210,13 @@ def toggled(windows: int, window_s: float, tmp: Path) -> list[dict]:
             print(json.dumps({"bench": "ros2_cost", "toggled": True, **out[-1]}), flush=True)
     finally:
         session.close()
+        for bridge in bridges:
+            bridge.send_signal(signal.SIGINT)
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=120)
-    if any(w["watched"] and w["received"] == 0 for w in out):
+        for bridge in bridges:
+            bridge.communicate(timeout=60)
+    if any(w["watched_rate_hz"] is not None and w["received"] == 0 for w in out):
         raise RuntimeError("a watched window received nothing")
     return out
 
@@ -216,42 +249,102 @@ def machine_shares(before: list[int], after: list[int]) -> dict[str, float]:
     }
 
 
-def toggled_cost(windows: list[dict]) -> dict:
-    """The median over watched windows of 1 - its rate / the mean rate of the unwatched
-    windows either side, %, with the rates' medians."""
+def in_loop(role: str) -> bool:
+    """Whether a process of the toggled run flies the loop (the plant and the agents)."""
+    return role.startswith(("plant-", "agent-"))
+
+
+def toggled_cost(windows: list[dict], rate_hz: float) -> dict:
+    """The windows watched at ``rate_hz`` against their unwatched neighbours: the median of
+    1 - a window's tick rate / its neighbours' mean, %, with its quartiles; and each
+    process's CPU, % of a core, pooled over each kind of window (/proc counts in 10 ms
+    ticks, too coarse for one 2 s window; the kinds alternate, so the machine's drift falls
+    on both alike); the extra CPU of all of them, % of the machine."""
+    watched = [k for k, w in enumerate(windows) if w["watched_rate_hz"] == rate_hz]
+    neighbours = sorted({k + d for k in watched for d in (-1, 1)})
     costs = [
-        100.0 * (1.0 - w["ticks_per_s"] / (0.5 * (windows[k - 1]["ticks_per_s"] + windows[k + 1]["ticks_per_s"])))
-        for k, w in enumerate(windows)
-        if w["watched"]
+        100.0
+        * (1.0 - windows[k]["ticks_per_s"] / (0.5 * (windows[k - 1]["ticks_per_s"] + windows[k + 1]["ticks_per_s"])))
+        for k in watched
     ]
 
-    # CPU pooled over each set of windows: /proc counts in 10 ms ticks, too coarse for one
-    # 2 s window; the sets alternate, so the machine's drift falls on both alike
-    def pooled(watched: bool) -> dict[str, float]:
-        chosen = [w for w in windows if w["watched"] == watched]
-        wall_s = sum(w["wall_s"] for w in chosen)
-        return {r: 100.0 * sum(w["cpu_s"][r] for w in chosen) / wall_s for r in chosen[0]["cpu_s"]}
+    def pooled(chosen: list[int]) -> dict[str, float]:
+        wall_s = sum(windows[k]["wall_s"] for k in chosen)
+        return {r: 100.0 * sum(windows[k]["cpu_s"][r] for k in chosen) / wall_s for r in windows[0]["cpu_s"]}
 
-    on, off = pooled(True), pooled(False)
-    cpu = {r: {"unwatched": off[r], "watched": on[r]} for r in on}
+    def loop_us_per_tick(chosen: list[int]) -> float:  # the plant's and agents' CPU a tick
+        ticks = sum(windows[k]["ticks_per_s"] * windows[k]["wall_s"] for k in chosen)
+        return 1e6 * sum(windows[k]["cpu_s"][r] for k in chosen for r in windows[0]["cpu_s"] if in_loop(r)) / ticks
+
+    on, off = pooled(watched), pooled(neighbours)
+    loop_on, loop_off = loop_us_per_tick(watched), loop_us_per_tick(neighbours)
     return {
-        "cpu_percent_of_a_core": cpu,
-        "extra_cpu_percent_of_the_machine": (sum(on.values()) - sum(off.values())) / (os.cpu_count() or 1),
-        "machine_idle_percent": statistics.median(w["machine_idle_percent"] for w in windows),
-        "machine_steal_percent": statistics.median(w["machine_steal_percent"] for w in windows),
-        "watched_ticks_per_s": statistics.median(w["ticks_per_s"] for w in windows if w["watched"]),
-        "unwatched_ticks_per_s": statistics.median(w["ticks_per_s"] for w in windows if not w["watched"]),
+        "rate_hz": rate_hz,
+        "cpu_percent_of_a_core": {r: {"unwatched": off[r], "watched": on[r]} for r in on},
+        # off the loop (the bridges, the router: the loop's links are peer to peer, and this
+        # watcher): what watching takes from the cores, % of the machine
+        "off_loop_extra_cpu_percent_of_the_machine": sum(on[r] - off[r] for r in on if not in_loop(r))
+        / (os.cpu_count() or 1),
+        # the loop's own CPU a tick (the plant answers the bridge's queries), and its change, %
+        "loop_cpu_us_per_tick": {"unwatched": loop_off, "watched": loop_on},
+        "loop_cpu_per_tick_change_percent": 100.0 * (loop_on / loop_off - 1.0),
+        "watched_ticks_per_s": statistics.median(windows[k]["ticks_per_s"] for k in watched),
+        "unwatched_ticks_per_s": statistics.median(windows[k]["ticks_per_s"] for k in neighbours),
         "paired_cost_percent": statistics.median(costs),
         "cost_percent_quartiles": statistics.quantiles(costs, n=4) if len(costs) > 1 else costs * 3,
         "pairs": len(costs),
     }
 
 
+def print_toggled(toggle: list[dict], rates_hz: list[float], window_s: float) -> None:
+    costs = [toggled_cost(toggle, r) for r in rates_hz]
+    rows = [
+        {
+            "rate": f"{c['rate_hz']:g} Hz",
+            "n": c["pairs"],
+            "off": c["unwatched_ticks_per_s"],
+            "on": c["watched_ticks_per_s"],
+            "cost": c["paired_cost_percent"],
+            "q": "{:.1f} to {:.1f}".format(*c["cost_percent_quartiles"][::2]),
+            "extra": c["off_loop_extra_cpu_percent_of_the_machine"],
+            "loop": c["loop_cpu_per_tick_change_percent"],
+        }
+        for c in costs
+    ]
+    print_table(
+        f"one lockstep corral up --headless of paper-sim, a corral ros2 per rate, watched in turn, {window_s:g} s",
+        rows,
+        "watched at=rate | n=n:d | ticks/s unwatched=off:.0f | watched=on:.0f | paired cost %=cost:.1f"
+        " | quartiles %=q | off-loop CPU, % of the machine=extra:.2f | loop CPU a tick, %=loop:+.2f",
+    )
+    cpu_rows = [
+        {
+            "process": r,
+            **{
+                f"{c['rate_hz']:g}": c["cpu_percent_of_a_core"][r]["watched"]
+                - c["cpu_percent_of_a_core"][r]["unwatched"]
+                for c in costs
+            },
+            "off": costs[0]["cpu_percent_of_a_core"][r]["unwatched"],
+        }
+        for r in costs[0]["cpu_percent_of_a_core"]
+    ]
+    columns = "process | unwatched=off:.2f | " + " | ".join(f"extra at {r:g} Hz={r:g}:.2f" for r in rates_hz)
+    print_table("CPU of each process, % of a core (unwatched, and what watching at each rate adds)", cpu_rows, columns)
+    idle = statistics.median(w["machine_idle_percent"] for w in toggle)
+    steal = statistics.median(w["machine_steal_percent"] for w in toggle)
+    print(
+        f"the machine's {os.cpu_count()} cores: idle {idle:.0f} %, stolen by the hypervisor {steal:.0f} %"
+        " (medians of the windows)"
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--windows", type=int, default=24, help="watched windows of the toggled run (0: none)")
+    ap.add_argument("--windows", type=int, default=16, help="watched windows a rate in the toggled run (0: none)")
+    ap.add_argument("--rates-hz", type=float, nargs="+", default=[10.0, 5.0], help="the toggled run's bridges (10 5)")
     ap.add_argument("--window-s", type=float, default=2.0, help="wall seconds per toggled window (default 2)")
     ap.add_argument("--json-only", action="store_true")
     args = ap.parse_args()
@@ -269,7 +362,7 @@ def main() -> int:
                     cpu.setdefault(mode, []).append(bridge)
                     line["bridge_cpu_percent_of_a_core"] = bridge
                 print(json.dumps(line), flush=True)
-        toggle = toggled(2 * args.windows, args.window_s, Path(tmp_name)) if args.windows else []
+        toggle = toggled(args.rates_hz, args.windows, args.window_s, Path(tmp_name)) if args.windows else []
     same = max(
         abs(a - b)
         for mode in MODES[1:]
@@ -299,7 +392,7 @@ def main() -> int:
                 "repeats": args.repeats,
                 "rows": rows,
                 "max_final_position_difference_m": same,
-                "toggled": toggled_cost(toggle) if toggle else None,
+                "toggled": [toggled_cost(toggle, r) for r in args.rates_hz] if toggle else None,
             }
         )
     )
@@ -313,42 +406,7 @@ def main() -> int:
         print_table(title, rows, columns)
         print(f"final positions with a bridge vs alone: max difference {same:.1e} m")
         if toggle:
-            c = toggled_cost(toggle)
-            q1, _, q3 = c["cost_percent_quartiles"]
-            title = f"one lockstep corral up --headless --ros2, paper-sim, watched in turn, {args.window_s:g} s windows"
-            rows = [
-                {
-                    "windows": "unwatched",
-                    "n": sum(not w["watched"] for w in toggle),
-                    "rate": c["unwatched_ticks_per_s"],
-                    "cost": None,
-                    "q": None,
-                },
-                {
-                    "windows": "watched",
-                    "n": c["pairs"],
-                    "rate": c["watched_ticks_per_s"],
-                    "cost": c["paired_cost_percent"],
-                    "q": f"{q1:.1f} to {q3:.1f}",
-                },
-            ]
-            print_table(
-                title, rows, "windows | n=n:d | ticks/s median=rate:.0f | paired cost %=cost:.1f | quartiles %=q"
-            )
-            cpu_rows = [
-                {"process": r, "off": v["unwatched"], "on": v["watched"], "extra": v["watched"] - v["unwatched"]}
-                for r, v in c["cpu_percent_of_a_core"].items()
-            ]
-            print_table(
-                "CPU of each process, % of a core, over all the windows of each kind",
-                cpu_rows,
-                "process | unwatched=off:.2f | watched=on:.2f | extra=extra:.2f",
-            )
-            print(
-                f"watching took {c['extra_cpu_percent_of_the_machine']:.2f} % more of the machine's {os.cpu_count()}"
-                f" cores (all processes and this watcher); the cores were idle"
-                f" {c['machine_idle_percent']:.0f} % and stolen {c['machine_steal_percent']:.0f} % of the time"
-            )
+            print_toggled(toggle, args.rates_hz, args.window_s)
     return 0
 
 

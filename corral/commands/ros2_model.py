@@ -137,6 +137,8 @@ class Ros2Model:
             "mesh_use_embedded_materials": False,
         }
         self._sizes: dict[float, Any] = {}  # a sphere's scale, by diameter
+        for msgtype in set(topics(self.ids).values()):  # rosbags builds a type's serialisers at its first
+            self.store.get_msgdef(msgtype)  # use: ~80 ms in all here, now rather than at a viewer's first poll
         self._colours: dict[tuple, Any] = {}  # ColorRGBA, by (rgb, alpha)
 
     def serialize(self, message: Any, msgtype: str) -> bytes:
