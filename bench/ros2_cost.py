@@ -14,22 +14,23 @@ when rosbags builds its serialisers.
 
 Within one run: the real-time factor swings by tens of percent between runs here, more
 than the few percent a bridge costs. So ``--windows N`` (16) adds one lockstep ``corral
-up`` with one ``corral ros2`` started by hand per rate of ``--rates-hz`` (10 and 5), each in
-its own ROS domain, and this process's watcher subscribes to one domain's every key or to
-none, in turn, every ``--window-s`` (2 s) of wall time: unwatched, the first rate,
-unwatched, the next, ... It reads the plant's tick (one ``plant/states`` query) at each
-window's start and end, ``SETTLE_S`` after the change (the bridge's matching listener has
-seen it), and every process's CPU time from /proc. A watched window is compared with the
-unwatched ones either side: the median of 1 - its tick rate / theirs is the loop's cost
-measured in time. The CPU is the steadier figure: pooled over each kind of window, what
-the bridges, the router (the loop's links are peer to peer) and the watcher take more
-while watched, as a share of the machine's cores, and the plant's and agents' CPU a tick
-(the plant answers the queries). The watcher counts the samples in Python on the same
-cores; a ROS 2 viewer would be on another machine, so the figure holds a little more
-than the bridge's.
+up`` with one ``corral ros2`` started by hand per rate of ``--rates-hz`` (10, 5, 0), each
+in its own ROS domain, and this process's watcher subscribes to one domain's every key or
+to none, in turn, every ``--window-s`` (2 s) of wall time: unwatched, the first rate,
+unwatched, the next, ...; a rate of 0 is the control: a domain no bridge publishes on,
+watched in turn as the others, which shows what the method itself reads as a cost. It
+reads the plant's tick (one ``plant/states`` query) at each window's start and end,
+``SETTLE_S`` after the change (the bridge's matching listener has seen it), and every
+process's CPU time from /proc. A watched window is compared with the unwatched ones
+either side: the median of 1 - its tick rate / theirs is the loop's cost measured in
+time. The CPU is the steadier figure: pooled over each kind of window, what the bridges,
+the router (the loop's links are peer to peer) and the watcher take more while watched,
+as a share of the machine's cores, and the plant's and agents' CPU a tick (the plant
+answers the queries). The watcher counts the samples in Python on the same cores; a ROS 2
+viewer would be on another machine, so the figure holds a little more than the bridge's.
 
     python bench/ros2_cost.py [--duration 20] [--repeats 5] [--windows 16] [--window-s 2]
-                              [--rates-hz 10 5] [--json-only]
+                              [--rates-hz 10 5 0] [--json-only]
 
 Prints one JSON line per run, one JSON line per toggled window, one JSON line of
 medians, then the tables.
@@ -181,8 +182,9 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
             f"{p['role']}-{p['id']}": p["pid"] for p in json.loads((run_dir / "run.json").read_text())["processes"]
         }
         for domain, rate_hz in enumerate(rates_hz):
-            bridges.append(start_bridge(scenario, run, domain, rate_hz))
-            roles[f"ros2 {rate_hz:g} Hz"] = bridges[-1].pid
+            if rate_hz > 0:  # (0: the control, a domain nobody publishes on, watched all the same)
+                bridges.append(start_bridge(scenario, run, domain, rate_hz))
+                roles[f"ros2 {rate_hz:g} Hz"] = bridges[-1].pid
         roles["watcher"] = os.getpid()
         for w in range(
             2 * windows * len(rates_hz) + 1
@@ -216,7 +218,7 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
         proc.communicate(timeout=120)
         for bridge in bridges:
             bridge.communicate(timeout=60)
-    if any(w["watched_rate_hz"] is not None and w["received"] == 0 for w in out):
+    if any(w["watched_rate_hz"] and w["received"] == 0 for w in out):
         raise RuntimeError("a watched window received nothing")
     return out
 
@@ -344,7 +346,13 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--windows", type=int, default=16, help="watched windows a rate in the toggled run (0: none)")
-    ap.add_argument("--rates-hz", type=float, nargs="+", default=[10.0, 5.0], help="the toggled run's bridges (10 5)")
+    ap.add_argument(
+        "--rates-hz",
+        type=float,
+        nargs="+",
+        default=[10.0, 5.0, 0.0],
+        help="the toggled run's bridges (10 5 0; 0: the control, a domain with no bridge, watched as the others)",
+    )
     ap.add_argument("--window-s", type=float, default=2.0, help="wall seconds per toggled window (default 2)")
     ap.add_argument("--json-only", action="store_true")
     args = ap.parse_args()

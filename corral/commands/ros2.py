@@ -9,7 +9,9 @@ import argparse
 from corral.commands import args as valid
 from corral.commands import options
 
-RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (bench/ros2_cost.py: 30 takes ~9 % of a core)
+RATE_HZ = (
+    10.0  # plant/states queries a second of wall time while watched (bench/ros2_cost.py: 1.8 % of a core; 5 Hz 0.8 %)
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=RATE_HZ,
         metavar="HZ",
         help=f"plant/states queries per second of wall time while a subscriber watches, each a message on "
-        f"every watched topic (default {RATE_HZ:g}: about 4 %% of a core while watched; 30 takes about 9 %%)",
+        f"every watched topic (default {RATE_HZ:g}: about 2 %% of a core while every topic is watched; 5: 1 %%)",
     )
     options.add_plant_silence(parser)
 
