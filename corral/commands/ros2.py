@@ -9,9 +9,7 @@ import argparse
 from corral.commands import args as valid
 from corral.commands import options
 
-RATE_HZ = (
-    10.0  # plant/states queries a second of wall time while watched (bench/ros2_cost.py: 1.8 % of a core; 5 Hz 0.8 %)
-)
+RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (1.8 % of a core; bench/ros2_cost.py)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

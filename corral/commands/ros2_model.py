@@ -117,6 +117,7 @@ class Ros2Model:
         self._static: list | None = None  # the markers that never change (DELETEALL, a bounded box)
         self._zeros36 = np.zeros(36, dtype=np.float64)
         self._no_bytes = np.zeros(0, dtype=np.uint8)
+        self._colours: dict[tuple, Any] = {}  # ColorRGBA, by (rgb, alpha)
         # A marker's fields that never change, built once and shared by every marker (the
         # serialiser only reads them; the live bridge sends a MarkerArray at every poll)
         T = self.T
@@ -139,7 +140,6 @@ class Ros2Model:
         self._sizes: dict[float, Any] = {}  # a sphere's scale, by diameter
         for msgtype in set(topics(self.ids).values()):  # rosbags builds a type's serialisers at its first
             self.store.get_msgdef(msgtype)  # use: ~80 ms in all here, now rather than at a viewer's first poll
-        self._colours: dict[tuple, Any] = {}  # ColorRGBA, by (rgb, alpha)
 
     def serialize(self, message: Any, msgtype: str) -> bytes:
         """CDR, little-endian (rosbags' serialiser)."""
@@ -165,13 +165,10 @@ class Ros2Model:
         return self.T["Pose"](position=self._point(p), orientation=self._quat(q_wxyz))
 
     def _colour(self, rgb: Sequence[int], alpha: float = 1.0):
-        return self.T["ColorRGBA"](r=rgb[0] / 255.0, g=rgb[1] / 255.0, b=rgb[2] / 255.0, a=alpha)
-
-    def _shared_colour(self, rgb: Sequence[int], alpha: float = 1.0):
-        """:meth:`_colour`, built once per colour (never modified: it is shared)."""
+        """A ColorRGBA, built once per colour (shared, so never modified)."""
         key = (tuple(rgb), alpha)
         if key not in self._colours:
-            self._colours[key] = self._colour(rgb, alpha)
+            self._colours[key] = self.T["ColorRGBA"](r=rgb[0] / 255.0, g=rgb[1] / 255.0, b=rgb[2] / 255.0, a=alpha)
         return self._colours[key]
 
     # -- per state
@@ -248,7 +245,7 @@ class Ros2Model:
             self.T["Marker"].SPHERE,
             pose=self._pose(p),
             scale=self._sizes[diameter_m],
-            color=self._shared_colour(rgb),
+            color=self._colour(rgb),
         )
 
     def markers(self, tick: Tick, stamp_ns: int):
@@ -276,7 +273,7 @@ class Ros2Model:
     def _box(self, header, positions: dict[int, Sequence[float]]):
         lo, hi = box_extent(self.bounds, positions.values())
         points = [self._point(p) for p in box_edges(lo, hi).reshape(-1, 3)]
-        scale, colour = self._vector((BOX_LINE_M, 0.0, 0.0)), self._shared_colour(BOX_COLOUR)
+        scale, colour = self._vector((BOX_LINE_M, 0.0, 0.0)), self._colour(BOX_COLOUR)
         return self._marker(header, "box", 0, self.T["Marker"].LINE_LIST, scale=scale, color=colour, points=points)
 
     def _scenario_graph(self, tick: Tick) -> bool:
@@ -293,7 +290,7 @@ class Ros2Model:
         for k, pts, faulty in arrows:
             ns, rgb = ("faulted_edges", FAULT_COLOUR) if faulty else ("edges", EDGE_COLOURS["wired"])
             points = [self._point(pts[0]), self._point(pts[1])]
-            out.append(self._marker(header, ns, k, M.ARROW, scale=scale, color=self._shared_colour(rgb), points=points))
+            out.append(self._marker(header, ns, k, M.ARROW, scale=scale, color=self._colour(rgb), points=points))
         return out
 
 
