@@ -51,6 +51,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from bench.proc_cpu import machine_ticks, process_cpu_s  # noqa: E402
 from bench.swarm import start_up  # noqa: E402
 from bench.table import print_table  # noqa: E402
 from corral.net.session import free_port  # noqa: E402
@@ -186,16 +187,15 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
                 bridges.append(start_bridge(scenario, run, domain, rate_hz))
                 roles[f"ros2 {rate_hz:g} Hz"] = bridges[-1].pid
         roles["watcher"] = os.getpid()
-        for w in range(
-            2 * windows * len(rates_hz) + 1
-        ):  # unwatched first and last: each watched one has both neighbours
+        n_windows = 2 * windows * len(rates_hz) + 1  # unwatched first and last: each watched one has both neighbours
+        for w in range(n_windows):
             domain = (w // 2) % len(rates_hz) if w % 2 else None
             received = [0]
             sub = session.declare_subscriber(f"{domain}/**", counter(received)) if domain is not None else None
             time.sleep(SETTLE_S)  # (a bench: the matching status reaches the bridge)
-            t0, k0, cpu0, machine0 = time.monotonic(), tick(), cpu_s(roles), machine_jiffies()
+            t0, k0, cpu0, machine0 = time.monotonic(), tick(), cpu_s(roles), machine_ticks()
             time.sleep(window_s)
-            t1, k1, cpu1, machine1 = time.monotonic(), tick(), cpu_s(roles), machine_jiffies()
+            t1, k1, cpu1, machine1 = time.monotonic(), tick(), cpu_s(roles), machine_ticks()
             if sub is not None:
                 sub.undeclare()
             out.append(
@@ -225,21 +225,11 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
 
 def cpu_s(roles: dict[str, int]) -> dict[str, float]:
     """Each process's CPU time so far (user + system, every thread), s, by role."""
-    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
-    out = {}
-    for role, pid in roles.items():
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        out[role] = (int(fields[11]) + int(fields[12])) * tick_s  # utime, stime (fields 14, 15 of proc(5))
-    return out
-
-
-def machine_jiffies() -> list[int]:
-    """/proc/stat's first line: user nice system idle iowait irq softirq steal ..."""
-    return [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:9]]
+    return {role: process_cpu_s(pid) for role, pid in roles.items()}
 
 
 def machine_shares(before: list[int], after: list[int]) -> dict[str, float]:
-    """What the machine's cores did between two :func:`machine_jiffies`, % of all of them:
+    """What the machine's cores did between two ``machine_ticks()``, % of all of them:
     busy, idle (with iowait), stolen by the hypervisor."""
     d = [b - a for a, b in zip(before, after)]
     total = sum(d) or 1

@@ -65,6 +65,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from bench.proc_cpu import TICK_S, machine_ticks, stat_cpu_s  # noqa: E402
 from bench.table import print_table  # noqa: E402
 from corral.codec import decoder, encode  # noqa: E402
 from corral.messages import Share  # noqa: E402
@@ -660,9 +661,8 @@ def run_dora(params: dict, tmp: Path) -> dict:
 
 def cpu_seconds() -> tuple[float, dict[int, tuple[str, float]]]:
     """The machine's busy CPU seconds so far, and every process's (command, CPU seconds)."""
-    tick = os.sysconf("SC_CLK_TCK")
-    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    busy = (sum(fields[:8]) - fields[3] - fields[4]) / tick
+    fields = machine_ticks()
+    busy = (sum(fields) - fields[3] - fields[4]) * TICK_S
     procs = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -672,11 +672,7 @@ def cpu_seconds() -> tuple[float, dict[int, tuple[str, float]]]:
             cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
         except OSError:
             continue
-        rest = stat.rsplit(")", 1)[1].split()
-        procs[int(entry.name)] = (
-            cmd[:90] or stat.split("(", 1)[1].rsplit(")", 1)[0],
-            (int(rest[11]) + int(rest[12])) / tick,
-        )
+        procs[int(entry.name)] = (cmd[:90] or stat.split("(", 1)[1].rsplit(")", 1)[0], stat_cpu_s(stat))
     return busy, procs
 
 
