@@ -125,6 +125,23 @@ def test_future_ticks_while_the_own_clock_is_behind_are_out_of_sync_not_rejected
     assert stopped.p.newest_state.tick == 403
     assert stopped.p.out_of_sync.by_key == {"uav/1/share": future, "uav/2/state": future}
 
+    # woken from SIGSTOP, the first state it takes is one queued before the stop: its clock
+    # is still 3 s behind, although it has just taken a state
+    woken = Agent(2, lockstep=False)
+    woken.p.on_state(states(100)[1], now_s=1.0)
+    woken.p.on_state(states(101)[1], now_s=4.0)  # of before the stop
+    woken.p.on_share(1, share_of(1, tick=400), now_s=4.01)
+    woken.p.on_share(1, share_of(1, tick=10_000), now_s=4.01)  # more than it was away: foreign
+    woken.p.on_state(states(402)[1], now_s=4.02)  # the plant's present: out of sync, then confirmed
+    woken.p.on_state(states(403)[1], now_s=4.03)
+    assert woken.p.newest_state.tick == 403
+    assert woken.p.out_of_sync.by_key == {"uav/1/share": future, "uav/2/state": future}
+    assert woken.p.rejected.by_key == {"uav/1/share": future}
+    for k in range(1, 400):  # in step again for as long as it was away: 3 s ahead is foreign again
+        woken.p.on_state(states(403 + k)[1], now_s=4.03 + 0.01 * k)
+    woken.p.on_share(1, share_of(1, tick=802 + 300), now_s=8.03)
+    assert woken.p.rejected.by_key == {"uav/1/share": {"future-tick": 2}}
+
     lockstep = Agent(2)  # the plant waits for every agent: a silent clock is no excuse
     lockstep.p.on_state(states(100)[1], now_s=1.0)
     lockstep.p.on_share(1, share_of(1, tick=401), now_s=4.0)

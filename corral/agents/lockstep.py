@@ -52,8 +52,12 @@ much as the swarm flew on meanwhile. Such a message is dropped all the same, but
 in ``out_of_sync``, not ``rejected``: a future tick while the agent has no state, or,
 realtime, one ahead of its newest state by no more than the wall time since it took it
 (the ``now_s`` the caller passes) plus ``SHARE_AHEAD_S``, once that time passed
-``SHARE_AHEAD_S``. Anything farther ahead is rejected as before, and so is every future
-tick to an agent that has a state in lockstep, where the plant waits for every agent.
+``SHARE_AHEAD_S``; and, for as long after such a silence ended as it lasted, one ahead of
+the state before the silence by no more than the wall time since that state plus
+``SHARE_AHEAD_S`` (the state that ended the silence may be as old as the silence was long:
+held in a queue, or in the agent itself under SIGSTOP). Anything farther ahead is
+rejected as before, and so is every future tick to an agent that has a state in
+lockstep, where the plant waits for every agent.
 
 A lying agent (an adversary of the configuration in force: the scenario's ``[[adversary]]``
 or a live ``corral fault lie``, :mod:`corral.agents.adversary`) sends its
@@ -133,6 +137,9 @@ class AgentProtocol:
         self.state_gate = TickGate(resync=True)
         self.newest_state: Optional[State] = None
         self.newest_state_at_s = 0.0  # the caller's clock when the newest state was taken
+        # realtime: the newest silence of the own clock (no state for over SHARE_AHEAD_S): the
+        # tick and the caller's clock of the state before it, and when the next state ended it
+        self.silence: Optional[tuple[int, float, float]] = None
         self.share_gates: dict[int, TickGate] = {}  # j -> its ticks
         self.last_share: dict[int, Share] = {}  # j -> the newest share taken
         self.share_behind_ticks = max(KEEP_TICKS, round(SHARE_BEHIND_S / controller.control_period_s))
@@ -207,6 +214,8 @@ class AgentProtocol:
             behind = reason == FUTURE and self._behind(state.tick, now_s)
             (self.out_of_sync if behind else self.rejected).add(self.state_key, reason)
             return True
+        if newest is not None and now_s - self.newest_state_at_s > SHARE_AHEAD_S:
+            self.silence = (newest.tick, self.newest_state_at_s, now_s)
         self.newest_state, self.newest_state_at_s = state, now_s
         if state.config_version != self.version or self.parked:
             self.parked.append(state)
@@ -272,8 +281,15 @@ class AgentProtocol:
             return True  # no clock of its own yet
         if self.lockstep:
             return False  # the plant waits for every agent: the swarm never flies on without one
-        silent_s = now_s - self.newest_state_at_s
-        return silent_s > SHARE_AHEAD_S and (tick - newest.tick) * self.period_s <= silent_s + SHARE_AHEAD_S
+        if now_s - self.newest_state_at_s > SHARE_AHEAD_S:  # silent now
+            anchor_tick, anchor_s = newest.tick, self.newest_state_at_s
+        elif self.silence is not None and now_s - self.silence[2] <= self.silence[2] - self.silence[1]:
+            # a silence ended lately, and the state that ended it may be as old as the silence
+            # was long (held in a queue, or in a process under SIGSTOP, while the swarm flew on)
+            anchor_tick, anchor_s, _ = self.silence
+        else:
+            return False
+        return (tick - anchor_tick) * self.period_s <= now_s - anchor_s + SHARE_AHEAD_S
 
     def on_config(self, config: Config) -> bool:
         """Keep a configuration version (a newer, well-formed one; the one already kept
