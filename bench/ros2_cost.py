@@ -5,8 +5,8 @@ paper-sim (4 UAVs, MuJoCo) alone; with ``--ros2`` and nobody watching (the ROS 2
 then only holds its tokens and asks nothing); with ``--ros2`` watched (``ros2-watched``: a
 plain Zenoh subscriber in this process on the domain's every key, as ``ros2 topic echo``
 or RViz2 would be, so the bridge asks ``plant/states`` at its default rate and sends all
-11 topics); and with ``--foxglove`` (the Foxglove bridge, which asks 30 times a second
-whether a client is connected or not; none is), interleaved, median of ``--repeats`` (5).
+11 topics); and with ``--foxglove`` and no Foxglove client (that bridge, too, then asks
+nothing), interleaved, median of ``--repeats`` (5).
 Lockstep flies the same floats with or without a bridge (both are off the loop): the final
 positions are compared too. The ROS 2 bridge's CPU while it served is read from its log's
 last line (``corral/commands/ros2_live.py``); in a 20 s run it includes its first polls,

@@ -379,21 +379,50 @@ class FoxgloveClient:
         self.ws.close()
 
 
+class UpFoxglove:
+    """A lockstep ``corral up --headless --foxglove PORT`` of the paper's scenario, started
+    by hand and stopped as Ctrl-C stops it; its summary once stopped."""
+
+    def __init__(self, tmp_path) -> None:
+        self.port, self.run_dir, self.summary = free_port(), tmp_path / "run", tmp_path / "summary.json"
+        argv = ["up", str(PAPER), "--headless", "--foxglove", str(self.port), "--duration", "600"]
+        argv += ["--run-dir", str(self.run_dir), "--summary", str(self.summary)]
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "corral", *argv], cwd=ROOT, stderr=subprocess.PIPE, text=True
+        )
+        lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(line) for line in self.proc.stderr], daemon=True).start()
+        self.client = None
+        try:
+            line = lines.get(timeout=TIMEOUT_S)
+            while not line.startswith("foxglove: "):
+                line = lines.get(timeout=TIMEOUT_S)
+            assert line.strip() == f"foxglove: ws://127.0.0.1:{self.port}"
+            self.client = FoxgloveClient(f"ws://127.0.0.1:{self.port}")
+        except BaseException:
+            self.stop()
+            raise
+
+    def stop(self) -> dict:
+        """The run stopped (SIGINT, as Ctrl-C: exit 130), and its summary."""
+        if self.client is not None:
+            self.client.close()
+        code = stop_up(self.proc, self.run_dir)
+        assert code == 130
+        assert "foxglove" in {p["role"] for p in json.loads((self.run_dir / "run.json").read_text())["processes"]}
+        return json.loads(self.summary.read_text())
+
+
+def plant_asked(summary: dict) -> int:
+    """The plant/states queries the plant answered over the run."""
+    return summary["processes"]["plant"]["states_queries"]
+
+
 @pytest.mark.process
 def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp_path):
-    port = free_port()
-    run_dir = tmp_path / "run"
-    argv = ["up", str(PAPER), "--headless", "--foxglove", str(port), "--duration", "600", "--run-dir", str(run_dir)]
-    proc = subprocess.Popen([sys.executable, "-m", "corral", *argv], cwd=ROOT, stderr=subprocess.PIPE, text=True)
-    lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True).start()
-    client = None
+    up = UpFoxglove(tmp_path)
     try:
-        line = lines.get(timeout=TIMEOUT_S)
-        while not line.startswith("foxglove: "):
-            line = lines.get(timeout=TIMEOUT_S)
-        assert line.strip() == f"foxglove: ws://127.0.0.1:{port}"
-        client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+        client = up.client
         topics = client.topics()
         assert topics["/scene"]["schemaName"] == "foxglove.SceneUpdate"
         assert topics["/scene"]["encoding"] == "protobuf"
@@ -426,8 +455,19 @@ def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp
         ticks = [c["tick"] for _, c in got["/uav/1/cmd"]]
         assert ticks == sorted(ticks) and all(0.0 < c["thrust_fraction"] <= 1.0 for _, c in got["/uav/1/cmd"])
     finally:
-        if client is not None:
-            client.close()
-        code = stop_up(proc, run_dir)
-    assert code == 130  # (stopped by SIGINT, as Ctrl-C)
-    assert "foxglove" in {p["role"] for p in json.loads((run_dir / "run.json").read_text())["processes"]}
+        summary = up.stop()
+    assert plant_asked(summary) >= len(got["/scene"])  # each scene the answer to one query
+
+
+@pytest.mark.process
+def test_the_bridge_asks_the_plant_nothing_while_no_client_watches_what_the_states_feed(tmp_path):
+    """A client of ``/config`` alone: the bridge sends it twice, a second apart, and in that
+    second it would have asked the plant 30 times; it asks nothing. (The same run with a
+    client of ``/scene`` is the test above: it asks.)"""
+    up = UpFoxglove(tmp_path)
+    try:
+        up.client.subscribe("/config")
+        assert [up.client.next()[0] for _ in range(2)] == ["/config", "/config"]
+    finally:
+        summary = up.stop()
+    assert plant_asked(summary) == 0

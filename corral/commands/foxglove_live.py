@@ -3,7 +3,9 @@ Foxglove's WebSocket protocol (foxglove-sdk's server), a Zenoh client off the lo
 
 Reads, as the dashboard does (:mod:`corral.dashboard.process`): the states by asking the plant's
 ``plant/states`` at ``rate_hz`` of wall time (it does not subscribe to ``uav/<i>/state``:
-a subscriber would add a receiver to every state the plant sends), ``config`` (and one
+a subscriber would add a receiver to every state the plant sends), but only while a
+Foxglove client subscribes to a channel the states feed (``/uav/<i>/transform``,
+``/uav/<i>/state``, ``/scene``, ``/swarm``; none: the plant is not asked), ``config`` (and one
 ``config`` query at start, for the version in force), the agents' ``status/agent/*``. The
 agents' shares and commands only on demand: a Zenoh subscriber on ``uav/<i>/share`` or
 ``uav/<i>/cmd`` is declared when a Foxglove client subscribes to ``/uav/<i>/share`` or
@@ -75,6 +77,9 @@ class Bridge:
         self.transforms = {i: FrameTransformChannel(uav_topic(i, "transform"), context=context) for i in self.ids}
         self.scene_channel = SceneUpdateChannel(SCENE, context=context)
         self.static_channel = SceneUpdateChannel(STATIC, context=context)
+        # what the states feed: a channel has sinks while a Foxglove client subscribes to it
+        self.polled: list[Any] = [*self.transforms.values(), self.scene_channel, self.channels[SWARM]]
+        self.polled += [self.channels[uav_topic(i, "state")] for i in self.ids]
         self.config_value = self.model.initial()
         self.on_demand: dict[str, tuple[str, Any, Any]] = {}  # topic -> (key, decoder, value of)
         for i in self.ids:
@@ -130,7 +135,10 @@ class Bridge:
             self.log_json(uav_topic(got[0], "status"), got[1])
 
     def poll(self) -> None:
-        """One ``plant/states`` query: the transforms, states, scene and swarm of its tick."""
+        """One ``plant/states`` query: the transforms, states, scene and swarm of its tick
+        (no client subscribed to any of them: no query either, and the plant is not asked)."""
+        if not any(channel.has_sinks() for channel in self.polled):
+            return
         states = ask_states(self.session, self.swarm, timeout_s=STATES_QUERY_S, counts=self.counts)
         if not states or len(states) != len(self.ids) or states[0].tick == self.last_tick:
             return

@@ -103,6 +103,8 @@ class PlantNode:
         self.alive_agents: set[int] = set()
         self.newest_states: list[State] = []  # of the current tick, for plant/states queries
         self.counts = Counts()
+        self.states_queries = 0  # plant/states queries answered: what the off-loop clients ask
+        self.queries_lock = threading.Lock()
         self.stop = threading.Event()
         self.running = threading.Event()  # cleared while paused
         self.running.set()
@@ -125,6 +127,8 @@ class PlantNode:
             self.protocol.on_config(config)
 
     def _on_states_query(self, query: zenoh.Query) -> None:
+        with self.queries_lock:  # (Zenoh may call back from more than one thread)
+            self.states_queries += 1
         query.reply(keys.plant_states(self.swarm), encode(StateSnapshot(self.newest_states)))
 
     def _on_run_control(self, control: RunControl) -> None:
@@ -312,6 +316,7 @@ class PlantNode:
             "malformed": self.counts.malformed,
             "late_ticks": protocol.late_ticks,
             "failsafe_ticks": protocol.failsafe_ticks,
+            "states_queries": self.states_queries,
             "rejected": self.rejected(),
         }
         latency = None
