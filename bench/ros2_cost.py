@@ -8,7 +8,8 @@ or RViz2 would be, so the bridge asks ``plant/states`` at its default rate and s
 11 topics); and with ``--foxglove`` and no Foxglove client (that bridge, too, then asks
 nothing), interleaved, median of ``--repeats`` (5).
 Lockstep flies the same floats with or without a bridge (both are off the loop): the final
-positions are compared too. The ROS 2 bridge's CPU while it served is read from its log's
+positions are compared too, and the plant's summary gives the ``plant/states`` queries it
+answered a wall second. The ROS 2 bridge's CPU while it served is read from its log's
 last line (``corral/commands/ros2_live.py``); in a 20 s run it includes its first polls,
 when rosbags builds its serialisers.
 
@@ -349,13 +350,16 @@ def main() -> int:
     rtf: dict[str, list[float]] = {mode: [] for mode in MODES}
     finals: dict[str, dict] = {}
     cpu: dict[str, list[float]] = {}
+    asked: dict[str, list[float]] = {mode: [] for mode in MODES}  # plant/states queries a wall second
     with tempfile.TemporaryDirectory() as tmp_name:
         for k in range(args.repeats):
             for mode in MODES:  # interleaved: a drift of the machine hits every mode alike
                 s, bridge = run_once(mode, args.duration, Path(tmp_name))
                 rtf[mode].append(s["real_time_factor"])
                 finals[mode] = {uid: u["final_position_m"] for uid, u in s["uav"].items()}
+                asked[mode].append(s["processes"]["plant"]["states_queries"] / s["wall_time_s"])
                 line = {"bench": "ros2_cost", "repeat": k, "mode": mode, "real_time_factor": rtf[mode][-1]}
+                line["plant_states_queries_per_s"] = asked[mode][-1]
                 if bridge is not None:
                     cpu.setdefault(mode, []).append(bridge)
                     line["bridge_cpu_percent_of_a_core"] = bridge
@@ -378,6 +382,7 @@ def main() -> int:
             # each repeat's runs are back to back: the median of their ratios drifts less
             "paired_cost_percent": statistics.median(100.0 * (1.0 - v / a) for v, a in zip(values, rtf["alone"])),
             "bridge_cpu": statistics.median(cpu[mode]) if cpu.get(mode) else None,
+            "asked_hz": statistics.median(asked[mode]),
         }
         for mode, values in rtf.items()
     ]
@@ -398,7 +403,7 @@ def main() -> int:
         columns = (
             "mode | RTF median=rtf_median:.2f | min=rtf_min:.2f | max=rtf_max:.2f | cost %=cost_percent:.1f"
             " | paired cost %=paired_cost_percent:.1f"
-            " | bridge CPU % of a core=bridge_cpu:.1f"
+            " | bridge CPU % of a core=bridge_cpu:.1f | plant asked /s=asked_hz:.1f"
         )
         title = f"lockstep corral up --headless, paper-sim, {args.duration:g} s, median of {args.repeats}"
         print_table(title, rows, columns)

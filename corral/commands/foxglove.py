@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=valid.positive_number,
         default=30.0,
         metavar="HZ",
-        help="plant/states queries per second of wall time (default 30)",
+        help="plant/states queries per second of wall time while a client watches the states (default 30)",
     )
     options.add_plant_silence(parser)
 
