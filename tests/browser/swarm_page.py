@@ -52,6 +52,7 @@ class SwarmWatcher:
         self.lock = threading.Lock()
         self.tokens: set[str] = set()
         self.events: list[tuple[str, bool]] = []  # (token name, present), as they came
+        self.changed_s: dict[str, float] = {}  # token name -> wall time (time.time()) of its last change
         self.states: dict[int, State] = {}
         self.history: dict[int, deque[State]] = {uid: deque(maxlen=HISTORY_STATES) for uid in ids}
         self.version = 0
@@ -74,6 +75,7 @@ class SwarmWatcher:
         with self.lock:
             (self.tokens.add if present else self.tokens.discard)(name)
             self.events.append((name, present))
+            self.changed_s[name] = time.time()
 
     def _state_cb(self, uid: int):
         def on_state(sample) -> None:
@@ -101,6 +103,11 @@ class SwarmWatcher:
     def wires(self) -> set[tuple[int, int]]:
         with self.lock:
             return {w for t in self.tokens if (w := keys.parse_wire(t)) is not None}
+
+    def changed_at(self, token: str) -> float:
+        """The wall time (``time.time()``, s) at which ``token`` (``"wire/1/2"``) last came or went."""
+        with self.lock:
+            return self.changed_s[token]
 
     def latest(self) -> dict[int, State]:
         with self.lock:
@@ -258,16 +265,26 @@ def pick(page, label: str, value: str) -> None:
 
 
 def click_now(locator) -> float:
-    """Click at once (once visible) and return the monotonic time just before the click.
+    """Click at once (once visible) and return the wall time (``time.time()``'s clock, s)
+    at which the page got the press: its ``pointerdown`` event, as the page's ``Date.now()``
+    noted it.
 
-    Playwright's own actionability checks wait for animation frames, which a software-
-    rendered page under load delivers slowly; that is the harness's time, not the system's."""
+    Playwright's own actionability checks wait for animation frames, and even a forced
+    click reaches a software-rendered page under load late: once 2.1 s after the call, on
+    2 cores with a third of them stolen, while the dashboard sent the edit 14 ms after the
+    page's ``pointerdown``. That delay is the harness's and the software renderer's, not
+    the system's."""
     from playwright.sync_api import expect
 
     expect(locator).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-    t0 = time.monotonic()
+    page = locator.page
+    page.evaluate(
+        "() => { window.__corralPressMs = null; document.addEventListener('pointerdown',"
+        " () => { window.__corralPressMs = Date.now(); }, {capture: true, once: true}); }"
+    )
     locator.click(force=True)
-    return t0
+    page.wait_for_function("() => window.__corralPressMs !== null", timeout=PAGE_TIMEOUT_MS)
+    return page.evaluate("() => window.__corralPressMs") / 1000.0
 
 
 def close_notices(page) -> None:

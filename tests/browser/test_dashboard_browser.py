@@ -10,7 +10,6 @@ page's helpers are in ``swarm_page.py``; the Faults tab's tests in ``test_faults
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -139,14 +138,18 @@ def test_turning_an_edge_off_and_on_in_the_page_rewires_the_agents(swarm, browse
         tab(page, "Topology")
         box = page.get_by_label("1 → 2", exact=True)
         expect(box).to_be_checked(timeout=PAGE_TIMEOUT_MS)
-        t0 = click_now(box)
-        wait_for(lambda: swarm.watch.wires() == RING - {(1, 2)}, timeout_s=2.0, what="1 -> 2 unwired within 2 s")
-        assert time.monotonic() - t0 <= 2.0
+        # within 2 s of the page's getting the press (click_now: Playwright's delivery of it is not timed)
+        pressed_s = click_now(box)
+        wait_for(lambda: swarm.watch.wires() == RING - {(1, 2)}, what="1 -> 2 unwired")
+        unwired_s = swarm.watch.changed_at("wire/1/2") - pressed_s
+        assert unwired_s <= 2.0
         expect(page.get_by_text("Accepted: remove edge 1 → 2").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         expect(page.get_by_role("cell", name="nobody")).to_be_visible(timeout=2000)  # "who hears whom": 2 hears nobody
-        t0 = click_now(box)
-        wait_for(lambda: swarm.watch.wires() == RING, timeout_s=2.0, what="1 -> 2 wired again within 2 s")
-        assert time.monotonic() - t0 <= 2.0
+        pressed_s = click_now(box)
+        wait_for(lambda: swarm.watch.wires() == RING, what="1 -> 2 wired again")
+        wired_s = swarm.watch.changed_at("wire/1/2") - pressed_s
+        assert wired_s <= 2.0
+        print(f"1 -> 2 unwired {unwired_s:.3f} s after the page got the press, wired again {wired_s:.3f} s after")
         expect(box).to_be_checked(timeout=PAGE_TIMEOUT_MS)
     finally:
         page.close()
