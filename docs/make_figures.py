@@ -47,6 +47,7 @@ import datetime
 import json
 import os
 import platform
+import re
 import shlex
 import signal
 import subprocess
@@ -90,6 +91,12 @@ CAPTURE_AT_S = 9.0  # sim time: consensus is at about 6.5 s, so the plots show t
 CONSENSUS_CM = 5.0  # the spread the page must show (corral's consensus threshold)
 PATH_BEFORE_S = 3.0  # the UAVs' paths kept for the manifest: the page may draw a state this old
 PAGE_TIMEOUT_MS = 90_000
+CLEAR_TIMEOUT_S = 60.0  # wall: the longest wait, once at consensus, for the mean-β marker to be clear
+# px: a "UAV i" label's box about its bottom-centre anchor (its text: 24 by 16, and a margin),
+# a UAV's X frame about its centre, and the disc about the mean-β marker that
+# tests/browser/test_figures.py looks in. At consensus the front UAV's label is what covers
+# the marker: in a capture at 13 s it hid all but 18 of the disc's dark pixels.
+LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX, UAV_HALF_PX, MEAN_DISC_PX = 28.0, 20.0, 8.0, 8.0
 STOP_TIMEOUT_S = 60.0
 
 
@@ -317,6 +324,35 @@ MID_FLIGHT_JS = """([at, cm]) => {
 }"""
 
 
+MEAN_RE = re.compile(r"mean β \(([-+0-9.]+), ([-+0-9.]+), ([-+0-9.]+)\) m")
+UAV_P_RE = re.compile(r"UAV\s+(\d+)\s+\S+\s+\(([-+0-9.]+), ([-+0-9.]+), ([-+0-9.]+)\)")  # its row: agent, p (m)
+
+
+def mean_beta_clear(shown: dict, scenario) -> bool:
+    """Whether, by the page's own status text (``PAGE_STATE_JS``), no UAV and no "UAV i"
+    label is drawn over the mean-β marker. The formation turns, and the label of the UAV in
+    front of the centre covers the marker for about half of the time."""
+    from corral.dashboard import scene
+
+    mean = MEAN_RE.search(shown["text"])
+    uavs = {int(m[0]): [float(v) for v in m[1:]] for m in UAV_P_RE.findall(shown["text"])}
+    if mean is None or set(uavs) != set(scenario.ids):
+        return False
+    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    camera, size = scene.initial_camera(lo, hi), (shown["canvas"]["width"], shown["canvas"]["height"])
+    ((mx, my),) = scene.project_px([[float(v) for v in mean.groups()]], camera, size)
+    for p in uavs.values():
+        (ux, uy), (lx, ly) = scene.project_px([p, [p[0], p[1], p[2] + scene.UAV_LABEL_ABOVE_M]], camera, size)
+        if abs(ux - mx) < UAV_HALF_PX + MEAN_DISC_PX and abs(uy - my) < UAV_HALF_PX + MEAN_DISC_PX:
+            return False
+        if (
+            abs(lx - mx) < LABEL_HALF_WIDTH_PX + MEAN_DISC_PX
+            and ly - LABEL_HEIGHT_PX - MEAN_DISC_PX < my < ly + MEAN_DISC_PX
+        ):
+            return False
+    return True
+
+
 def dashboard(out: Path, tmp: Path) -> dict[str, dict]:
     from playwright.sync_api import sync_playwright
 
@@ -375,10 +411,22 @@ def dashboard(out: Path, tmp: Path) -> dict[str, dict]:
                     page.wait_for_function(
                         MID_FLIGHT_JS, arg=[CAPTURE_AT_S, CONSENSUS_CM], polling=100, timeout=PAGE_TIMEOUT_MS
                     )
-                    t0_s = states.now_s()
-                    shown_page = page.evaluate(PAGE_STATE_JS)
-                    page.screenshot(path=str(out / "dashboard.png"))
-                    t1_s = states.now_s()
+                    # captured when the mean-β marker is clear of the UAVs and their labels, by the
+                    # page's text just before the capture and just after it
+                    sc, deadline = load(ROOT / SCENARIO), time.monotonic() + CLEAR_TIMEOUT_S
+                    while True:
+                        t0_s = states.now_s()
+                        shown_page = page.evaluate(PAGE_STATE_JS)
+                        if mean_beta_clear(shown_page, sc):
+                            page.screenshot(path=str(out / "dashboard.png"))
+                            t1_s = states.now_s()
+                            if mean_beta_clear(page.evaluate(PAGE_STATE_JS), sc):
+                                break
+                        if time.monotonic() > deadline:
+                            raise FigureError(
+                                f"the mean-β marker was not clear of the labels for {CLEAR_TIMEOUT_S:g} s"
+                            )
+                        page.wait_for_timeout(100)  # (the page's next frame; a script, not a test)
                 finally:
                     ctx.close()
             paths = states.between(t0_s - PATH_BEFORE_S, t1_s)

@@ -86,6 +86,25 @@ def test_arrows_stop_short_of_the_markers_and_pairs_sit_side_by_side():
     assert empty_points.shape == (0, 2, 3) and empty_colours.shape == (0, 3)
 
 
+def test_the_first_camera_projects_its_look_at_point_to_the_centre_and_up_is_up():
+    lo, hi = np.array([-3.0, -3.0, 0.0]), np.array([3.0, 3.0, 4.0])
+    camera = scene.initial_camera(lo, hi)
+    position, look_at, _ = (np.asarray(v) for v in camera)
+    (centre, above, right_of, nearer) = scene.project_px(
+        [look_at, look_at + [0.0, 0.0, 1.0], look_at + [1.0, 1.0, 0.0], (look_at + position) / 2.0], camera, (600, 1000)
+    )
+    assert np.allclose(centre, [300.0, 500.0])
+    assert above[1] < 500.0 and np.isclose(above[0], 300.0)  # y down, z up: straight up the canvas
+    assert right_of[0] > 300.0  # the camera is at the front right: +x +y is to the right
+    assert np.allclose(nearer, centre)  # on the line of sight
+    # the vertical field of view: a point tan(fov/2) * depth above the look-at point is at the top
+    depth = np.linalg.norm(look_at - position)
+    forward = (look_at - position) / depth
+    true_up = np.cross(np.cross(forward, [0.0, 0.0, 1.0]), forward)
+    top = look_at + true_up / np.linalg.norm(true_up) * depth * math.tan(scene.CAMERA_FOV_RAD / 2.0)
+    assert np.allclose(scene.project_px([top], camera, (600, 1000))[0], [300.0, 0.0])
+
+
 @pytest.mark.parametrize(
     "configured, wired, alive, expected",
     [

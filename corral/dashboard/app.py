@@ -124,7 +124,9 @@ class DashboardApp:
             u = next(u for u in self.scenario.uav if u.id == i)
             self.uav_frames[i] = s.add_frame(f"/uav/{i}", show_axes=False, position=tuple(u.position))
             self.uav_bodies[i] = s.add_line_segments(f"/uav/{i}/body", body, self.colours[i], thickness=0.012)
-            s.add_label(f"/uav/{i}/label", f"UAV {i}", position=(0.0, 0.0, 0.12), anchor="bottom-center")
+            s.add_label(
+                f"/uav/{i}/label", f"UAV {i}", position=(0.0, 0.0, scene.UAV_LABEL_ABOVE_M), anchor="bottom-center"
+            )
             self.beta_markers[i] = s.add_icosphere(
                 f"/beta/uav{i}", radius=BETA_RADIUS_M, color=self.colours[i], visible=False
             )

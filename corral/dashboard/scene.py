@@ -126,6 +126,29 @@ def initial_camera(lower_m: Sequence[float], upper_m: Sequence[float]) -> tuple[
     return tuple(float(x) for x in position), tuple(float(x) for x in look_at), (0.0, 0.0, 1.0)  # type: ignore[return-value]
 
 
+CAMERA_FOV_RAD = math.radians(75.0)  # viser's camera: a vertical field of view of 75 degrees
+UAV_LABEL_ABOVE_M = 0.12  # "UAV i" is anchored at its bottom centre this far above the UAV
+
+
+def project_px(
+    points_m: Sequence[Sequence[float]] | np.ndarray, camera: tuple[Vec3, Vec3, Vec3], size_px: tuple[float, float]
+) -> np.ndarray:
+    """World points (N, 3), m, to pixels (N, 2) as (x right, y down) on a canvas ``size_px``
+    = (width, height), seen by ``camera`` = (position, look-at, up) (:func:`initial_camera`),
+    a pinhole of :data:`CAMERA_FOV_RAD` vertically."""
+    position, look_at, up = (np.asarray(v, dtype=float) for v in camera)
+    forward = (look_at - position) / np.linalg.norm(look_at - position)
+    right = np.cross(forward, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    d = np.atleast_2d(np.asarray(points_m, dtype=float)) - position
+    depth, t = d @ forward, math.tan(CAMERA_FOV_RAD / 2.0)
+    w, h = size_px
+    x = ((d @ right) / (depth * t * w / h) + 1.0) / 2.0 * w
+    y = (1.0 - (d @ true_up) / (depth * t)) / 2.0 * h
+    return np.stack([x, y], axis=1)
+
+
 def box_edges(lower_m: Sequence[float], upper_m: Sequence[float]) -> np.ndarray:
     """The 12 edges of an axis-aligned box, shape (12, 2, 3), m."""
     lo, hi = np.asarray(lower_m, dtype=float), np.asarray(upper_m, dtype=float)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import os
 import signal
 import subprocess
@@ -311,10 +310,9 @@ def canvas_png(page) -> np.ndarray:
 
 
 # -- where the scene's parts must be on the canvas -------------------------------------------
-FOV_RAD = math.radians(75.0)  # viser's camera: a vertical field of view of 75 degrees
 BOX_RGB_NEAR = 2  # px: a box edge is drawn within this of its projected line
 DRAW_LAG_S = 3.0  # the page may show a state this old (drawn at 30 Hz, software-rendered under load)
-LABEL_ABOVE_M = 0.12  # the dashboard anchors "UAV i" at its bottom centre this far above the UAV
+LABEL_ABOVE_M = scene.UAV_LABEL_ABOVE_M  # the dashboard anchors "UAV i" at its bottom centre this far above the UAV
 LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX = 24, 16  # where its text is, about that anchor
 
 
@@ -327,18 +325,8 @@ def camera_of(scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def project(points_m, scenario, size_px: tuple[int, int]) -> np.ndarray:
     """World points (N, 3), m, to canvas pixels (N, 2) as (x right, y down), for the page's
-    first camera (a pinhole of :data:`FOV_RAD` vertically) on a canvas ``size_px`` = (W, H)."""
-    position, look_at, up = camera_of(scenario)
-    forward = (look_at - position) / np.linalg.norm(look_at - position)
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, forward)
-    d = np.atleast_2d(np.asarray(points_m, dtype=float)) - position
-    depth, t = d @ forward, math.tan(FOV_RAD / 2.0)
-    w, h = size_px
-    x = ((d @ right) / (depth * t * w / h) + 1.0) / 2.0 * w
-    y = (1.0 - (d @ true_up) / (depth * t)) / 2.0 * h
-    return np.stack([x, y], axis=1)
+    first camera on a canvas ``size_px`` = (W, H) (:func:`corral.dashboard.scene.project_px`)."""
+    return scene.project_px(points_m, camera_of(scenario), size_px)
 
 
 def box_edge_coverage(rgb: np.ndarray, scenario, shift_px: tuple[float, float] = (0.0, 0.0)) -> float:

@@ -183,7 +183,8 @@ def check_dashboard(rgb: np.ndarray, page: dict) -> None:
         coloured += (tinted(canvas, uav_colour(k)) & near).sum() >= 30
     assert coloured >= len(sc.ids) - 1, f"only {coloured} UAVs drawn in their colours"
     # the β markers: at consensus every UAV's β is inside the dark mean-β sphere, drawn at the
-    # mean β the status panel shows (98 dark px of the 201 within 8 px here)
+    # mean β the status panel shows (98 dark px of the 201 within 8 px here; the script captures
+    # when no label covers it: docs/make_figures.py mean_beta_clear; 18 px once, covered)
     mean = [float(v) for v in re.search(r"mean β \(([-+0-9.]+), ([-+0-9.]+), ([-+0-9.]+)\) m", status).groups()]
     mx, my = project(mean, sc, (w, h))[0]
     disc = discs([(mx, my)], 8, (h, w))
