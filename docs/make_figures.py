@@ -338,7 +338,7 @@ def mean_beta_clear(shown: dict, scenario) -> bool:
     uavs = {int(m[0]): [float(v) for v in m[1:]] for m in UAV_P_RE.findall(shown["text"])}
     if mean is None or set(uavs) != set(scenario.ids):
         return False
-    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    lo, hi = scene.page_box(scenario.box.bounds, [u.position for u in scenario.uav])
     camera, size = scene.initial_camera(lo, hi), (shown["canvas"]["width"], shown["canvas"]["height"])
     ((mx, my),) = scene.project_px([[float(v) for v in mean.groups()]], camera, size)
     for p in uavs.values():

@@ -102,7 +102,7 @@ class DashboardApp:
     def _build_scene(self) -> None:
         s = self.server.scene
         bounds = self.scenario.box.bounds
-        lo, hi = scene.box_extent(bounds, [u.position for u in self.scenario.uav], margin_m=1.5)
+        lo, hi = scene.page_box(bounds, [u.position for u in self.scenario.uav])
         centre, dims = (lo + hi) / 2.0, hi - lo
         ground_z = lo[2] if bounds[2] is not None else 0.0
         s.add_grid(

@@ -115,6 +115,15 @@ def box_extent(
     return lower, upper
 
 
+PAGE_MARGIN_M = 1.5  # the dashboard's box on an axis without walls: the UAVs' start positions, plus this
+
+
+def page_box(bounds: Sequence[Interval], start_positions_m: Iterable[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """The box the dashboard draws, and aims its first camera at (:func:`initial_camera`):
+    :func:`box_extent` of the scenario's bounds and its UAVs' start positions."""
+    return box_extent(bounds, start_positions_m, margin_m=PAGE_MARGIN_M)
+
+
 def initial_camera(lower_m: Sequence[float], upper_m: Sequence[float]) -> tuple[Vec3, Vec3, Vec3]:
     """(position, look-at point, up vector) of the page's first camera, world frame, m: from
     the front right and above the drawn box ``lower_m``..``upper_m``, far enough to see all of

@@ -319,7 +319,7 @@ LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX = 24, 16  # where its text is, about that a
 def camera_of(scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The page's first camera for ``scenario`` (position, look-at, up): the dashboard's own
     rule (:func:`corral.dashboard.scene.initial_camera` of the box it draws)."""
-    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    lo, hi = scene.page_box(scenario.box.bounds, [u.position for u in scenario.uav])
     return tuple(np.asarray(v, dtype=float) for v in scene.initial_camera(lo, hi))  # type: ignore[return-value]
 
 
@@ -335,7 +335,7 @@ def box_edge_coverage(rgb: np.ndarray, scenario, shift_px: tuple[float, float] =
     h, w = rgb.shape[:2]
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     blue = (b > r + 50) & (b > g + 40)  # the box's (70, 90, 200), anti-aliased on white or grey
-    lo, hi = scene.box_extent(scenario.box.bounds, [u.position for u in scenario.uav], margin_m=1.5)
+    lo, hi = scene.page_box(scenario.box.bounds, [u.position for u in scenario.uav])
     hits = total = 0
     for a, z in scene.box_edges(lo, hi):
         for f in np.linspace(0.05, 0.95, 25):
@@ -381,7 +381,7 @@ def assert_scene_drawn(page, swarm: Swarm) -> None:
     for uid in sc.ids:  # along its path over the last DRAW_LAG_S: the page draws what it got a moment ago
         anchors = project(swarm.watch.path(uid, t1 - DRAW_LAG_S, t1) + [0.0, 0.0, LABEL_ABOVE_M], sc, (w, h))
         assert len(anchors) and text_pixels_above(rgb, anchors) >= 10, f"no label's text above UAV {uid}"
-    lo, hi = scene.box_extent(sc.box.bounds, [u.position for u in sc.uav], margin_m=1.5)
+    lo, hi = scene.page_box(sc.box.bounds, [u.position for u in sc.uav])
     top_px = project(scene.box_edges(lo, hi).reshape(-1, 3), sc, (w, h))[:, 1].min()  # the box's highest corner
     sky = rgb[: max(0, int(top_px) - 20)]
     assert sky.size and (sky.max(axis=2) < 120).sum() == 0, "dark pixels in the sky above the box"

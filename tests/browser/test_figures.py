@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from corral.dashboard.scene import box_edges, box_extent, uav_colour
+from corral.dashboard.scene import box_edges, page_box, uav_colour
 from corral.scenario import load
 
 from conftest import ROOT
@@ -171,7 +171,7 @@ def check_dashboard(rgb: np.ndarray, page: dict) -> None:
     for uid, path in paths.items():
         anchors = project(path + [0.0, 0.0, LABEL_ABOVE_M], sc, (w, h))
         assert text_pixels_above(canvas, anchors) >= 10, f"no label's text above UAV {uid}"
-    lo, hi = box_extent(sc.box.bounds, [u.position for u in sc.uav], margin_m=1.5)
+    lo, hi = page_box(sc.box.bounds, [u.position for u in sc.uav])
     top_px = project(box_edges(lo, hi).reshape(-1, 3), sc, (w, h))[:, 1].min()
     sky = canvas[: max(0, int(top_px) - 20)]
     assert sky.size and (sky.max(axis=2) < 120).sum() == 0, "dark pixels in the sky above the box"
