@@ -91,7 +91,7 @@ CAPTURE_AT_S = 9.0  # sim time: consensus is at about 6.5 s, so the plots show t
 CONSENSUS_CM = 5.0  # the spread the page must show (corral's consensus threshold)
 PATH_BEFORE_S = 3.0  # the UAVs' paths kept for the manifest: the page may draw a state this old
 PAGE_TIMEOUT_MS = 90_000
-CLEAR_TIMEOUT_S = 60.0  # wall: the longest wait, once at consensus, for the mean-β marker to be clear
+CLEAR_WAIT_S = 8.0  # wall: the longest wait, once at consensus, for the mean-β marker to be clear
 # px: a "UAV i" label's box about its bottom-centre anchor (its text: 24 by 16, and a margin),
 # a UAV's X frame about its centre, and the disc about the mean-β marker that
 # tests/browser/test_figures.py looks in. At consensus the front UAV's label is what covers
@@ -411,22 +411,18 @@ def dashboard(out: Path, tmp: Path) -> dict[str, dict]:
                     page.wait_for_function(
                         MID_FLIGHT_JS, arg=[CAPTURE_AT_S, CONSENSUS_CM], polling=100, timeout=PAGE_TIMEOUT_MS
                     )
-                    # captured when the mean-β marker is clear of the UAVs and their labels, by the
-                    # page's text just before the capture and just after it
-                    sc, deadline = load(ROOT / SCENARIO), time.monotonic() + CLEAR_TIMEOUT_S
+                    # captured at the first moment, by the page's text just before, when the mean-β
+                    # marker is clear of the UAVs and their labels; after CLEAR_WAIT_S without one, as
+                    # it is (a later capture squeezes the approach in the plots; 51 s failed them)
+                    sc, deadline = load(ROOT / SCENARIO), time.monotonic() + CLEAR_WAIT_S
                     while True:
                         t0_s = states.now_s()
                         shown_page = page.evaluate(PAGE_STATE_JS)
-                        if mean_beta_clear(shown_page, sc):
-                            page.screenshot(path=str(out / "dashboard.png"))
-                            t1_s = states.now_s()
-                            if mean_beta_clear(page.evaluate(PAGE_STATE_JS), sc):
-                                break
-                        if time.monotonic() > deadline:
-                            raise FigureError(
-                                f"the mean-β marker was not clear of the labels for {CLEAR_TIMEOUT_S:g} s"
-                            )
+                        if mean_beta_clear(shown_page, sc) or time.monotonic() > deadline:
+                            break
                         page.wait_for_timeout(100)  # (the page's next frame; a script, not a test)
+                    page.screenshot(path=str(out / "dashboard.png"))
+                    t1_s = states.now_s()
                 finally:
                     ctx.close()
             paths = states.between(t0_s - PATH_BEFORE_S, t1_s)

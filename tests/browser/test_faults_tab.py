@@ -31,7 +31,17 @@ from corral.edge_faults import DelayFault
 from corral.messages import SetFaults
 
 from procs import pid_alive, wait_for
-from swarm_page import PAGE_TIMEOUT_MS, canvas_rgb, chromium, close_notices, open_page, pick, running_swarm, tab
+from swarm_page import (
+    PAGE_TIMEOUT_MS,
+    canvas_rgb,
+    chromium,
+    click_now,
+    close_notices,
+    open_page,
+    pick,
+    running_swarm,
+    tab,
+)
 
 RING = {(1, 2), (2, 3), (3, 4), (4, 1)}
 DELAY_MS = 500.0
@@ -177,14 +187,15 @@ def test_a_stop_for_two_seconds_from_the_page_is_seen_and_continued(swarm, brows
         seen = len(swarm.watch.events_since(0))
         pid = swarm.pid_of("agent", 2)
         assert pid is not None and pid_alive(pid)
-        page.get_by_role("button", name="Stop").click()
+        # (timed from the page's press: Playwright can take longer to deliver a click to a page
+        # under load than the 0.5 s the stop was once given to be seen)
+        pressed_s = click_now(page.get_by_role("button", name="Stop"))
         wait_for(lambda: process_state(pid) == "T", timeout_s=10.0, what="agent 2's process stopped (state T)")
-        t_stopped = time.monotonic()
         expect(page.get_by_text("Accepted: stop agent/2 for 2 s: stopped agent/2").first).to_be_visible(
             timeout=PAGE_TIMEOUT_MS
         )
         wait_for(lambda: process_state(pid) not in ("T", None), timeout_s=10.0, what="agent 2's process continued")
-        assert time.monotonic() - t_stopped >= 1.5  # stopped for the 2 s asked (less the time to see it)
+        assert time.time() - pressed_s >= 1.99  # stopped, after the press, for the 2 s asked (ms clocks)
         wait_for(
             lambda: gone_then_back(swarm.watch.events_since(seen), "alive/agent/2"),
             timeout_s=20.0,
