@@ -16,7 +16,8 @@ router (``ingress``) or receive from it (``egress``) on the listed keys:
 - the plant puts only ``uav/<i>/state`` (every UAV), ``status/plant/0`` and ``plant/end``
   (the one process that may end the run for those started by hand); holds
   ``alive/plant/0``; subscribes to every ``uav/<i>/cmd``, ``config`` and ``run``, and to the
-  agents' ``alive/agent/*`` tokens; declares the ``plant/states`` queryable and replies there;
+  agents' ``alive/agent/*`` tokens and the recorder's ``alive/recorder/0``; declares the
+  ``plant/states`` queryable and replies there;
 - the supervisor puts ``config``, ``run`` and ``status/supervisor/0``; holds
   ``alive/supervisor/0``; declares the ``config``, ``config/edit`` and ``fault/process``
   queryables and is the only one that may reply on them; queries ``plant/states``;
@@ -94,7 +95,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
         ]
     if role == "plant":
         reads = (*(keys.cmd(s, i) for i in ids), keys.config(s), keys.run_control(s))
-        agents_alive = (keys.alive(s, "agent", "*"),)
+        agents_alive = (keys.alive(s, "agent", "*"), keys.alive(s, "recorder", 0))  # (tick 0 waits for them)
         return [
             (put, "ingress", (*(keys.state(s, i) for i in ids), keys.status(s, "plant", 0), keys.plant_end(s))),
             (sub, "ingress", reads),

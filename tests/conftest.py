@@ -24,6 +24,7 @@ import sys
 import threading
 from pathlib import Path
 
+import matplotlib
 import mujoco  # noqa: F401  (its import probes glfw's version in a child process: once, before any unit test)
 import pytest
 import zenoh
@@ -36,6 +37,14 @@ from corral.scenario import Scenario, decode, load
 from corral.validate import check_state, limits_of
 
 from procs import TIMEOUT_S, pid_alive, wait_for
+
+# What a library builds on its first use, built here, before any test and outside the unit
+# tier's guard: on a machine that never ran it (a fresh CI machine, a new laptop, an empty
+# MPLCONFIGDIR) matplotlib's first figure builds its font cache, and that runs ``fc-list`` as a
+# child process, which the guard would refuse (the test would fail once, then pass once the
+# cache exists). Importing font_manager builds it (or reads it, when it is there).
+matplotlib.use("Agg")
+from matplotlib import font_manager  # noqa: E402, F401
 
 ROOT = Path(__file__).resolve().parent.parent
 TOPOLOGIES = ROOT / "topologies"

@@ -11,13 +11,12 @@ import sys
 from pathlib import Path
 
 import pytest
-import zenoh
 
-from corral import keys
 from corral.codec import decoder
+from corral.commands import recording
 from corral.messages import State, Status
 from corral.metrics import CONTACT_M, CONTACT_S, SwarmMetrics
-from corral.net.session import client_config
+from corral.scenario import load
 from corral.summary import RunSummary, UavResult
 from corral.verdict import (
     EXIT_FLIGHT_FAILED,
@@ -32,7 +31,6 @@ from corral.verdict import (
 )
 
 from conftest import PAPER, ROOT
-from procs import wait_for
 
 BOX = (None, None, (0.0, 4.0))  # only z bounded: floor 0, ceiling 4
 DT = 0.01
@@ -190,22 +188,30 @@ def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_cam
 @pytest.mark.process
 def test_the_plant_s_status_carries_the_ground_contacts_as_they_happen_and_corral_up_exits_3(up_factory, tmp_path):
     """What the dashboard shows as events (its status panel) comes from the plant's status
-    while the run flies, not only from the summary at the end."""
-    up = up_factory("--clock", "lockstep", "--duration", "8", scenario=_weak(tmp_path))
-    heard: list[Status] = []
-    decode = decoder(Status)
-
-    def on_status(sample) -> None:
-        status = decode(sample.payload.to_bytes())
-        if type(status) is Status:
-            heard.append(status)
-
-    with zenoh.open(client_config(up.info["router"])) as session:
-        session.declare_subscriber(keys.status(up.info["swarm"], "plant", 0), on_status)
-        wait_for(lambda: heard and len(heard[-1].ground_contact) == 4, timeout_s=60.0, what="four ground contacts")
-    contact = heard[-1].ground_contact
-    assert {c.bound for c in contact.values()} == {"floor"} and all(c.since_s < heard[-1].t_s for c in contact.values())
+    while the run flies, not only from the summary at the end: a status goes out on the tick
+    a contact is seen. Read from the run's recording, which outlives the run, so the test does
+    not race it (a lockstep run of this vehicle can end within a second of wall time); the
+    recording holds the run from tick 0 (the plant waits for the recorder)."""
+    recorded = tmp_path / "weak.mcap"
+    up = up_factory("--clock", "lockstep", "--duration", "8", "--record", str(recorded), scenario=_weak(tmp_path))
     code, err = up.finish()
     assert code == EXIT_FLIGHT_FAILED, err
     last = err.strip().splitlines()[-1]
     assert "FAILED: " in last and "at the box's floor from" in last, last
+    decode = decoder(Status)
+    statuses, first_tick = [], {}
+    for r in recording.read(recorded):
+        if r.kind == "state":
+            first_tick.setdefault(r.uav_id, r.message.tick)
+        elif r.topic.endswith("/status/plant/0"):
+            statuses.append(decode(r.message))
+    assert first_tick == {1: 0, 2: 0, 3: 0, 4: 0}  # recorded from the run's first tick
+    assert all(type(st) is Status for st in statuses) and statuses
+    period_s = load(PAPER).control_period_s
+    for uid in (1, 2, 3, 4):
+        naming = [st for st in statuses if uid in st.ground_contact]
+        contact = naming[0].ground_contact[uid]
+        assert contact.bound == "floor" and all(st.ground_contact[uid] == contact for st in naming)
+        # published on the tick the contact was seen (touching CONTACT_S since since_s), not up to a second later
+        assert naming[0].t_s <= contact.since_s + CONTACT_S + 2 * period_s + 1e-9, (uid, naming[0].t_s, contact)
+    assert len(statuses[-1].ground_contact) == 4 and statuses[-1].t_s == pytest.approx(8.0)  # the run's last

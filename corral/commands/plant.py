@@ -21,6 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PATH",
         help="write the plant's summary here at the end",
     )
+    parser.add_argument(
+        "--await-recorder",
+        action="store_true",
+        help="tick 0 waits for the recorder's liveliness token too, as for every agent's, so the recording holds"
+        " the run from its first tick (corral up passes it with --record)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,4 +34,12 @@ def run(args: argparse.Namespace) -> int:
 
     options.load_scenario(args)
     conf, out = options.zenoh_config_of(args, loop=True, login=("plant", 0)), args.summary_out
-    return main(conf, str(args.scenario), swarm=args.swarm, clock=args.clock, duration_s=args.duration, summary_out=out)
+    return main(
+        conf,
+        str(args.scenario),
+        swarm=args.swarm,
+        clock=args.clock,
+        duration_s=args.duration,
+        summary_out=out,
+        await_recorder=args.await_recorder,
+    )

@@ -268,6 +268,8 @@ class Supervisor:
                 "recorder", 0, "record", scen, *net, *self.secure_args("recorder", 0), "--out", str(self.record)
             )
         end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
+        if self.record is not None:
+            end.append("--await-recorder")  # the recording holds the run from tick 0
         net = self.proxies.net_args("plant", common)
         self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
         self.write_run_json()

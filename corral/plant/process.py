@@ -1,9 +1,10 @@
 """``corral plant``: the MuJoCo plant as its own OS process on Zenoh, and the clock.
 
 Reads   ``uav/<i>/cmd`` for every UAV, ``config``, ``run`` (pause / resume, either clock); liveliness
-        ``alive/agent/*``.
-Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz: counts, the watchdog's steps,
-        the flight's events: flips and ground contacts); liveliness ``alive/plant/0``;
+        ``alive/agent/*`` and, with ``--await-recorder``, ``alive/recorder/0`` (tick 0 waits for them).
+Writes  ``uav/<i>/state`` for every UAV, ``status/plant/0`` (1 Hz, at once on a new flight event,
+        and once at the end: counts, the watchdog's steps, the flight's events: flips and
+        ground contacts); liveliness ``alive/plant/0``;
         at the normal end of its run (``--duration`` flown, or SIGINT / SIGTERM) one
         ``plant/end`` (:class:`corral.messages.PlantEnd`), just before it undeclares that
         token: processes started by hand leave on the two (:mod:`corral.plant_presence`).
@@ -75,10 +76,19 @@ def percentile(values: Sequence[float], q: float) -> Optional[float]:
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
 
 
+def _events(metrics: SwarmMetrics) -> tuple:
+    """The flight's events a status carries (each UAV's flip and ground contact): a change
+    publishes a status at once, so a watcher hears an event as it happens, however fast the
+    loop (a lockstep run may end within a second of its first contact)."""
+    return tuple(metrics.flip_t_s), tuple(metrics.contact)
+
+
 class PlantNode:
     """The plant process on an open session; ``run`` flies until the end or ``stop``."""
 
-    def __init__(self, session: zenoh.Session, scenario_path: str, *, swarm: str, clock: str) -> None:
+    def __init__(
+        self, session: zenoh.Session, scenario_path: str, *, swarm: str, clock: str, await_recorder: bool = False
+    ) -> None:
         self.session = session
         self.scenario = load(scenario_path)
         self.ids = self.scenario.ids
@@ -101,6 +111,8 @@ class PlantNode:
         )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
+        self.await_recorder = await_recorder  # tick 0 waits for alive/recorder/0 too: it records from tick 0
+        self.recorder_alive = False
         self.newest_states: list[State] = []  # of the current tick, for plant/states queries
         self.counts = Counts()
         self.states_queries = 0  # plant/states queries answered: what the off-loop clients ask
@@ -139,13 +151,18 @@ class PlantNode:
         if parsed is None or not parsed[1].isdigit():
             return
         with self.cond:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if parsed[0] == "recorder":
+                self.recorder_alive = sample.kind == zenoh.SampleKind.PUT
+            elif sample.kind == zenoh.SampleKind.PUT:
                 self.alive_agents.add(int(parsed[1]))
             else:
                 self.alive_agents.discard(int(parsed[1]))
             self.cond.notify_all()
 
     # -- the loop -----------------------------------------------------------------------
+    def _all_up(self) -> bool:
+        return self.alive_agents >= set(self.ids) and (self.recorder_alive or not self.await_recorder)
+
     def _publish(self, pubs, states: list[State]) -> None:
         with self.cond:
             self.protocol.published(states[0].tick, time.monotonic_ns())
@@ -164,11 +181,13 @@ class PlantNode:
         subscribe(s, keys.run_control(swarm), decoder(RunControl), self._on_run_control, counts)
         s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
         s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
+        if self.await_recorder:
+            s.liveliness().declare_subscriber(keys.alive(swarm, "recorder", 0), self._on_alive, history=True)
         end_pub = s.declare_publisher(keys.plant_end(swarm), congestion_control=block)
         alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
         deadline = time.monotonic() + START_TIMEOUT_S
-        with self.cond:  # every agent must be listening before tick 0 (woken every 0.1 s: SIGTERM)
-            while not (self.alive_agents >= set(self.ids) or self.stop.is_set()) and time.monotonic() < deadline:
+        with self.cond:  # every agent (and the recorder) must be listening before tick 0 (woken every 0.1 s: SIGTERM)
+            while not (self._all_up() or self.stop.is_set()) and time.monotonic() < deadline:
                 self.cond.wait(0.1)
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
@@ -178,6 +197,7 @@ class PlantNode:
             predicted_consensus_beta(self.scenario),
             normals=normal_indices(self.scenario),  # (with W-MSR or a liar: corral.summary.Normals)
         )
+        events = _events(metrics)  # the flight's events in the newest status (flips, ground contacts)
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
         adopted = 0  # the version in force (0: the scenario's)
@@ -203,10 +223,11 @@ class PlantNode:
             self.newest_states = states
             if tick == n_ticks or self.stop.is_set():
                 self._observe(metrics, states)
+                status_pub.put(encode(self._status(states[0].t_s, version, metrics)))  # the run's last
                 end = PlantEnd(states[0].tick, states[0].t_s, "duration" if tick == n_ticks else "stopped")
                 break
-            if time.monotonic() >= next_status:
-                next_status = time.monotonic() + STATUS_S
+            if time.monotonic() >= next_status or _events(metrics) != events:  # once a second, and on an event
+                next_status, events = time.monotonic() + STATUS_S, _events(metrics)
                 status_pub.put(encode(self._status(states[0].t_s, version, metrics)))
             if not self.running.is_set():
                 paused_from_ns = time.monotonic_ns()
@@ -353,9 +374,10 @@ def main(
     clock: str = "lockstep",
     duration_s: Optional[float] = None,
     summary_out: Optional[str] = None,
+    await_recorder: bool = False,
 ) -> int:
     with open_session(conf) as session:
-        node = PlantNode(session, scenario_path, swarm=swarm, clock=clock)
+        node = PlantNode(session, scenario_path, swarm=swarm, clock=clock, await_recorder=await_recorder)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: node.stop.set())
         duration_s = node.scenario.duration_s if duration_s is None else duration_s
