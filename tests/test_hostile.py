@@ -22,10 +22,11 @@ import pytest
 import zenoh
 
 from corral import keys
-from corral.codec import encode
+from corral.codec import decoder, encode
+from corral.commands.edit import send
 from corral.commands.runner import run
 from corral.config import initial_config
-from corral.messages import Share, TorqueCommand
+from corral.messages import Pause, Share, Status, TorqueCommand
 from corral.metrics import spread
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
@@ -36,7 +37,7 @@ from corral.swarm import SwarmView
 from conftest import PAPER, Watcher
 from procs import wait_for
 
-LOCKSTEP_S = 60.0  # long enough (about 1-2 s of wall time) for the attack to land mid-flight
+LOCKSTEP_S = 60.0  # simulated: about 1-2 s of wall time here
 REALTIME_S = 20.0  # paper-sim is together (spread < 5 mm) after about 8 s; the flood has the rest
 
 
@@ -87,13 +88,32 @@ def dropped(summary: dict, key: str) -> int:
 
 @pytest.mark.parametrize("attack", ["future-tick command", "NaN command", "huge shares"])
 def test_an_attack_in_lockstep_changes_nothing(up_factory, attack):
+    """The attack starts at a known point, not in a race with the run's end (a lockstep run of
+    60 s can take a second of wall time): the run is paused at tick 5 or later, the attack
+    starts, the run resumes once a process's status counts a message of it dropped, and the
+    attack goes on to the run's end."""
     up = up_factory("--clock", "lockstep", "--duration", str(LOCKSTEP_S))
-    swarm = up.info["swarm"]
-    watch = Watcher(up.info["router"], swarm)
+    swarm, router = up.info["swarm"], up.info["router"]
+    key = keys.relative(swarm, attack_messages(swarm, attack)[0][0])
+    watch = Watcher(router, swarm)
+    dropping: list[str] = []  # the processes whose status counts the attack's key dropped
+    decode = decoder(Status)
+
+    def on_status(sample) -> None:
+        status = decode(sample.payload.to_bytes())
+        if type(status) is Status and sum(status.rejected.get(key, {}).values()) > 0:
+            dropping.append(f"{status.role}/{status.ident}")
+
     try:
+        watch.session.declare_subscriber(keys.status(swarm, "*", "*"), on_status)
         wait_for(lambda: watch.tick > 5, what="states")
-        attacker = Attacker(up.info["router"], attack_messages(swarm, attack), rate_hz=100.0)
+        assert send(router, swarm, Pause(True)).accepted
+        attacker = Attacker(router, attack_messages(swarm, attack), rate_hz=100.0)
         try:
+            wait_for(lambda: dropping, what=f"a status counting {key} dropped")
+            assert send(router, swarm, Pause(False)).accepted
+            rounds = attacker.rounds
+            wait_for(lambda: attacker.rounds > rounds + 10, what="the attack going on after the resume")
             code, err = up.finish()
         finally:
             attacker.stop()
@@ -101,8 +121,7 @@ def test_an_attack_in_lockstep_changes_nothing(up_factory, attack):
         watch.close()
     assert code == 0, err
     s = json.loads(up.summary.read_text())
-    key = keys.relative(swarm, attack_messages(swarm, attack)[0][0])
-    assert dropped(s, key) > 0, s["rejected"]  # the attack landed while the swarm flew
+    assert dropped(s, key) > 0, s["rejected"]  # the attack landed
     assert s["violations"] == 0
     undisturbed = run(load(PAPER), plant="mujoco", duration_s=LOCKSTEP_S)
     for uid, uav in undisturbed.uav.items():

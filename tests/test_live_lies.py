@@ -15,8 +15,9 @@ import pytest
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.commands import recording
+from corral.commands.edit import send
 from corral.config import Refused, apply_edit, initial_config
-from corral.messages import AddEdge, Honest, Lie, Reset
+from corral.messages import AddEdge, Honest, Lie, Pause, Reset
 from corral.offsets import offset_at
 from corral.plant.ideal import IdealPlant
 from corral.scenario import Adversary, load
@@ -240,7 +241,10 @@ def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_i
     the reason); ``honest`` ends the lie. The normals (UAVs 1 to 6) agree inside their
     initial range, and the summary names UAV 7's lie."""
     recorded = tmp_path / "lie.mcap"
-    up = up_factory("--clock", "lockstep", "--duration", "12", "--record", str(recorded), scenario=RESILIENT_PATH)
+    # 40 s simulated: the pauses come from the test's own session within a tick or so of the
+    # tick it waits for, and the run must still be flying then on any machine (here 40 s of
+    # lockstep resilient-7 flies in about 15 s of wall time; the lie needs 3 s of it)
+    up = up_factory("--clock", "lockstep", "--duration", "40", "--record", str(recorded), scenario=RESILIENT_PATH)
     watch = Watcher(up.info["router"], up.info["swarm"], scenario=RESILIENT_PATH)
 
     def corral(*args: str) -> subprocess.CompletedProcess:
@@ -250,8 +254,8 @@ def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_i
     def fault(*args: str) -> subprocess.CompletedProcess:
         return corral("fault", str(up.run_dir), *args)
 
-    def paused(then) -> None:
-        assert corral("edit", "--run-dir", str(up.run_dir), "pause").returncode == 0
+    def paused(then) -> None:  # (Pause from a session of the test's: corral edit's start-up is a second)
+        assert send(up.info["router"], up.info["swarm"], Pause(True)).accepted
         try:
             then()
         finally:
