@@ -23,8 +23,15 @@ An edit is refused, with the reason, when
   edit after which the liars in force would no longer be tolerated, unless ``force`` is set.
   A lie that would leave no normal UAV is refused even with ``force``. A live lie starts at
   the tick its version is adopted: its ``start_s`` is the edit's time (or a later one asked).
-An accepted offset change takes effect through a quintic transition of
-``transition_s`` seconds, starting at the tick where the plant adopts the version.
+An accepted offset change (and a reset's) takes effect through a quintic transition
+(:mod:`corral.offsets`) from the offset in force, as it moves then (a transition still
+under way included: the offset never jumps), to the new one. It starts ``START_LEAD_S`` after
+the simulation time the supervisor last heard from the plant, the same absolute time for
+every reader, and takes ``transition_s`` seconds or, where the vehicle could not follow that,
+the shortest time it can (:mod:`corral.transition_pace`; the reply says so). An offset
+whose own motion is too fast for the vehicle (a circle turning too quickly) is refused with
+the figures. Transitions carried into later versions keep their start: a later edit of
+anything else never restarts them.
 """
 
 from __future__ import annotations
@@ -37,7 +44,9 @@ import msgspec
 from corral import graph as g
 from corral import robustness as rb
 from corral.edge_faults import describe, first_problem
+from corral.envelope import envelope
 from corral.messages import (
+    MAX_TRANSITION_DEPTH,
     AddEdge,
     Config,
     ConfigOffset,
@@ -54,10 +63,16 @@ from corral.messages import (
     SetOffset,
     SetWeight,
 )
-from corral.offsets import AnyOffset, CircleOffset, Offset, Transition, offset_at, settled
+from corral.offsets import AnyOffset, CircleOffset, Offset, Transition, offset_at
 from corral.scenario import Adversary, Box, Scenario, adversary_problems
+from corral.transition_pace import Budget, TooFast, budget_of, paced_duration_s
+from corral.vehicle import vehicle_params
 
 Vec3 = tuple[float, float, float]
+# A transition starts this long after the simulation time the supervisor last heard from the
+# plant, so that the version carrying it is in force at every reader before it moves (adopted
+# later, the offset would jump to the blend's value then: s(u) of the move, tiny for small u)
+START_LEAD_S = 0.1
 
 
 class Refused(ValueError):
@@ -76,10 +91,68 @@ def initial_config(scenario: Scenario) -> Config:
 
 
 def offset_for_time(offset: ConfigOffset, adopted_at_s: float) -> AnyOffset:
-    """The :mod:`corral.offsets` form of a config offset adopted at ``adopted_at_s``."""
+    """The :mod:`corral.offsets` form of a config offset adopted at ``adopted_at_s`` (where a
+    transition starts that has no ``start_s`` of its own)."""
     if isinstance(offset, OffsetTransition):
-        return Transition(offset.old, offset.new, adopted_at_s, offset.duration_s)
+        start = adopted_at_s if offset.start_s is None else offset.start_s
+        return Transition(offset_for_time(offset.old, adopted_at_s), offset.new, start, offset.duration_s)
     return offset
+
+
+def in_force(offset: ConfigOffset, t_s: float) -> ConfigOffset:
+    """``offset`` as it stands at ``t_s``: transitions over by then are their new offset; one
+    under way stays, with what it blends from likewise trimmed (so chains stay short)."""
+    if isinstance(offset, OffsetTransition) and offset.start_s is not None:
+        if t_s >= offset.start_s + offset.duration_s:
+            return offset.new
+        return msgspec.structs.replace(offset, old=in_force(offset.old, t_s))
+    return offset
+
+
+def _transition(
+    uid: int, was: ConfigOffset, new: Optional[Offset], asked_s: float, t_s: float, scenario: Scenario
+) -> OffsetTransition:
+    """UAV ``uid``'s move from the offset in force ``was`` to ``new``, from ``START_LEAD_S``
+    after ``t_s``, paced for the vehicle (:mod:`corral.transition_pace`; :class:`Refused` where
+    it cannot be)."""
+    was, start = in_force(was, t_s), t_s + START_LEAD_S
+    if _depth(was) >= MAX_TRANSITION_DEPTH - 1:
+        raise Refused(f"UAV {uid}: {MAX_TRANSITION_DEPTH - 1} offset moves are under way already: wait for one to end")
+    try:
+        duration = paced_duration_s(offset_for_time(was, t_s), new, start, asked_s, _budget(scenario))
+    except TooFast as exc:
+        raise Refused(f"UAV {uid}: {exc}") from None
+    return OffsetTransition(was, new, duration, start_s=start)
+
+
+def _depth(offset: ConfigOffset) -> int:
+    return 1 + _depth(offset.old) if isinstance(offset, OffsetTransition) else 0
+
+
+def _budget(scenario: Scenario) -> Budget:
+    return budget_of(envelope(vehicle_params(scenario.vehicle), scenario.control))
+
+
+def lengthened(edit: Edit, before: Config, after: Config) -> dict[int, float]:
+    """UAV id -> the length ``edit``'s transition was given (``before`` -> ``after``), where
+    :func:`apply_edit` made it longer than asked: the vehicle could not follow the move faster."""
+    if not isinstance(edit, (SetOffset, Reset)):
+        return {}
+    return {
+        uid: offset.duration_s
+        for uid, offset in after.offsets.items()
+        if isinstance(offset, OffsetTransition)
+        and offset != before.offsets.get(uid)
+        and offset.duration_s > edit.transition_s * (1.0 + 1e-9)
+    }
+
+
+def paced_note(paced: dict[int, float]) -> str:
+    """The words an accepted edit's reply adds for :func:`lengthened` transitions ("" for none)."""
+    if not paced:
+        return ""
+    each = ", ".join(f"UAV {uid}'s in {duration:.2f} s" for uid, duration in sorted(paced.items()))
+    return f" (the transition{'s' if len(paced) > 1 else ''} paced for the vehicle: {each})"
 
 
 def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: dict[int, Vec3], t_s: float) -> Config:
@@ -120,7 +193,7 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
             check_offset_edit(edit, known)
             for uid, new in edit.offsets.items():
                 _check_offset_in_box(uid, new, scenario.box, positions_m[uid], t_s)
-                offsets[uid] = OffsetTransition(_settled(offsets.get(uid)), new, edit.transition_s)
+                offsets[uid] = _transition(uid, offsets.get(uid), new, edit.transition_s, t_s, scenario)
         case Reset():
             _check_transition(edit.transition_s)
             start = initial_config(scenario)
@@ -128,7 +201,9 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
                 version=config.version + 1,
                 edges=start.edges,
                 offsets={
-                    uid: OffsetTransition(_settled(config.offsets.get(uid)), start.offsets.get(uid), edit.transition_s)
+                    uid: _transition(
+                        uid, config.offsets.get(uid), start.offsets.get(uid), edit.transition_s, t_s, scenario
+                    )
                     for uid in scenario.ids
                 },
                 faults=start.faults,
@@ -259,11 +334,6 @@ def check_faults_edit(edit: SetFaults, edges: set[tuple[int, int]]) -> None:
     if bad is not None:
         k, field, reason = bad
         raise Refused(f"fault {k} ({describe(edit.faults[k])}): {field}: {reason}")
-
-
-def _settled(offset: ConfigOffset) -> Optional[Offset]:
-    """The plain offset a config offset ends at (a transition's new one)."""
-    return settled(offset_for_time(offset, 0.0), math.inf)
 
 
 def check_offset_edit(edit: SetOffset, known: set[int]) -> None:

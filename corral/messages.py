@@ -152,12 +152,19 @@ class EdgeWeight(msgspec.Struct, frozen=True, array_like=True):
     weight: float
 
 
-class OffsetTransition(msgspec.Struct, frozen=True, tag="transition", tag_field="kind"):
-    """From ``old`` to ``new`` over ``duration_s``, starting when the version is adopted."""
+MAX_TRANSITION_DEPTH = 8  # transitions nested in one offset (an edit during another adds one; ended ones drop)
 
-    old: Optional[Offset]
+
+class OffsetTransition(msgspec.Struct, frozen=True, tag="transition", tag_field="kind"):
+    """From ``old`` to ``new`` over ``duration_s``, from ``start_s`` (simulation time; None:
+    from the tick the plant adopts the version carrying it). ``old`` is the offset in force
+    when the edit came, itself a transition if one was still under way, so the offset moves
+    on without a jump (corral.config says how the supervisor builds it)."""
+
+    old: ConfigOffset
     new: Optional[Offset]
     duration_s: float
+    start_s: Optional[float] = None
 
 
 ConfigOffset = Union[CircleOffset, ConstantOffset, OffsetTransition, None]

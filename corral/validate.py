@@ -36,6 +36,7 @@ from typing import NamedTuple, Optional
 from corral import graph
 from corral.edge_faults import first_problem
 from corral.messages import (
+    MAX_TRANSITION_DEPTH,
     AttitudeCommand,
     Command,
     Config,
@@ -263,7 +264,7 @@ def check_config(config: Config, ids: tuple[int, ...], newest_version: int) -> O
     return None
 
 
-def _offset_finite(offset) -> bool:
+def _offset_finite(offset, depth: int = 0) -> bool:
     if offset is None:
         return True
     if isinstance(offset, ConstantOffset):
@@ -271,8 +272,15 @@ def _offset_finite(offset) -> bool:
     if isinstance(offset, CircleOffset):
         return _finite(*offset.center, offset.radius, offset.rate, offset.phase) and offset.radius >= 0.0
     if isinstance(offset, OffsetTransition):
-        duration = offset.duration_s
-        return _finite(duration) and duration >= 0.0 and _offset_finite(offset.old) and _offset_finite(offset.new)
+        duration, start = offset.duration_s, offset.start_s
+        return (
+            depth < MAX_TRANSITION_DEPTH
+            and _finite(duration)
+            and duration >= 0.0
+            and (start is None or (_finite(start) and start >= 0.0))
+            and _offset_finite(offset.old, depth + 1)
+            and _offset_finite(offset.new, depth + 1)
+        )
     return False
 
 

@@ -51,9 +51,9 @@ from corral.commands.children import READY_S, ROUTER_READY, Child, Children, wat
 from corral.commands.options import DASHBOARD_PORT
 from corral.commands.process_faults import ProcessFaults
 from corral.commands.runner import write_summary
-from corral.config import Refused, apply_edit, check_offset_edit, initial_config
+from corral.config import Refused, apply_edit, check_offset_edit, initial_config, lengthened, paced_note
 from corral.edge_faults import describe
-from corral.messages import Config, Edit, EditReply, Lie, Pause, RunControl, SetOffset, Status
+from corral.messages import Config, Edit, EditReply, Lie, Pause, Reset, RunControl, SetOffset, Status
 from corral.net.connect import open_session
 from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
@@ -378,6 +378,8 @@ class Supervisor:
                 except Refused as exc:
                     return EditReply(False, str(exc), self.config.version)
                 self._refresh_positions()
+            case Reset():
+                self._refresh_positions()  # (the simulation time: the transitions' start)
             case Lie(adversary=adv):
                 for name, reason in adversary_problems(adv, set(self.scenario.ids)):  # (no query for a bad one)
                     return EditReply(False, f"adversary {name}: {reason}", self.config.version)
@@ -389,9 +391,10 @@ class Supervisor:
                 )
             except Refused as exc:
                 return EditReply(False, str(exc), self.config.version)
+            paced = lengthened(edit, self.config, new)
             self.config = new
             self.config_pub.put(encode(new))
-        return EditReply(True, f"version {new.version}", new.version)
+        return EditReply(True, f"version {new.version}{paced_note(paced)}", new.version)
 
     # -- life -----------------------------------------------------------------------
     def wait(self) -> None:
