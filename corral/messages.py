@@ -81,7 +81,26 @@ class AttitudeCommand(msgspec.Struct, frozen=True, array_like=True, tag="attitud
     yaw_d_rad: float  # desired yaw psi_d (3b), rad
 
 
-Command = Union[TorqueCommand, AttitudeCommand]
+class ReferenceCommand(msgspec.Struct, frozen=True, array_like=True, tag="reference"):
+    """The consensus part of the paper's law for the vehicle to track onboard (``[control]
+    tracking = "onboard"``): the reference p-bar_d of (3) at the time of the state it answers,
+    with its rates, which the vehicle's own loops (6)-(10) follow, advanced at those rates,
+    from its newest state at its own rate until a newer reference comes (a set-point
+    trajectory, as a Crazyflie's full-state set-points). A late or lost one changes nothing
+    the vehicle cannot carry on with."""
+
+    tick: int  # tick of the state this reference answers
+    t_s: float  # that state's time, s: where the reference starts
+    pbar_d: Vec3  # p-bar_d at t_s (m on an axis without walls)
+    rate: Vec3  # its rate (3a), 1/s (m/s without walls), shaped by the governor's (1.)
+    accel: Vec3  # its rate's rate (the feedforward of (6)), 1/s^2
+    yaw_d_rad: float  # psi_d at t_s, rad
+    yaw_rate_rad_s: float  # (3b), rad/s
+    yaw_accel_rad_s2: float  # rad/s^2
+    shaped: bool = False  # the governor's (1.) scaled it (the vehicle counts the governor's ticks)
+
+
+Command = Union[TorqueCommand, AttitudeCommand, ReferenceCommand]
 
 
 class GroundContact(msgspec.Struct, frozen=True):

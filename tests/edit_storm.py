@@ -18,7 +18,7 @@ import zenoh
 
 from corral.commands import cli
 from corral.commands.edit import edit_of
-from corral.messages import Edit, Pause
+from corral.messages import Edit
 from corral.net.edits import request_edit
 from corral.net.session import client_config
 
@@ -38,7 +38,13 @@ def generate(seed: int, ids: list[int], *, n: int = 60, over_s: float = 60.0, st
             if rng.random() < 0.5:
                 args = ["fault", "--clear"]
             else:
-                args = ["fault", "--edge-delay-ms", str(rng.randint(20, 600)), "--edge-loss", f"{rng.uniform(0, 0.5):.2f}"]
+                args = [
+                    "fault",
+                    "--edge-delay-ms",
+                    str(rng.randint(20, 600)),
+                    "--edge-loss",
+                    f"{rng.uniform(0, 0.5):.2f}",
+                ]
         elif kind == "offset":
             value = [f"{rng.uniform(-1.5, 1.5):.2f}", f"{rng.uniform(-1.5, 1.5):.2f}", f"{rng.uniform(-0.5, 0.7):.2f}"]
             args = ["offset", str(i), "--constant", *value, "--transition", f"{rng.uniform(0.5, 3.0):.1f}"]
@@ -91,9 +97,51 @@ def replay(router: str, swarm: str, storm: list[dict], *, t0: float, resume_afte
             reply = request_edit(session, swarm, edit)
             if reply is None:
                 answer = "no answer"
-            elif isinstance(edit, Pause):
+            else:  # (as corral edit prints it)
                 answer = ("accepted: " if reply.accepted else "refused: ") + reply.reason
-            else:
-                answer = f"accepted: version {reply.version}" if reply.accepted else f"refused: {reply.reason}"
             out.answers.append((t_s, args, answer))
     return out
+
+
+def fly_in_lockstep(scenario, storm: list[dict], *, duration_s: float, shift_s: float = 1.0):
+    """``storm`` flown in one process (``corral sim``'s lockstep swarm on MuJoCo), each edit
+    applied as the supervisor applies it (:func:`corral.config.apply_edit`, the plant's
+    positions and time) at ``t_s - shift_s`` of simulated time (a realtime run's plant starts
+    about a second after ``corral up``); pauses change nothing in lockstep and are skipped.
+    Returns (the run's summary, every answer). Kinder than a realtime run: no latency."""
+    import msgspec
+
+    from corral.commands.runner import LockstepSim
+    from corral.config import Refused, apply_edit, initial_config, lengthened, paced_note
+
+    sim = LockstepSim(scenario)
+    config = initial_config(scenario)
+    pending = [(e["t_s"] - shift_s, e["args"]) for e in storm if e["args"] != ["pause"]]
+    n_ticks = round(duration_s / scenario.control_period_s)
+    out = Replay()
+    for tick in range(n_ticks + 1):
+        states = sim.observe()
+        t_s = states[0].t_s
+        while pending and pending[0][0] <= t_s:
+            _, args = pending.pop(0)
+            positions = {uid: s.pos_world_m for uid, s in zip(scenario.ids, states)}
+            edit = edit_from(args)
+            try:
+                new = apply_edit(config, edit, scenario=scenario, positions_m=positions, t_s=t_s)
+            except Refused as exc:
+                out.answers.append((t_s, args, f"refused: {exc}"))
+                continue
+            out.answers.append(
+                (t_s, args, f"accepted: version {new.version}{paced_note(lengthened(edit, config, new))}")
+            )
+            config = new
+            sim.clock.on_config(new)
+            for agent in sim.agents:
+                agent.on_config(new)
+        version = sim.clock.adopt_newest(t_s)
+        states = [msgspec.structs.replace(s, config_version=version) for s in states]
+        if tick == n_ticks:
+            break
+        sim.tick(tick, states)
+        sim.step()
+    return sim.summary(n_ticks=n_ticks, wall_s=1.0), out

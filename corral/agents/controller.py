@@ -29,7 +29,7 @@ from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.agents.msr import resilient_sums, slew_limited
 from corral.envelope import envelope
-from corral.messages import AttitudeCommand, Command, Share, State, TorqueCommand
+from corral.messages import AttitudeCommand, Command, ReferenceCommand, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
 from corral.prediction import initial_reference
 from corral.rotation import euler_rates_trig, wrap_angle
@@ -158,6 +158,7 @@ class Controller:
         self._lpq, self._lq = gains.lambda_p * gains.q_p, gains.lambda_p + gains.q_p  # (6)
         self._lam_m = gains.lambda_gamma * vehicle.mass_kg  # (10): K
         self._yaw_trig = (math.nan, 0.0, 0.0)  # (psi_d, sin psi_d, cos psi_d) last used in (8)
+        self._t_track_s: Optional[float] = None  # the state time of the last track (the command filters' step)
 
     @property
     def max_thrust_fraction(self) -> float:
@@ -195,7 +196,10 @@ class Controller:
         return Share(obs.tick, obs.t_s, obs.pbar, obs.pbar_dot, obs.euler[2], obs.euler_rate[2])
 
     def command(self, state: State, shares: Mapping[int, Share]) -> Command:
-        """The command answering ``state``, from the in-neighbours' ``shares`` (by id).
+        """The command answering ``state``, from the in-neighbours' ``shares`` (by id): the
+        reference of the tick (:meth:`reference`) tracked at once (:meth:`track`). A vehicle
+        that tracks the same reference onboard from the same state (``[control] tracking =
+        "onboard"``, lockstep) computes the same floats.
 
         This is the composition of agents.law's functions (the readable spec, which the tests
         check against the paper), inlined per axis without their calls, loops and tuples,
@@ -213,10 +217,17 @@ class Controller:
         :func:`corral.agents.msr.resilient_sums` (W-MSR's trimming, in the same arithmetic)
         instead of the inlined loop, which F = 0 keeps; everything after the sums is shared.
         """
+        return self.track(state, self.reference(state, shares))
+
+    def reference(self, state: State, shares: Mapping[int, Share]) -> ReferenceCommand:
+        """The consensus part of the law for ``state``: the reference p-bar_d advanced to the
+        state's time (explicit Euler), its rates (3a), (3b) from the in-neighbours' ``shares``
+        (W-MSR's trimming and slew limit with ``resilience_f``, the dead band), shaped by the
+        governor's (1.); what :meth:`track` needs, stamped with the state's tick and time."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
-        g, veh = self.gains, self.vehicle
+        g = self.gains
         t_s = obs.t_s
         dt = 0.0 if self.t_last_s is None else t_s - self.t_last_s
         self.t_last_s = t_s
@@ -229,8 +240,8 @@ class Controller:
         yaw_d = self.yaw_d
         px, py, pz = obs.pbar
         vx, vy, vz = obs.pbar_dot
-        roll, pitch, yaw = obs.euler
-        droll, dpitch, dyaw = obs.euler_rate
+        yaw = obs.euler[2]
+        dyaw = obs.euler_rate[2]
 
         # (3a), (3b): law.reference_rates and law.yaw_reference_rates in one pass
         frozen, band = self._frozen, self._dead_band_m
@@ -279,15 +290,64 @@ class Controller:
                 ry = ay = 0.0
             if frozen[2] or sz <= band:
                 rz = az = 0.0
+        governor = self.governor
+        shaped = False
+        if governor is not None:  # agents.governor (1.)
+            # The idle test (Governor.idle_bounds): true proves that (1.) would scale by 1;
+            # false says nothing, the exact check decides.
+            idle = self._idle
+            if not (rx * rx + ry * ry + rz * rz <= idle[0] and ax * ax + ay * ay + az * az <= idle[1]):
+                cruise2, accel2 = self._gov[0], self._gov[1]
+                cx, cy, cz = obs.c
+                icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
+                qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
+                if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
+                    speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
+                    shaped = True
+                    self.reference_shaped_ticks += 1
+                    rx, ry, rz = speed * rx, speed * ry, speed * rz
+                    ax, ay, az = accel * ax, accel * ay, accel * az
+        self.pbar_d_rate = [rx, ry, rz]
+        if self._yaw_consensus:
+            yaw_rate, yaw_accel = g.k2 * yr, g.k2 * ya
+        else:
+            yaw_rate = yaw_accel = 0.0
+        self.yaw_d_rate = yaw_rate
+        return ReferenceCommand(
+            obs.tick, t_s, (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az), yaw_d, yaw_rate, yaw_accel, shaped
+        )
+
+    def track(self, state: State, ref: ReferenceCommand) -> Command:
+        """The tracking part of the law for ``state``: the loops (6)-(10) on the reference
+        ``ref`` (advanced from its own time to the state's at its rates, where it is older:
+        the vehicle tracking onboard the newest reference it has), shaped by the governor's
+        (2.)-(5.); the thrust and torque (or attitude set-point) to fly now."""
+        obs = self._obs
+        if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
+            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
+        g, veh = self.gains, self.vehicle
+        t_s = obs.t_s
+        dt = 0.0 if self._t_track_s is None else t_s - self._t_track_s
+        self._t_track_s = t_s
+        (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
+        yaw_d, yaw_rate, yaw_accel = ref.yaw_d_rad, ref.yaw_rate_rad_s, ref.yaw_accel_rad_s2
+        ahead = t_s - ref.t_s
+        if ahead != 0.0:  # a reference from an older state: where it is by now (explicit Euler, as (3))
+            pdx, pdy, pdz = pdx + ahead * rx, pdy + ahead * ry, pdz + ahead * rz
+            yaw_d += ahead * yaw_rate
+        px, py, pz = obs.pbar
+        vx, vy, vz = obs.pbar_dot
+        roll, pitch, yaw = obs.euler
+        droll, dpitch, dyaw = obs.euler_rate
         cx, cy, cz = obs.c
         erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         governor = self.governor
-        shaped = False
+        shaped = ref.shaped
         heading = yaw_d  # the yaw (8) resolves alpha with
-        if governor is not None:  # agents.governor (1.), (2.), (4.)
+        if governor is not None:  # agents.governor (2.), (4.)
             (
-                r2_max,
-                a2_max,
+                _r2_max,
+                _a2_max,
                 kx,
                 ky,
                 kz,
@@ -300,26 +360,13 @@ class Controller:
                 h2_idle,
                 tau2_idle,
             ) = self._idle
-            # The idle test (Governor.idle_bounds): true proves that (1.) would scale by 1 and
-            # that every axis of (2.) is within its bound (so the exact checks below would find
-            # nothing to do); false says nothing, the exact checks decide.
+            # The idle test (Governor.idle_bounds): true proves that every axis of (2.) is
+            # within its bound (so the exact checks below would find nothing to do); false
+            # says nothing, the exact checks decide.
             nx, ny, nz = rx - lam * erx, ry - lam * ery, rz - lam * erz  # v = n / c of (2.)
-            if not (
-                rx * rx + ry * ry + rz * rz <= r2_max
-                and ax * ax + ay * ay + az * az <= a2_max
-                and nx * nx * kx + ny * ny * ky + nz * nz * kz <= 1.0
-                and cx + cy + cz < c_sum_max
-            ):
-                cruise2, accel2, lx, ux, upx, dnx, ly, uy, upy, dny, lz, uz, upz, dnz = self._gov
-                # (1.): the reference's speed and acceleration
+            if not (nx * nx * kx + ny * ny * ky + nz * nz * kz <= 1.0 and cx + cy + cz < c_sum_max):
+                cruise2, _accel2, lx, ux, upx, dnx, ly, uy, upy, dny, lz, uz, upz, dnz = self._gov
                 icx, icy, icz = 1.0 / cx, 1.0 / cy, 1.0 / cz  # (for the bounds' checks only)
-                qx, qy, qz, bx, by, bz = rx * icx, ry * icy, rz * icz, ax * icx, ay * icy, az * icz
-                if qx * qx + qy * qy + qz * qz > cruise2 or bx * bx + by * by + bz * bz > accel2:
-                    speed, accel = governor.reference((rx, ry, rz), (ax, ay, az), obs.c)
-                    shaped = True
-                    self.reference_shaped_ticks += 1
-                    rx, ry, rz = speed * rx, speed * ry, speed * rz
-                    ax, ay, az = accel * ax, accel * ay, accel * az
                 # (2.): the speed the loop asks for, per axis
                 bx, by, bz = obs.beta
                 v = (rx - lam * erx) * icx  # x: within the bound, governor.error would give e itself
@@ -341,12 +388,6 @@ class Controller:
                 turned = governor.heading(yaw, yaw_d)  # (wraps the difference; psi_d if within the band)
                 if turned != yaw_d:
                     heading, shaped = turned, True
-        self.pbar_d_rate = [rx, ry, rz]
-        if self._yaw_consensus:
-            yaw_rate, yaw_accel = g.k2 * yr, g.k2 * ya
-        else:
-            yaw_rate = yaw_accel = 0.0
-        self.yaw_d_rate = yaw_rate
 
         # (6): law.virtual_control
         lpq, lq = self._lpq, self._lq
