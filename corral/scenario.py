@@ -150,6 +150,14 @@ class Control(_Strict):
     # command delay (corral/agents/predictor.py); "off": for the state as measured (to measure what the
     # prediction buys). Lockstep has no delay to predict over.
     delay_prediction: Literal["on", "off"] = "on"
+    # Where the loops (6)-(10) run. "agent": the agent sends the thrust and torque (or attitude
+    # set-point) itself, over the link. "onboard" (experimental, docs/design.md#onboard-tracking):
+    # the agent sends the reference of (3) with its rates (messages.ReferenceCommand) and the
+    # vehicle tracks the newest one from its own state at its own rate, so a late or lost
+    # packet is flown on the last reference; in realtime the reference is computed for the
+    # own state predicted over the round trip at constant p-bar-dot. Lockstep flies the same
+    # floats either way.
+    tracking: Literal["agent", "onboard"] = "agent"
 
 
 class Failsafe(_Strict):
@@ -179,6 +187,10 @@ class Failsafe(_Strict):
     # a command answering a state older than this is never flown, however fresh its arrival:
     # hold position (the agents predict over the round trip, docs/theory.md#delay), s
     max_age_s: float = 0.5
+    # tracking "onboard": the vehicle tracks its newest reference while one arrived within
+    # this; silent longer: hold position (and land after land_s), s. Jitter and loss of a
+    # radio link never leave it silent this long; a dead agent or a stalled link does
+    reference_horizon_s: float = 1.0
 
 
 class Resilience(_Strict):
@@ -612,12 +624,14 @@ def _check_control(s: Scenario, found: _Problems) -> None:
 def _check_failsafe(s: Scenario, found: _Problems) -> None:
     """``[failsafe]``: positive times, in the ladder's order."""
     f = s.failsafe
-    for name in ("fresh_s", "hold_position_s", "land_speed_m_s", "torque_age_s", "max_age_s"):
+    for name in ("fresh_s", "hold_position_s", "land_speed_m_s", "torque_age_s", "max_age_s", "reference_horizon_s"):
         _positive(getattr(f, name), f"$.failsafe.{name}", found)
     if not f.fresh_s <= f.hold_position_s:
         found.add("$.failsafe.hold_position_s", f"must be >= fresh_s ({f.fresh_s}), got {f.hold_position_s}")
     if f.land_s != 0.0 and not f.land_s >= f.hold_position_s:
         found.add("$.failsafe.land_s", f"must be 0 (never) or >= hold_position_s, got {f.land_s}")
+    if f.land_s != 0.0 and s.control.tracking == "onboard" and not f.land_s >= f.reference_horizon_s:
+        found.add("$.failsafe.land_s", f"must be 0 (never) or >= reference_horizon_s, got {f.land_s}")
 
 
 def _check_vehicle(s: Scenario, found: _Problems) -> None:

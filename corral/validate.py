@@ -42,6 +42,7 @@ from corral.messages import (
     Config,
     OffsetTransition,
     PlantEnd,
+    ReferenceCommand,
     Share,
     State,
     Status,
@@ -109,6 +110,7 @@ class Limits(NamedTuple):
     torque_max_n_m: tuple[float, float, float]
     mode: str  # "torque" or "attitude": the commands the plant takes
     period_s: float  # the control period: a tick's time is tick * period_s (to rounding)
+    tracking: str = "agent"  # "onboard": the plant takes references (ReferenceCommand) only
 
 
 def limits_of(scenario: Scenario) -> Limits:
@@ -132,6 +134,7 @@ def limits_of(scenario: Scenario) -> Limits:
         torque_max_n_m=(roll_pitch, roll_pitch, TORQUE_MARGIN * veh.yaw_torque_per_thrust_m * veh.max_thrust_n),
         mode=scenario.control.mode,
         period_s=scenario.control_period_s,
+        tracking=scenario.control.tracking,
     )
 
 
@@ -169,8 +172,49 @@ def check_share(share: Share, limits: Limits) -> Optional[str]:
     return _why(t_s, *pbar, *pbar_dot, yaw, yaw_rate)
 
 
+REFERENCE_AHEAD_S = 1.0 + 1e-9  # a reference is for its state's time or up to this later (agents.predictor's horizon)
+REFERENCE_PBAR_MAX = 1000.0  # |p-bar_d| per axis of a reference (a wall's clamp is at 13.8)
+REFERENCE_ACCEL_MAX = 1e6  # |p-bar_d-ddot| per axis of a reference, 1/s^2 (what a vehicle could follow: far less)
+
+
+def check_reference(ref: ReferenceCommand, limits: Limits) -> Optional[str]:
+    """A reference's values: finite; its p-bar_d within ``REFERENCE_PBAR_MAX`` (a reference may
+    run past the p-bar a state can have, beyond the clamp next to a wall: the vehicle's own
+    governor keeps it off the wall), its rate no faster than a share's p-bar-dot may be at the
+    clamp, its feedforward and yaw bounded; its time its tick's or, predicted over the round
+    trip, up to ``REFERENCE_AHEAD_S`` later."""
+    (px, py, pz), (vx, vy, vz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
+    (mx, my, mz), (sx, sy, sz), speed = limits.pbar_max, limits.pbar_dot_scale, limits.speed_max_m_s
+    big, far = REFERENCE_ACCEL_MAX, REFERENCE_PBAR_MAX
+    cosh = math.cosh
+    if (
+        -max(far, mx) <= px <= max(far, mx)
+        and -max(far, my) <= py <= max(far, my)
+        and -max(far, mz) <= pz <= max(far, mz)
+        and abs(vx) <= (speed if sx is None else sx * (1.0 + cosh(mx)))
+        and abs(vy) <= (speed if sy is None else sy * (1.0 + cosh(my)))
+        and abs(vz) <= (speed if sz is None else sz * (1.0 + cosh(mz)))
+        and -big <= ax <= big
+        and -big <= ay <= big
+        and -big <= az <= big
+        and -1e6 <= ref.yaw_d_rad <= 1e6
+        and -PLAUSIBLE_RATE_RAD_S <= ref.yaw_rate_rad_s <= PLAUSIBLE_RATE_RAD_S
+        and -big <= ref.yaw_accel_rad_s2 <= big
+        and ref.tick >= 0
+        and -0.5 * limits.period_s <= ref.t_s - ref.tick * limits.period_s <= REFERENCE_AHEAD_S
+    ):
+        return None
+    return _why(ref.t_s, *ref.pbar_d, *ref.rate, *ref.accel, ref.yaw_d_rad, ref.yaw_rate_rad_s, ref.yaw_accel_rad_s2)
+
+
 def check_command(command: Command, limits: Limits) -> Optional[str]:
-    """The values of an agent's command (its tick is checked against what was published)."""
+    """The values of an agent's command (its tick is checked against what was published):
+    with ``tracking = "onboard"`` a reference and nothing else, otherwise a command of the
+    scenario's mode."""
+    if type(command) is ReferenceCommand:
+        return check_reference(command, limits) if limits.tracking == "onboard" else WRONG_MODE
+    if limits.tracking == "onboard":
+        return WRONG_MODE
     thrust = command.thrust_n
     thrust_ok = limits.thrust_min_n <= thrust <= limits.thrust_max_n and command.tick >= 0
     if type(command) is TorqueCommand:

@@ -26,6 +26,11 @@ step                flown while
 ``land``            silent for more than ``land_s`` (0: never): descend to the box's floor
 ==================  =========================================================================
 
+A reference (``[control] tracking = "onboard"``, :class:`corral.messages.ReferenceCommand`) is
+tracked by the vehicle's own loops from its newest state, so neither its age nor a short
+silence stops it: ``fly`` while the newest arrived within ``reference_horizon_s``, then
+``hold-position``, then ``land``.
+
 A step goes back up as soon as a fresh command arrives. Pure: numbers in, a name out.
 """
 
@@ -44,15 +49,27 @@ FLOWN = (FLY, ONBOARD)  # the law's commands; every other step is a failsafe
 SLACK_S = 1e-9  # an age of exactly a bound (a whole number of periods) is within it
 
 
-def step_of(failsafe: Failsafe, *, silence_s: float | None, age_s: float, torque: bool, has_setpoint: bool) -> str:
+def step_of(
+    failsafe: Failsafe,
+    *,
+    silence_s: float | None,
+    age_s: float,
+    torque: bool,
+    has_setpoint: bool,
+    reference: bool = False,
+) -> str:
     """The step for a UAV whose newest command arrived ``silence_s`` ago (None: none yet) and
     answers a state ``age_s`` older than the one flown now; ``torque``: it is a torque command;
     ``has_setpoint``: it carries an attitude set-point (without one, the steps that hold a
-    set-point become a position hold)."""
+    set-point become a position hold); ``reference``: it is a reference the vehicle tracks
+    onboard, from its own newest state (``fly`` for as long as ``reference_horizon_s`` of
+    silence, whatever its age: nothing of it closes a loop over the link)."""
     if silence_s is None:
         return WAITING
     if failsafe.land_s > 0.0 and silence_s > failsafe.land_s:
         return LAND
+    if reference:
+        return HOLD_POSITION if silence_s > failsafe.reference_horizon_s else FLY
     if silence_s > failsafe.hold_position_s:
         return HOLD_POSITION
     if silence_s > failsafe.fresh_s:

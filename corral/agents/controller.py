@@ -25,6 +25,8 @@ import math
 from collections.abc import Mapping
 from typing import Optional
 
+import msgspec
+
 from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.agents.msr import resilient_sums, slew_limited
@@ -34,12 +36,13 @@ from corral.offsets import AnyOffset, Parts, sampler
 from corral.prediction import initial_reference
 from corral.rotation import euler_rates_trig, wrap_angle
 from corral.scenario import Control, Gains, Scenario
-from corral.transform import Bounds, Span, kinematics_xyz, span_of
+from corral.transform import CLAMP_FRACTION, Bounds, Span, beta_of, kinematics_xyz, span_of
 from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
 
 Vec3 = tuple[float, float, float]
 PI, NEG_PI = math.pi, -math.pi
 PI2 = PI * PI
+PBAR_EDGE = math.log((1.0 - CLAMP_FRACTION) / CLAMP_FRACTION)  # p-bar at the kinematics' clamp by a wall
 
 
 class Observation:
@@ -159,6 +162,9 @@ class Controller:
         self._lam_m = gains.lambda_gamma * vehicle.mass_kg  # (10): K
         self._yaw_trig = (math.nan, 0.0, 0.0)  # (psi_d, sin psi_d, cos psi_d) last used in (8)
         self._t_track_s: Optional[float] = None  # the state time of the last track (the command filters' step)
+        # |p-bar_d| per axis that track() keeps a reference within (None: any): a vehicle tracking
+        # onboard (runner.trackers_of) sets it to REFERENCE_WALL_FRACTION of the width off each wall
+        self.reference_bound: Optional[tuple[float, float, float]] = None
 
     @property
     def max_thrust_fraction(self) -> float:
@@ -187,6 +193,28 @@ class Controller:
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
         return obs
+
+    def predicted(self, state: State, delay_s: float) -> State:
+        """``state`` ``delay_s`` later at constant p-bar-dot: the law's own linearisation, which
+        never crosses a wall (constant velocity in the world would: a UAV braking under a
+        ceiling, predicted 0.5 s on, is above it). What the reference of a vehicle that tracks
+        onboard is computed for in realtime, so the own term of (3a) is taken at the time the
+        vehicle flies the reference, not a round trip before. Attitude and body rates as measured."""
+        obs = self.observe(state)
+        t_s = state.t_s + delay_s
+        delta, delta_rate, _ = self._delta_at(t_s)
+        pos, vel = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        for k, span in enumerate(self._spans):
+            rate = obs.pbar_dot[k]
+            if span is None:  # an unbounded axis: p-bar is beta
+                beta, beta_dot = obs.pbar[k] + delay_s * rate, rate
+            else:
+                lower, upper, width = span
+                pbar = min(max(obs.pbar[k] + delay_s * rate, -PBAR_EDGE), PBAR_EDGE)
+                beta = beta_of(pbar, (lower, upper))
+                beta_dot = rate * width / (2.0 * (1.0 + math.cosh(pbar)))  # p-bar-dot / c
+            pos[k], vel[k] = beta + delta[k], beta_dot + delta_rate[k]
+        return msgspec.structs.replace(state, t_s=t_s, pos_world_m=tuple(pos), vel_world_m_s=tuple(vel))
 
     def share(self, state: State) -> Share:
         """This UAV's share for the state's tick: p-bar, p-bar-dot, psi, psi-dot."""
@@ -335,6 +363,15 @@ class Controller:
         if ahead != 0.0:  # a reference from an older state: where it is by now (explicit Euler, as (3))
             pdx, pdy, pdz = pdx + ahead * rx, pdy + ahead * ry, pdz + ahead * rz
             yaw_d += ahead * yaw_rate
+        keep = self.reference_bound
+        if keep is not None:  # onboard: no reference closer to a wall than its margin, nor moving on towards it
+            kx, ky, kz = keep
+            if not -kx <= pdx <= kx:
+                pdx, rx, ax = (kx if pdx > 0.0 else -kx), (0.0 if rx * pdx > 0.0 else rx), 0.0
+            if not -ky <= pdy <= ky:
+                pdy, ry, ay = (ky if pdy > 0.0 else -ky), (0.0 if ry * pdy > 0.0 else ry), 0.0
+            if not -kz <= pdz <= kz:
+                pdz, rz, az = (kz if pdz > 0.0 else -kz), (0.0 if rz * pdz > 0.0 else rz), 0.0
         px, py, pz = obs.pbar
         vx, vy, vz = obs.pbar_dot
         roll, pitch, yaw = obs.euler

@@ -65,8 +65,11 @@ or a live ``corral fault lie``, :mod:`corral.agents.adversary`) sends its
 again to a re-sent state); its commands come from its true state as any agent's. A version
 that changes this UAV's adversary switches its lie at the version's tick, like the graph.
 
-Realtime: the command answering a state is computed for that state predicted over the
-plant's measured command delay (:mod:`corral.agents.predictor`); lockstep has none to predict over.
+What goes to the plant is, with ``[control] tracking = "onboard"`` (the default), the
+reference of the tick (:meth:`corral.agents.controller.Controller.reference`), which the
+vehicle tracks from its own newest state; with ``"agent"`` the thrust and torque (or attitude
+set-point) themselves, in realtime computed for the state predicted over the plant's measured
+command delay (:mod:`corral.agents.predictor`; lockstep has none to predict over).
 Configurations: newer versions only, well formed.
 """
 
@@ -78,7 +81,7 @@ from typing import Optional
 from corral import keys
 from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
-from corral.agents.predictor import Predictor
+from corral.agents.predictor import MAX_HORIZON_S, Predictor
 from corral.config import neighbours_of
 from corral.edge_line import EdgeLine
 from corral.messages import Command, Config, Share, State
@@ -151,9 +154,14 @@ class AgentProtocol:
             else max(SHARE_AHEAD_TICKS, round(SHARE_AHEAD_S / controller.control_period_s))
         )
         # realtime: the command is for the state predicted over the plant's measured delay
+        # "onboard": the vehicle tracks the reference from its own newest state, nothing to predict
+        self.onboard = controller.control.tracking == "onboard"
         predict = not lockstep and controller.control.delay_prediction == "on"
+        self.predict_reference = predict and self.onboard  # (Controller.predicted: at constant p-bar-dot)
         self.predictor = (
-            Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s) if predict else None
+            Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s)
+            if predict and not self.onboard
+            else None
         )
         self.send_share, self.send_command = send_share, send_command
         self.version = min(view.configs)
@@ -488,7 +496,13 @@ class AgentProtocol:
         self.current = None
         self.missing = set()
         predictor = self.predictor
-        if predictor is None:
+        if self.onboard:  # the reference, for the vehicle to track (its loops count the governor's ticks)
+            if self.predict_reference:  # realtime: for when the vehicle will fly it
+                state = self.controller.predicted(state, min(state.command_delay_s, MAX_HORIZON_S))
+            command = self.controller.reference(state, shares)
+            if command.shaped:
+                self.controller.governor_ticks += 1
+        elif predictor is None:
             command = self.controller.command(state, shares)
         else:  # realtime: for the state when the command will act (agents.predictor)
             command = self.controller.command(predictor.ahead(state), shares)

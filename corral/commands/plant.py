@@ -30,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from corral.commands.runner import trackers_of
     from corral.plant.process import main
 
     options.load_scenario(args)
@@ -42,4 +43,5 @@ def run(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         summary_out=out,
         await_recorder=args.await_recorder,
+        trackers=trackers_of,  # the paper's loops onboard, where the scenario tracks there (MuJoCo: a rigid body)
     )

@@ -18,6 +18,7 @@ to MCAP under their keys, in simulation time. Returns the run's :class:`RunSumma
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -28,7 +29,7 @@ from typing import Optional
 import msgspec
 
 from corral import keys
-from corral.agents.controller import from_scenario
+from corral.agents.controller import Controller, from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
 from corral.commands.progress import Progress
@@ -87,8 +88,15 @@ class LockstepSim:
         self.ids = ids = scenario.ids
         config = initial_config(scenario)
         limits = limits_of(scenario)
+        self.trackers = trackers_of(scenario, rigid_body=plant != "ideal")  # (tracking "onboard": the vehicles' loops)
         self.clock = PlantClock(
-            ids, SwarmView(ids, config), limits=limits, lockstep=True, stale_ticks=1, bounds=scenario.box.bounds
+            ids,
+            SwarmView(ids, config),
+            limits=limits,
+            lockstep=True,
+            stale_ticks=1,
+            bounds=scenario.box.bounds,
+            trackers=self.trackers,
         )
         self.sent_shares: list[tuple[int, Share]] = []  # this tick's, in sending order
         self.commands: dict[int, Command] = {}  # this tick's, by UAV id
@@ -175,7 +183,14 @@ class LockstepSim:
             physics_dt_s=scenario.clock.physics_dt_s,
             uav={
                 str(i): uav_result(
-                    s, c.observe(s).beta, c.observe(s).euler[2], metrics, k, c, scenario.control_period_s
+                    s,
+                    c.observe(s).beta,
+                    c.observe(s).euler[2],
+                    metrics,
+                    k,
+                    c,
+                    scenario.control_period_s,
+                    vehicle=self.trackers.get(i, c),
                 )
                 for k, (i, c, s) in enumerate(zip(ids, self.controllers, final_states))
             },
@@ -288,8 +303,40 @@ def theory_of(scenario: Scenario, history: list) -> dict:
     return fault_theory(scenario, pbar, pbar_d, yaw, yaw_d, int(grew[-1]) if grew.size else -1)
 
 
-def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float) -> UavResult:
-    """One UAV's part of the summary: where it ended, and what its vehicle went through."""
+def trackers_of(scenario: Scenario, *, rigid_body: bool = True) -> dict[int, Controller]:
+    """With ``[control] tracking = "onboard"``: UAV id -> the vehicle's own loops, which fly
+    its agent's references (:meth:`Controller.track`); empty otherwise. ``rigid_body``: as
+    :func:`corral.agents.controller.from_scenario`'s."""
+    if scenario.control.tracking != "onboard":
+        return {}
+    out = {u.id: from_scenario(scenario, k, rigid_body=rigid_body) for k, u in enumerate(scenario.uav)}
+    bound = reference_bound(scenario)
+    for tracker in out.values():
+        tracker.reference_bound = bound
+    return out
+
+
+REFERENCE_WALL_FRACTION = 0.05  # a vehicle tracking onboard keeps its reference this fraction of the width off a wall
+
+
+def reference_bound(scenario: Scenario) -> tuple[float, float, float]:
+    """|p-bar_d| per axis at ``REFERENCE_WALL_FRACTION`` of the width off each wall (the
+    transform (2): p-bar = ln((beta - L) / (U - beta))); no bound on an axis without walls.
+    Under a link's delay the consensus (3a) can drift towards a wall, and a reference close to
+    it leaves the vehicle's tracking errors no room: tracking onboard, the vehicle goes no
+    closer."""
+    f = REFERENCE_WALL_FRACTION
+    edge = math.log((1.0 - f) / f)
+    return tuple(math.inf if b is None else edge for b in scenario.box.bounds)  # type: ignore[return-value]
+
+
+def uav_result(
+    state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float, *, vehicle=None
+) -> UavResult:
+    """One UAV's part of the summary: where it ended, and what its vehicle went through (the
+    thrust, saturation and governor's figures from ``vehicle``'s loops where it tracks
+    onboard, else from the agent's ``controller``)."""
+    vehicle = controller if vehicle is None else vehicle
     return UavResult(
         state.pos_world_m,
         beta,
@@ -298,9 +345,9 @@ def uav_result(state, beta, yaw, metrics: SwarmMetrics, index: int, controller, 
         max_tilt_deg=metrics.max_tilt_deg(index),
         flipped=metrics.flipped(index),
         max_body_rate_rad_s=metrics.max_body_rate_rad_s(index),
-        max_thrust_fraction=controller.max_thrust_fraction,
-        saturated_ticks=controller.saturated_ticks,
-        governor_active_s=controller.governor_ticks * period_s,
+        max_thrust_fraction=vehicle.max_thrust_fraction,
+        saturated_ticks=vehicle.saturated_ticks,
+        governor_active_s=vehicle.governor_ticks * period_s,
         **metrics.events(index),
     )
 

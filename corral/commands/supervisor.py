@@ -443,11 +443,12 @@ class Supervisor:
         for u in self.scenario.uav:
             path = self.run_dir / f"agent-{u.id}.json"
             agent = processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
-            if agent is not None and str(u.id) in uav:  # the vehicle's figures that the agent knows
-                uav[str(u.id)] = msgspec.structs.replace(
-                    uav[str(u.id)],
-                    **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
-                )
+            if agent is not None and str(u.id) in uav:
+                if self.scenario.control.tracking == "agent":  # the vehicle's figures that the agent knows
+                    uav[str(u.id)] = msgspec.structs.replace(
+                        uav[str(u.id)],
+                        **{k: agent[k] for k in ("governor_active_s", "saturated_ticks", "max_thrust_fraction")},
+                    )  # (tracking onboard: the plant's loops know them, in its part)
                 if plant is not None and plant.normals is not None:  # W-MSR's trimming, a liar's lies
                     uav[str(u.id)] = msgspec.structs.replace(
                         uav[str(u.id)],

@@ -37,11 +37,12 @@ import math
 import statistics
 from array import array
 from collections import deque
-from collections.abc import Sequence
-from typing import Optional
+from collections.abc import Mapping, Sequence
+from typing import Optional, Protocol
 
 from corral import keys
-from corral.messages import AttitudeCommand, Command, Config, State, TorqueCommand
+from corral.messages import AttitudeCommand, Command, Config, ReferenceCommand, State, TorqueCommand
+from corral.offsets import AnyOffset
 from corral.rotation import euler_from_quat, thrust_and_tilt
 from corral.scenario import Failsafe
 from corral.swarm import SwarmView
@@ -63,6 +64,16 @@ HOLD_KD_PER_S = 4.0  # ... critically damped
 HOLD_TILT_MAX_RAD = math.radians(20.0)
 HOLD_ACCEL_MIN_G = 0.2  # alpha_z never below this (as the law's alpha_z_min_g)
 HOLD_WALL_FRACTION = 0.05  # a hold point is kept this fraction of the width inside the walls
+
+
+class Tracker(Protocol):
+    """A vehicle's own loops, which fly the references its agent sends (``[control] tracking =
+    "onboard"``; the paper's are :meth:`corral.agents.controller.Controller.track`, given by
+    the caller: the plant does not assume a law)."""
+
+    offset: AnyOffset  # Delta_i in force (the clock sets it when it adopts a version)
+
+    def track(self, state: State, ref: ReferenceCommand) -> Command: ...
 
 
 def failsafe(state: State, hover_thrust_n: float, hold_m: Optional[Vec3] = None) -> AttitudeCommand:
@@ -111,8 +122,11 @@ class PlantClock:
         bounds: Sequence[Bounds] = (None, None, None),
         failsafe: Failsafe = DEFAULT_FAILSAFE,
         period_s: float = 0.01,
+        trackers: Optional[Mapping[int, Tracker]] = None,
     ) -> None:
         self.ids = list(ids)
+        # tracking "onboard": each UAV's own loops, which fly its references (ReferenceCommand)
+        self.trackers: dict[int, Tracker] = dict(trackers or {})
         self.failsafe, self.period_s = failsafe, period_s
         self.arrived_ns: dict[int, int] = {}  # id -> when its newest command arrived
         self.step = dict.fromkeys(self.ids, WAITING)  # id -> its step on the watchdog's ladder now
@@ -159,6 +173,8 @@ class PlantClock:
         if newest != self.version:
             self.version = newest
             self.view.adopt(newest, t_s)
+            for uid, tracker in self.trackers.items():  # (the offset its beta is taken against)
+                tracker.offset = self.view.offset(uid, newest)
         return self.version
 
     def published(self, tick: int, now_ns: int) -> None:
@@ -249,6 +265,8 @@ class PlantClock:
             if command is not None:
                 if self.holds:
                     self.holds.pop(uid, None)
+                if type(command) is ReferenceCommand:  # tracked by the vehicle's own loops, from this state
+                    command = self.trackers[uid].track(state, command)
                 out.append(command)
                 continue
             hold = self.holds.get(uid)
@@ -278,10 +296,18 @@ class PlantClock:
                 step, age_s = WAITING, 0.0
             else:
                 age_s = (state.tick - command.tick) * period
-                torque = type(command) is TorqueCommand
+                kind = type(command)
+                torque = kind is TorqueCommand
                 setpoint = not torque or command.roll_d_rad is not None
                 silence_s = (now_ns - self.arrived_ns[uid]) / 1e9
-                step = step_of(fs, silence_s=silence_s, age_s=age_s, torque=torque, has_setpoint=setpoint)
+                step = step_of(
+                    fs,
+                    silence_s=silence_s,
+                    age_s=age_s,
+                    torque=torque,
+                    has_setpoint=setpoint,
+                    reference=kind is ReferenceCommand,
+                )
             self.step[uid] = step
             self.step_ticks[uid][step] += 1
             if step in FLOWN and command.tick != self.flown_tick[uid]:  # a new command: its age, in the window

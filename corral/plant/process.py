@@ -39,7 +39,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Optional
 
@@ -53,11 +53,11 @@ from corral.messages import Command, Config, GroundContact, PlantEnd, RunControl
 from corral.metrics import SwarmMetrics
 from corral.net.connect import open_session
 from corral.net.receive import Counts, subscribe
-from corral.plant.clock import PlantClock
+from corral.plant.clock import PlantClock, Tracker
 from corral.plant.mujoco_plant import MujocoPlant
 from corral.prediction import predicted_consensus_beta
 from corral.rotation import euler_from_quat
-from corral.scenario import Adversary, load
+from corral.scenario import Adversary, Scenario, load
 from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of, with_liars
 from corral.swarm import SwarmView
 from corral.validate import COMMAND_BEHIND_S, combined, limits_of
@@ -87,7 +87,14 @@ class PlantNode:
     """The plant process on an open session; ``run`` flies until the end or ``stop``."""
 
     def __init__(
-        self, session: zenoh.Session, scenario_path: str, *, swarm: str, clock: str, await_recorder: bool = False
+        self,
+        session: zenoh.Session,
+        scenario_path: str,
+        *,
+        swarm: str,
+        clock: str,
+        await_recorder: bool = False,
+        trackers: Optional[Callable[[Scenario], Mapping[int, Tracker]]] = None,
     ) -> None:
         self.session = session
         self.scenario = load(scenario_path)
@@ -108,6 +115,7 @@ class PlantNode:
             bounds=self.scenario.box.bounds,
             failsafe=self.scenario.failsafe,
             period_s=period_s,
+            trackers=trackers(self.scenario) if trackers is not None else None,  # (tracking "onboard")
         )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
@@ -315,6 +323,17 @@ class PlantNode:
         for k, command in enumerate(flown):
             self.plant.apply(k, command)
 
+    def _vehicle_figures(self, uid: int) -> dict:
+        """Where the vehicle tracks onboard, what its loops went through (else the agent's)."""
+        tracker = self.protocol.trackers.get(uid)
+        if tracker is None:
+            return {}
+        return {
+            "governor_active_s": tracker.governor_ticks * self.scenario.control_period_s,
+            "saturated_ticks": tracker.saturated_ticks,
+            "max_thrust_fraction": tracker.max_thrust_fraction,
+        }
+
     def summary(self, metrics: SwarmMetrics, wall_s: float) -> PlantPart:
         """This process's part of the run summary."""
         sim_s = metrics.last_t_s
@@ -328,6 +347,7 @@ class PlantNode:
                 flipped=metrics.flipped(k),
                 max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
                 **metrics.events(k),
+                **self._vehicle_figures(uid),
             )
             for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
         }
@@ -375,9 +395,14 @@ def main(
     duration_s: Optional[float] = None,
     summary_out: Optional[str] = None,
     await_recorder: bool = False,
+    trackers: Optional[Callable[[Scenario], Mapping[int, Tracker]]] = None,
 ) -> int:
+    """``trackers``: the scenario -> each UAV's own loops, where it tracks its agent's
+    references onboard (the law's, given by the caller: the plant assumes none)."""
     with open_session(conf) as session:
-        node = PlantNode(session, scenario_path, swarm=swarm, clock=clock, await_recorder=await_recorder)
+        node = PlantNode(
+            session, scenario_path, swarm=swarm, clock=clock, await_recorder=await_recorder, trackers=trackers
+        )
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: node.stop.set())
         duration_s = node.scenario.duration_s if duration_s is None else duration_s
