@@ -245,13 +245,21 @@ class Controller:
         :func:`corral.agents.msr.resilient_sums` (W-MSR's trimming, in the same arithmetic)
         instead of the inlined loop, which F = 0 keeps; everything after the sums is shared.
         """
-        return self.track(state, self.reference(state, shares))
+        return self._track(state, *self._reference(state, shares))  # (plain floats between them: no Struct)
 
     def reference(self, state: State, shares: Mapping[int, Share]) -> ReferenceCommand:
         """The consensus part of the law for ``state``: the reference p-bar_d advanced to the
         state's time (explicit Euler), its rates (3a), (3b) from the in-neighbours' ``shares``
         (W-MSR's trimming and slew limit with ``resilience_f``, the dead band), shaped by the
         governor's (1.); what :meth:`track` needs, stamped with the state's tick and time."""
+        t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, yaw_d, yaw_rate, yaw_accel, shaped = self._reference(state, shares)
+        return ReferenceCommand(
+            state.tick, t_s, (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az), yaw_d, yaw_rate, yaw_accel, shaped
+        )
+
+    def _reference(self, state: State, shares: Mapping[int, Share]) -> tuple:
+        """:meth:`reference`'s values, flat: t_s, p-bar_d (3), rate (3), accel (3), psi_d, its
+        rate and acceleration, shaped."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
@@ -341,15 +349,38 @@ class Controller:
         else:
             yaw_rate = yaw_accel = 0.0
         self.yaw_d_rate = yaw_rate
-        return ReferenceCommand(
-            obs.tick, t_s, (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az), yaw_d, yaw_rate, yaw_accel, shaped
-        )
+        return t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, yaw_d, yaw_rate, yaw_accel, shaped
 
     def track(self, state: State, ref: ReferenceCommand) -> Command:
         """The tracking part of the law for ``state``: the loops (6)-(10) on the reference
         ``ref`` (advanced from its own time to the state's at its rates, where it is older:
         the vehicle tracking onboard the newest reference it has), shaped by the governor's
         (2.)-(5.); the thrust and torque (or attitude set-point) to fly now."""
+        (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
+        return self._track(
+            state, ref.t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, ref.yaw_d_rad, ref.yaw_rate_rad_s,
+            ref.yaw_accel_rad_s2, ref.shaped,
+        )  # fmt: skip
+
+    def _track(
+        self,
+        state: State,
+        ref_t_s: float,
+        pdx: float,
+        pdy: float,
+        pdz: float,
+        rx: float,
+        ry: float,
+        rz: float,
+        ax: float,
+        ay: float,
+        az: float,
+        yaw_d: float,
+        yaw_rate: float,
+        yaw_accel: float,
+        shaped: bool,
+    ) -> Command:
+        """:meth:`track` on the reference's values, flat (as :meth:`_reference` gives them)."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
@@ -357,9 +388,7 @@ class Controller:
         t_s = obs.t_s
         dt = 0.0 if self._t_track_s is None else t_s - self._t_track_s
         self._t_track_s = t_s
-        (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
-        yaw_d, yaw_rate, yaw_accel = ref.yaw_d_rad, ref.yaw_rate_rad_s, ref.yaw_accel_rad_s2
-        ahead = t_s - ref.t_s
+        ahead = t_s - ref_t_s
         if ahead != 0.0:  # a reference from an older state: where it is by now (explicit Euler, as (3))
             pdx, pdy, pdz = pdx + ahead * rx, pdy + ahead * ry, pdz + ahead * rz
             yaw_d += ahead * yaw_rate
@@ -379,7 +408,6 @@ class Controller:
         cx, cy, cz = obs.c
         erx, ery, erz = px - pdx, py - pdy, pz - pdz  # e of (6), per axis
         governor = self.governor
-        shaped = ref.shaped
         heading = yaw_d  # the yaw (8) resolves alpha with
         if governor is not None:  # agents.governor (2.), (4.)
             (
