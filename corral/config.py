@@ -111,11 +111,13 @@ def in_force(offset: ConfigOffset, t_s: float) -> ConfigOffset:
 
 def _transition(
     uid: int, was: ConfigOffset, new: Optional[Offset], asked_s: float, t_s: float, scenario: Scenario
-) -> OffsetTransition:
+) -> ConfigOffset:
     """UAV ``uid``'s move from the offset in force ``was`` to ``new``, from ``START_LEAD_S``
     after ``t_s``, paced for the vehicle (:mod:`corral.transition_pace`; :class:`Refused` where
     it cannot be)."""
     was, start = in_force(was, t_s), t_s + START_LEAD_S
+    if was == new:  # (a reset of a UAV already there: nothing moves, nothing nests)
+        return was
     if _depth(was) >= MAX_TRANSITION_DEPTH - 1:
         raise Refused(f"UAV {uid}: {MAX_TRANSITION_DEPTH - 1} offset moves are under way already: wait for one to end")
     try:

@@ -84,6 +84,7 @@ class SwarmMetrics:
         self.normals_settled_since_s: Optional[float] = 0.0
         self.flip_t_s: list[Optional[float]] = [None] * n_uav  # when each UAV first tilted past 90 deg
         self.contact: list[Optional[tuple[str, float]]] = [None] * n_uav  # ("floor"|"ceiling", since when)
+        self.event_count = 0  # flips and ground contacts seen so far (each is set once: a change is a new one)
         self._near: list[Optional[tuple[str, float]]] = [None] * n_uav  # the bound it touches now, since when
         self._away = [False] * n_uav  # it has been away from both z bounds (so it did not start there)
         self._z_bounds: list[tuple[str, float, float]] = []  # (name, bound, sign of the inside)
@@ -151,6 +152,7 @@ class SwarmMetrics:
                     self._near[k] = (near, t_s)
                 elif self.contact[k] is None and t_s - self._near[k][1] >= CONTACT_S:
                     self.contact[k] = self._near[k]
+                    self.event_count += 1
 
     def observe_attitude(self, states: Sequence) -> None:
         """Take one tick's states (scenario order) for the tilt and body-rate figures."""
@@ -161,6 +163,7 @@ class SwarmMetrics:
                 low[k] = c
                 if c < 0.0 and self.flip_t_s[k] is None:
                     self.flip_t_s[k] = s.t_s
+                    self.event_count += 1
             p, q, r = s.rate_body_rad_s
             w2 = p * p + q * q + r * r
             if w2 > high[k]:

@@ -17,7 +17,7 @@ import pytest
 from edit_storm import fly_in_lockstep, generate, replay
 
 from corral.config import Refused, apply_edit, initial_config, lengthened
-from corral.messages import MAX_TRANSITION_DEPTH, Config, OffsetTransition, SetOffset, SetWeight
+from corral.messages import MAX_TRANSITION_DEPTH, Config, OffsetTransition, Reset, SetOffset, SetWeight
 from corral.offsets import CircleOffset, ConstantOffset, offset_at
 from corral.scenario import load
 from corral.swarm import SwarmView
@@ -155,3 +155,10 @@ def test_a_storm_of_live_edits_in_real_time_keeps_every_beta_inside(up_factory, 
     refused = [a[2] for a in answers.refused()]
     assert all(len(reason) > len("refused: ") for reason in refused), refused  # each with its reason
     assert summary["violations"] == 0 and code == 0, (err.strip().splitlines()[-1], answers.answers)
+
+
+def test_resets_in_a_row_of_uavs_already_at_the_scenario_s_offsets_move_nothing_and_nest_nothing():
+    config = initial_config(SC)
+    for k in range(2 * MAX_TRANSITION_DEPTH):
+        config = apply_edit(config, Reset(), scenario=SC, positions_m=HERE, t_s=1.0 + 0.01 * k)
+    assert config.offsets == initial_config(SC).offsets and config.version == 2 * MAX_TRANSITION_DEPTH

@@ -76,13 +76,6 @@ def percentile(values: Sequence[float], q: float) -> Optional[float]:
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
 
 
-def _events(metrics: SwarmMetrics) -> tuple:
-    """The flight's events a status carries (each UAV's flip and ground contact): a change
-    publishes a status at once, so a watcher hears an event as it happens, however fast the
-    loop (a lockstep run may end within a second of its first contact)."""
-    return tuple(metrics.flip_t_s), tuple(metrics.contact)
-
-
 class PlantNode:
     """The plant process on an open session; ``run`` flies until the end or ``stop``."""
 
@@ -205,7 +198,7 @@ class PlantNode:
             predicted_consensus_beta(self.scenario),
             normals=normal_indices(self.scenario),  # (with W-MSR or a liar: corral.summary.Normals)
         )
-        events = _events(metrics)  # the flight's events in the newest status (flips, ground contacts)
+        events = 0  # the flight's events (flips, ground contacts) the newest status carries
         n_ticks = round(duration_s / self.scenario.control_period_s)
         period_ns = round(self.scenario.control_period_s * 1e9)
         adopted = 0  # the version in force (0: the scenario's)
@@ -234,8 +227,10 @@ class PlantNode:
                 status_pub.put(encode(self._status(states[0].t_s, version, metrics)))  # the run's last
                 end = PlantEnd(states[0].tick, states[0].t_s, "duration" if tick == n_ticks else "stopped")
                 break
-            if time.monotonic() >= next_status or _events(metrics) != events:  # once a second, and on an event
-                next_status, events = time.monotonic() + STATUS_S, _events(metrics)
+            # once a second, and at once on a new event: a watcher hears it as it happens, however
+            # fast the loop (a lockstep run may end within a second of its first contact)
+            if time.monotonic() >= next_status or metrics.event_count != events:
+                next_status, events = time.monotonic() + STATUS_S, metrics.event_count
                 status_pub.put(encode(self._status(states[0].t_s, version, metrics)))
             if not self.running.is_set():
                 paused_from_ns = time.monotonic_ns()
