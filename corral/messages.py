@@ -82,22 +82,29 @@ class AttitudeCommand(msgspec.Struct, frozen=True, array_like=True, tag="attitud
 
 
 class ReferenceCommand(msgspec.Struct, frozen=True, array_like=True, tag="reference"):
-    """The consensus part of the paper's law for the vehicle to track onboard (``[control]
-    tracking = "onboard"``): the reference p-bar_d of (3) at the time of the state it answers,
-    with its rates, which the vehicle's own loops (6)-(10) follow, advanced at those rates,
-    from its newest state at its own rate until a newer reference comes (a set-point
-    trajectory, as a Crazyflie's full-state set-points). A late or lost one changes nothing
-    the vehicle cannot carry on with."""
+    """The consensus part of the law for a vehicle that tracks onboard (``[control] tracking =
+    "onboard"``): the in-neighbours' terms of (3a), (3b), summed by the agent from their
+    shares, and the own values it took them against. The vehicle owns its reference p-bar_d:
+    every tick it takes the own terms from its own newest state (the sums' own values
+    exchanged for its current ones, weighted by ``weight``), integrates (3) and tracks it
+    with its loops (6)-(10), on the newest of these until a newer one comes. So the own term
+    of (3a) is never a round trip old, only the neighbours' are: the form of an edge's
+    delay, which the consensus carries at any delay. A late or lost one changes nothing the
+    vehicle cannot carry on with. All sums are before the gains k1, k2 (the vehicle's own)."""
 
-    tick: int  # tick of the state this reference answers
-    t_s: float  # that state's time, s: where the reference starts
-    pbar_d: Vec3  # p-bar_d at t_s (m on an axis without walls)
-    rate: Vec3  # its rate (3a), 1/s (m/s without walls), shaped by the governor's (1.)
-    accel: Vec3  # its rate's rate (the feedforward of (6)), 1/s^2
-    yaw_d_rad: float  # psi_d at t_s, rad
-    yaw_rate_rad_s: float  # (3b), rad/s
-    yaw_accel_rad_s2: float  # rad/s^2
-    shaped: bool = False  # the governor's (1.) scaled it (the vehicle counts the governor's ticks)
+    tick: int  # tick of the state this answers
+    t_s: float  # that state's time, s
+    pbar: Vec3  # the own p-bar the sums were taken against
+    pbar_dot: Vec3  # the own p-bar-dot, 1/s
+    yaw_rad: float  # the own psi, rad
+    yaw_rate_rad_s: float  # the own psi-dot, rad/s
+    weight: Vec3  # per axis, sum a_ij over the neighbours in that axis's sums (W-MSR may leave some out)
+    yaw_weight: float  # the same for (3b)
+    diff: Vec3  # sum a_ij (p-bar_j - p-bar_i)
+    diff_rate: Vec3  # sum a_ij (p-bar-dot_j - p-bar-dot_i), 1/s
+    spread: Vec3  # sum |a_ij (p-bar_j - p-bar_i)| (the dead band's)
+    yaw_diff_rad: float  # sum a_ij wrap(psi_j - psi_i)
+    yaw_diff_rate_rad_s: float  # sum a_ij (psi-dot_j - psi-dot_i)
 
 
 Command = Union[TorqueCommand, AttitudeCommand, ReferenceCommand]

@@ -148,16 +148,15 @@ class Control(_Strict):
     envelope_fraction: float = 0.5
     # realtime: "on": each agent commands for its state predicted over the plant's measured
     # command delay (corral/agents/predictor.py); "off": for the state as measured (to measure what the
-    # prediction buys). Lockstep has no delay to predict over.
+    # prediction buys). Tracking "agent" only; lockstep has no delay to predict over.
     delay_prediction: Literal["on", "off"] = "on"
-    # Where the loops (6)-(10) run. "agent": the agent sends the thrust and torque (or attitude
-    # set-point) itself, over the link. "onboard" (experimental, docs/design.md#onboard-tracking):
-    # the agent sends the reference of (3) with its rates (messages.ReferenceCommand) and the
-    # vehicle tracks the newest one from its own state at its own rate, so a late or lost
-    # packet is flown on the last reference; in realtime the reference is computed for the
-    # own state predicted over the round trip at constant p-bar-dot. Lockstep flies the same
-    # floats either way.
-    tracking: Literal["agent", "onboard"] = "agent"
+    # Where the loops (6)-(10) run. "onboard" (the default, docs/design.md#tracking-onboard): the
+    # agent sends the in-neighbours' sums of (3) (messages.ReferenceCommand); the vehicle takes
+    # the own terms from its own newest state, integrates its reference and tracks it at its
+    # own rate, so a late or lost packet is flown on the last sums and only the neighbours'
+    # terms are ever late. "agent": the agent sends the thrust and torque (or attitude
+    # set-point) itself, over the link. Lockstep flies the same floats either way.
+    tracking: Literal["agent", "onboard"] = "onboard"
 
 
 class Failsafe(_Strict):

@@ -197,7 +197,7 @@ class RunSummary(msgspec.Struct):
     plant: str  # "mujoco" or "ideal"
     clock: str  # "lockstep" or "realtime"
     n_uav: int
-    predicted_consensus_beta_m: Optional[list[float]]  # corral.prediction, m
+    predicted_consensus_beta_m: Optional[list[float]]  # corral.prediction, m (None: no point predicted)
     sim_time_s: Maybe[float] = UNSET
     wall_time_s: Maybe[float] = UNSET  # the loop's, s
     real_time_factor: Maybe[Optional[float]] = UNSET
@@ -230,6 +230,9 @@ class RunSummary(msgspec.Struct):
     saturated_ticks: Maybe[int] = UNSET
     flipped: Maybe[bool] = UNSET
     consensus_shift_m: Maybe[Optional[float]] = UNSET
+    # up with link faults: what the predicted point allows for ("100 ms each way on the links of
+    # agents 1, 2, 3, 4": corral.commands.link_delay_point), or why no point is predicted
+    predicted_for: Maybe[str] = UNSET
     # the messages every receiver dropped, per key (relative to the swarm) and reason
     # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over
     # receivers (up: over processes); empty when nothing was refused, as in any undisturbed run

@@ -172,39 +172,57 @@ def check_share(share: Share, limits: Limits) -> Optional[str]:
     return _why(t_s, *pbar, *pbar_dot, yaw, yaw_rate)
 
 
-REFERENCE_AHEAD_S = 1.0 + 1e-9  # a reference is for its state's time or up to this later (agents.predictor's horizon)
-REFERENCE_PBAR_MAX = 1000.0  # |p-bar_d| per axis of a reference (a wall's clamp is at 13.8)
-REFERENCE_ACCEL_MAX = 1e6  # |p-bar_d-ddot| per axis of a reference, 1/s^2 (what a vehicle could follow: far less)
+REFERENCE_WEIGHT_MAX = 1e6  # sum a_ij of a reference's sums (whatever they ask, the vehicle's governor (1.) bounds)
+SUM_SLACK = 1.0 + 1e-9  # a sum's bound, over the rounding of the terms
 
 
 def check_reference(ref: ReferenceCommand, limits: Limits) -> Optional[str]:
-    """A reference's values: finite; its p-bar_d within ``REFERENCE_PBAR_MAX`` (a reference may
-    run past the p-bar a state can have, beyond the clamp next to a wall: the vehicle's own
-    governor keeps it off the wall), its rate no faster than a share's p-bar-dot may be at the
-    clamp, its feedforward and yaw bounded; its time its tick's or, predicted over the round
-    trip, up to ``REFERENCE_AHEAD_S`` later."""
-    (px, py, pz), (vx, vy, vz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
-    (mx, my, mz), (sx, sy, sz), speed = limits.pbar_max, limits.pbar_dot_scale, limits.speed_max_m_s
-    big, far = REFERENCE_ACCEL_MAX, REFERENCE_PBAR_MAX
+    """A reference's values (the sums of (3) for a vehicle that tracks onboard): finite; its
+    own values those of a plausible share, on time for its tick; its weights in [0,
+    ``REFERENCE_WEIGHT_MAX``], and each sum within what its weight allows (a difference of
+    two plausible p-bar, p-bar-dot or psi per unit of weight)."""
+    (px, py, pz), (vx, vy, vz) = ref.pbar, ref.pbar_dot
+    (wx, wy, wz), wyaw = ref.weight, ref.yaw_weight
+    (dx, dy, dz), (rx, ry, rz), (sx, sy, sz) = ref.diff, ref.diff_rate, ref.spread
+    (mx, my, mz), (cx, cy, cz), speed = limits.pbar_max, limits.pbar_dot_scale, limits.speed_max_m_s
     cosh = math.cosh
+    # the fastest p-bar-dot per axis (at the clamp: c = 2 (1 + cosh p-bar) / (U - L))
+    fx = speed if cx is None else cx * (1.0 + cosh(mx))
+    fy = speed if cy is None else cy * (1.0 + cosh(my))
+    fz = speed if cz is None else cz * (1.0 + cosh(mz))
+    big, k = REFERENCE_WEIGHT_MAX, 2.0 * SUM_SLACK
     if (
-        -max(far, mx) <= px <= max(far, mx)
-        and -max(far, my) <= py <= max(far, my)
-        and -max(far, mz) <= pz <= max(far, mz)
-        and abs(vx) <= (speed if sx is None else sx * (1.0 + cosh(mx)))
-        and abs(vy) <= (speed if sy is None else sy * (1.0 + cosh(my)))
-        and abs(vz) <= (speed if sz is None else sz * (1.0 + cosh(mz)))
-        and -big <= ax <= big
-        and -big <= ay <= big
-        and -big <= az <= big
-        and -1e6 <= ref.yaw_d_rad <= 1e6
+        -mx <= px <= mx
+        and -my <= py <= my
+        and -mz <= pz <= mz
+        and abs(vx) <= (speed if cx is None else cx * (1.0 + cosh(px)))
+        and abs(vy) <= (speed if cy is None else cy * (1.0 + cosh(py)))
+        and abs(vz) <= (speed if cz is None else cz * (1.0 + cosh(pz)))
+        and -YAW_MAX_RAD <= ref.yaw_rad <= YAW_MAX_RAD
         and -PLAUSIBLE_RATE_RAD_S <= ref.yaw_rate_rad_s <= PLAUSIBLE_RATE_RAD_S
-        and -big <= ref.yaw_accel_rad_s2 <= big
+        and 0.0 <= wx <= big
+        and 0.0 <= wy <= big
+        and 0.0 <= wz <= big
+        and 0.0 <= wyaw <= big
+        and abs(dx) <= k * mx * wx
+        and abs(dy) <= k * my * wy
+        and abs(dz) <= k * mz * wz
+        and abs(rx) <= k * fx * wx
+        and abs(ry) <= k * fy * wy
+        and abs(rz) <= k * fz * wz
+        and 0.0 <= sx <= k * mx * wx
+        and 0.0 <= sy <= k * my * wy
+        and 0.0 <= sz <= k * mz * wz
+        and abs(ref.yaw_diff_rad) <= math.pi * SUM_SLACK * wyaw
+        and abs(ref.yaw_diff_rate_rad_s) <= k * PLAUSIBLE_RATE_RAD_S * wyaw
         and ref.tick >= 0
-        and -0.5 * limits.period_s <= ref.t_s - ref.tick * limits.period_s <= REFERENCE_AHEAD_S
+        and _on_time(ref.tick, ref.t_s, limits.period_s)
     ):
         return None
-    return _why(ref.t_s, *ref.pbar_d, *ref.rate, *ref.accel, ref.yaw_d_rad, ref.yaw_rate_rad_s, ref.yaw_accel_rad_s2)
+    return _why(
+        ref.t_s, *ref.pbar, *ref.pbar_dot, ref.yaw_rad, ref.yaw_rate_rad_s, *ref.weight, ref.yaw_weight,
+        *ref.diff, *ref.diff_rate, *ref.spread, ref.yaw_diff_rad, ref.yaw_diff_rate_rad_s,
+    )  # fmt: skip
 
 
 def check_command(command: Command, limits: Limits) -> Optional[str]:

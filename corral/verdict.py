@@ -104,9 +104,14 @@ def line(summary: RunSummary, period_s: float) -> str:
     else:
         run_s = summary.sim_time_s if isinstance(summary.sim_time_s, float) else 0.0
         parts.append(f"no consensus within {run_s:.1f} s (spread {spread_cm:.3f} cm)")
-    shift = summary.consensus_shift_m
-    if isinstance(shift, float) and isinstance(summary.time_to_consensus_s, float):
-        parts.append(f"{shift:.3f} m from the predicted point")
+    shift, allowing = summary.consensus_shift_m, summary.predicted_for
+    if isinstance(summary.time_to_consensus_s, float):
+        if isinstance(shift, float):
+            parts.append(
+                f"{shift:.3f} m from the predicted point" + (f" ({allowing})" if isinstance(allowing, str) else "")
+            )
+        elif summary.predicted_consensus_beta_m is None and isinstance(allowing, str):
+            parts.append(f"no point predicted ({allowing})")
     head = "FAILED" if failed(summary) else "ok"
     return f"{head}: " + ", ".join(parts)
 

@@ -27,7 +27,7 @@ step                flown while
 ==================  =========================================================================
 
 A reference (``[control] tracking = "onboard"``, :class:`corral.messages.ReferenceCommand`) is
-tracked by the vehicle's own loops from its newest state, so neither its age nor a short
+flown by the vehicle's own part of the law from its newest state, so neither its age nor a short
 silence stops it: ``fly`` while the newest arrived within ``reference_horizon_s``, then
 ``hold-position``, then ``land``.
 

@@ -51,6 +51,30 @@ TOPOLOGIES = ROOT / "topologies"
 SCENARIO_FILES = sorted(TOPOLOGIES.glob("*.toml"))
 PAPER = TOPOLOGIES / "paper-sim.toml"
 
+
+def agent_tracking(scenario):
+    """``scenario`` with ``[control] tracking = "agent"`` (the shipped default is "onboard"):
+    for tests of what the agent's own loops send, thrust and torque (or attitude) over the wire."""
+    import msgspec
+
+    return msgspec.structs.replace(scenario, control=msgspec.structs.replace(scenario.control, tracking="agent"))
+
+
+def agent_tracking_file(directory: Path, path: Path = PAPER) -> Path:
+    """A copy of the scenario file ``path`` in ``directory`` with ``[control] tracking =
+    "agent"`` (as :func:`agent_tracking`), for a process that reads a file."""
+    text = path.read_text()
+    marker = "[control]\n"
+    text = (
+        text.replace(marker, marker + 'tracking = "agent"\n', 1)
+        if marker in text
+        else text + '\n[control]\ntracking = "agent"\n'
+    )
+    out = Path(directory) / f"{path.stem}-agent.toml"
+    out.write_text(text)
+    return out
+
+
 TIERS = ("unit", "process", "browser")
 # pyproject.toml's timeout (120 s) is four times the slowest test that is not slow (a browser
 # test, 35 s on 2 cores); a slow sweep gets this instead (the fuzz test: 245 s there).

@@ -169,11 +169,11 @@ def test_shares_and_commands_are_the_agents_and_pbar_of_the_state_is_the_shares(
             assert t == t_src
             assert tuple(v["pbar"].values()) == share.pbar and tuple(v["pbar_dot"].values()) == share.pbar_dot
             assert (v["yaw_rad"], v["yaw_rate_rad_s"]) == (share.yaw_rad, share.yaw_rate_rad_s)
-        for t, _, v in messages[f"/uav/{i}/cmd"]:
+        for t, _, v in messages[f"/uav/{i}/cmd"]:  # (tracking onboard, the default: the sums of (3))
             t_src, command = commands[(i, v["tick"])]
-            assert t == t_src and v["mode"] == "torque" and v["thrust_n"] == command.thrust_n
-            assert tuple(v["torque_body_n_m"].values()) == command.torque_body_n_m
-            assert 0.0 < v["thrust_fraction"] <= 1.0
+            assert t == t_src and v["mode"] == "reference" and tuple(v["diff"].values()) == command.diff
+            assert tuple(v["weight"].values()) == command.weight == (1.0, 1.0, 1.0)  # the ring: one neighbour
+            assert v["yaw_diff_rad"] == command.yaw_diff_rad
         for _, _, v in messages[f"/uav/{i}/state"]:  # p-bar computed from the state, as the agent does
             share = shares[(i, v["tick"])][1]
             assert list(v["pbar"].values()) == pytest.approx(share.pbar, abs=1e-9)
@@ -453,7 +453,12 @@ def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp
                     tf.translation.z,
                 )
         ticks = [c["tick"] for _, c in got["/uav/1/cmd"]]
-        assert ticks == sorted(ticks) and all(0.0 < c["thrust_fraction"] <= 1.0 for _, c in got["/uav/1/cmd"])
+        assert ticks == sorted(ticks) and all(c["mode"] == "reference" for _, c in got["/uav/1/cmd"])
+        # the ring: one neighbour, weight 1 (0 before its first share came)
+        assert (
+            all(c["weight"]["x"] in (0.0, 1.0) for _, c in got["/uav/1/cmd"])
+            and got["/uav/1/cmd"][-1][1]["weight"]["x"] == 1.0
+        )
     finally:
         summary = up.stop()
     assert plant_asked(summary) >= len(got["/scene"])  # each scene the answer to one query

@@ -34,7 +34,7 @@ from corral.link_faults import (
 )
 from corral.net.link_proxy import ProxyThread
 
-from conftest import PAPER, ROOT, Watcher, process_fixture
+from conftest import PAPER, ROOT, Watcher, agent_tracking_file, process_fixture
 from procs import TIMEOUT_S, pid_alive, wait_for
 
 # -- the pure schedule ----------------------------------------------------------------------------
@@ -459,13 +459,20 @@ def test_a_delayed_agent_talks_only_through_its_proxy_and_its_latency_rises(up_f
 
 
 @pytest.mark.parametrize("delay_ms", [20, 50])
-def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_and_converges(up_factory, delay_ms):
+def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_and_converges(
+    up_factory, tmp_path, delay_ms
+):
     """paper-sim as shipped (torque mode): 20 and 50 ms each way on agent 3 once flipped UAV 3
     or held it on the failsafe throughout (docs/design.md#link-faults). Now the plant flies
     its late torques as the attitude set-points they carry (the watchdog's onboard step), the
     agent commands for its state predicted over the measured delay, and the swarm converges.
-    The issue's bound on the steps below: at most 1 % of ticks (here 15 of 1500)."""
-    up = up_factory("--clock", "realtime", "--duration", "15", "--link-delay-ms", f"agent/3={delay_ms}")
+    The issue's bound on the steps below: at most 1 % of ticks (here 15 of 1500). Tracking on
+    the agent (tracking onboard, the default, sends no torque: tests/test_link_faults.py's
+    jitter-and-loss tests)."""
+    scenario = agent_tracking_file(tmp_path)
+    up = up_factory(
+        "--clock", "realtime", "--duration", "15", "--link-delay-ms", f"agent/3={delay_ms}", scenario=scenario
+    )
     code, err = up.finish()
     assert code == 0, err
     s = json.loads(up.summary.read_text())
@@ -489,9 +496,11 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
 @pytest.mark.process
 def test_corral_faults_realtime_sweeps_link_delay_against_the_margins(tmp_path):
     """Two levels of a realtime link sweep, short: a row each from its own corral up, the
-    watchdog's steps, the margins of corral check beside them, and the figure."""
+    watchdog's steps, the margins of corral check beside them, and the figure. Tracking on
+    the agent, whose position loop the link delays (the margins are its)."""
     figure = tmp_path / "sweep.png"
-    argv = [sys.executable, "-m", "corral", "faults", str(PAPER), "--realtime", "--sweep", "link-delay-ms=0,50"]
+    scenario = agent_tracking_file(tmp_path)
+    argv = [sys.executable, "-m", "corral", "faults", str(scenario), "--realtime", "--sweep", "link-delay-ms=0,50"]
     done = subprocess.run(
         [*argv, "--duration", "6", "--json", "--plot", str(figure)], capture_output=True, text=True, timeout=240
     )
@@ -590,10 +599,11 @@ def test_a_two_second_stall_puts_the_uav_on_the_failsafe_and_the_swarm_recovers(
     assert code == 0, err
     s = json.loads(up.summary.read_text())
     failsafe = {uid: u["failsafe_ticks"] for uid, u in s["uav"].items()}
-    # 2 s less the 0.1 s before a command is stale; the others only where a loaded machine's
-    # latency spikes pass 0.1 s (none on an idle one), and UAV 3 has those too
+    # 2 s less the 1 s the vehicle flies its last reference (reference_horizon_s, tracking
+    # onboard); the others only where a loaded machine's latency spikes pass it (none on an
+    # idle one), and UAV 3 has those too
     others = max(failsafe[u] for u in ("1", "2", "4"))
-    assert failsafe["3"] - others >= 170 and failsafe["3"] <= 260 + others, failsafe
+    assert failsafe["3"] - others >= 70 and failsafe["3"] <= 160 + others, failsafe
     assert s["violations"] == 0 and s["final_spread_m"] < 0.05 and not s["flipped"]
     # agent 3's clock stood still for the stall: the plant's jump and agent 2's shares ahead of it
     # are out of sync, not rejected
@@ -657,26 +667,29 @@ def _fly_example(tmp_path: Path, argv: list[str]) -> tuple[int, str, dict]:
 
 @pytest.mark.process
 def test_the_readme_link_fault_example_as_written_ends_with_its_verdict(tmp_path):
-    """The shipped vehicle rides the 2 s stall out on its failsafe: the last line says so,
-    with the failsafe's time, and the flight did not fail (exit 0), as the README says."""
+    """The shipped vehicle flies its last reference for 1 s of the 2 s stall (reference_horizon_s)
+    and rides the rest out on its failsafe: the last line says so, with the failsafe's time,
+    and the flight did not fail (exit 0), as the README says."""
     argv = _readme_example()
     assert argv[:2] == ["up", "topologies/paper-sim.toml"]
     code, last, s = _fly_example(tmp_path, argv)
     assert last.startswith("corral up: 15.0 s simulated; ok: 0 violations, failsafe "), last
     assert code == 0 and s["verdict"] in last and s["flight_failed"] is False
     failsafe_s = float(last.split("failsafe ")[1].split(" s")[0])
-    assert 1.9 <= failsafe_s <= 3.0, last  # the 2 s stall, and the session's return after it
+    assert 0.9 <= failsafe_s <= 2.0, last  # the 2 s stall less the 1 s horizon, and the session's return
 
 
 @pytest.mark.process
 def test_the_readme_example_on_a_vehicle_without_its_protections_names_the_flip_and_exits_3(tmp_path):
-    """Not the product: the same command on paper-sim with the delay prediction off and
-    torques flown however old (as corral flew before its watchdog had an onboard step); UAV 3
+    """Not the product: the same command on paper-sim tracked on the agent, with the delay
+    prediction off and torques flown however old (as corral flew before its watchdog had an
+    onboard step and its vehicles their own loops); UAV 3
     flips. The last line names the flip (UAV and time) and any ground contact, the exit
     status is the failed flight's."""
     text = (ROOT / "topologies" / "paper-sim.toml").read_text()
     bare = text.replace(
-        'mode = "torque"', 'mode = "torque"\ndelay_prediction = "off"\n\n[failsafe]\ntorque_age_s = 1.0'
+        'mode = "torque"',
+        'mode = "torque"\ntracking = "agent"\ndelay_prediction = "off"\n\n[failsafe]\ntorque_age_s = 1.0',
     )
     assert bare != text
     scenario = tmp_path / "paper-sim-bare.toml"

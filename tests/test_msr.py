@@ -69,7 +69,7 @@ def test_the_same_neighbours_leave_both_sums_of_an_axis():
         3: _share((-0.1, -9.0, 0.0), (0.25, 3.0, 0.0)),
     }
     weights = {1: 1.0, 2: 1.0, 3: 1.0, 9: 1.0}
-    sums, missing, trimmed = msr.resilient_sums(weights, shares, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, 1)
+    sums, missing, trimmed, _ = msr.resilient_sums(weights, shares, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, 1)
     rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya = sums
     # x: 1 (above) and 3 (below) go from the position and the velocity sum alike
     assert (rx, ax, sx) == (0.2, 0.5, 0.2)
@@ -88,7 +88,7 @@ def test_yaw_is_trimmed_on_wrapped_differences():
         2: _share((0.0,) * 3, yaw=-2.9, yaw_rate=2.0),
         3: _share((0.0,) * 3, yaw=-2.95, yaw_rate=3.0),
     }
-    sums, _, trimmed = msr.resilient_sums({1: 1.0, 2: 1.0, 3: 1.0}, shares, (0.0,) * 3, (0.0,) * 3, -3.0, 0.0, 1)
+    sums, _, trimmed, _ = msr.resilient_sums({1: 1.0, 2: 1.0, 3: 1.0}, shares, (0.0,) * 3, (0.0,) * 3, -3.0, 0.0, 1)
     assert trimmed == {1: 1, 2: 1}
     assert sums[9] == pytest.approx(0.05) and sums[10] == 3.0  # psi and psi-dot of 3 alone
 
@@ -203,7 +203,9 @@ def _first_two_rates(f: int, jump_m: float):
             up = jump_m if tick == 1 and j in (5, 6) else 0.0
             shares[j] = Share(tick, state.t_s, (own.pbar[0] + up, *own.pbar[1:]), own.pbar_dot, own.yaw_rad, 0.0)
         if tick == 1:
-            sums, _, _ = msr.resilient_sums(c.neighbours, shares, own.pbar, own.pbar_dot, own.yaw_rad, 0.0, max(f, 1))
+            sums, _, _, _ = msr.resilient_sums(
+                c.neighbours, shares, own.pbar, own.pbar_dot, own.yaw_rad, 0.0, max(f, 1)
+            )
             raw = scenario.gains.k1 * sums[0] if f else scenario.gains.k1 * 2 * jump_m
         c.command(state, shares)
     return c.pbar_d_rate, raw, c.governor.accel_m_s2 * period, c._obs.c

@@ -1,10 +1,10 @@
-"""Tracking onboard (``[control] tracking = "onboard"``, experimental): the agent sends the
-reference of (3) (:class:`corral.messages.ReferenceCommand`), the vehicle's own loops (6)-(10)
-track the newest one from its own state (:meth:`corral.agents.controller.Controller.track`,
-given to the plant's clock by the caller). Lockstep flies the same floats as tracking on the
-agent; a reference is checked like every message on the wire; the watchdog flies it through
-silences shorter than ``reference_horizon_s`` whatever its age; the vehicle keeps its
-reference off the walls; the prediction of the own state never crosses one."""
+"""Tracking onboard (``[control] tracking = "onboard"``): the agent sends the in-neighbours'
+sums of (3) (:class:`corral.messages.ReferenceCommand`); the vehicle takes the own terms from
+its own newest state, integrates its reference and tracks it
+(:meth:`corral.agents.controller.Controller.track`, given to the plant's clock by the caller).
+Lockstep flies the same floats as tracking on the agent; a reference is checked like every
+message on the wire; the watchdog flies it through silences shorter than
+``reference_horizon_s`` whatever its age; the vehicle keeps its reference off the walls."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import pytest
 from corral.agents.controller import from_scenario
 from corral.commands.runner import reference_bound, run, trackers_of
 from corral.config import initial_config
-from corral.messages import ReferenceCommand, State, TorqueCommand
+from corral.messages import ReferenceCommand, Share, State, TorqueCommand
 from corral.plant.clock import PlantClock
 from corral.scenario import Failsafe, load
 from corral.swarm import SwarmView
@@ -31,23 +31,28 @@ from conftest import PAPER, TOPOLOGIES, Up  # noqa: F401  (Up: up_factory's)
 MS = 1_000_000
 
 
-def onboard(path=PAPER, text_change=None):
-    """The scenario at ``path`` with ``tracking = "onboard"`` (a variant: the shipped default is "agent")."""
+def with_tracking(path, tracking: str):
+    """The scenario at ``path`` with ``[control] tracking`` set (the shipped default is "onboard")."""
     text = path.read_text()
     marker = "[control]\n"
     if marker in text:
-        text = text.replace(marker, marker + 'tracking = "onboard"\n', 1)
+        text = text.replace(marker, marker + f'tracking = "{tracking}"\n', 1)
     else:
-        text += '\n[control]\ntracking = "onboard"\n'
+        text += f'\n[control]\ntracking = "{tracking}"\n'
     from corral.scenario import decode
 
-    return decode(text, source=f"{path.name} (onboard)")
+    return decode(text, source=f"{path.name} ({tracking})")
+
+
+def onboard(path=PAPER):
+    return with_tracking(path, "onboard")
 
 
 @pytest.mark.parametrize("name", ["paper-sim.toml", "paper-experiment.toml", "resilient-7-adversary.toml"])
 def test_lockstep_tracking_onboard_flies_the_same_floats_as_tracking_on_the_agent(name):
     path = TOPOLOGIES / name
-    agent, vehicle = run(load(path), duration_s=3.0), run(onboard(path), duration_s=3.0)
+    agent, vehicle = run(with_tracking(path, "agent"), duration_s=3.0), run(load(path), duration_s=3.0)
+    assert load(path).control.tracking == "onboard"  # (the default)
     assert vehicle.rejected == {} and vehicle.violations == agent.violations
     for uid, a in agent.uav.items():
         v = vehicle.uav[uid]
@@ -65,65 +70,71 @@ def _state(tick: int, pos=(0.2, -1.4, 2.0), vel=(0.0, 0.0, 0.0)) -> State:
 
 
 def _reference(tick: int, **kw) -> ReferenceCommand:
-    fields = dict(pbar_d=(0.1, -0.2, 1.0), rate=(0.3, 0.0, -0.1), accel=(0.0, 0.0, 0.0))
+    fields = dict(
+        pbar=(0.1, -0.2, 1.0), pbar_dot=(0.0, 0.0, 0.0), yaw_rad=0.0, yaw_rate_rad_s=0.0,
+        weight=(1.0, 1.0, 1.0), yaw_weight=1.0, diff=(0.3, 0.0, -0.1), diff_rate=(0.0, 0.0, 0.0),
+        spread=(0.0, 0.0, 0.0), yaw_diff_rad=0.0, yaw_diff_rate_rad_s=0.0,
+    )  # fmt: skip
     fields.update(kw)
-    return ReferenceCommand(tick, tick * 0.01, yaw_d_rad=0.0, yaw_rate_rad_s=0.0, yaw_accel_rad_s2=0.0, **fields)
+    return ReferenceCommand(tick, tick * 0.01, **fields)
 
 
-def test_an_older_reference_is_tracked_where_it_has_gone_by_now():
+def _share(tick: int, pbar, pbar_dot=(0.0, 0.0, 0.0)) -> Share:
+    return Share(tick, tick * 0.01, pbar, pbar_dot, 0.1, 0.0)
+
+
+def test_the_vehicle_takes_the_own_terms_from_its_own_newest_state():
+    """Sums taken against a state a round trip old fly as the sums of the same shares taken
+    against the vehicle's current state: the own term of (3a) is never late (to rounding:
+    sum a (x_j - x_old) + w (x_old - x_now) against sum a (x_j - x_now))."""
     sc = onboard()
-    late, now = from_scenario(sc, 0), from_scenario(sc, 0)
-    ref = _reference(10)
-    ahead = 0.25
-    moved = msgspec.structs.replace(
-        ref, tick=35, t_s=ref.t_s + ahead, pbar_d=tuple(p + ahead * r for p, r in zip(ref.pbar_d, ref.rate))
-    )
-    state = _state(35)
-    assert late.track(state, ref) == now.track(state, moved)
+    shares = {4: _share(20, (0.5, -0.3, 0.2), (0.1, 0.0, -0.05))}  # UAV 1 hears UAV 4 (the ring)
+    old, now = _state(10, pos=(0.2, -1.4, 2.0)), _state(35, pos=(0.0, -1.2, 2.3), vel=(0.1, 0.2, -0.1))
+    late_sums, fresh_sums = from_scenario(sc, 0).reference(old, shares), from_scenario(sc, 0).reference(now, shares)
+    assert late_sums.weight == fresh_sums.weight == (1.0, 1.0, 1.0) and late_sums.diff != fresh_sums.diff
+    late, fresh = from_scenario(sc, 0), from_scenario(sc, 0)
+    flown, expected = late.track(now, late_sums), fresh.track(now, fresh_sums)
+    assert flown.thrust_n == pytest.approx(expected.thrust_n, rel=1e-12)
+    assert flown.torque_body_n_m == pytest.approx(expected.torque_body_n_m, rel=1e-9, abs=1e-15)
+    assert late.pbar_d_rate == pytest.approx(fresh.pbar_d_rate, rel=1e-12)
+    # and the rate the vehicle integrates is k1 sum a (p-bar_j - p-bar_i now), not the agent's
+    obs = late.observe(now)
+    k1 = sc.gains_of(sc.uav[0]).k1
+    assert late.pbar_d_rate == pytest.approx([k1 * (j - i) for j, i in zip(shares[4].pbar, obs.pbar)], rel=1e-12)
 
 
 def test_the_vehicle_keeps_its_reference_off_the_walls():
     sc = onboard()
     bound = reference_bound(sc)
     assert bound[2] == pytest.approx(pbar_of(0.95 * 4.0, (0.0, 4.0)))  # 5 % of the width off the ceiling
-    kept = from_scenario(sc, 0)
-    kept.reference_bound = bound
-    free = from_scenario(sc, 0)
-    far = _reference(0, pbar_d=(0.0, 0.0, 9.0), rate=(0.0, 0.0, 2.0), accel=(0.0, 0.0, 5.0))
-    at_edge = _reference(0, pbar_d=(0.0, 0.0, bound[2]), rate=(0.0, 0.0, 0.0), accel=(0.0, 0.0, 0.0))
-    reference = from_scenario(sc, 0)
-    reference.reference_bound = bound
     state = _state(0, pos=(0.0, 0.0, 3.0))
-    assert kept.track(state, far) == reference.track(state, at_edge) != free.track(state, far)
-
-
-def test_the_own_state_is_predicted_at_constant_pbar_dot_and_never_through_a_wall():
-    c = from_scenario(onboard(), 0)
-    below_ceiling = _state(0, pos=(0.0, 0.0, 3.9), vel=(0.0, 0.0, 2.0))  # 2 m/s up, 0.1 m under it
-    ahead = c.predicted(below_ceiling, 0.1)  # (at constant velocity: 4.1 m, through the ceiling)
-    assert ahead.t_s == pytest.approx(0.1) and 3.9 < ahead.pos_world_m[2] - c._delta_at(0.1)[0][2] < 4.0
-    obs, then = c.observe(below_ceiling), c.observe(ahead)
-    assert then.pbar[2] == pytest.approx(obs.pbar[2] + 0.1 * obs.pbar_dot[2])
-    assert then.pbar_dot[2] == pytest.approx(obs.pbar_dot[2])
-    far = c.predicted(below_ceiling, 1.0)  # p-bar past the clamp by the wall: held there, still inside
-    assert 3.9 < far.pos_world_m[2] - c._delta_at(1.0)[0][2] < 4.0
+    up = _reference(0, diff=(0.0, 0.0, 2.0))  # the consensus pulls on towards the ceiling
+    still = _reference(0, diff=(0.0, 0.0, 0.0))
+    kept, free, at_edge = from_scenario(sc, 0), from_scenario(sc, 0), from_scenario(sc, 0)
+    kept.reference_bound = at_edge.reference_bound = bound
+    kept.pbar_d = free.pbar_d = [0.0, 0.0, 9.0]  # a reference past the margin, by the ceiling
+    at_edge.pbar_d = [0.0, 0.0, bound[2]]
+    assert kept.track(state, up) == at_edge.track(state, still) != free.track(state, up)
 
 
 def test_a_reference_is_checked_like_every_message_and_only_an_onboard_plant_takes_one():
-    on, agent = limits_of(onboard()), limits_of(load(PAPER))
+    on, agent = limits_of(onboard()), limits_of(with_tracking(PAPER, "agent"))
     good = _reference(100)
     assert check_command(good, on) is None and check_command(good, agent) == WRONG_MODE
     assert check_command(TorqueCommand(100, 0.3, (0.0, 0.0, 0.0)), on) == WRONG_MODE
-    ahead = msgspec.structs.replace(good, t_s=good.t_s + 0.6)  # predicted over a round trip: taken
-    assert check_command(ahead, on) is None
     for bad, why in (
-        (msgspec.structs.replace(good, pbar_d=(math.nan, 0.0, 0.0)), NON_FINITE),
-        (msgspec.structs.replace(good, rate=(0.0, math.inf, 0.0)), NON_FINITE),
-        (msgspec.structs.replace(good, t_s=good.t_s + 1.5), IMPLAUSIBLE),  # past the prediction's horizon
+        (msgspec.structs.replace(good, pbar=(math.nan, 0.0, 0.0)), NON_FINITE),
+        (msgspec.structs.replace(good, diff=(0.0, math.inf, 0.0)), NON_FINITE),
+        (msgspec.structs.replace(good, weight=(1.0, 1.0, math.nan)), NON_FINITE),
+        (msgspec.structs.replace(good, t_s=good.t_s + 0.6), IMPLAUSIBLE),  # not its tick's time
         (msgspec.structs.replace(good, t_s=good.t_s - 0.5), IMPLAUSIBLE),
-        (msgspec.structs.replace(good, pbar_d=(0.0, 0.0, 2000.0)), IMPLAUSIBLE),
-        (msgspec.structs.replace(good, rate=(1e9, 0.0, 0.0)), IMPLAUSIBLE),
-        (msgspec.structs.replace(good, accel=(0.0, 0.0, -1e7)), IMPLAUSIBLE),
+        (msgspec.structs.replace(good, pbar=(0.0, 0.0, 2000.0)), IMPLAUSIBLE),  # no state has it
+        (msgspec.structs.replace(good, weight=(-1.0, 1.0, 1.0)), IMPLAUSIBLE),
+        (msgspec.structs.replace(good, weight=(1e7, 1.0, 1.0)), IMPLAUSIBLE),
+        (msgspec.structs.replace(good, diff=(40.0, 0.0, 0.0)), IMPLAUSIBLE),  # more than its weight allows
+        (msgspec.structs.replace(good, spread=(-0.1, 0.0, 0.0)), IMPLAUSIBLE),
+        (msgspec.structs.replace(good, diff_rate=(0.0, 0.0, -1e12)), IMPLAUSIBLE),  # faster than p-bar-dot at the clamp
+        (msgspec.structs.replace(good, yaw_diff_rad=4.0), IMPLAUSIBLE),  # one neighbour: within pi
         (msgspec.structs.replace(good, tick=-1, t_s=-0.01), IMPLAUSIBLE),
     ):
         assert check_command(bad, on) == why, bad

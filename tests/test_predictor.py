@@ -72,9 +72,9 @@ def test_a_realtime_agent_commands_for_the_predicted_state_and_a_lockstep_one_fo
     from corral.swarm import SwarmView
     from corral.validate import limits_of
 
-    from conftest import PAPER
+    from conftest import PAPER, agent_tracking
 
-    sc = load(PAPER)
+    sc = agent_tracking(load(PAPER))  # (the predictor serves the agent's own loops)
     measured = IdealPlant(sc).states()[0]
 
     def first_command(lockstep: bool, delay_s: float):

@@ -344,7 +344,8 @@ def test_a_stopped_agent_is_seen_down_within_the_lease_and_comes_back_after_cont
     assert set(s["out_of_sync"]) <= {"uav/2/state", "uav/1/share"}, s["out_of_sync"]
     assert [r["process"] for r in s["restarts"]] == ["recorder/0", "recorder/0"]  # (a stopped agent is not dead)
     assert all((tmp_path / name).stat().st_size > 0 for name in ("rec.mcap", "rec.1.mcap", "rec.2.mcap"))
-    assert s["processes"]["plant"]["failsafe_ticks"] >= 250  # about 3 s of UAV 2 held
+    # about 3 s of UAV 2 stopped: the first 1 s flown on its last reference (reference_horizon_s), the rest held
+    assert s["processes"]["plant"]["failsafe_ticks"] >= 150
     # (the refused requests are not faults that happened)
     assert [(f["action"], f["process"]) for f in s["process_faults"]] == [
         ("stop", "agent/2"),

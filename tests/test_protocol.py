@@ -21,9 +21,11 @@ from corral.scenario import Failsafe, load
 from corral.swarm import SwarmView
 from corral.validate import limits_of
 
-from conftest import TOPOLOGIES
+from conftest import TOPOLOGIES, agent_tracking
 
-PAPER = load(TOPOLOGIES / "paper-sim.toml")  # directed ring 1 -> 2 -> 3 -> 4 -> 1
+# directed ring 1 -> 2 -> 3 -> 4 -> 1, tracking on the agent: the protocol of commands that
+# carry thrust and torque (tests/test_onboard.py has the references' part)
+PAPER = agent_tracking(load(TOPOLOGIES / "paper-sim.toml"))
 IDS = PAPER.ids
 
 

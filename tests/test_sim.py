@@ -13,7 +13,7 @@ import pytest
 
 from corral.commands import recording
 from corral.commands.runner import run
-from corral.messages import Share, State, TorqueCommand
+from corral.messages import ReferenceCommand, Share, State
 from corral.scenario import load
 
 from conftest import TOPOLOGIES
@@ -83,7 +83,7 @@ def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
     assert {k: len(v) for k, v in by_kind.items()} == {"state": 4 * ticks, "share": 4 * ticks, "cmd": 4 * ticks}
     assert all(isinstance(r.message, State) for r in by_kind["state"])
     assert all(isinstance(r.message, Share) for r in by_kind["share"])
-    assert all(isinstance(r.message, TorqueCommand) for r in by_kind["cmd"])
+    assert all(isinstance(r.message, ReferenceCommand) for r in by_kind["cmd"])  # (tracking onboard, the default)
     last = max(by_kind["state"], key=lambda r: r.message.tick)
     assert last.message.tick == ticks - 1 and last.log_time_ns == round(last.message.t_s * 1e9)
     assert recording.metadata(path)["scenario"] == "text of the scenario"

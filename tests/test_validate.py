@@ -20,9 +20,9 @@ from corral.plant.ideal import IdealPlant
 from corral.scenario import load
 from corral.transform import pbar_of
 
-from conftest import PAPER, TOPOLOGIES
+from conftest import PAPER, TOPOLOGIES, agent_tracking
 
-SCENARIO = load(PAPER)
+SCENARIO = agent_tracking(load(PAPER))  # (commands of the agent's own loops; a reference's: tests/test_onboard.py)
 LIMITS = v.limits_of(SCENARIO)
 PERIOD = SCENARIO.control_period_s
 
@@ -50,7 +50,7 @@ def test_everything_a_real_run_sends_is_valid():
     assert all(v.check_state(s, LIMITS) is None for s in states)
     assert all(v.check_share(s, LIMITS) is None for s in shares)
     assert all(v.check_command(c, LIMITS) is None for c in commands)
-    attitude = load(TOPOLOGIES / "paper-experiment.toml")
+    attitude = agent_tracking(load(TOPOLOGIES / "paper-experiment.toml"))
     _, a_shares, a_commands = flown(200, attitude)
     limits = v.limits_of(attitude)
     assert all(v.check_command(c, limits) is None for c in a_commands)

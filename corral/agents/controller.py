@@ -25,8 +25,6 @@ import math
 from collections.abc import Mapping
 from typing import Optional
 
-import msgspec
-
 from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.agents.msr import resilient_sums, slew_limited
@@ -36,7 +34,7 @@ from corral.offsets import AnyOffset, Parts, sampler
 from corral.prediction import initial_reference
 from corral.rotation import euler_rates_trig, wrap_angle
 from corral.scenario import Control, Gains, Scenario
-from corral.transform import CLAMP_FRACTION, Bounds, Span, beta_of, kinematics_xyz, span_of
+from corral.transform import CLAMP_FRACTION, Bounds, Span, kinematics_xyz, span_of
 from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
 
 Vec3 = tuple[float, float, float]
@@ -194,28 +192,6 @@ class Controller:
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
         return obs
 
-    def predicted(self, state: State, delay_s: float) -> State:
-        """``state`` ``delay_s`` later at constant p-bar-dot: the law's own linearisation, which
-        never crosses a wall (constant velocity in the world would: a UAV braking under a
-        ceiling, predicted 0.5 s on, is above it). What the reference of a vehicle that tracks
-        onboard is computed for in realtime, so the own term of (3a) is taken at the time the
-        vehicle flies the reference, not a round trip before. Attitude and body rates as measured."""
-        obs = self.observe(state)
-        t_s = state.t_s + delay_s
-        delta, delta_rate, _ = self._delta_at(t_s)
-        pos, vel = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        for k, span in enumerate(self._spans):
-            rate = obs.pbar_dot[k]
-            if span is None:  # an unbounded axis: p-bar is beta
-                beta, beta_dot = obs.pbar[k] + delay_s * rate, rate
-            else:
-                lower, upper, width = span
-                pbar = min(max(obs.pbar[k] + delay_s * rate, -PBAR_EDGE), PBAR_EDGE)
-                beta = beta_of(pbar, (lower, upper))
-                beta_dot = rate * width / (2.0 * (1.0 + math.cosh(pbar)))  # p-bar-dot / c
-            pos[k], vel[k] = beta + delta[k], beta_dot + delta_rate[k]
-        return msgspec.structs.replace(state, t_s=t_s, pos_world_m=tuple(pos), vel_world_m_s=tuple(vel))
-
     def share(self, state: State) -> Share:
         """This UAV's share for the state's tick: p-bar, p-bar-dot, psi, psi-dot."""
         obs = self._obs
@@ -225,9 +201,10 @@ class Controller:
 
     def command(self, state: State, shares: Mapping[int, Share]) -> Command:
         """The command answering ``state``, from the in-neighbours' ``shares`` (by id): the
-        reference of the tick (:meth:`reference`) tracked at once (:meth:`track`). A vehicle
-        that tracks the same reference onboard from the same state (``[control] tracking =
-        "onboard"``, lockstep) computes the same floats.
+        sums of (3) (:meth:`_sums`), the reference of the tick (:meth:`_shape`), tracked at
+        once (:meth:`_track`). A vehicle that tracks onboard (``[control] tracking =
+        "onboard"``: :meth:`reference` on the agent, :meth:`track` on the vehicle) computes
+        the same floats from the same state (lockstep).
 
         This is the composition of agents.law's functions (the readable spec, which the tests
         check against the paper), inlined per axis without their calls, loops and tuples,
@@ -245,75 +222,103 @@ class Controller:
         :func:`corral.agents.msr.resilient_sums` (W-MSR's trimming, in the same arithmetic)
         instead of the inlined loop, which F = 0 keeps; everything after the sums is shared.
         """
-        return self._track(state, *self._reference(state, shares))  # (plain floats between them: no Struct)
-
-    def reference(self, state: State, shares: Mapping[int, Share]) -> ReferenceCommand:
-        """The consensus part of the law for ``state``: the reference p-bar_d advanced to the
-        state's time (explicit Euler), its rates (3a), (3b) from the in-neighbours' ``shares``
-        (W-MSR's trimming and slew limit with ``resilience_f``, the dead band), shaped by the
-        governor's (1.); what :meth:`track` needs, stamped with the state's tick and time."""
-        t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, yaw_d, yaw_rate, yaw_accel, shaped = self._reference(state, shares)
-        return ReferenceCommand(
-            state.tick, t_s, (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az), yaw_d, yaw_rate, yaw_accel, shaped
-        )
-
-    def _reference(self, state: State, shares: Mapping[int, Share]) -> tuple:
-        """:meth:`reference`'s values, flat: t_s, p-bar_d (3), rate (3), accel (3), psi_d, its
-        rate and acceleration, shaped."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
-        g = self.gains
+        return self._track(state, *self._shape(obs, *self._sums(obs, shares)))  # (plain floats between: no Struct)
+
+    def reference(self, state: State, shares: Mapping[int, Share]) -> ReferenceCommand:
+        """What a vehicle that tracks onboard needs of the consensus (3) for ``state``: the
+        in-neighbours' terms of (3a), (3b) from their ``shares`` (W-MSR's trimming with
+        ``resilience_f``), with the own values they were taken against and their weights,
+        stamped with the state's tick and time (:class:`corral.messages.ReferenceCommand`).
+        The vehicle's own controller integrates and tracks it (:meth:`track`)."""
+        obs = self.observe(state)
+        rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya, wx, wy, wz, wyaw = self._sums(obs, shares)
+        return ReferenceCommand(
+            obs.tick, obs.t_s, obs.pbar, obs.pbar_dot, obs.euler[2], obs.euler_rate[2], (wx, wy, wz), wyaw,
+            (rx, ry, rz), (ax, ay, az), (sx, sy, sz), yr, ya,
+        )  # fmt: skip
+
+    def _sums(self, obs: Observation, shares: Mapping[int, Share]) -> tuple:
+        """The sums of (3a), (3b) over the in-neighbours' ``shares`` before k1 and k2, flat:
+        sum a (p-bar_j - p-bar_i) (3), sum a (p-bar-dot_j - p-bar-dot_i) (3), sum |a (p-bar_j
+        - p-bar_i)| (3), sum a wrap(psi_j - psi_i), sum a (psi-dot_j - psi-dot_i), and the
+        weights summed per axis (3) and for the yaw; counts the missing shares (and W-MSR's
+        trims)."""
+        px, py, pz = obs.pbar
+        vx, vy, vz = obs.pbar_dot
+        yaw = obs.euler[2]
+        dyaw = obs.euler_rate[2]
+        band = self._dead_band_m
+        if self.resilience_f:  # W-MSR (agents.msr): the same sums over the neighbours it keeps
+            sums, missing, trimmed, weights = resilient_sums(
+                self.neighbours, shares, obs.pbar, obs.pbar_dot, yaw, dyaw, self.resilience_f
+            )
+            self.missing_shares += missing
+            counts = self.trimmed
+            for j, n in trimmed.items():
+                counts[j] = counts.get(j, 0) + n
+            return (*sums, *weights)
+        # the paper's law
+        rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = w = 0.0
+        band_on = band > 0.0
+        for j, a in self.neighbours.items():
+            n = shares.get(j)
+            if n is None:
+                self.missing_shares += 1
+                continue
+            w += a
+            jx, jy, jz = n.pbar
+            dx, dy, dz = a * (jx - px), a * (jy - py), a * (jz - pz)
+            rx += dx
+            ry += dy
+            rz += dz
+            if band_on:  # the spread is only needed for the dead band
+                sx += abs(dx)
+                sy += abs(dy)
+                sz += abs(dz)
+            jx, jy, jz = n.pbar_dot
+            ax += a * (jx - vx)
+            ay += a * (jy - vy)
+            az += a * (jz - vz)
+            dyaw_j = n.yaw_rad - yaw  # wrap_angle, skipped when already in [-pi, pi)
+            yr += a * (dyaw_j if NEG_PI <= dyaw_j < PI else wrap_angle(dyaw_j))
+            ya += a * (n.yaw_rate_rad_s - dyaw)
+        return rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya, w, w, w, w
+
+    def _shape(
+        self,
+        obs: Observation,
+        rx: float,
+        ry: float,
+        rz: float,
+        ax: float,
+        ay: float,
+        az: float,
+        sx: float,
+        sy: float,
+        sz: float,
+        yr: float,
+        ya: float,
+        *_weights: float,
+    ) -> tuple:
+        """The reference of the tick from :meth:`_sums`' values (its weights ignored): p-bar_d
+        advanced to the state's time (explicit Euler), its rates (3a), (3b) (W-MSR's slew
+        limit with ``resilience_f``, the dead band), shaped by the governor's (1.); flat:
+        t_s, p-bar_d (3), rate (3), accel (3), psi_d, its rate and acceleration, shaped."""
         t_s = obs.t_s
         dt = 0.0 if self.t_last_s is None else t_s - self.t_last_s
         self.t_last_s = t_s
         pdx, pdy, pdz = self.pbar_d
         if dt > 0.0:  # explicit Euler on (3) over the last step
-            rx, ry, rz = self.pbar_d_rate
-            pdx, pdy, pdz = pdx + dt * rx, pdy + dt * ry, pdz + dt * rz
+            qx, qy, qz = self.pbar_d_rate
+            pdx, pdy, pdz = pdx + dt * qx, pdy + dt * qy, pdz + dt * qz
             self.pbar_d = [pdx, pdy, pdz]
             self.yaw_d += dt * self.yaw_d_rate
         yaw_d = self.yaw_d
-        px, py, pz = obs.pbar
-        vx, vy, vz = obs.pbar_dot
-        yaw = obs.euler[2]
-        dyaw = obs.euler_rate[2]
-
-        # (3a), (3b): law.reference_rates and law.yaw_reference_rates in one pass
+        g = self.gains
         frozen, band = self._frozen, self._dead_band_m
-        if self.resilience_f:  # W-MSR (agents.msr): the same sums over the neighbours it keeps
-            sums, missing, trimmed = resilient_sums(
-                self.neighbours, shares, obs.pbar, obs.pbar_dot, yaw, dyaw, self.resilience_f
-            )
-            rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya = sums
-            self.missing_shares += missing
-            counts = self.trimmed
-            for j, n in trimmed.items():
-                counts[j] = counts.get(j, 0) + n
-        else:  # the paper's law
-            rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = 0.0
-            band_on = band > 0.0
-            for j, a in self.neighbours.items():
-                n = shares.get(j)
-                if n is None:
-                    self.missing_shares += 1
-                    continue
-                jx, jy, jz = n.pbar
-                dx, dy, dz = a * (jx - px), a * (jy - py), a * (jz - pz)
-                rx += dx
-                ry += dy
-                rz += dz
-                if band_on:  # the spread is only needed for the dead band
-                    sx += abs(dx)
-                    sy += abs(dy)
-                    sz += abs(dz)
-                jx, jy, jz = n.pbar_dot
-                ax += a * (jx - vx)
-                ay += a * (jy - vy)
-                az += a * (jz - vz)
-                dyaw_j = n.yaw_rad - yaw  # wrap_angle, skipped when already in [-pi, pi)
-                yr += a * (dyaw_j if NEG_PI <= dyaw_j < PI else wrap_angle(dyaw_j))
-                ya += a * (n.yaw_rate_rad_s - dyaw)
         k1 = g.k1
         rx, ry, rz = k1 * rx, k1 * ry, k1 * rz  # (two triples: CPython builds no tuple for these)
         ax, ay, az = k1 * ax, k1 * ay, k1 * az
@@ -352,15 +357,28 @@ class Controller:
         return t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, yaw_d, yaw_rate, yaw_accel, shaped
 
     def track(self, state: State, ref: ReferenceCommand) -> Command:
-        """The tracking part of the law for ``state``: the loops (6)-(10) on the reference
-        ``ref`` (advanced from its own time to the state's at its rates, where it is older:
-        the vehicle tracking onboard the newest reference it has), shaped by the governor's
-        (2.)-(5.); the thrust and torque (or attitude set-point) to fly now."""
-        (pdx, pdy, pdz), (rx, ry, rz), (ax, ay, az) = ref.pbar_d, ref.rate, ref.accel
-        return self._track(
-            state, ref.t_s, pdx, pdy, pdz, rx, ry, rz, ax, ay, az, ref.yaw_d_rad, ref.yaw_rate_rad_s,
-            ref.yaw_accel_rad_s2, ref.shaped,
-        )  # fmt: skip
+        """The vehicle's part of the law for ``state``, tracking onboard: the agent's sums
+        ``ref`` (the newest it has, of this tick or older), their own terms exchanged for this
+        state's (each sum a_ij (x_j - x_i) gains the axis's weight times (x_i then - x_i now));
+        the reference advanced and shaped as on the agent (:meth:`_shape`), then the loops
+        (6)-(10) shaped by the governor's (2.)-(5.): the thrust and torque (or attitude
+        set-point) to fly now. Of the same state the exchange is exactly nothing, so
+        lockstep flies the floats of tracking on the agent."""
+        obs = self._obs
+        if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
+            obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)
+        (rx, ry, rz), (ax, ay, az), (sx, sy, sz) = ref.diff, ref.diff_rate, ref.spread
+        yr, ya = ref.yaw_diff_rad, ref.yaw_diff_rate_rad_s
+        if ref.tick != obs.tick or ref.t_s != obs.t_s:  # (the same state: nothing to exchange)
+            (wx, wy, wz), (ox, oy, oz), (ux, uy, uz) = ref.weight, ref.pbar, ref.pbar_dot
+            px, py, pz = obs.pbar
+            vx, vy, vz = obs.pbar_dot
+            rx, ry, rz = rx + wx * (ox - px), ry + wy * (oy - py), rz + wz * (oz - pz)
+            ax, ay, az = ax + wx * (ux - vx), ay + wy * (uy - vy), az + wz * (uz - vz)
+            wyaw = ref.yaw_weight
+            yr += wyaw * wrap_angle(ref.yaw_rad - obs.euler[2])
+            ya += wyaw * (ref.yaw_rate_rad_s - obs.euler_rate[2])
+        return self._track(state, *self._shape(obs, rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya))
 
     def _track(
         self,
@@ -380,7 +398,7 @@ class Controller:
         yaw_accel: float,
         shaped: bool,
     ) -> Command:
-        """:meth:`track` on the reference's values, flat (as :meth:`_reference` gives them)."""
+        """The loops (6)-(10) on the reference's values, flat (as :meth:`_shape` gives them)."""
         obs = self._obs
         if obs is None or obs.tick != state.tick or obs.t_s != state.t_s:  # self.observe, inlined
             obs = self._obs = Observation(state, self._delta_at(state.t_s), self._spans)

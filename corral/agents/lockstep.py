@@ -82,7 +82,7 @@ from typing import Optional
 from corral import keys
 from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
-from corral.agents.predictor import MAX_HORIZON_S, Predictor
+from corral.agents.predictor import Predictor
 from corral.config import neighbours_of
 from corral.edge_line import EdgeLine
 from corral.messages import Command, Config, Share, State
@@ -155,10 +155,9 @@ class AgentProtocol:
             else max(SHARE_AHEAD_TICKS, round(SHARE_AHEAD_S / controller.control_period_s))
         )
         # realtime: the command is for the state predicted over the plant's measured delay
-        # "onboard": the vehicle tracks the reference from its own newest state, nothing to predict
+        # "onboard": the vehicle takes the own terms of (3) from its own newest state, nothing to predict
         self.onboard = controller.control.tracking == "onboard"
         predict = not lockstep and controller.control.delay_prediction == "on"
-        self.predict_reference = predict and self.onboard  # (Controller.predicted: at constant p-bar-dot)
         self.predictor = (
             Predictor(mass_kg=controller.vehicle.mass_kg, period_s=controller.control_period_s)
             if predict and not self.onboard
@@ -497,12 +496,8 @@ class AgentProtocol:
         self.current = None
         self.missing = set()
         predictor = self.predictor
-        if self.onboard:  # the reference, for the vehicle to track (its loops count the governor's ticks)
-            if self.predict_reference:  # realtime: for when the vehicle will fly it
-                state = self.controller.predicted(state, min(state.command_delay_s, MAX_HORIZON_S))
+        if self.onboard:  # the sums of (3), for the vehicle to fly (its loops count the governor's ticks)
             command = self.controller.reference(state, shares)
-            if command.shaped:
-                self.controller.governor_ticks += 1
         elif predictor is None:
             command = self.controller.command(state, shares)
         else:  # realtime: for the state when the command will act (agents.predictor)

@@ -81,12 +81,13 @@ def resilient_sums(
     yaw_rad: float,
     yaw_rate_rad_s: float,
     f: int,
-) -> tuple[tuple[float, ...], int, dict[int, int]]:
+) -> tuple[tuple[float, ...], int, dict[int, int], tuple[float, float, float, float]]:
     """The sums of (3a), (3b) over the neighbours W-MSR keeps, per axis, before k1 and k2:
 
     ((sum a (p-bar_j - p-bar_i) per axis, sum a (p-bar-dot_j - p-bar-dot_i) per axis,
       sum a |p-bar_j - p-bar_i| per axis, sum a wrap(psi_j - psi_i), sum a (psi-dot_j - psi-dot_i)),
-     shares missing, {j: values of j left out this tick}).
+     shares missing, {j: values of j left out this tick},
+     (sum a per axis over the neighbours kept in its sums, and for the yaw's)).
 
     ``neighbours``: j -> a_ij; a neighbour without a share in ``shares`` is missing and is
     not among the values trimmed (as in the law, it is left out of every sum)."""
@@ -118,29 +119,33 @@ def resilient_sums(
         out_x, out_y, out_z, out_yaw = cut
     else:
         out_x = out_y = out_z = out_yaw = ()
-    rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = 0.0
+    rx = ry = rz = ax = ay = az = sx = sy = sz = yr = ya = wx = wy = wz = wyaw = 0.0
     for j, a, n in present:  # the inlined loop's arithmetic, axis by axis
         jx, jy, jz = n.pbar
         kx, ky, kz = n.pbar_dot
         if j not in out_x:
+            wx += a
             dx = a * (jx - px)
             rx += dx
             sx += abs(dx)
             ax += a * (kx - vx)
         if j not in out_y:
+            wy += a
             dy = a * (jy - py)
             ry += dy
             sy += abs(dy)
             ay += a * (ky - vy)
         if j not in out_z:
+            wz += a
             dz = a * (jz - pz)
             rz += dz
             sz += abs(dz)
             az += a * (kz - vz)
         if j not in out_yaw:
+            wyaw += a
             yr += a * _wrapped(n.yaw_rad - yaw_rad)
             ya += a * (n.yaw_rate_rad_s - yaw_rate_rad_s)
-    return (rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya), missing, trimmed
+    return (rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya), missing, trimmed, (wx, wy, wz, wyaw)
 
 
 def slew_limited(rate: Vec3, last: Sequence[float], c: Vec3, step_m_s: float) -> Vec3:

@@ -88,6 +88,14 @@ def whole_number(text: str) -> int:
     return _whole(text, "an integer >= 0")
 
 
+def lease_ms(text: str) -> int:
+    """A link lease in ms: an integer from 100 to 3600000."""
+    value = _whole(text, "a lease in ms (an integer from 100 to 3600000)")
+    if not 100 <= value <= 3_600_000:
+        raise ArgumentTypeError(f"must be a lease in ms (an integer from 100 to 3600000), got {text!r}")
+    return value
+
+
 ROS_DOMAIN_MAX = 232  # ROS 2's largest ROS_DOMAIN_ID (docs.ros.org, "The ROS_DOMAIN_ID")
 
 

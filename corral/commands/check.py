@@ -11,14 +11,16 @@ robustness and whether ``[resilience] f`` is tolerated (:mod:`corral.robustness`
 naming the two sets at fault, and with ``--strict`` bad input (exit 2) unless tolerated is
 shown (``resilience_ok`` true; f = 0: a spanning tree). :func:`check` is
 pure; :func:`run`, the command, loads the scenario and prints the report as text or, with
-``--json``, as JSON (``--link-delay-ms``: with the position loop's delay margin,
-:mod:`corral.delay_margin`).
+``--json``, as JSON (``--link-delay-ms``: tracking on the agent, the position loop's delay
+margin, :mod:`corral.delay_margin`; tracking onboard, where the swarm lands under that delay,
+:mod:`corral.commands.link_delay_point`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 from corral import graph as g
@@ -69,14 +71,20 @@ def run(args: argparse.Namespace) -> int:
     refused = _strict_refusal(report) if args.strict else None
     if refused is not None:
         report["errors"] = [refused]
+    link = None
+    if args.link_delay_ms is not None:
+        link = link_delay_report(scenario, args.link_delay_ms)
+        link["tracking"] = scenario.control.tracking
+        if scenario.control.tracking == "onboard":
+            link["landed"] = link_delay_landing(scenario, args.link_delay_ms)
     if args.json:
-        if args.link_delay_ms is not None:
-            report["link_delay"] = link_delay_report(scenario, args.link_delay_ms)
+        if link is not None:
+            report["link_delay"] = link
         print(json.dumps(report))
     else:
         _print_report(report)
-        if args.link_delay_ms is not None:
-            _print_link_delay(link_delay_report(scenario, args.link_delay_ms), args.link_delay_ms)
+        if link is not None:
+            _print_link_delay(link, args.link_delay_ms)
     if refused is not None:
         raise BadInput("SCENARIO", f"{args.scenario}: {refused}")
     return 0
@@ -181,7 +189,48 @@ def _landed_line(shift: dict[str, Any]) -> str:
     )
 
 
+LANDING_FLIGHT_S = 60.0  # the link-delay flight's least length (longer if the scenario is)
+
+
+def link_delay_landing(scenario: Scenario, delay_ms: float) -> dict[str, Any]:
+    """Tracking onboard: where the swarm lands with ``delay_ms`` each way on every agent's
+    link (:mod:`corral.commands.link_delay_point`, a flight of ``LANDING_FLIGHT_S`` or the
+    scenario's duration), and how far that is from the zero-delay point."""
+    from corral.commands.link_delay_point import CONSENSUS_SPREAD_M, fly
+
+    found = fly(scenario, dict.fromkeys(scenario.ids, delay_ms), max(LANDING_FLIGHT_S, scenario.duration_s))
+    zero = predicted_consensus_beta(scenario)
+    converged = found.spread_m < CONSENSUS_SPREAD_M
+    return {
+        "estimated": converged,
+        "landed_beta_m": list(found.landed_beta_m) if converged else None,
+        "spread_m": found.spread_m,
+        "flown_s": found.flown_s,
+        "delay_ticks": found.delay_ticks[scenario.ids[0]],
+        "shift_m": None if zero is None or not converged else math.dist(found.landed_beta_m, zero),
+    }
+
+
 def _print_link_delay(margin: dict[str, Any], delay_ms: float) -> None:
+    if margin["tracking"] == "onboard":
+        landed = margin["landed"]
+        print(
+            f"  link delay: tracking onboard, the vehicles take their own terms of (3) from their own state: no "
+            f"loop carries the link's delay; the neighbours' terms are 4 x {delay_ms:g} ms late"
+        )
+        if landed["estimated"]:
+            beta = ", ".join(f"{x:.4f}" for x in landed["landed_beta_m"])
+            shift = "" if landed["shift_m"] is None else f", {landed['shift_m']:.3f} m from the zero-delay point"
+            print(
+                f"    {delay_ms:g} ms each way: lands at [{beta}] m{shift} (a flight of {landed['flown_s']:g} s with "
+                "the link's delay, MuJoCo)"
+            )
+        else:
+            print(
+                f"    {delay_ms:g} ms each way: no consensus within {landed['flown_s']:g} s (spread "
+                f"{landed['spread_m'] * 100:.1f} cm): no point predicted"
+            )
+        return
     each = margin["margin_each_way_ms"]
     loop = min(margin["uav"], key=lambda r: r["link_margin_s"])
     without, with_it = each["without_prediction"], each["with_prediction"]

@@ -12,7 +12,9 @@ panel plots any field by name (``/uav/1/state.beta_m.x``).
   wall; null without walls), tilt_deg, yaw_rad, body_rate_rad_s;
 - ``/uav/<i>/share``  ``corral.Share``: the agent's share as sent (p-bar, p-bar-dot, yaw);
 - ``/uav/<i>/cmd``  ``corral.Command``: thrust_n and thrust_fraction (of the motors' total),
-  the torque (torque mode) or the attitude set-points (attitude mode);
+  the torque (torque mode) or the attitude set-points (attitude mode); tracking onboard
+  (``[control] tracking = "onboard"``, the default: the agent sends sums, the vehicle makes the
+  thrust) mode "reference", the sums of (3) and their weights;
 - ``/uav/<i>/status``  ``corral.AgentStatus``: the agent's status (1 Hz): the age of each
   in-neighbour's share it used, the largest, governor time, saturated ticks, counts;
 - ``/swarm``  ``corral.Swarm``, once a tick whose states all came: spread_m, margin_m,
@@ -34,7 +36,7 @@ import msgspec
 from corral import keys
 from corral.config import initial_config
 from corral.edge_faults import EVERY_EDGE
-from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, Share, State, Status
+from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, ReferenceCommand, Share, State, Status
 from corral.metrics import cos_tilt, margin, spread
 from corral.offsets import CircleOffset, offset_at
 from corral.rotation import euler_from_quat
@@ -152,18 +154,34 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
     "cmd": _object(
         "corral.Command",
-        "Agent i's command to the plant: thrust and torque (torque mode) or attitude set-points",
+        "Agent i's command to the plant: thrust and torque (torque mode) or attitude set-points; "
+        "tracking onboard, the in-neighbours' sums of (3) that its vehicle flies (reference)",
         {
             "tick": _INT,
-            "mode": {"type": "string", "enum": ["torque", "attitude"]},
+            "mode": {"type": "string", "enum": ["torque", "attitude", "reference"]},
             "thrust_n": _NUMBER,
             "thrust_fraction": _NUMBER,
             "torque_body_n_m": _VEC,
             "roll_d_rad": _NUMBER,
             "pitch_d_rad": _NUMBER,
             "yaw_d_rad": _NUMBER,
+            "weight": _VEC,
+            "diff": _VEC,
+            "diff_rate": _VEC,
+            "yaw_diff_rad": _NUMBER,
         },
-        optional=("torque_body_n_m", "roll_d_rad", "pitch_d_rad", "yaw_d_rad"),
+        optional=(
+            "thrust_n",
+            "thrust_fraction",
+            "torque_body_n_m",
+            "roll_d_rad",
+            "pitch_d_rad",
+            "yaw_d_rad",
+            "weight",
+            "diff",
+            "diff_rate",
+            "yaw_diff_rad",
+        ),
     ),
     "status": _object(
         "corral.AgentStatus",
@@ -376,6 +394,15 @@ class Telemetry:
         if (reason := check_command(command, self.limits)) is not None:
             self.rejected.add(keys.uav(uav_id, "cmd"), reason)
             return None
+        if type(command) is ReferenceCommand:  # tracking onboard: the vehicle's loops make the thrust, off the wire
+            return {
+                "tick": command.tick,
+                "mode": "reference",
+                "weight": xyz(command.weight),
+                "diff": xyz(command.diff),
+                "diff_rate": xyz(command.diff_rate),
+                "yaw_diff_rad": command.yaw_diff_rad,
+            }
         out: dict[str, Any] = {
             "tick": command.tick,
             "mode": "attitude" if type(command) is AttitudeCommand else "torque",

@@ -74,7 +74,7 @@ def estimate(scenario: Scenario) -> Optional[Shift]:
     tick = 0
     for tick in range(n_ticks + 1):
         states = sim.observe()
-        now = sum(c.reference_shaped_ticks for c in sim.controllers)
+        now = sum(c.reference_shaped_ticks for c in sim.references)
         if now != shaped:
             shaped, shaped_at = now, tick - 1  # (counted while computing the last tick's commands)
         if tick == n_ticks:
@@ -86,7 +86,7 @@ def estimate(scenario: Scenario) -> Optional[Shift]:
     wall_s = time.perf_counter() - wall0
     metrics = sim.metrics
     if early:  # omega^T p-bar_d now, as the prediction takes it at the start
-        now = consensus_beta(scenario, [c.pbar_d for c in sim.controllers])
+        now = consensus_beta(scenario, [c.pbar_d for c in sim.references])
         assert now is not None, "the spanning tree the prediction needed"
         landed = tuple(now)
     else:

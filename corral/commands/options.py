@@ -159,7 +159,7 @@ def add_swarm_flags(parser: argparse.ArgumentParser) -> None:
 
 def add_zenoh_flags(parser: argparse.ArgumentParser) -> None:
     """ZENOH (:mod:`corral.net.session`): ``--connect EP`` (repeatable; ``--router EP`` is the
-    same), ``--listen EP`` (repeatable), ``--mode peer|client``, ``--zenoh-config FILE``; secure
+    same), ``--listen EP`` (repeatable), ``--mode peer|client``, ``--lease-ms MS``, ``--zenoh-config FILE``; secure
     mode (docs/security.md): ``--credentials FILE``, ``--tls-ca FILE``."""
     from corral.net.session import DEFAULT_ENDPOINT
 
@@ -186,6 +186,14 @@ def add_zenoh_flags(parser: argparse.ArgumentParser) -> None:
         choices=("peer", "client"),
         default=None,
         help="Zenoh mode (default: peer for the plant and agents, client for the other tools)",
+    )
+    z.add_argument(
+        "--lease-ms",
+        default=None,
+        type=valid.lease_ms,
+        metavar="MS",
+        help="the link lease: a link silent this long is dropped (default 1000; over a slow link, at least "
+        "4 times its one-way delay: corral up sets it on a target with --link-delay-ms)",
     )
     z.add_argument(
         "--zenoh-config",
@@ -229,7 +237,12 @@ def zenoh_config_of(args: argparse.Namespace, *, loop: bool, login: Optional[Log
         "tls_ca": None if args.tls_ca is None else str(args.tls_ca),
     }
     options = ZenohOptions(
-        connect=connect, listen=tuple(args.listen or ()), mode=args.mode, config_file=args.zenoh_config, **secure
+        connect=connect,
+        listen=tuple(args.listen or ()),
+        mode=args.mode,
+        config_file=args.zenoh_config,
+        lease_ms=getattr(args, "lease_ms", None),
+        **secure,
     )
     return zenoh_config(options, default_mode="peer" if loop else "client")
 

@@ -6,11 +6,18 @@ with ``--connect`` the proxy and ``--mode client``: a client links only to the e
 connects to and listens on none, so every byte the target sends or receives, whoever the
 other end is, goes through the proxy, and no peer can open a direct link to it. The other
 processes keep their mode and links.
+
+A target whose link is slow gets a longer link lease (``--lease-ms``, :func:`lease_ms_of`):
+Zenoh drops a link that it hears nothing from within the lease, and the first keep-alive
+of a newly opened link arrives a round trip and a quarter lease after the link opened.
+With the 1 s lease, every link through a 500 ms proxy was dropped within its first
+second, again and again: two agents of four never received a state.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -22,6 +29,7 @@ from corral.commands.child_output import first_line
 from corral.link_faults import LinkSettings, file_name
 
 START_TIMEOUT_S = 30.0
+LEASE_PER_DELAY = 4  # a slow link's lease: this many one-way delays (with the jitter), at least LEASE_MS
 READY = b"corral proxy listening on "
 
 
@@ -67,6 +75,9 @@ class Proxies:
             out[out.index("--mode") + 1] = "client"
         else:
             out += ["--mode", "client"]
+        lease = lease_ms_of(self.settings[target])
+        if lease is not None and "--lease-ms" not in out:
+            out += ["--lease-ms", str(lease)]
         return out
 
     def as_json(self) -> dict[str, Any]:
@@ -87,6 +98,16 @@ class Proxies:
             path = self.counts_path(target)
             out[f"proxy-{file_name(target)}"] = json.loads(path.read_text()) if path.exists() else None
         return out
+
+
+def lease_ms_of(settings: LinkSettings) -> Optional[int]:
+    """The link lease of a target behind a link with ``settings``: ``LEASE_PER_DELAY`` times
+    its one-way delay with the jitter, where that is longer than corral's ``LEASE_MS`` (None:
+    the default lease holds)."""
+    from corral.net.session import LEASE_MS
+
+    lease = math.ceil(LEASE_PER_DELAY * (settings.delay_ms + settings.jitter_ms))
+    return lease if lease > LEASE_MS else None
 
 
 def _first_line(stream, timeout_s: float) -> bytes:

@@ -102,6 +102,8 @@ class LockstepSim:
         self.commands: dict[int, Command] = {}  # this tick's, by UAV id
         self.agents = [self._agent(k, config, limits) for k in range(len(ids))]
         self.controllers = [a.controller for a in self.agents]
+        # whose p-bar_d is each UAV's reference: its vehicle's where it tracks onboard, else its agent's
+        self.references = [self.trackers.get(uid, c) for uid, c in zip(ids, self.controllers)]
         self.hears = {uid: [a for a in self.agents if uid in a.controller.neighbours] for uid in ids}  # out-neighbours
         self.metrics = SwarmMetrics(
             scenario.box.bounds, len(ids), predicted_consensus_beta(scenario), normals=normal_indices(scenario)
@@ -150,7 +152,7 @@ class LockstepSim:
         for k, command in enumerate(clock.fly(states, clock.take(tick), self.hover_n)):
             self.plant.apply(k, command)
         if self.history is not None:
-            cs = self.controllers
+            cs = self.references
             self.history.append(
                 (
                     [o.pbar for o in self.obs],

@@ -466,6 +466,9 @@ class Supervisor:
                 uav=uav,
                 control_latency_us=plant.control_latency_us or msgspec.UNSET,
             )
+            if self.proxies.settings:  # what the link faults make of the point
+                point, allowing = self._link_point(plant.sim_time_s)
+                out = msgspec.structs.replace(out, predicted_consensus_beta_m=point, predicted_for=allowing)
             out = with_outcome(out, plant.outcome)
             if plant.normals is not None:  # the normals' trimming, from their agents' counts
                 known = [processes.get(f"agent-{i}") for i in plant.normals.normal_ids]
@@ -497,6 +500,36 @@ class Supervisor:
             out, processes=processes, failures=failures, rejected=rejected, out_of_sync=out_of_sync
         )
         return judged(out, self.scenario.control_period_s) if plant is not None else out
+
+    def _link_point(self, sim_time_s: float) -> tuple[Optional[list[float]], str]:
+        """With link faults: the consensus point they move it to and what it allows for, or
+        None and why none is predicted. Constant delays on agents' links, tracking onboard
+        and nothing else changed: a flight of the scenario with those delays
+        (:mod:`corral.commands.link_delay_point`); else the zero-delay point where the links
+        move nothing that is predicted (tracking on the agent: the point is not predicted
+        for its delays either)."""
+        settings = self.proxies.settings
+        loop = {t: s for t, s in settings.items() if t == "plant" or t.startswith("agent/")}
+        if not loop:  # off the loop (the dashboard, the recorder): the point is the zero-delay one
+            return predicted_consensus_beta(self.scenario), "zero delay: no link of the loop is faulted"
+        if self.scenario.control.tracking != "onboard":
+            return None, "the link delays' point is predicted for tracking onboard only"
+        if any(s.jitter_ms > 0.0 or s.loss > 0.0 or s.stalls for s in loop.values()):
+            return None, "jitter, loss or a stall on a link: the delays are not constant"
+        if "plant" in loop:
+            return None, "a delay on the plant's link"
+        counts = self.proxies.counts()
+        if any((c or {}).get("changes", 0) for c in counts.values()):
+            return None, "a link changed during the run (corral link)"
+        if self.config.version != 0 or self.scenario.fault or self.config.faults:
+            return None, "the configuration changed or edge faults acted"
+        from corral.commands.link_delay_point import fly
+
+        delays = {int(t.split("/", 1)[1]): s.delay_ms for t, s in loop.items()}
+        found = fly(self.scenario, delays, sim_time_s)
+        levels = sorted(set(delays.values()))
+        what = f"{levels[0]:g} ms" if len(levels) == 1 else "/".join(f"{x:g}" for x in levels) + " ms"
+        return list(found.landed_beta_m), f"for {what} each way on the links of agents {', '.join(map(str, delays))}"
 
     def shutdown(self) -> None:
         if not self._shut_down:

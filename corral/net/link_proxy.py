@@ -141,6 +141,7 @@ class LinkProxy:
             "down_stalled_chunks": 0,
             "up_lost": 0,
             "down_lost": 0,
+            "changes": 0,  # accepted live changes of the settings (corral link)
         }
         self.directions: list[_Direction] = []
         self.handlers: set[asyncio.Task] = set()
@@ -174,6 +175,7 @@ class LinkProxy:
         if request.clear:
             self.stalls.clear()
         self.settings = msgspec.structs.replace(new, stalls=self.stalls.scheduled)
+        self.counts["changes"] += 1
         if request.stall_s is not None:
             assert self.loop is not None
             self.stalls.now(self.loop.time(), request.stall_s)

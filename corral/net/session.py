@@ -119,6 +119,7 @@ class ZenohOptions:
     config_file: Optional[str] = None  # a Zenoh JSON5 config file to start from
     credentials: Optional[str] = None  # secure mode: a credential file {"user", "password"}
     tls_ca: Optional[str] = None  # the CA certificate (PEM) that signed the router's, for tls/ links
+    lease_ms: Optional[int] = None  # the link lease (None: LEASE_MS, or the config file's)
 
 
 def zenoh_config(options: ZenohOptions, *, default_mode: Mode = "client") -> zenoh.Config:
@@ -136,9 +137,13 @@ def _zenoh_config(options: ZenohOptions, *, default_mode: Mode) -> zenoh.Config:
     mode = options.mode or default_mode
     if options.config_file is None:
         if mode == "peer":
-            return _peer_config(options.connect, options.listen)
-        return session_config(mode=mode, connect=options.connect, listen=options.listen)
+            return _peer_config(options.connect, options.listen, options.lease_ms or LEASE_MS)
+        return session_config(
+            mode=mode, connect=options.connect, listen=options.listen, lease_ms=options.lease_ms or LEASE_MS
+        )
     conf = zenoh.Config.from_file(options.config_file)
+    if options.lease_ms is not None:
+        conf.insert_json5("transport/link/tx/lease", json.dumps(int(options.lease_ms)))
     if options.mode is not None:
         conf.insert_json5("mode", json.dumps(options.mode))
     if options.connect:
@@ -148,11 +153,11 @@ def _zenoh_config(options: ZenohOptions, *, default_mode: Mode) -> zenoh.Config:
     return conf
 
 
-def _peer_config(connect: Sequence[str], listen: Sequence[str]) -> zenoh.Config:
+def _peer_config(connect: Sequence[str], listen: Sequence[str], lease_ms: int) -> zenoh.Config:
     if not listen:
         host = (connect[0] if connect else DEFAULT_ENDPOINT).split("/", 1)[-1].rsplit(":", 1)[0]
         listen = (f"tcp/{host}:0",)
-    return session_config(mode="peer", connect=connect, listen=listen)
+    return session_config(mode="peer", connect=connect, listen=listen, lease_ms=lease_ms)
 
 
 def free_port(host: str = "127.0.0.1") -> int:

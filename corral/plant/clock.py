@@ -67,9 +67,9 @@ HOLD_WALL_FRACTION = 0.05  # a hold point is kept this fraction of the width ins
 
 
 class Tracker(Protocol):
-    """A vehicle's own loops, which fly the references its agent sends (``[control] tracking =
-    "onboard"``; the paper's are :meth:`corral.agents.controller.Controller.track`, given by
-    the caller: the plant does not assume a law)."""
+    """A vehicle's own part of the law, which flies the references its agent sends (``[control]
+    tracking = "onboard"``; the paper's is :meth:`corral.agents.controller.Controller.track`,
+    given by the caller: the plant does not assume a law)."""
 
     offset: AnyOffset  # Delta_i in force (the clock sets it when it adopts a version)
 
