@@ -493,6 +493,70 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
     assert s["processes"]["plant"]["rejected"] == {}
 
 
+def _every_agent(flag: str, value: float) -> list[str]:
+    return [a for uid in (1, 2, 3, 4) for a in (flag, f"agent/{uid}={value:g}")]
+
+
+HOLDS = ("hold-setpoint", "hold-position", "land")  # the watchdog's steps for a silence
+
+
+@pytest.mark.parametrize(
+    ("delay_ms", "jitter_ms", "loss", "duration_s"),
+    [(100, 30, 0.02, 30), (200, 50, 0.01, 60)],
+    ids=["100+-30ms-2%", "200+-50ms-1%"],
+)
+def test_a_radio_grade_link_on_every_agent_is_flown_not_held(up_factory, delay_ms, jitter_ms, loss, duration_s):
+    """paper-sim as shipped (tracking onboard): jitter and loss on every agent's link. Tracking
+    on the agent held each UAV for a third of the run at 100 +- 30 ms with 2 % loss and never
+    converged at 200 +- 50 ms with 1 % (the first onboard tracking, whose own term of (3a) came
+    back over the link, oscillated into the ceiling there). Now the vehicle flies the newest
+    sums between packets: consensus, 0 violations, no flip, and no tick on a hold step after
+    the first second (the issue's bound: 2 %); the verdict says no point is predicted."""
+    argv = ["--clock", "realtime", "--duration", str(duration_s)]
+    argv += _every_agent("--link-delay-ms", delay_ms) + _every_agent("--link-jitter-ms", jitter_ms)
+    up = up_factory(*argv, *_every_agent("--link-loss", loss))
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    assert s["violations"] == 0 and not s["flipped"] and s["final_spread_m"] < 0.05, s["verdict"]
+    assert isinstance(s["time_to_consensus_s"], float), s["verdict"]
+    ticks = round(duration_s * 100)
+    for uid, u in s["uav"].items():
+        steps = u["watchdog_ticks"]
+        assert steps.get("waiting", 0) <= 100, (uid, steps)  # the first round trip, within the first second
+        assert sum(steps.get(k, 0) for k in HOLDS) <= 0.02 * ticks, (uid, steps)
+    assert "no point predicted (jitter, loss or a stall on a link" in s["verdict"], s["verdict"]
+    assert s["rejected"] == {}, s["rejected"]
+
+
+@pytest.mark.parametrize("delay_ms", [100, 200])
+def test_under_a_constant_link_delay_the_swarm_lands_where_corral_check_predicts(up_factory, delay_ms):
+    """The link delays the neighbours' terms of (3) by four times its delay and moves the point
+    as edge delays do; corral check --link-delay-ms flies that in one process and says where
+    it lands, and corral up's verdict measures the shift from it. Within 1 cm (the issue's
+    bound; measured here 0.2 mm: what the wall clock adds is a millisecond per hop)."""
+    check = subprocess.run(
+        [sys.executable, "-m", "corral", "check", str(PAPER), "--link-delay-ms", str(delay_ms), "--json", "--no-shift"],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert check.returncode == 0, check.stderr
+    landed = json.loads(check.stdout)["link_delay"]["landed"]
+    zero = json.loads(check.stdout)["predicted_consensus_beta_m"]
+    assert landed["estimated"] and landed["shift_m"] > 0.5  # the delay moves the point, far
+    up = up_factory("--clock", "realtime", "--duration", "30", *_every_agent("--link-delay-ms", delay_ms))
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    assert s["violations"] == 0 and not s["flipped"] and isinstance(s["time_to_consensus_s"], float), s["verdict"]
+    assert math.dist(s["final_consensus_beta_m"], landed["landed_beta_m"]) < 0.01, (s["verdict"], landed)
+    assert s["predicted_consensus_beta_m"] != zero and s["consensus_shift_m"] < 0.01, s["verdict"]
+    assert f"m from the predicted point (for {delay_ms} ms each way on the links of agents 1, 2, 3, 4)" in s["verdict"]
+    for u in s["uav"].values():
+        assert set(u["watchdog_ticks"]) == {"waiting", "fly"}, u["watchdog_ticks"]  # a constant delay holds nothing
+
+
 @pytest.mark.process
 def test_corral_faults_realtime_sweeps_link_delay_against_the_margins(tmp_path):
     """Two levels of a realtime link sweep, short: a row each from its own corral up, the

@@ -1,6 +1,7 @@
 """``corral faults SCENARIO --realtime --sweep link-delay-ms=0,20,50,100 [--tolerance] [--plot P]``:
 a batch of realtime ``corral up`` runs (each its own set of processes, headless) over link
-fault levels on every agent's link, held against the position loop's delay margin.
+fault levels on every agent's link; tracking on the agent, held against the position loop's
+delay margin (tracking onboard, the default, no loop carries the link's delay).
 
 Every combination of the ``--sweep`` values is one level; each level flies the scenario for
 ``--duration`` s (default: the scenario's) with ``--link-delay-ms``, ``--link-jitter-ms`` and
@@ -17,7 +18,7 @@ nothing (the sweep is there to find where it stops), nor do the ``--tolerance`` 
 ``--tolerance`` finds by bisection, to 10 ms, the largest delay each way on every agent's
 link that still passes (consensus: spread under 5 cm held to the end; 0 violations; no
 flip), between 0 and 500 ms; it assumes one threshold. ``corral check --link-delay-ms``'s
-margins (:mod:`corral.delay_margin`) are printed beside it.
+margins (:mod:`corral.delay_margin`) are printed beside it where the scenario tracks on the agent.
 
 ``--plot PATH.png``: the final spread against the delay (passing levels filled) with both
 margins drawn, and the ticks per watchdog step per level.
@@ -207,7 +208,7 @@ def table(rows: list[Row]) -> str:
     return columns(head, lines)
 
 
-def plot(rows: list[Row], margins: dict[str, float], scenario: Scenario, path: Path) -> None:
+def plot(rows: list[Row], margins: Optional[dict[str, float]], scenario: Scenario, path: Path) -> None:
     """The sweep's figure (module docstring)."""
     import matplotlib
 
@@ -227,7 +228,7 @@ def plot(rows: list[Row], margins: dict[str, float], scenario: Scenario, path: P
             [m for m, o in zip(ms, ok) if not o], [s for s, o in zip(spread, ok) if not o], "x", label="fails", ms=9
         )
     ax1.axhline(CONSENSUS_SPREAD_M, color="k", linestyle=":", linewidth=1, label="5 cm")
-    for name, style in (("without_prediction", "--"), ("with_prediction", "-.")):
+    for name, style in (("without_prediction", "--"), ("with_prediction", "-.")) if margins else ():
         ax1.axvline(margins[name], color="tab:red", linestyle=style, label=f"margin {name.replace('_', ' ')}")
     ax1.set(
         xlabel="link delay each way, every agent (ms)",
@@ -252,8 +253,8 @@ def plot(rows: list[Row], margins: dict[str, float], scenario: Scenario, path: P
 
 def main(args: Namespace, scenario: Scenario) -> int:
     duration_s = scenario.duration_s if args.duration is None else args.duration
-    report = link_delay_report(scenario, 0.0)
-    margins = report["margin_each_way_ms"]
+    onboard = scenario.control.tracking == "onboard"  # (no loop carries the link's delay: no margin)
+    margins = None if onboard else link_delay_report(scenario, 0.0)["margin_each_way_ms"]
     out: dict[str, Any] = {"scenario": scenario.name, "clock": "realtime", "duration_s": duration_s, "rows": []}
     out["margin_each_way_ms"] = margins
     rows: list[Row] = []
@@ -277,10 +278,16 @@ def main(args: Namespace, scenario: Scenario) -> int:
     else:
         if rows:
             print(table(rows))
-        print(
-            f"delay margin (corral check): {margins['without_prediction']:.0f} ms each way without prediction, "
-            f"{margins['with_prediction']:.0f} ms with it (prediction {scenario.control.delay_prediction})"
-        )
+        if margins is None:
+            print(
+                "delay margin: none to hold against (tracking onboard: each vehicle takes its own terms of (3) "
+                "from its own state; only the neighbours' terms are late, by 4 times the delay)"
+            )
+        else:
+            print(
+                f"delay margin (corral check): {margins['without_prediction']:.0f} ms each way without prediction, "
+                f"{margins['with_prediction']:.0f} ms with it (prediction {scenario.control.delay_prediction})"
+            )
         if args.tolerance:
             t = out["tolerance"]
             found = "none" if t["tolerance_ms"] is None else f"{t['tolerance_ms']:g} ms each way"
