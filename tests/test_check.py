@@ -130,3 +130,18 @@ def test_a_run_that_leaves_the_box_or_flips_is_a_warning(monkeypatch):
     warnings = check(load(PAPER))["warnings"]
     assert "the ideal-plant run put a beta outside the box on 3 ticks" in warnings
     assert "UAVs [2] flipped in the ideal-plant run" in warnings
+
+
+def test_check_says_where_an_onboard_swarm_lands_under_a_constant_link_delay():
+    """Tracking onboard (the default): no loop carries the link's delay, the neighbours' terms
+    are four delays late, and the point moves (100 ms: 0.95 m); at 500 ms the flight has not
+    converged at 60 s, so no point is predicted (the ring's slowest mode, 2 s late, decays
+    with an e-fold of 23 s). The flight is MuJoCo's, about 3 s here."""
+    from corral.commands.check import link_delay_landing
+
+    sc = load(PAPER)
+    near = link_delay_landing(sc, 100.0)
+    assert near["estimated"] and near["delay_ticks"] == 10 and near["spread_m"] < 1e-3
+    assert 0.9 < near["shift_m"] < 1.0 and near["landed_beta_m"][2] < 3.0  # pulled down from 3.62 m
+    far = link_delay_landing(sc, 500.0)
+    assert not far["estimated"] and far["landed_beta_m"] is None and far["spread_m"] > 0.05

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from corral.codec import decoder
@@ -105,6 +106,28 @@ def test_the_verdict_names_the_flip_the_contact_and_the_missing_consensus():
         "0.002 m from the predicted point"
     )
     assert failed(RunSummary("s", "sim", "mujoco", "lockstep", 1, None, violations=1, uav={}))
+
+
+def test_the_verdict_says_what_the_predicted_point_allows_for_or_that_none_is_predicted():
+    """Under link faults (corral up's predicted_for): the shift from the point predicted for
+    the links' constant delays, named; under jitter or loss no point, and the line says so."""
+    base = dict(sim_time_s=30.0, final_spread_m=1e-5, time_to_consensus_s=9.7, violations=0, uav={})
+    delayed = RunSummary(
+        "s", "up", "mujoco", "realtime", 4, [0.0, 0.0, 2.7], consensus_shift_m=0.0002,
+        predicted_for="for 100 ms each way on the links of agents 1, 2", **base,
+    )  # fmt: skip
+    assert line(delayed, 0.01).endswith(
+        "0.000 m from the predicted point (for 100 ms each way on the links of agents 1, 2)"
+    )
+    lossy = RunSummary(
+        "s", "up", "mujoco", "realtime", 4, None, consensus_shift_m=None,
+        predicted_for="jitter, loss or a stall on a link: the delays are not constant", **base,
+    )  # fmt: skip
+    assert line(lossy, 0.01).endswith(
+        "consensus at 9.70 s (spread 0.001 cm), no point predicted (jitter, loss or a stall on a link: "
+        "the delays are not constant)"
+    )
+    assert "predicted" not in line(msgspec.structs.replace(lossy, time_to_consensus_s=None), 0.01)
 
 
 def test_the_problems_are_what_fails_a_flight_and_nothing_else():
