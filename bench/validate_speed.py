@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+import msgspec
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
@@ -59,8 +61,15 @@ def per_message_us(fn, items: list, repeats: int) -> float:
     return statistics.median(times)
 
 
+def _agent_tracking(scenario):
+    """The commands timed are the agent's own loops' (tracking on the agent), as before the
+    default became tracking onboard: a torque or attitude command's check, not its refusal."""
+    return msgspec.structs.replace(scenario, control=msgspec.structs.replace(scenario.control, tracking="agent"))
+
+
 def main(repeats: int) -> list[dict]:
-    sim, exp = load(ROOT / "topologies/paper-sim.toml"), load(ROOT / "topologies/paper-experiment.toml")
+    sim = _agent_tracking(load(ROOT / "topologies/paper-sim.toml"))
+    exp = _agent_tracking(load(ROOT / "topologies/paper-experiment.toml"))
     limits, exp_limits = v.limits_of(sim), v.limits_of(exp)
     states, shares, commands = flown("topologies/paper-sim.toml", 300)
     _, _, attitude = flown("topologies/paper-experiment.toml", 300)

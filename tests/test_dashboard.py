@@ -190,6 +190,8 @@ def test_model_edges_processes_and_prediction_follow_tokens_and_configs():
     table = panels.processes_markdown(snap.processes)
     assert "| plant 0 | **no** | 10 | 20 | 3 |  |" in table
     assert "| agent 3 | yes | 5 | 6 | 0 | 1.2 / 7 |" in table  # the governor's seconds / saturated ticks
+    onboard = panels.processes_markdown(snap.processes, vehicle_on_agent=False)  # (the vehicle's loops have them)
+    assert "| agent 3 | yes | 5 | 6 | 0 | onboard |" in onboard
     assert "| 1 | 4 (1) | 4 → 1 **down**, 2 → 1 unwiring |" in panels.hears_markdown(snap.config, snap.edges, sc.ids)
     model.on_token("alive/agent/2", False)
     snap = model.snapshot(1.0)

@@ -167,6 +167,24 @@ def test_the_watchdog_flies_a_reference_through_a_silence_whatever_its_age_and_h
     assert c.held(states, 2001 * MS)[0] is None and c.step[1] == "land"
 
 
+def test_a_held_vehicle_s_reference_stands_still_and_takes_no_step_across_the_hold():
+    """While the failsafe holds a vehicle its reference is not flown; when sums come again,
+    the first step integrates nothing across the hold (one Euler step at the last rate over
+    a 1 s hold would move p-bar_d by that rate's second)."""
+    c = _clock()
+    vehicle = c.trackers[1]
+    for tick in (0, 1):
+        c.fly([_state(tick)] * 4, [_reference(tick), None, None, None], 0.27)
+    before, rate = list(vehicle.pbar_d), list(vehicle.pbar_d_rate)
+    assert any(r != 0.0 for r in rate)
+    c.fly([_state(2)] * 4, [None] * 4, 0.27)  # held from here ...
+    c.fly([_state(102)] * 4, [_reference(102), None, None, None], 0.27)  # ... to tick 102
+    assert vehicle.pbar_d == before  # (without the hold: before + 1.01 s x rate)
+    rate = list(vehicle.pbar_d_rate)
+    c.fly([_state(103)] * 4, [_reference(103), None, None, None], 0.27)
+    assert vehicle.pbar_d == [p + 0.01 * r for p, r in zip(before, rate)]  # one tick's step again
+
+
 def test_the_plant_s_loops_fly_the_same_command_the_agent_would():
     sc = onboard()
     c = _clock()

@@ -274,21 +274,21 @@ def test_a_killed_agent_is_restarted_rejoins_and_consensus_comes_back(up_factory
     assert (restart["old_pid"], restart["pid"], restart["backoff_s"]) == (old, new, 0.5)
     assert [(f["action"], f["process"], f["pid"]) for f in s["process_faults"]] == [("kill", "agent/3", old)]
     log = (up.run_dir / "agent-3.restart-1.log").read_text()
-    pbar_3 = json.loads(log.split("its reference starts at its p-bar ", 1)[1].split("\n", 1)[0])
-    # the consensus point moved by omega_3 (p-bar_3 at the rejoin - p-bar_d,3 before the kill),
-    # and p-bar_d,3 was the consensus (killed after it), omega^T p-bar of the states just before
+    assert "its vehicle keeps its reference" in log  # tracking onboard: nothing to reset
+    # the vehicle's reference stood still while it was held and the new agent took it on from
+    # there: the point is omega^T p-bar of the states just before the kill (after consensus)
     scenario = load(PAPER)
     bounds, view = scenario.box.bounds, SwarmView(scenario.ids, initial_config(scenario))
     w = omega(scenario_graph(scenario), [scenario.gains_of(u).k1 for u in scenario.uav])
     pbars = [[pbar_of(x, b) for x, b in zip(view.beta(u, st), bounds)] for u, st in zip(scenario.ids, at_kill)]
     before = [sum(wj * pj[k] for wj, pj in zip(w, pbars)) for k in range(3)]
-    after = [beta_of(c + w[2] * (p - c), b) for c, p, b in zip(before, pbar_3, bounds)]
+    after = [beta_of(c, b) for c, b in zip(before, bounds)]
     final = s["final_consensus_beta_m"]
     off = math.dist(final, after)
     assert off < 0.025, (final, after)  # (two undisturbed realtime runs end about 1 cm apart)
     print(
         f"consensus {s['consensus_shift_m'] * 100:.2f} cm from the prediction, {off * 100:.2f} cm from the "
-        f"rejoin's; failsafe {s['processes']['plant']['failsafe_ticks']} ticks"
+        f"point before the kill; failsafe {s['processes']['plant']['failsafe_ticks']} ticks"
     )
 
 

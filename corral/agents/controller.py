@@ -380,6 +380,13 @@ class Controller:
             ya += wyaw * (ref.yaw_rate_rad_s - obs.euler_rate[2])
         return self._track(state, *self._shape(obs, rx, ry, rz, ax, ay, az, sx, sy, sz, yr, ya))
 
+    def hold(self) -> None:
+        """The vehicle's failsafe holds it (tracking onboard: its sums stopped coming, or the
+        first have not come): its reference stands still until it flies again, so the first
+        :meth:`track` after the hold takes no Euler step across it (one step at the last rate
+        over the whole hold would move p-bar_d by the hold's length times that rate)."""
+        self.t_last_s = None
+
     def _track(
         self,
         state: State,

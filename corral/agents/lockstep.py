@@ -65,12 +65,12 @@ or a live ``corral fault lie``, :mod:`corral.agents.adversary`) sends its
 again to a re-sent state); its commands come from its true state as any agent's. A version
 that changes this UAV's adversary switches its lie at the version's tick, like the graph.
 
-What goes to the plant is, with ``[control] tracking = "agent"`` (the default), the thrust and
-torque (or attitude set-point), in realtime computed for the state predicted over the plant's
-measured command delay (:mod:`corral.agents.predictor`; lockstep has none to predict over);
-with ``"onboard"`` (experimental) the reference of the tick
-(:meth:`corral.agents.controller.Controller.reference`, in realtime for the own state
-predicted at constant p-bar-dot), which the vehicle tracks from its own newest state.
+What goes to the plant is, with ``[control] tracking = "onboard"`` (the default), the
+in-neighbours' sums of (3) for the tick's state
+(:meth:`corral.agents.controller.Controller.reference`), whose own terms the vehicle takes
+from its own newest state; with ``"agent"`` the thrust and torque (or attitude set-point), in
+realtime computed for the state predicted over the plant's measured command delay
+(:mod:`corral.agents.predictor`; lockstep has none to predict over).
 Configurations: newer versions only, well formed.
 """
 

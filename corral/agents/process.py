@@ -89,7 +89,13 @@ class Agent:
         if self.first_share:  # (the protocol sends a tick's share before it computes the command)
             self.first_share = False
             share = self.protocol.true_share or share  # (a liar's own UAV rejoins where it truly is)
-            if joins_under_way(share):  # a restarted agent: its reference starts where its UAV is
+            if joins_under_way(share) and self.protocol.onboard:  # the reference is the vehicle's: kept
+                print(
+                    f"agent {self.uav_id}: joins the flight at tick {share.tick}; its vehicle keeps its reference",
+                    file=sys.stderr,
+                    flush=True,
+                )
+            elif joins_under_way(share):  # a restarted agent: its reference starts where its UAV is
                 rejoin(self.protocol.controller, share)
                 print(
                     f"agent {self.uav_id}: joins the flight at tick {share.tick}; its reference starts at its "
@@ -183,7 +189,7 @@ class Agent:
                             c.sent,
                             c.received,
                             c.malformed,
-                            protocol.controller.t_last_s or 0.0,
+                            protocol.newest_state.t_s if protocol.newest_state is not None else 0.0,
                             protocol.version,
                             protocol.controller.governor_ticks * self.period_s,
                             protocol.controller.saturated_ticks,

@@ -512,6 +512,8 @@ class Supervisor:
         loop = {t: s for t, s in settings.items() if t == "plant" or t.startswith("agent/")}
         if not loop:  # off the loop (the dashboard, the recorder): the point is the zero-delay one
             return predicted_consensus_beta(self.scenario), "zero delay: no link of the loop is faulted"
+        if self.clock == "lockstep":  # every tick waits for every message: the delays change no float
+            return predicted_consensus_beta(self.scenario), "lockstep: the links' delays change no float"
         if self.scenario.control.tracking != "onboard":
             return None, "the link delays' point is predicted for tracking onboard only"
         if any(s.jitter_ms > 0.0 or s.loss > 0.0 or s.stalls for s in loop.values()):
@@ -523,6 +525,10 @@ class Supervisor:
             return None, "a link changed during the run (corral link)"
         if self.config.version != 0 or self.scenario.fault or self.config.faults:
             return None, "the configuration changed or edge faults acted"
+        if self.scenario.adversary or self.config.adversaries or self.scenario.resilience.f:
+            return None, "a lying agent or W-MSR's trimming moves the point"
+        if self.process_faults.injected or self.process_faults.restarts:
+            return None, "a process fault acted"
         from corral.commands.link_delay_point import fly
 
         delays = {int(t.split("/", 1)[1]): s.delay_ms for t, s in loop.items()}

@@ -491,7 +491,11 @@ class DashboardApp:
     def _draw_text(self, snap: Snapshot) -> None:
         self._set_text("status", self.status_md, panels.status_markdown(snap, clock=self.clock, swarm=self.swarm))
         self._set_text("uav", self.uav_md, panels.uav_markdown(snap, self.ids))
-        self._set_text("process", self.process_md, panels.processes_markdown(snap.processes))
+        self._set_text(
+            "process",
+            self.process_md,
+            panels.processes_markdown(snap.processes, vehicle_on_agent=self.scenario.control.tracking == "agent"),
+        )
         self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
         self.faults_tab.draw_text(snap)
 

@@ -70,10 +70,14 @@ def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
     return "  \n".join(lines)
 
 
-def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int = 0) -> str:
+def processes_markdown(
+    rows: Sequence[ProcessRow], *, dashboard_malformed: int = 0, vehicle_on_agent: bool = True
+) -> str:
     """One row per process: alive (liveliness token), its last status message's counts
     (rejected: every message it dropped, malformed or not valid, with the commonest reason),
-    and for an agent how long its governor has shaped the demand and how many ticks saturated."""
+    and for an agent how long its governor has shaped the demand and how many ticks saturated
+    (``vehicle_on_agent`` False, tracking onboard: the vehicle's loops have those, not the
+    agent: "onboard")."""
     out = ["| process | alive | sent | received | rejected | governor s / saturated |", "|---|---|---|---|---|---|"]
     total = 0
     for r in rows:
@@ -89,7 +93,13 @@ def processes_markdown(rows: Sequence[ProcessRow], *, dashboard_malformed: int =
             dropped = max(s.malformed, sum(reasons.values()))
             total += dropped
             commonest = f" ({max(reasons, key=reasons.__getitem__)})" if reasons else ""
-            vehicle = f"{s.governor_active_s:.1f} / {s.saturated_ticks}" if r.role == "agent" else ""
+            vehicle = (
+                ""
+                if r.role != "agent"
+                else "onboard"
+                if not vehicle_on_agent
+                else f"{s.governor_active_s:.1f} / {s.saturated_ticks}"
+            )
             cells = (str(s.sent), str(s.received), f"{dropped}{commonest}" + (" (old)" if stale else ""), vehicle)
         out.append(f"| {r.role} {r.ident} | {'yes' if r.alive else '**no**'} | {' | '.join(cells)} |")
     out.append("")

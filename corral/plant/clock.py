@@ -75,6 +75,9 @@ class Tracker(Protocol):
 
     def track(self, state: State, ref: ReferenceCommand) -> Command: ...
 
+    def hold(self) -> None:
+        """The failsafe holds the vehicle this tick (its reference is not flown)."""
+
 
 def failsafe(state: State, hover_thrust_n: float, hold_m: Optional[Vec3] = None) -> AttitudeCommand:
     """The plant's own command for a UAV whose agent is silent: hold the position ``hold_m``
@@ -272,6 +275,9 @@ class PlantClock:
             hold = self.holds.get(uid)
             if hold is None:
                 hold = self.holds[uid] = hold_point(state.pos_world_m, self.bounds)
+                tracker = self.trackers.get(uid)
+                if tracker is not None:  # (its reference stands still while it is held)
+                    tracker.hold()
             if self.step[uid] == LAND:
                 floor = hold_point((hold[0], hold[1], -math.inf), self.bounds)[2]
                 if not math.isfinite(floor):  # no floor in the box: the ground's
