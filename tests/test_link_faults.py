@@ -496,12 +496,15 @@ def test_torque_mode_under_delay_flies_the_late_torque_as_its_setpoint_onboard_a
 def test_a_target_behind_a_slow_link_gets_a_lease_of_four_one_way_delays():
     """Zenoh drops a link silent for its lease, and a new link's first keep-alive comes a round
     trip and a quarter lease after it opened: through 500 ms each way the 1 s lease dropped
-    every link in its first second. corral up gives such a target --lease-ms."""
+    every link in its first second. corral up gives such a target --lease-ms; a lossy one
+    three times as long (a loss holds the line a round trip and more)."""
     from corral.commands.proxies import Proxies, lease_ms_of
 
     assert lease_ms_of(LinkSettings(delay_ms=500.0)) == 2000
     assert lease_ms_of(LinkSettings(delay_ms=200.0, jitter_ms=60.0)) == 1040
     assert lease_ms_of(LinkSettings(delay_ms=200.0, jitter_ms=50.0)) is None  # 1 s: the default holds
+    assert lease_ms_of(LinkSettings(delay_ms=100.0, jitter_ms=30.0, loss=0.02)) == 3000  # a loss holds the line
+    assert lease_ms_of(LinkSettings(delay_ms=500.0, loss=0.01)) == 6000
     proxies = Proxies({"agent/3": LinkSettings(delay_ms=500.0)}, swarm="s", run_dir=Path("."))
     proxies.router, proxies.endpoints = "tcp/127.0.0.1:7447", {"agent/3": "tcp/127.0.0.1:9000"}
     args = ["--connect", "tcp/127.0.0.1:7447", "--swarm", "s"]

@@ -7,7 +7,7 @@ connects to and listens on none, so every byte the target sends or receives, who
 other end is, goes through the proxy, and no peer can open a direct link to it. The other
 processes keep their mode and links.
 
-A target whose link is slow gets a longer link lease (``--lease-ms``, :func:`lease_ms_of`):
+A target whose link is slow or lossy gets a longer link lease (``--lease-ms``, :func:`lease_ms_of`):
 Zenoh drops a link that it hears nothing from within the lease, and the first keep-alive
 of a newly opened link arrives a round trip and a quarter lease after the link opened.
 With the 1 s lease, every link through a 500 ms proxy was dropped within its first
@@ -30,6 +30,7 @@ from corral.link_faults import LinkSettings, file_name
 
 START_TIMEOUT_S = 30.0
 LEASE_PER_DELAY = 4  # a slow link's lease: this many one-way delays (with the jitter), at least LEASE_MS
+LOSSY_LEASE_FACTOR = 3  # a lossy link's: three times that
 READY = b"corral proxy listening on "
 
 
@@ -102,11 +103,16 @@ class Proxies:
 
 def lease_ms_of(settings: LinkSettings) -> Optional[int]:
     """The link lease of a target behind a link with ``settings``: ``LEASE_PER_DELAY`` times
-    its one-way delay with the jitter, where that is longer than corral's ``LEASE_MS`` (None:
-    the default lease holds)."""
+    its one-way delay with the jitter, at least corral's ``LEASE_MS``; with loss,
+    ``LOSSY_LEASE_FACTOR`` times that (None: the default lease holds). A loss holds the line
+    (it keeps order) a round trip or more, a lost retransmission as long again, each at
+    least Linux's 200 ms floors: at 100 +- 30 ms with 2 % loss two in a row came in a 30 s
+    run and the 1 s lease dropped the link twice, 3 s without the plant's states."""
     from corral.net.session import LEASE_MS
 
-    lease = math.ceil(LEASE_PER_DELAY * (settings.delay_ms + settings.jitter_ms))
+    lease = max(LEASE_MS, math.ceil(LEASE_PER_DELAY * (settings.delay_ms + settings.jitter_ms)))
+    if settings.loss > 0.0:
+        lease *= LOSSY_LEASE_FACTOR
     return lease if lease > LEASE_MS else None
 
 
