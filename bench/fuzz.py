@@ -29,8 +29,8 @@ from fuzzing import Fuzzer, Payloads  # noqa: E402
 
 from bench.swarm import start_up  # noqa: E402
 from bench.table import print_table  # noqa: E402
-from corral.commands.runner import run  # noqa: E402
 from corral.scenario import load  # noqa: E402
+from corral.sim.runner import run  # noqa: E402
 
 from conftest import PAPER, Watcher  # noqa: E402
 

@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
-from corral.link_faults import LinkSettings  # noqa: E402
+from corral.faults.link import LinkSettings  # noqa: E402
 from corral.net.link_proxy import ProxyThread  # noqa: E402
 
 SETTINGS = [  # delay_ms, jitter_ms, loss

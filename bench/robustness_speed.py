@@ -2,8 +2,8 @@
 
 For each N, three digraphs: the complete one (K_N), a random one (each ordered pair an edge
 with probability 0.6, seeded) and a directed ring; per digraph the median over
-``--repeats`` of the wall time of :func:`corral.robustness.robustness` (the largest r) and
-of :func:`corral.robustness.rs_robustness` with r = 2 (the (f+1, f+1) check for f = 1).
+``--repeats`` of the wall time of :func:`corral.theory.robustness.robustness` (the largest r) and
+of :func:`corral.theory.robustness.rs_robustness` with r = 2 (the (f+1, f+1) check for f = 1).
 Each pair of sets the definition ranges over is 3^N; the programme costs O(N 2^N). Prints
 one JSON line per row, then a table::
 
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
 from corral import graph as g  # noqa: E402
-from corral import robustness as rb  # noqa: E402
+from corral.theory import robustness as rb  # noqa: E402
 
 
 def digraphs(n: int) -> dict[str, g.Graph]:

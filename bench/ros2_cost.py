@@ -10,7 +10,7 @@ nothing), interleaved, median of ``--repeats`` (5).
 Lockstep flies the same floats with or without a bridge (both are off the loop): the final
 positions are compared too, and the plant's summary gives the ``plant/states`` queries it
 answered a wall second. The ROS 2 bridge's CPU while it served is read from its log's
-last line (``corral/commands/ros2_live.py``); in a 20 s run it includes its first polls,
+last line (``corral/ros2/process.py``); in a 20 s run it includes its first polls,
 when rosbags builds its serialisers.
 
 Within one run: the real-time factor swings by tens of percent between runs here, more

@@ -1,5 +1,5 @@
 """What real TCP makes of delay, jitter and loss on a dense stream, against the link-fault
-proxy's model of it (corral/link_faults.py): the one-way latency of 64-byte messages sent
+proxy's model of it (corral/faults/link.py): the one-way latency of 64-byte messages sent
 every 5 ms (a control loop's pace, one way, as states and commands flow), per setting.
 
     python bench/tcp_loss.py [--messages 4000] [--json-only]      (root: namespaces, tun)
@@ -48,7 +48,7 @@ import msgspec
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from bench.table import print_table  # noqa: E402
-from corral.link_faults import LinkSettings  # noqa: E402
+from corral.faults.link import LinkSettings  # noqa: E402
 from corral.net.link_proxy import ProxyThread  # noqa: E402
 
 SETTINGS = [(50.0, 0.0, 0.02), (50.0, 20.0, 0.02), (25.0, 0.0, 0.05), (10.0, 0.0, 0.02)]  # delay_ms, jitter_ms, loss

@@ -20,10 +20,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.table import print_table  # noqa: E402
-from corral.commands.runner import run  # noqa: E402
 from corral.metrics import CONSENSUS_SPREAD_M  # noqa: E402
 from corral.random_scenario import duration_s, long_enough, scenario_text  # noqa: E402
 from corral.scenario import decode  # noqa: E402
+from corral.sim.runner import run  # noqa: E402
 
 
 def fly(seed: int, plant: str, governor: str, mode: str) -> dict:

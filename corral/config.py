@@ -9,11 +9,11 @@ An edit is refused, with the reason, when
   weight) exist, or a weight that is not a finite number > 0;
 - it would leave the graph without a directed spanning tree, unless ``force`` is set;
 - with ``[resilience] f`` >= 1, it removes edges and lowers the graph's robustness below
-  2f+1, the W-MSR guarantee (:mod:`corral.robustness`), unless ``force`` is set; above
-  :data:`corral.robustness.EXACT_MAX_UAVS` UAVs, only where the upper bound drops below it;
+  2f+1, the W-MSR guarantee (:mod:`corral.theory.robustness`), unless ``force`` is set; above
+  :data:`corral.theory.robustness.EXACT_MAX_UAVS` UAVs, only where the upper bound drops below it;
 - it would put some UAV's beta = p - Delta outside the box: the new offset is checked
   against the UAV's current position over a whole period of the new offset;
-- it sets edge faults (:mod:`corral.edge_faults`) on an edge not in the graph, or with a
+- it sets edge faults (:mod:`corral.faults.edge`) on an edge not in the graph, or with a
   parameter out of range. Faults never change the graph, so they need no spanning-tree check;
 - it makes an agent lie (:class:`corral.messages.Lie`, an adversary as in a scenario's
   ``[[adversary]]``) where the liars it leaves are not tolerated, unless ``force`` is set:
@@ -42,9 +42,7 @@ from typing import Optional
 import msgspec
 
 from corral import graph as g
-from corral import robustness as rb
-from corral.edge_faults import describe, first_problem
-from corral.envelope import envelope
+from corral.faults.edge import describe, first_problem
 from corral.messages import (
     MAX_TRANSITION_DEPTH,
     AddEdge,
@@ -65,6 +63,8 @@ from corral.messages import (
 )
 from corral.offsets import AnyOffset, CircleOffset, Offset, Transition, offset_at
 from corral.scenario import Adversary, Box, Scenario, adversary_problems
+from corral.theory import robustness as rb
+from corral.theory.envelope import envelope
 from corral.transition_pace import Budget, TooFast, budget_of, paced_duration_s
 from corral.vehicle import vehicle_params
 
@@ -167,6 +167,8 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
     change (the supervisor sends it to the plant) and is refused here.
     """
     known = set(scenario.ids)
+    if not isinstance(edit, (AddEdge, RemoveEdge, SetWeight, SetEdges, SetOffset)):
+        return _whole_edit(config, edit, scenario=scenario, known=known, t_s=t_s)
     edges = {(e.from_id, e.to_id): e.weight for e in config.edges}
     offsets = dict(config.offsets)
     match edit:
@@ -196,6 +198,22 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
             for uid, new in edit.offsets.items():
                 _check_offset_in_box(uid, new, scenario.box, positions_m[uid], t_s)
                 offsets[uid] = _transition(uid, offsets.get(uid), new, edit.transition_s, t_s, scenario)
+    has_tree = _check_new_graph(config, edit, scenario, edges)
+    return Config(
+        version=config.version + 1,
+        edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
+        offsets=offsets,
+        forced=not has_tree,
+        faults=config.faults,
+        fault_seed=config.fault_seed,
+        adversaries=config.adversaries,
+    )
+
+
+def _whole_edit(config: Config, edit: Edit, *, scenario: Scenario, known: set[int], t_s: float) -> Config:
+    """The next version after an edit that replaces a part of the configuration whole (a
+    reset, the edge faults, a liar), or raise :class:`Refused` (pause, an unknown edit)."""
+    match edit:
         case Reset():
             _check_transition(edit.transition_s)
             start = initial_config(scenario)
@@ -213,7 +231,7 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
                 adversaries=start.adversaries,
             )
         case SetFaults():
-            check_faults_edit(edit, set(edges))
+            check_faults_edit(edit, {(e.from_id, e.to_id) for e in config.edges})
             return msgspec.structs.replace(config, version=config.version + 1, faults=tuple(edit.faults))
         case Lie(adversary=adv):
             for name, reason in adversary_problems(adv, known):
@@ -238,6 +256,12 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
             raise Refused("pause is not a configuration edit")
         case _:
             raise Refused(f"unknown edit {type(edit).__name__}")
+
+
+def _check_new_graph(config: Config, edit: Edit, scenario: Scenario, edges: dict[tuple[int, int], float]) -> bool:
+    """Raise :class:`Refused` unless ``edges`` (after ``edit``) keep a directed spanning tree,
+    the robustness W-MSR needs and the liars in force tolerated (``force`` skips each);
+    whether the new graph has a spanning tree."""
     graph = g.Graph.of(scenario.ids, [(j, i, w) for (j, i), w in edges.items()])
     has_tree = g.has_spanning_tree(graph)
     if not has_tree and not edit.force:
@@ -252,15 +276,7 @@ def apply_edit(config: Config, edit: Edit, *, scenario: Scenario, positions_m: d
         why = untolerated_liars(scenario, new_edges, config.adversaries)
         if why is not None and untolerated_liars(scenario, config.edges, config.adversaries) is None:
             raise _refused(scenario, config.adversaries, why, after_edit=True)
-    return Config(
-        version=config.version + 1,
-        edges=tuple(EdgeWeight(j, i, w) for (j, i), w in edges.items()),
-        offsets=offsets,
-        forced=not has_tree,
-        faults=config.faults,
-        fault_seed=config.fault_seed,
-        adversaries=config.adversaries,
-    )
+    return has_tree
 
 
 def untolerated_liars(
@@ -272,7 +288,7 @@ def untolerated_liars(
     """Why the liars ``liars`` (adversaries: their ``id``) on the graph ``edges`` are not
     tolerated by ``[resilience] f`` (module docstring), or None where they are; the reason
     names the model that fails and why. ``tolerance``: the graph's, if the caller has it
-    (:func:`corral.robustness.tolerance`, the dear part)."""
+    (:func:`corral.theory.robustness.tolerance`, the dear part)."""
     if not liars:
         return None
     f = scenario.resilience.f

@@ -51,7 +51,7 @@ def edit(swarm: str) -> str:
 def process_fault(swarm: str) -> str:
     """``corral fault``, the dashboard -> supervisor (a queryable): a fault to inject into one
     of its processes, JSON :class:`corral.messages.ProcessFault` in,
-    :class:`corral.messages.ProcessFaultReply` out (:mod:`corral.process_faults`)."""
+    :class:`corral.messages.ProcessFaultReply` out (:mod:`corral.faults.processes`)."""
     return f"{ROOT}/{swarm}/fault/process"
 
 
@@ -77,7 +77,7 @@ def run_control(swarm: str) -> str:
 
 def link(swarm: str, target: str) -> str:
     """``corral link`` -> the link-fault proxy of ``target`` (``agent/3``, ``plant``; a
-    queryable): JSON :class:`corral.link_faults.LinkRequest` in, ``LinkReply`` out."""
+    queryable): JSON :class:`corral.faults.link.LinkRequest` in, ``LinkReply`` out."""
     return f"{ROOT}/{swarm}/link/{target}"
 
 

@@ -22,7 +22,7 @@ from typing import Optional, Union
 
 import msgspec
 
-from corral.edge_faults import EdgeFault
+from corral.faults.edge import EdgeFault
 from corral.offsets import CircleOffset, ConstantOffset, Offset
 from corral.scenario import Adversary
 
@@ -203,8 +203,8 @@ class Config(msgspec.Struct, frozen=True):
     edges: tuple[EdgeWeight, ...]
     offsets: dict[int, ConfigOffset]  # UAV id -> offset (None: no offset)
     forced: bool = False  # accepted with force: may lack a spanning tree
-    faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.edge_faults), in order
-    fault_seed: int = 0  # keys every fault's random draws (corral.edge_line)
+    faults: tuple[EdgeFault, ...] = ()  # edge faults in force (corral.faults.edge), in order
+    fault_seed: int = 0  # keys every fault's random draws (corral.faults.edge_line)
     # the lying agents in force (corral.agents.adversary): the scenario's [[adversary]] and live lies
     adversaries: tuple[Adversary, ...] = ()
 
@@ -293,7 +293,7 @@ class EditReply(msgspec.Struct, frozen=True):
 
 
 class ProcessFault(msgspec.Struct, frozen=True):
-    """A fault to inject into one process of the run (:mod:`corral.process_faults`)."""
+    """A fault to inject into one process of the run (:mod:`corral.faults.processes`)."""
 
     action: str  # "kill" (SIGKILL), "stop" (SIGSTOP), "cont" (SIGCONT), "restart"
     target: str  # "agent/3" (or "agent-3"), "plant", "router", "recorder", "dashboard"

@@ -2,7 +2,7 @@
 been silent for a while. Pure: the events and the clock are the caller's
 (:mod:`corral.net.plant_watch` feeds it from Zenoh).
 
-A child of ``corral up`` leaves with its supervisor (:mod:`corral.commands.lifeline`); an agent,
+A child of ``corral up`` leaves with its supervisor (:mod:`corral.up.lifeline`); an agent,
 recorder, dashboard or Foxglove bridge started by hand (docs/machines.md, "Several machines") has no
 supervisor, and without this it would wait for a plant forever. It leaves
 

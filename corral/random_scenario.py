@@ -23,9 +23,9 @@ import math
 import numpy as np
 
 from corral import graph as g
-from corral.envelope import envelope
-from corral.prediction import predicted_consensus_beta, scenario_graph
 from corral.scenario import Scenario
+from corral.theory.envelope import envelope
+from corral.theory.prediction import predicted_consensus_beta, scenario_graph
 from corral.transform import pbar_of
 from corral.vehicle import vehicle_params
 

@@ -24,7 +24,7 @@ from typing import Any, Literal, NamedTuple, Optional, get_args
 
 import msgspec
 
-from corral.edge_faults import EdgeFault, TraceFault, first_problem, parse_trace_csv, problem
+from corral.faults.edge import EdgeFault, TraceFault, first_problem, parse_trace_csv, problem
 from corral.offsets import CircleOffset, Offset, offset_at
 
 Vec3 = tuple[float, float, float]
@@ -277,7 +277,7 @@ class Scenario(_Strict):
     failsafe: Failsafe = Failsafe()
     resilience: Resilience = Resilience()
     edge: list[Edge] = []
-    fault: list[EdgeFault] = []  # edge faults (corral.edge_faults), as [[fault]] tables
+    fault: list[EdgeFault] = []  # edge faults (corral.faults.edge), as [[fault]] tables
     fault_seed: int = 0  # keys the faults' random draws: same seed, same run
     adversary: list[Adversary] = []  # lying agents, as [[adversary]] tables (tests of resilience)
 

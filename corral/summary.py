@@ -112,7 +112,7 @@ def normals_of(scenario: Any, metrics: SwarmMetrics, trimmed_values: Optional[in
     indices = normal_indices(scenario)
     if indices is None:
         return None
-    from corral.prediction import initial_range_beta
+    from corral.theory.prediction import initial_range_beta
 
     ids = [scenario.ids[k] for k in indices]
     ranges = initial_range_beta(scenario, ids)
@@ -168,7 +168,7 @@ class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realt
 
 
 class Restart(msgspec.Struct):
-    """A child that ``corral up`` started again (:mod:`corral.process_faults`)."""
+    """A child that ``corral up`` started again (:mod:`corral.faults.processes`)."""
 
     process: str  # as alive tokens spell it: "agent/3", "router/0"
     at_s: float  # when the new process started: wall time since corral up started, s
@@ -197,7 +197,7 @@ class RunSummary(msgspec.Struct):
     plant: str  # "mujoco" or "ideal"
     clock: str  # "lockstep" or "realtime"
     n_uav: int
-    predicted_consensus_beta_m: Optional[list[float]]  # corral.prediction, m (None: no point predicted)
+    predicted_consensus_beta_m: Optional[list[float]]  # corral.theory.prediction, m (None: no point predicted)
     sim_time_s: Maybe[float] = UNSET
     wall_time_s: Maybe[float] = UNSET  # the loop's, s
     real_time_factor: Maybe[Optional[float]] = UNSET
@@ -231,7 +231,7 @@ class RunSummary(msgspec.Struct):
     flipped: Maybe[bool] = UNSET
     consensus_shift_m: Maybe[Optional[float]] = UNSET
     # up with link faults: what the predicted point allows for ("100 ms each way on the links of
-    # agents 1, 2, 3, 4": corral.commands.link_delay_point), or why no point is predicted
+    # agents 1, 2, 3, 4": corral.sim.link_delay_point), or why no point is predicted
     predicted_for: Maybe[str] = UNSET
     # the messages every receiver dropped, per key (relative to the swarm) and reason
     # (corral.validate: malformed, non-finite, implausible, future-tick, ...), summed over
@@ -241,8 +241,8 @@ class RunSummary(msgspec.Struct):
     # their first state, restarted or started late; after a stop or a stalled link), the
     # same shape: not foreign, so not in rejected (corral.agents.lockstep)
     out_of_sync: Maybe[dict[str, dict[str, int]]] = UNSET
-    # edge faults (corral.edge_faults), one line each, and what the delayed invariant says
-    # (corral.delay_theory.fault_theory: J at onset, its drift, the predicted point, or why
+    # edge faults (corral.faults.edge), one line each, and what the delayed invariant says
+    # (corral.theory.delay.fault_theory: J at onset, its drift, the predicted point, or why
     # the theory does not apply); both left out when the run had no edge faults
     faults: Maybe[list[str]] = UNSET
     fault_theory: Maybe[dict[str, Any]] = UNSET

@@ -7,7 +7,7 @@ edit asks for a quintic blend (:mod:`corral.offsets`) of a length the user picks
 beta through it. So the supervisor governs the edit as the governor
 (:mod:`corral.agents.governor`) governs the reference: the offset may take at most
 ``OFFSET_SHARE`` of the envelope's planned acceleration and of its cruise speed
-(:mod:`corral.envelope`), leaving the rest for the consensus and for braking at a wall, and
+(:mod:`corral.theory.envelope`), leaving the rest for the consensus and for braking at a wall, and
 a transition asked shorter than that is lengthened to the shortest that keeps within both
 (:func:`paced_duration_s`). The blend's peaks are measured on the transition itself
 (sampled), so a blend between two moving offsets (a turning circle to a constant) is paced
@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Optional
 
-from corral.envelope import Envelope
 from corral.offsets import AnyOffset, CircleOffset, Offset, Transition, offset_at
+from corral.theory.envelope import Envelope
 
 OFFSET_SHARE = 0.5  # of the envelope's planned acceleration and cruise speed, what a formation move may take
 SAMPLES = 96  # points on a transition where its speed and acceleration are measured

@@ -34,7 +34,7 @@ import math
 from typing import NamedTuple, Optional
 
 from corral import graph
-from corral.edge_faults import first_problem
+from corral.faults.edge import first_problem
 from corral.messages import (
     MAX_TRANSITION_DEPTH,
     AttitudeCommand,

@@ -5,7 +5,7 @@ Every ``corral sim`` and ``corral up`` ends with it on stderr, and the summary h
 when β left the box (a violation), or when a UAV came to rest at the box's floor or ceiling
 (:data:`corral.metrics.CONTACT_S` within :data:`corral.metrics.CONTACT_M` of it), where it
 did not start and where the predicted consensus point is not. Those runs exit with
-:data:`EXIT_FLIGHT_FAILED`, apart from a process failure (exit 1). Not reaching consensus
+:data:`corral.exit_codes.EXIT_FLIGHT_FAILED`, apart from a process failure (exit 1). Not reaching consensus
 within the run is said, but it is not a failure: the run may simply be short.
 
 A sweep of fault levels (``corral faults``) ends with one line too, :func:`sweep_line`:
@@ -29,8 +29,6 @@ import msgspec
 
 from corral.summary import Normals, RunSummary
 from corral.watchdog import FLOWN, WAITING
-
-EXIT_FLIGHT_FAILED = 3  # a flip, a violation or a ground contact (1 is a process that failed)
 
 
 def _uavs(ids: list[str]) -> str:

@@ -332,7 +332,7 @@ def mean_beta_clear(shown: dict, scenario) -> bool:
     """Whether, by the page's own status text (``PAGE_STATE_JS``), no UAV and no "UAV i"
     label is drawn over the mean-β marker. The formation turns, and the label of the UAV in
     front of the centre covers the marker for about half of the time."""
-    from corral.dashboard import scene
+    from corral import scene
 
     mean = MEAN_RE.search(shown["text"])
     uavs = {int(m[0]): [float(v) for v in m[1:]] for m in UAV_P_RE.findall(shown["text"])}

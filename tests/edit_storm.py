@@ -111,8 +111,8 @@ def fly_in_lockstep(scenario, storm: list[dict], *, duration_s: float, shift_s: 
     Returns (the run's summary, every answer). Kinder than a realtime run: no latency."""
     import msgspec
 
-    from corral.commands.runner import LockstepSim
     from corral.config import Refused, apply_edit, initial_config, lengthened, paced_note
+    from corral.sim.runner import LockstepSim
 
     sim = LockstepSim(scenario)
     config = initial_config(scenario)

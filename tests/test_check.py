@@ -1,7 +1,7 @@
 """``corral check`` says where the governor lands the consensus point, and does not call a
 scenario feasible whose consensus asks three times the cruise speed or more.
 
-The shift is measured by a lockstep flight on the ideal plant (corral/commands/governor_shift.py),
+The shift is measured by a lockstep flight on the ideal plant (corral/sim/governor_shift.py),
 deterministic up to floating point: across CPUs the final positions drift by about 1e-16 m
 (docs/testing.md), so the tolerances here are those of the figures they compare with.
 """
@@ -14,12 +14,12 @@ import math
 import pytest
 
 from corral.commands import cli
-from corral.commands.check import check
-from corral.commands.governor_shift import estimate
-from corral.commands.runner import run
-from corral.envelope import envelope
-from corral.feasibility import MOVES_AT_CRUISE, Demand, initial_demands, verdict_of
 from corral.scenario import decode, load
+from corral.sim.check import check
+from corral.sim.governor_shift import estimate
+from corral.sim.runner import run
+from corral.theory.envelope import envelope
+from corral.theory.feasibility import MOVES_AT_CRUISE, Demand, initial_demands, verdict_of
 from corral.vehicle import vehicle_params
 
 from conftest import PAPER, TOPOLOGIES
@@ -119,7 +119,7 @@ def test_the_demands_of_swarm_12_weighted_ask_over_three_times_the_cruise():
 
 
 def test_a_run_that_leaves_the_box_or_flips_is_a_warning(monkeypatch):
-    from corral.commands import governor_shift
+    from corral.sim import governor_shift
 
     real = governor_shift.estimate
 
@@ -137,7 +137,7 @@ def test_check_says_where_an_onboard_swarm_lands_under_a_constant_link_delay():
     are four delays late, and the point moves (100 ms: 0.95 m); at 500 ms the flight has not
     converged at 60 s, so no point is predicted (the ring's slowest mode, 2 s late, decays
     with an e-fold of 23 s). The flight is MuJoCo's, about 3 s here."""
-    from corral.commands.check import link_delay_landing
+    from corral.sim.check import link_delay_landing
 
     sc = load(PAPER)
     near = link_delay_landing(sc, 100.0)

@@ -1,7 +1,7 @@
 """Every ``corral`` subcommand refuses a bad argument with one line naming it and exit 2.
 
 A table of bad invocations (most run in-process through :func:`corral.commands.cli.main`, some
-as real ``python -m corral`` processes), the pure validators of :mod:`corral.commands.args` on
+as real ``python -m corral`` processes), the pure validators of :mod:`corral.flags.args` on
 good and bad values, the entry point's last-resort guard (exit 1, or 130 on Ctrl-C) and
 the dashboard's warning when it binds anything but loopback.
 """
@@ -20,11 +20,13 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from corral.commands import args as valid
 from corral.commands import check as check_command
-from corral.commands import cli, run_lock
+from corral.commands import cli
 from corral.dashboard.exposure import exposure_warning, is_loopback
+from corral.exit_codes import EXIT_BAD_INPUT
+from corral.flags import args as valid
 from corral.net.session import free_port
+from corral.up import run_lock
 
 from conftest import ROOT, TOPOLOGIES
 
@@ -191,7 +193,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "edit --run-dir {tmp} reset --transition nan", "--transition"),
     (IN, "edit --run-dir {tmp} frobnicate", "EDIT"),
     (IN, "fly {sc}", "COMMAND"),
-    # link faults (corral/commands/link_fault_flags.py): corral up --link-*, corral proxy, corral link
+    # link faults (corral/flags/link_faults.py): corral up --link-*, corral proxy, corral link
     (IN, "up {sc} --link-delay-ms agent/3", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/x=50", "--link-delay-ms"),
     (IN, "up {sc} --link-delay-ms agent/9=50", "--link-delay-ms"),  # no UAV 9 in paper-sim
@@ -275,7 +277,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "fault {tmp} honest agent/1 --for 2", "--for"),
     (IN, "fault {tmp} lie agent/1 --kind frozen --seed 3", "--seed"),
     (IN, "fault {tmp} honest agent/1 --seed 3", "--seed"),
-    # edge faults (corral/commands/edge_fault_flags.py) on sim, up, check, faults and edit fault
+    # edge faults (corral/flags/edge_faults.py) on sim, up, check, faults and edit fault
     (IN, "sim {sc} --edge-delay-ms -5", "--edge-delay-ms"),
     (IN, "sim {sc} --edge-delay-ms 1-3=5", "--edge-delay-ms"),  # no edge 1 -> 3 in paper-sim
     (IN, "sim {sc} --edge-delay-ms 1-x=5", "--edge-delay-ms"),
@@ -435,7 +437,7 @@ def test_corral_help_imports_no_subcommand_module():
         [sys.executable, "-c", HELP_IMPORTS], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S
     )
     assert done.returncode == 0 and "COMMAND" in done.stdout, done.stderr
-    assert done.stderr.split() == ["corral.commands", "corral.commands.args", "corral.commands.cli"], done.stderr
+    assert done.stderr.split() == ["corral.commands", "corral.flags.args", "corral.commands.cli"], done.stderr
 
 
 def _row(how: str, template: str | list[str], name: str, problems: tuple[str, ...] = ()):
@@ -452,7 +454,7 @@ def test_a_bad_argument_is_one_line_naming_it_and_exit_2(how, template, name, pr
     argv = _argv(template, places)
     code, out, err = _run_in_process(argv, capsys) if how == IN else _run_process(argv)
     assert "Traceback" not in out + err, err
-    assert code == cli.EXIT_BAD_INPUT, (code, err)
+    assert code == EXIT_BAD_INPUT, (code, err)
     lines = err.strip().splitlines()
     if problems:  # a scenario's problems: the first line says how many, then one a line naming file and field
         assert lines[0].endswith(f": {len(problems)} errors"), err
@@ -721,12 +723,10 @@ def test_the_dashboard_defaults_to_loopback():
     [([], False), (["--dashboard-host", "0.0.0.0"], True), (["--dashboard-host", "0.0.0.0", "--headless"], False)],
 )
 def test_corral_up_warns_before_it_starts_a_dashboard_off_loopback(flags, warned, monkeypatch, capsys):
-    import corral.commands.supervisor
+    import corral.up.process
 
     seen = {}
-    monkeypatch.setattr(
-        corral.commands.supervisor, "main", lambda up, scenario: seen.update(msgspec.structs.asdict(up)) or 0
-    )
+    monkeypatch.setattr(corral.up.process, "main", lambda up, scenario: seen.update(msgspec.structs.asdict(up)) or 0)
     code, _out, err = _run_in_process(["up", SCENARIO, *flags], capsys)
     assert code == 0 and seen["dashboard_host"] == (flags[1] if flags else "127.0.0.1")
     assert seen["swarm"].startswith("paper-sim-") and valid.swarm_id(seen["swarm"])

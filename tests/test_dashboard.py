@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from corral import scene
 from corral.config import initial_config
-from corral.dashboard import panels, scene
+from corral.dashboard import panels
 from corral.dashboard.state import DashboardModel
 from corral.messages import Config, EdgeWeight, GroundContact, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at

@@ -1,5 +1,5 @@
 """The Faults tab's pure parts (corral/dashboard/fault_panel.py) and the scene's faulty edges
-(corral/dashboard/scene.py): the SetFaults edit the tab builds, what it draws and the share-age
+(corral/scene.py): the SetFaults edit the tab builds, what it draws and the share-age
 table. The page itself, against a real run, is tested in tests/browser/test_faults_tab.py."""
 
 from __future__ import annotations
@@ -10,10 +10,11 @@ import re
 import numpy as np
 import pytest
 
+from corral import scene
 from corral.config import Refused, check_faults_edit, initial_config
-from corral.dashboard import fault_panel, scene
+from corral.dashboard import fault_panel
 from corral.dashboard.state import DashboardModel, ProcessRow
-from corral.edge_faults import BurstFault, DelayFault, JitterFault, LossFault, TraceFault
+from corral.faults.edge import BurstFault, DelayFault, JitterFault, LossFault, TraceFault
 from corral.messages import Config, EdgeWeight, SetFaults, Status
 from corral.scenario import load
 

@@ -1,4 +1,4 @@
-"""The position loop's delay margin (corral.delay_margin), pure: the frequency-domain figure
+"""The position loop's delay margin (corral.theory.delay_margin), pure: the frequency-domain figure
 against a time-domain simulation of the same linear loop, and the report of corral check."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ from collections import deque
 
 import pytest
 
-from corral import delay_margin as dm
 from corral.plant import onboard
 from corral.scenario import load
+from corral.theory import delay_margin as dm
 
 from conftest import TOPOLOGIES
 

@@ -33,14 +33,15 @@ from websockets.sync.client import connect
 
 from corral import keys
 from corral.codec import encode
-from corral.commands import recording
-from corral.commands.export import export
-from corral.commands.foxglove_model import SCHEMAS, Telemetry
-from corral.commands.recording import McapRecorder
-from corral.edge_faults import DelayFault, LossFault
+from corral.faults.edge import DelayFault, LossFault
+from corral.foxglove.export import export
+from corral.foxglove.model import SCHEMAS
 from corral.messages import Config, EdgeWeight, OffsetTransition, State, Status
 from corral.offsets import ConstantOffset, offset_at
+from corral.recording import mcap_file
+from corral.recording.mcap_file import McapRecorder
 from corral.scenario import load
+from corral.telemetry import Telemetry
 
 from conftest import PAPER, ROOT, process_fixture
 from procs import free_port, stop_up
@@ -129,7 +130,7 @@ def test_transforms_and_states_are_the_recorded_states_at_their_log_times(export
     offsets = {u.id: u.offset for u in scenario.uav}
     (zlo, zhi) = scenario.box.z
     states = {i: [] for i in IDS}
-    for r in recording.read(src):
+    for r in mcap_file.read(src):
         if r.kind == "state":
             states[r.uav_id].append((r.log_time_ns, r.message))
     assert len(states[1]) == round(DURATION_S * scenario.clock.control_rate_hz)
@@ -156,7 +157,7 @@ def test_shares_and_commands_are_the_agents_and_pbar_of_the_state_is_the_shares(
     src, _, _ = exported
     messages, _ = decoded
     shares, commands = {}, {}
-    for r in recording.read(src):
+    for r in mcap_file.read(src):
         if r.kind == "share":
             shares[(r.uav_id, r.message.tick)] = (r.log_time_ns, r.message)
         elif r.kind == "cmd":

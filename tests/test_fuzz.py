@@ -17,8 +17,8 @@ import pytest
 from fuzzing import Fuzzer, Payloads
 
 from corral import keys
-from corral.commands.runner import run
 from corral.scenario import load
+from corral.sim.runner import run
 
 from conftest import PAPER, Watcher
 from procs import pid_alive, wait_for

@@ -12,12 +12,12 @@ import sys
 import pytest
 
 from corral.agents.governor import Governor
-from corral.commands.check import check
-from corral.commands.runner import run
-from corral.envelope import envelope
 from corral.metrics import CONSENSUS_SPREAD_M
 from corral.random_scenario import duration_s, long_enough, scenario_text
 from corral.scenario import decode, load
+from corral.sim.check import check
+from corral.sim.runner import run
+from corral.theory.envelope import envelope
 from corral.transform import span_of
 from corral.vehicle import CRAZYFLIE2, GRAVITY_M_S2
 

@@ -24,7 +24,6 @@ import zenoh
 from corral import keys
 from corral.codec import decoder, encode
 from corral.commands.edit import send
-from corral.commands.runner import run
 from corral.config import initial_config
 from corral.messages import Pause, Share, Status, TorqueCommand
 from corral.metrics import spread
@@ -32,6 +31,7 @@ from corral.net.plant_states import ask_states
 from corral.net.receive import Counts
 from corral.net.session import client_config
 from corral.scenario import load
+from corral.sim.runner import run
 from corral.swarm import SwarmView
 
 from conftest import PAPER, Watcher

@@ -16,7 +16,6 @@ from corral.agents.controller import from_scenario
 from corral.messages import TorqueCommand
 from corral.offsets import CircleOffset, ConstantOffset, Transition, offset_at
 from corral.plant.ideal import IdealPlant
-from corral.prediction import scenario_graph
 from corral.rotation import (
     body_rates_from_euler,
     body_z,
@@ -26,6 +25,7 @@ from corral.rotation import (
     wrap_angle,
 )
 from corral.scenario import load
+from corral.theory.prediction import scenario_graph
 from corral.transform import axis_kinematics, beta_of, c_of, dc_of, pbar_of
 
 from conftest import TOPOLOGIES

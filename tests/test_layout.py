@@ -2,7 +2,12 @@
 of every package (and none that is gone), its layout section names every package,
 pyproject.toml's two forbidden contracts name the same core modules as its layer contract,
 no test imports a benchmark, and the distribution installs exactly one import name,
-``corral`` (read from a wheel built from this tree)."""
+``corral`` (read from a wheel built from this tree).
+
+And the structure holds: no import circle anywhere in ``corral/`` (deferred imports
+included), the layer contract fails when a layer is broken, every package says what it
+offers, no folder holds more than a quarter of the lines, subcommand modules stay short
+and functions under 100 lines but the law's documented hot path."""
 
 from __future__ import annotations
 
@@ -56,16 +61,27 @@ def test_the_design_docs_layout_names_every_package():
     assert named == set(_packages())
 
 
+CORE_PACKAGES = {"faults", "theory"}  # packages in the core's layer (pure, like its modules)
+
+
 def test_the_forbidden_contracts_name_the_layer_contracts_core():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
     layers = config["contracts"][0]
     forbidden = [c for c in config["contracts"] if c["type"] == "forbidden"]
     assert len(forbidden) == 2
     core = {name.strip() for name in layers["layers"][-1].split(":")}
-    assert layers["exhaustive"] and core == _packages()["corral/"]
+    assert layers["exhaustive"] and core == _packages()["corral/"] | CORE_PACKAGES
     for contract in forbidden:
         listed = {m.removeprefix("corral.") for m in contract["source_modules"] if m.count(".") == 1}
         assert core <= listed, contract["name"]
+
+
+def test_every_package_is_in_one_layer():
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = config["contracts"][0]["layers"]
+    named = [n.strip() for layer in layers[:-1] for n in layer.split("|")]
+    subpackages = {k.strip("/").removeprefix("corral/") for k in _packages() if k != "corral/"}
+    assert sorted(named) == sorted(subpackages - CORE_PACKAGES | {"__main__"})
 
 
 def test_no_test_imports_a_benchmark():

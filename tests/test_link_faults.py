@@ -1,5 +1,5 @@
 """Link faults in wall time (docs/design.md#link-faults): the pure schedule
-(:mod:`corral.link_faults`), the proxy on plain TCP sockets (:mod:`corral.net.link_proxy`: delay
+(:mod:`corral.faults.link`), the proxy on plain TCP sockets (:mod:`corral.net.link_proxy`: delay
 measured, order kept, a stall holds then releases, loss as retransmission delay, live
 changes), ``corral proxy`` as a process, and real realtime ``corral up`` runs of paper-sim
 with one agent's links through a proxy: the agent has no TCP connection but to its proxy,
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from corral.link_faults import (
+from corral.faults.link import (
     RTO_MIN_S,
     DelayLine,
     LinkRequest,
@@ -498,7 +498,7 @@ def test_a_target_behind_a_slow_link_gets_a_lease_of_four_one_way_delays():
     trip and a quarter lease after it opened: through 500 ms each way the 1 s lease dropped
     every link in its first second. corral up gives such a target --lease-ms; a lossy one
     three times as long (a loss holds the line a round trip and more)."""
-    from corral.commands.proxies import Proxies, lease_ms_of
+    from corral.up.proxies import Proxies, lease_ms_of
 
     assert lease_ms_of(LinkSettings(delay_ms=500.0)) == 2000
     assert lease_ms_of(LinkSettings(delay_ms=200.0, jitter_ms=60.0)) == 1040
@@ -616,10 +616,11 @@ def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_tak
 
     import msgspec
 
-    from corral.commands import link_fault_sweep
+    from corral.exit_codes import EXIT_FLIGHT_FAILED
     from corral.scenario import load
     from corral.summary import RunSummary, UavResult
-    from corral.verdict import EXIT_FLIGHT_FAILED, judged
+    from corral.sweeps import link
+    from corral.verdict import judged
 
     def summary(flipped_at_s):
         uav = {
@@ -643,12 +644,12 @@ def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_tak
             path.write_bytes(msgspec.json.encode(summary(None if ms == "0" else 3.1)))
         return subprocess.CompletedProcess(argv, exits[ms], "", f"corral up: ended with {exits[ms]}\n")
 
-    monkeypatch.setattr(link_fault_sweep.subprocess, "run", fake_up)
+    monkeypatch.setattr(link.subprocess, "run", fake_up)
     args = Namespace(
         scenario=str(PAPER), duration=6.0, sweep=[("link-delay-ms", (0.0, 200.0))], tolerance=False, plot=None,
         json=False,
     )  # fmt: skip
-    assert link_fault_sweep.main(args, load(PAPER)) == EXIT_FLIGHT_FAILED
+    assert link.main(args, load(PAPER)) == EXIT_FLIGHT_FAILED
     out, err = capsys.readouterr()
     assert err.strip().splitlines()[-1] == (
         "FAILED: at link-delay-ms=200: UAV 2 flipped at 3.10 s; "
@@ -657,7 +658,7 @@ def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_tak
     rows = out.strip().splitlines()[1:3]
     assert rows[0].split()[-1] == "ok" and rows[1].split()[-1] == "FAILED" and "UAV 2 at 3.10 s" in rows[1], rows
     args.sweep = [("link-delay-ms", (0.0, 500.0))]
-    assert link_fault_sweep.main(args, load(PAPER)) == 1  # a process failed: as corral up's exit status
+    assert link.main(args, load(PAPER)) == 1  # a process failed: as corral up's exit status
     out, err = capsys.readouterr()
     assert err.strip().splitlines()[-1] == (
         "FAILED: at link-delay-ms=500: the run did not finish (corral up: ended with 1); consensus at link-delay-ms=0"

@@ -32,7 +32,7 @@ HERE = {u.id: (u.position[0], u.position[1], 3.0) for u in SC.uav}  # (flying, n
 
 
 def _budget():
-    from corral.envelope import envelope
+    from corral.theory.envelope import envelope
     from corral.vehicle import vehicle_params
 
     return budget_of(envelope(vehicle_params(SC.vehicle), SC.control))

@@ -14,12 +14,12 @@ import pytest
 
 from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
-from corral.commands import recording
 from corral.commands.edit import send
 from corral.config import Refused, apply_edit, initial_config
 from corral.messages import AddEdge, Honest, Lie, Pause, Reset
 from corral.offsets import offset_at
 from corral.plant.ideal import IdealPlant
+from corral.recording import mcap_file
 from corral.scenario import Adversary, load
 from corral.swarm import SwarmView
 from corral.transform import beta_of
@@ -94,7 +94,7 @@ def test_two_liars_no_normal_hears_both_are_tolerated_until_an_edge_makes_one_he
     with f = 1 though there are 2 in all: accepted. The edge 0 -> 5 would have UAV 5 hear
     both: refused, naming it; forced, applied. And 9 liars of 9 are refused even forced."""
     from corral import graph as g
-    from corral import robustness as rb
+    from corral.theory import robustness as rb
 
     uavs = "".join(f"[[uav]]\nid = {k}\nposition = [{k * 0.5 - 2.0}, 0.0, 1.0]\n" for k in range(9))
     edges = "".join(f"[[edge]]\nfrom = {(i - d) % 9}\nto = {i}\n" for i in range(9) for d in (1, 2, 3, 4))
@@ -292,7 +292,7 @@ def test_corral_fault_lie_in_a_running_swarm_is_trimmed_and_the_summary_counts_i
     # the recording: UAV 7 honest at first, then the claim, then honest again to the end
     bounds = RESILIENT.box.bounds
     claims = {}
-    for r in recording.read(recorded):
+    for r in mcap_file.read(recorded):
         if r.kind == "share" and r.uav_id == 7:
             claims[r.message.tick] = tuple(round(beta_of(r.message.pbar[k], bounds[k]), 6) for k in range(3))
     ticks = sorted(claims)
@@ -313,7 +313,7 @@ def test_the_warnings_before_flight_name_liars_the_scenario_does_not_tolerate(tm
     check says: f = 0 with an [[adversary]] (nothing trims it), two liars where f = 1 (as a
     live lie would be refused), f = 2 on the 3-robust circulant (naming the two sets); the
     shipped twin, tolerated, says nothing. corral sim prints it, as a process."""
-    from corral.commands.options import resilience_warnings
+    from corral.flags.options import resilience_warnings
 
     twin = load(TOPOLOGIES / "resilient-7-adversary.toml")
     assert resilience_warnings(twin) == [] and resilience_warnings(load(PAPER)) == []

@@ -33,10 +33,12 @@ from pathlib import Path
 
 import pytest
 
-from corral.commands import cli, compose
-from corral.commands import recording as rec
-from corral.commands.runner import run
+from corral.commands import cli
+from corral.exit_codes import EXIT_BAD_INPUT
+from corral.recording import mcap_file as rec
 from corral.scenario import load
+from corral.sim.runner import run
+from corral.up import compose
 
 from conftest import PAPER, ROOT, TOPOLOGIES, process_fixture
 from procs import pid_alive, wait_for
@@ -159,7 +161,7 @@ def test_a_trace_file_outside_the_scenario_folder_is_refused(tmp_path, capsys):
     text = PAPER.read_text() + '\n[[fault]]\nkind = "trace"\nfile = "../trace.csv"\n'
     (folder / "s.toml").write_text(text)
     assert load(folder / "s.toml").fault  # it loads: the trace is read from the folder above
-    assert cli.main(["compose", str(folder / "s.toml")]) == cli.EXIT_BAD_INPUT
+    assert cli.main(["compose", str(folder / "s.toml")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "argument SCENARIO" in err and "outside the scenario's folder" in err, err
 

@@ -17,11 +17,11 @@ import msgspec
 import pytest
 
 from corral.agents.controller import from_scenario
-from corral.commands.runner import reference_bound, run, trackers_of
 from corral.config import initial_config
 from corral.messages import ReferenceCommand, Share, State, TorqueCommand
 from corral.plant.clock import PlantClock
 from corral.scenario import Failsafe, load
+from corral.sim.runner import reference_bound, run, trackers_of
 from corral.swarm import SwarmView
 from corral.transform import pbar_of
 from corral.validate import IMPLAUSIBLE, NON_FINITE, WRONG_MODE, check_command, limits_of

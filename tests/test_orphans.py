@@ -1,5 +1,5 @@
 """Nothing left behind (docs/design.md#processes): every child of ``corral up`` ends when its
-supervisor dies, SIGKILL included (:mod:`corral.commands.lifeline`), and a process started by hand
+supervisor dies, SIGKILL included (:mod:`corral.up.lifeline`), and a process started by hand
 leaves with its plant (:mod:`corral.plant_presence`, :mod:`corral.net.plant_watch`).
 
 On real processes, every wait an event with a timeout:
@@ -37,13 +37,14 @@ import zenoh
 from corral import keys
 from corral.acl import access_control, allows
 from corral.codec import decoder, encode
-from corral.commands import lifeline, recording
 from corral.messages import PlantEnd, ProcessFault, Status
 from corral.net.process_faults import request_fault
 from corral.net.secure import ACL_FILE, USERS_FILE, credential_path
 from corral.net.session import client_config, free_port
 from corral.plant_presence import END, END_WINDOW_S, FIRST_CONTACT_S, SILENT, PlantPresence
+from corral.recording import mcap_file
 from corral.scenario import load
+from corral.up import lifeline
 from corral.validate import IMPLAUSIBLE, NON_FINITE, STALE, UNCONFIRMED, check_end
 
 from conftest import PAPER, ROOT, process_fixture
@@ -415,7 +416,7 @@ def test_processes_by_hand_leave_within_3_s_of_the_plants_end(by_hand):
     for name, proc in swarm.others().items():
         assert proc.returncode == 0, (name, swarm.log(name))
         assert "the plant ended its run (duration) at tick 300, 3.00 s: leaving" in swarm.log(name), name
-    ends = [r for r in recording.read(swarm.tmp / "rec.mcap") if r.topic == keys.plant_end(swarm.swarm)]
+    ends = [r for r in mcap_file.read(swarm.tmp / "rec.mcap") if r.topic == keys.plant_end(swarm.swarm)]
     (end,) = (decoder(PlantEnd)(r.message) for r in ends)
     assert (end.tick, end.reason) == (300, "duration") and end.t_s == pytest.approx(3.0)
     counts = json.loads((swarm.tmp / "agent-1.json").read_text())

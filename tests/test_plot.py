@@ -7,12 +7,12 @@ import pytest
 
 from corral import keys
 from corral.codec import encode
-from corral.commands import plot, recording
-from corral.commands.runner import run
 from corral.config import initial_config
 from corral.messages import Config, OffsetTransition, State
 from corral.offsets import ConstantOffset, Transition, offset_at
+from corral.recording import figures, mcap_file
 from corral.scenario import load
+from corral.sim.runner import run
 
 from conftest import TOPOLOGIES
 
@@ -25,10 +25,10 @@ def test_a_sim_recording_is_plotted_with_the_scenario_offsets(tmp_path):
     path = tmp_path / "r.mcap"
     summary = run(scenario, plant="ideal", duration_s=2.0, record=path, scenario_text=PAPER.read_text())
     assert summary.recorded_messages > 0
-    written = plot.plot(path, tmp_path / "plots")
+    written = figures.plot(path, tmp_path / "plots")
     assert sorted(p.name for p in written) == ["beta_x.png", "beta_y.png", "positions_3d.png", "spread_margin.png"]
     assert all(p.exists() and p.stat().st_size > 0 for p in written)
-    sc, tracks = plot.load_tracks(path)
+    sc, tracks = figures.load_tracks(path)
     assert sc.name == scenario.name and sorted(tracks) == scenario.ids
     ticks = round(2.0 * scenario.clock.control_rate_hz)
     for u in scenario.uav:
@@ -51,7 +51,7 @@ def test_beta_follows_an_edit_recorded_on_the_config_key(tmp_path):
     path = tmp_path / "edited.mcap"
     times = [round(k * 0.01, 2) for k in range(121)]  # 0 .. 1.2 s, version 1 from 0.3 s
     positions = {u.id: tuple(u.position) for u in scenario.uav}
-    with recording.McapRecorder(path, metadata={"scenario": PAPER.read_text(), "runner": "up", "swarm": swarm}) as rec:
+    with mcap_file.McapRecorder(path, metadata={"scenario": PAPER.read_text(), "runner": "up", "swarm": swarm}) as rec:
         for k, t in enumerate(times):
             version = 0 if t < switch_s else 1
             if t == switch_s:  # the supervisor's publish, just before the plant's first state of v1
@@ -59,10 +59,10 @@ def test_beta_follows_an_edit_recorded_on_the_config_key(tmp_path):
             for u in scenario.uav:
                 st = State(k, t, positions[u.id], (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), version)
                 rec.write(keys.state(swarm, u.id), encode(st), log_time_ns=round(t * 1e9))
-    configs = [r for r in recording.read(path) if r.kind == "config"]
+    configs = [r for r in mcap_file.read(path) if r.kind == "config"]
     assert len(configs) == 1 and configs[0].message == v1 and configs[0].topic == keys.config(swarm)
 
-    _, tracks = plot.load_tracks(path)
+    _, tracks = figures.load_tracks(path)
     t, pos, beta = tracks[1]
     assert t.tolist() == times
     edited = Transition(old, new, switch_s, duration_s)
@@ -86,9 +86,9 @@ def test_beta_follows_an_edit_recorded_on_the_config_key(tmp_path):
 def test_a_malformed_config_is_not_decoded(tmp_path):
     path = tmp_path / "bad.mcap"
     swarm = "plot-test"
-    with recording.McapRecorder(path, metadata={"scenario": PAPER.read_text(), "swarm": swarm}) as rec:
+    with mcap_file.McapRecorder(path, metadata={"scenario": PAPER.read_text(), "swarm": swarm}) as rec:
         rec.write(keys.config(swarm), b"\x01\x02", log_time_ns=1)
-    (r,) = recording.read(path)
+    (r,) = mcap_file.read(path)
     assert r.kind == "" and r.message == b"\x01\x02" and r.uav_id == -1
 
 
@@ -96,12 +96,12 @@ def test_the_config_key_of_any_swarm_is_read_as_a_config(tmp_path):
     path = tmp_path / "c.mcap"
     cfg = initial_config(load(PAPER))
     st = State(0, 0.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0)
-    with recording.McapRecorder(path, metadata={"runner": "up"}) as rec:
+    with mcap_file.McapRecorder(path, metadata={"runner": "up"}) as rec:
         rec.write(keys.config("s1"), encode(cfg), log_time_ns=1)  # before any UAV key, no swarm in the metadata
         rec.write(keys.state("s1", 1), encode(st), log_time_ns=2)
         rec.write(keys.status("s1", "plant", 0), b"x", log_time_ns=3)
-    assert [(r.kind, r.message == cfg) for r in recording.read(path)][:2] == [("config", True), ("state", False)]
-    assert [r.kind for r in recording.read(path)][2] == ""
+    assert [(r.kind, r.message == cfg) for r in mcap_file.read(path)][:2] == [("config", True), ("state", False)]
+    assert [r.kind for r in mcap_file.read(path)][2] == ""
 
 
 def _tracks(n_uav: int):
@@ -123,9 +123,9 @@ def test_every_uav_has_a_colour_of_its_own_and_the_legend_covers_no_curve(n_uav)
     import matplotlib.pyplot as plt
     from matplotlib.colors import to_rgb
 
-    from corral.dashboard.scene import UAV_COLOURS
+    from corral.scene import UAV_COLOURS
 
-    fig = plot.beta_figure("test", _tracks(n_uav), 1)
+    fig = figures.beta_figure("test", _tracks(n_uav), 1)
     try:
         (ax,) = fig.axes
         colours = [to_rgb(line.get_color()) for line in ax.get_lines()]

@@ -37,16 +37,24 @@ from corral.agents.controller import from_scenario
 from corral.agents.rejoin import joins_under_way, rejoin
 from corral.codec import decoder
 from corral.config import initial_config
+from corral.faults.processes import (
+    BACKOFF_MAX_S,
+    MAX_RESTARTS,
+    Target,
+    backoff_s,
+    check_request,
+    parse_target,
+    restarts,
+)
 from corral.graph import omega
 from corral.messages import ProcessFault, Share, Status
 from corral.net.plant_states import ask_states
 from corral.net.process_faults import request_fault
 from corral.net.receive import Counts
 from corral.net.session import client_config
-from corral.prediction import scenario_graph
-from corral.process_faults import BACKOFF_MAX_S, MAX_RESTARTS, Target, backoff_s, check_request, parse_target, restarts
 from corral.scenario import load
 from corral.swarm import SwarmView
+from corral.theory.prediction import scenario_graph
 from corral.transform import beta_of, pbar_of
 
 from conftest import PAPER, ROOT

@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 from corral import graph as g
-from corral.commands.runner import run
 from corral.random_scenario import random_digraph
 from corral.scenario import Scenario, decode
+from corral.sim.runner import run
 from corral.transform import pbar_of
 
 N_SCENARIOS = 200

@@ -9,11 +9,11 @@ import msgspec
 import pytest
 
 from corral.agents.adversary import Liar, adversary_of
-from corral.commands.runner import run
-from corral.edge_faults import DelayFault
+from corral.faults.edge import DelayFault
 from corral.messages import Share
-from corral.prediction import predicted_consensus_beta
 from corral.scenario import Adversary, load, with_faults
+from corral.sim.runner import run
+from corral.theory.prediction import predicted_consensus_beta
 from corral.transform import CLAMP_FRACTION, beta_of, c_of, pbar_of
 from corral.validate import check_share, limits_of
 
@@ -195,7 +195,7 @@ def test_the_shipped_adversary_twin_holds_and_its_verdict_speaks_of_the_normals(
 
 
 def test_the_delayed_invariant_is_not_claimed_under_w_msr():
-    """J (corral.delay_theory) is omega-weighted; trimming changes the graph every tick, so the
+    """J (corral.theory.delay) is omega-weighted; trimming changes the graph every tick, so the
     summary says the theory does not apply instead of predicting a point (and still flies)."""
     s = run(with_faults(load(RESILIENT), [DelayFault(delay_ms=50)]), plant="ideal", duration_s=3.0)
     assert s.fault_theory["applies"] is False and "W-MSR" in s.fault_theory["why_not"]

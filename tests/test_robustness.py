@@ -1,4 +1,4 @@
-"""The graph's robustness (corral/robustness.py): exact on digraphs whose r is derived by hand
+"""The graph's robustness (corral/theory/robustness.py): exact on digraphs whose r is derived by hand
 here, equal to the 3^n enumeration of every pair of disjoint sets on random digraphs
 (hypothesis), monotone in the edges; and what ``corral check`` reports of it and of
 ``[resilience] f`` (the warning naming the two sets at fault, ``--strict``'s exit 2).
@@ -20,12 +20,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from corral import graph as g
-from corral import robustness as rb
 from corral.commands import cli
-from corral.commands.check import check
 from corral.config import Refused, apply_edit, initial_config
 from corral.messages import AddEdge, EdgeWeight, RemoveEdge, SetEdges
 from corral.scenario import load
+from corral.sim.check import check
+from corral.theory import robustness as rb
 
 from conftest import PAPER, TOPOLOGIES, Watcher
 from procs import TIMEOUT_S, wait_for

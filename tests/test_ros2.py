@@ -44,14 +44,13 @@ from zenoh_ros2_sdk.utils import compute_type_hash_from_msg
 
 from corral import keys
 from corral.codec import encode as encode_message
-from corral.commands import recording
-from corral.commands.recording import McapRecorder
-from corral.commands.ros2_bag import export_bag
-from corral.commands.ros2_model import Ros2Model, topics
 from corral.messages import State
 from corral.offsets import offset_at
-from corral.ros2_attachment import SIZE, Attachment, decode, encode, gid_of
-from corral.ros2_keys import (
+from corral.recording import mcap_file
+from corral.recording.mcap_file import McapRecorder
+from corral.ros2.attachment import SIZE, Attachment, decode, encode, gid_of
+from corral.ros2.bag import export_bag
+from corral.ros2.keys import (
     BEST_EFFORT,
     KEEP_ALL,
     TRANSIENT_LOCAL,
@@ -63,6 +62,7 @@ from corral.ros2_keys import (
     publisher_token,
     qos_string,
 )
+from corral.ros2.model import Ros2Model, topics
 from corral.scenario import load
 
 from conftest import PAPER, ROOT, process_fixture
@@ -210,7 +210,7 @@ def bag(tmp_path_factory):
 
 def _states(src):
     out = {i: [] for i in IDS}
-    for r in recording.read(src):
+    for r in mcap_file.read(src):
         if r.kind == "state":
             out[r.uav_id].append((r.log_time_ns, r.message))
     return out

@@ -1,4 +1,4 @@
-"""A live run dir is locked (:mod:`corral.commands.run_lock`): one ``corral up`` per ``--run-dir``.
+"""A live run dir is locked (:mod:`corral.up.run_lock`): one ``corral up`` per ``--run-dir``.
 
 On real processes, every wait an event with a timeout:
 
@@ -23,7 +23,9 @@ from pathlib import Path
 
 import pytest
 
-from corral.commands import cli, run_lock
+from corral.commands import cli
+from corral.exit_codes import EXIT_BAD_INPUT
+from corral.up import run_lock
 
 from conftest import PAPER, ROOT, Watcher
 from procs import TIMEOUT_S, pid_alive, wait_for
@@ -124,7 +126,7 @@ def test_a_second_corral_up_on_a_live_run_dir_is_refused_and_the_first_flies_on(
     d = first.run_dir
     before = {p.name: p.stat().st_size for p in d.iterdir()}
     code, out, err, took_s = corral("up", str(PAPER), "--headless", "--run-dir", str(d), "--duration", "1")
-    assert code == cli.EXIT_BAD_INPUT, err
+    assert code == EXIT_BAD_INPUT, err
     assert err.count("\n") == 1 and "Traceback" not in out + err, err
     pid = first.info["supervisor_pid"]
     assert err.startswith(f"corral up: error: argument --run-dir: {str(d)!r} is in use by corral up (pid {pid}, since ")

@@ -19,11 +19,11 @@ import zenoh
 
 from corral import keys
 from corral.commands.edit import send
-from corral.commands.runner import run
 from corral.messages import AddEdge, RemoveEdge, SetOffset, StateSnapshot
 from corral.net.session import client_config
 from corral.offsets import ConstantOffset
 from corral.scenario import load
+from corral.sim.runner import run
 
 from conftest import PAPER, TOPOLOGIES, Up, Watcher  # noqa: F401  (Up, Watcher: for the tests that import them from here)
 from procs import TIMEOUT_S, pid_alive, wait_for
@@ -263,14 +263,14 @@ def test_killed_recorder_loses_at_most_a_second(up_factory, tmp_path):
     finally:
         watch.close()
     up.interrupt()
-    from corral.commands import recording
+    from corral.recording import mcap_file
 
-    records = list(recording.read(out))
+    records = list(mcap_file.read(out))
     states = [r for r in records if r.kind == "state"]
     assert len(states) > 4 * rate_hz  # more than a second of the four UAVs' states
     last_ns = max(r.log_time_ns for r in records)
     assert killed_ns - last_ns <= 1.2e9, (killed_ns - last_ns) / 1e9
-    assert recording.metadata(out)["swarm"] == up.info["swarm"]
+    assert mcap_file.metadata(out)["swarm"] == up.info["swarm"]
 
 
 def test_pause_resume_and_reset_from_the_command_line(up_factory):
@@ -376,7 +376,7 @@ def test_agent_process_does_not_load_numpy_or_openssl():
     """An agent's imports stay small: numpy is 13 MB of resident memory per process, OpenSSL
     (hashlib, which ``secrets`` loads) 4.5 MB; the command line is imported as ``corral agent`` does."""
     code = (
-        "import sys, corral.commands.cli, corral.commands.agent, corral.commands.options, corral.agents.process\n"
+        "import sys, corral.commands.cli, corral.commands.agent, corral.flags.options, corral.agents.process\n"
         "print('numpy' in sys.modules or '_hashlib' in sys.modules)"
     )
     out = subprocess.run(
@@ -396,7 +396,7 @@ def test_a_taken_router_port_moves_the_router_to_a_free_one(tmp_path):
     then fails to bind starts it again on another port instead of joining the other swarm."""
     import socket
 
-    from corral.commands.supervisor import Supervisor, UpOptions
+    from corral.up.process import Supervisor, UpOptions
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

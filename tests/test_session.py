@@ -51,7 +51,7 @@ def test_the_command_line_flags_reach_the_config():
         ]
     )
     assert args.connect == ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"] and args.listen == ["tcp/127.0.0.1:3"]
-    from corral.commands.options import zenoh_config_of
+    from corral.flags.options import zenoh_config_of
 
     conf = zenoh_config_of(args, loop=True, login=("agent", 1))
     assert json.loads(conf.get_json("mode")) == "client"

@@ -11,10 +11,10 @@ import sys
 import msgspec
 import pytest
 
-from corral.commands import recording
-from corral.commands.runner import run
 from corral.messages import ReferenceCommand, Share, State
+from corral.recording import mcap_file
 from corral.scenario import load
+from corral.sim.runner import run
 
 from conftest import TOPOLOGIES
 
@@ -74,7 +74,7 @@ def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
     path = tmp_path / "run.mcap"
     s = run(paper_sim, plant="ideal", duration_s=1.0, record=path, scenario_text="text of the scenario")
     ticks = round(1.0 * paper_sim.clock.control_rate_hz)
-    records = list(recording.read(path))
+    records = list(mcap_file.read(path))
     assert s.recorded_messages == len(records) == 3 * 4 * ticks
     by_kind = {}
     for r in records:
@@ -86,7 +86,7 @@ def test_recording_holds_every_message_and_decodes(tmp_path, paper_sim):
     assert all(isinstance(r.message, ReferenceCommand) for r in by_kind["cmd"])  # (tracking onboard, the default)
     last = max(by_kind["state"], key=lambda r: r.message.tick)
     assert last.message.tick == ticks - 1 and last.log_time_ns == round(last.message.t_s * 1e9)
-    assert recording.metadata(path)["scenario"] == "text of the scenario"
+    assert mcap_file.metadata(path)["scenario"] == "text of the scenario"
 
 
 @pytest.mark.process
@@ -193,5 +193,5 @@ def test_ctrl_c_on_corral_sim_keeps_the_run_so_far_says_where_it_stopped_and_exi
     s = json.loads(summary.read_text())
     assert s["interrupted"] == "SIGINT" and 0 < s["sim_time_s"] < 600
     assert f"{s['sim_time_s']:.1f} s simulated" in last and "interrupted by SIGINT; ok: " in last, last
-    states = [r for r in recording.read(record) if r.kind == "state"]
+    states = [r for r in mcap_file.read(record) if r.kind == "state"]
     assert states and max(r.log_time_ns for r in states) / 1e9 >= s["sim_time_s"] - 0.02

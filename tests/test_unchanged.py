@@ -34,8 +34,8 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from corral.commands.runner import run
 from corral.scenario import GainsOverride, Scenario, load
+from corral.sim.runner import run
 
 from conftest import SCENARIO_FILES
 

@@ -14,22 +14,13 @@ import msgspec
 import pytest
 
 from corral.codec import decoder
-from corral.commands import recording
+from corral.exit_codes import EXIT_FLIGHT_FAILED
 from corral.messages import State, Status
 from corral.metrics import CONTACT_M, CONTACT_S, SwarmMetrics
+from corral.recording import mcap_file
 from corral.scenario import load
 from corral.summary import RunSummary, UavResult
-from corral.verdict import (
-    EXIT_FLIGHT_FAILED,
-    LevelVerdict,
-    failed,
-    judged,
-    level_verdict,
-    line,
-    problems,
-    sweep_failed,
-    sweep_line,
-)
+from corral.verdict import LevelVerdict, failed, judged, level_verdict, line, problems, sweep_failed, sweep_line
 
 from conftest import PAPER, ROOT
 
@@ -223,7 +214,7 @@ def test_the_plant_s_status_carries_the_ground_contacts_as_they_happen_and_corra
     assert "FAILED: " in last and "at the box's floor from" in last, last
     decode = decoder(Status)
     statuses, first_tick = [], {}
-    for r in recording.read(recorded):
+    for r in mcap_file.read(recorded):
         if r.kind == "state":
             first_tick.setdefault(r.uav_id, r.message.tick)
         elif r.topic.endswith("/status/plant/0"):

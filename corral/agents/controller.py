@@ -28,12 +28,12 @@ from typing import Optional
 from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.agents.msr import resilient_sums, slew_limited
-from corral.envelope import envelope
 from corral.messages import AttitudeCommand, Command, ReferenceCommand, Share, State, TorqueCommand
 from corral.offsets import AnyOffset, Parts, sampler
-from corral.prediction import initial_reference
 from corral.rotation import euler_rates_trig, wrap_angle
 from corral.scenario import Control, Gains, Scenario
+from corral.theory.envelope import envelope
+from corral.theory.prediction import initial_reference
 from corral.transform import CLAMP_FRACTION, Bounds, Span, kinematics_xyz, span_of
 from corral.vehicle import GRAVITY_M_S2, VehicleParams, vehicle_params
 

@@ -48,8 +48,8 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-from corral.envelope import Envelope
 from corral.rotation import wrap_angle
+from corral.theory.envelope import Envelope
 from corral.transform import CLAMP_FRACTION
 from corral.vehicle import yaw_torque_bound_n_m
 

@@ -1,6 +1,6 @@
 """UAV i's side of the per-tick protocol, as a state machine without I/O.
 
-The same object runs inside ``corral sim`` (:mod:`corral.commands.runner`) and inside the agent
+The same object runs inside ``corral sim`` (:mod:`corral.sim.runner`) and inside the agent
 process (:mod:`corral.agents.process`, which only wires Zenoh to it); both feed it the same events
 and it calls the same two ``send`` functions, so the two runners compute the same floats.
 
@@ -17,8 +17,8 @@ The rule (lockstep): the command answering tick k uses exactly the in-neighbours
 of tick k, and waits for all of them (bounded by the caller's ``overdue``). Realtime:
 the command uses the newest share of each neighbour, at once.
 
-Edge faults (:mod:`corral.edge_faults`, in the configuration): on a faulted edge j -> i the
-share of tick m *arrives* at tick m + d(m), or never (:class:`corral.edge_line.EdgeLine`),
+Edge faults (:mod:`corral.faults.edge`, in the configuration): on a faulted edge j -> i the
+share of tick m *arrives* at tick m + d(m), or never (:class:`corral.faults.edge_line.EdgeLine`),
 and the command of tick k uses the newest share of j that has arrived by tick k (lockstep:
 it waits for that tick's share to be here; realtime: the newest received one of those).
 A neighbour none of whose shares has arrived yet is left out of the sum (3), as a
@@ -84,7 +84,7 @@ from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
 from corral.agents.predictor import Predictor
 from corral.config import neighbours_of
-from corral.edge_line import EdgeLine
+from corral.faults.edge_line import EdgeLine
 from corral.messages import Command, Config, Share, State
 from corral.scenario import Adversary
 from corral.swarm import SwarmView

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
-from corral.commands.args import BadInput
+from corral.flags import args as valid
+from corral.flags import options
+from corral.flags.args import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

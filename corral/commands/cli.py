@@ -1,7 +1,7 @@
 """The ``corral`` command line's shell: the parser, the table of subcommands, the exit codes.
 
 Each subcommand is a module, :data:`COMMANDS` says which: its ``add_arguments(parser)``
-declares its arguments (the shared ones from :mod:`corral.commands.options`) and its
+declares its arguments (the shared ones from :mod:`corral.flags.options`) and its
 ``run(args)`` runs it and renders its output, returning the exit code. Only the module of
 the subcommand being parsed is imported (``corral --help`` imports none).
 
@@ -29,13 +29,13 @@ the subcommand being parsed is imported (``corral --help`` imports none).
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
               agent, record: [--plant-silence-s 10]
 
-A child of ``corral up`` ends with it, however it ends (:mod:`corral.commands.lifeline`, set up in
+A child of ``corral up`` ends with it, however it ends (:mod:`corral.up.lifeline`, set up in
 :func:`main`); an agent, recorder, dashboard, Foxglove or ROS 2 bridge started by hand leaves with
 the plant instead: at its end of run, or after ``--plant-silence-s`` without it
 (:mod:`corral.plant_presence`).
 
 ZENOH, the flags of every process on the swarm's Zenoh network (:mod:`corral.net.session`,
-declared in :func:`corral.commands.options.add_zenoh_flags`): ``--connect EP`` (repeatable;
+declared in :func:`corral.flags.options.add_zenoh_flags`): ``--connect EP`` (repeatable;
 ``--router EP`` is the same), ``--listen EP`` (repeatable), ``--mode peer|client``,
 ``--zenoh-config FILE``; secure mode (docs/security.md): ``--credentials FILE`` (this
 process's user and password), ``--tls-ca FILE``.
@@ -47,12 +47,12 @@ the router refused or nobody answered, one line naming the flags to look at,
 :mod:`corral.net.connect`; any unexpected error, one line ``corral <cmd>: error: <Type>:
 <message>`` without a Rust source path, the traceback with ``CORRAL_DEBUG=1``, and a
 subcommand whose module does not import: ``corral <cmd>: error: cannot load the command:
-...``); 2 bad input: a flag or value that is not valid (:mod:`corral.commands.args` checks
+...``); 2 bad input: a flag or value that is not valid (:mod:`corral.flags.args` checks
 every one), a scenario that does not load, a UAV id not in the scenario, secure mode's flags
 that cannot log in (``--tls-ca`` without ``--credentials``, another process's
 ``--credentials``), ``corral edit --run-dir DIR`` with no run in DIR or no supervisor
 answering, ``corral up --run-dir DIR`` while another ``corral up`` holds DIR
-(:mod:`corral.commands.run_lock`);
+(:mod:`corral.up.run_lock`);
 3 the flight failed: a flip, a violation or a ground contact (``corral sim``, ``corral up``;
 ``corral faults``: at a level of the sweep; :mod:`corral.verdict`; a process failure, 1,
 comes first); 130 interrupted (Ctrl-C; one line ``corral <cmd>: interrupted by SIGINT``;
@@ -73,11 +73,9 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn, Optional
 
-from corral.commands.args import BadInput
+from corral.exit_codes import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED
+from corral.flags.args import BadInput
 
-EXIT_FAILURE = 1
-EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 DEBUG_ENV = "CORRAL_DEBUG"
 
 COMMANDS = {  # name -> (its module, its line in corral --help), in corral --help's order
@@ -193,7 +191,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("corral: interrupted by SIGINT", file=sys.stderr)
         return EXIT_INTERRUPTED
     prog = f"corral {args.command}"
-    from corral.commands import lifeline
+    from corral.up import lifeline
 
     if lifeline.hold(prog) and hasattr(args, "plant_silence_s"):
         args.plant_silence_s = None  # a child of corral up leaves with its supervisor, not its plant

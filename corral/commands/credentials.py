@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

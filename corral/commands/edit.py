@@ -3,25 +3,24 @@
 Reads ``DIR/run.json`` for the router and the swarm id, sends the edit as JSON to the
 ``config/edit`` queryable and prints the reply. Exit 0 accepted, 1 refused; a directory
 without a readable ``run.json``, a router that cannot be reached or a supervisor that does
-not answer is a :class:`corral.commands.args.BadInput` of ``--run-dir`` (one line, exit 2).
+not answer is a :class:`corral.flags.args.BadInput` of ``--run-dir`` (one line, exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Optional
 
 import zenoh
 
-from corral.commands import args as valid
-from corral.commands import options
-from corral.commands.args import BadInput
-from corral.commands.run_dir import answer, read_run
+from corral.flags import args as valid
+from corral.flags import options
+from corral.flags.args import BadInput
 from corral.messages import AddEdge, Edit, EditReply, Pause, RemoveEdge, Reset, SetFaults, SetOffset, SetWeight
 from corral.net.edits import TIMEOUT_S, request_edit
 from corral.net.session import client_config
 from corral.offsets import CircleOffset, ConstantOffset
+from corral.up.run_dir import answer, read_run
 
 
 def edit_of(args: argparse.Namespace) -> Edit:
@@ -36,7 +35,7 @@ def edit_of(args: argparse.Namespace) -> Edit:
     if args.edit == "reset":
         return Reset(transition_s=args.transition)
     if args.edit == "fault":
-        from corral.commands.edge_fault_flags import FLAGS, faults_of
+        from corral.flags.edge_faults import FLAGS, faults_of
 
         faults = faults_of(args, None)  # (the supervisor checks the edges against the graph in force)
         if not faults and not args.clear:
@@ -121,21 +120,21 @@ def _edge(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("to_id", type=valid.uav_id, metavar="TO", help="the UAV that hears them")
 
 
-def check_ids(args: argparse.Namespace) -> None:
-    """The UAV ids of the edit against the run's scenario (``run.json`` names it): an unknown
+def check_ids(args: argparse.Namespace, scenario_path: Optional[str]) -> None:
+    """The UAV ids of the edit against the run's scenario (``run.json`` names its path): an unknown
     one is bad input naming its argument. Where the scenario cannot be read, the supervisor
     refuses the edit instead."""
     named = [
         (meta, getattr(args, dest, None)) for dest, meta in (("from_id", "FROM"), ("to_id", "TO"), ("uav_id", "ID"))
     ]
     named = [(meta, uid) for meta, uid in named if uid is not None]
-    if not named:
+    if not named or scenario_path is None:
         return
     from corral.scenario import ScenarioError, load
 
     try:
-        ids = load(json.loads((args.run_dir / "run.json").read_text())["scenario"]).ids
-    except (OSError, ValueError, KeyError, TypeError, ScenarioError):
+        ids = load(scenario_path).ids
+    except (OSError, ScenarioError):
         return
     for meta, uid in named:
         if uid not in ids:
@@ -144,6 +143,6 @@ def check_ids(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     edit = edit_of(args)
-    router, swarm = read_run(args.run_dir)
-    check_ids(args)
-    return answer(args.run_dir, "--run-dir", router, swarm, lambda session: request_edit(session, swarm, edit))
+    run = read_run(args.run_dir)
+    check_ids(args, run.scenario)
+    return answer(run, "--run-dir", lambda session: request_edit(session, run.swarm, edit))

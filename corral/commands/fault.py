@@ -22,27 +22,22 @@ of a scenario's ``[[adversary]]`` (constant ``--value-m``, ramp ``--rate-m-s``, 
 from __future__ import annotations
 
 import argparse
-import json
 
-from corral.commands import args as valid
-from corral.commands.args import BadInput
-from corral.commands.run_dir import answer, read_run
+from corral.faults.processes import parse_target
+from corral.flags import args as valid
+from corral.flags.args import BadInput
 from corral.messages import Honest, Lie, ProcessFault
 from corral.net.edits import request_edit
 from corral.net.process_faults import request_fault
-from corral.process_faults import parse_target
 from corral.scenario import ADVERSARY_NEEDS, Adversary
+from corral.up.run_dir import RunFile, answer, read_run
 
 LIE_ACTIONS = ("lie", "honest")
 KIND_FLAGS = {"value_m": "--value-m", "rate_m_s": "--rate-m-s", "sigma_m": "--sigma-m"}  # field -> its flag
 
 
-def _run_processes(run_dir) -> set[str]:
-    try:
-        processes = json.loads((run_dir / "run.json").read_text()).get("processes", [])
-        return {f"{p['role']}/{p['id']}" for p in processes}
-    except (OSError, ValueError, TypeError, KeyError):
-        return set()
+def _run_processes(run: RunFile) -> set[str]:
+    return {f"{p.role}/{p.id}" for p in run.processes}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,18 +88,18 @@ def run(args: argparse.Namespace) -> int:
         if args.for_s is not None and args.action != "stop":
             raise BadInput("--for", f"goes with stop only, not {args.action}")
     try:
-        router, swarm = read_run(args.run_dir)
+        run = read_run(args.run_dir)
     except BadInput as exc:
         raise BadInput("RUN-DIR", exc.message) from None
-    processes = _run_processes(args.run_dir)
+    processes = _run_processes(run)
     if processes and target not in processes:
         raise BadInput(
             "TARGET", f"no process {target} in the run in {str(args.run_dir)!r} (it has {', '.join(sorted(processes))})"
         )
     if edit is not None:
-        return answer(args.run_dir, "RUN-DIR", router, swarm, lambda session: request_edit(session, swarm, edit))
+        return answer(run, "RUN-DIR", lambda session: request_edit(session, run.swarm, edit))
     fault = ProcessFault(args.action, target, args.for_s)
-    return answer(args.run_dir, "RUN-DIR", router, swarm, lambda session: request_fault(session, swarm, fault))
+    return answer(run, "RUN-DIR", lambda session: request_fault(session, run.swarm, fault))
 
 
 def lie_of(args: argparse.Namespace, target: str) -> Lie | Honest:

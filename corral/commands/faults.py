@@ -1,24 +1,17 @@
 """``corral faults SCENARIO --sweep NAME=V1,V2,... [--realtime] [--tolerance]``: a sweep of
 fault levels, each flown and held to the theory. Edge faults in lockstep in this process
-(:mod:`corral.commands.edge_fault_sweep`), or with ``--realtime`` link faults in a realtime
-``corral up`` per level (:mod:`corral.commands.link_fault_sweep`); this module checks that
+(:mod:`corral.sweeps.edge`), or with ``--realtime`` link faults in a realtime
+``corral up`` per level (:mod:`corral.sweeps.link`); this module checks that
 the flags fit the one chosen."""
 
 from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
-from corral.commands.args import BadInput
-
-
-def faults_sweep_spec(text: str):
-    """``--sweep``'s type, :func:`corral.commands.edge_fault_sweep.sweep_spec` (imported only when
-    a ``--sweep`` is given: it loads the runner)."""
-    from corral.commands.edge_fault_sweep import sweep_spec
-
-    return sweep_spec(text)
+from corral.flags import args as valid
+from corral.flags import options
+from corral.flags.args import BadInput
+from corral.sweeps.levels import levels_of, sweep_spec
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sweep",
         action="append",
-        type=faults_sweep_spec,
+        type=sweep_spec,
         metavar="NAME=V1,V2,...",
         help="edge-delay-ms, edge-jitter-ms or edge-loss on every edge; with --realtime link-delay-ms, "
         "link-jitter-ms or link-loss on every agent's link (repeatable: every combination)",
@@ -45,12 +38,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands import edge_fault_sweep, link_fault_sweep
+    from corral.sweeps import edge, link  # (the runner, MuJoCo: only when a sweep runs)
 
     scenario = options.load_scenario(args)
     if not args.sweep and not args.tolerance:
         raise BadInput("--sweep", "give at least one --sweep NAME=V1,V2,... or --tolerance")
-    family = link_fault_sweep if args.realtime else edge_fault_sweep
+    family = link if args.realtime else edge
     wrong = [name for name, _ in args.sweep or [] if name not in family.PARAMETERS]
     if wrong:
         kind = "link faults (link-*) with --realtime" if args.realtime else "edge faults (edge-*) without --realtime"
@@ -58,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.realtime and args.plant != "mujoco":
         raise BadInput("--plant", "a realtime run flies the MuJoCo plant")
     try:
-        family.levels_of(args.sweep or [])
+        levels_of(args.sweep or [])
     except ValueError as exc:
         raise BadInput("--sweep", str(exc)) from None
     return family.main(args, scenario)

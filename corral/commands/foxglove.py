@@ -1,13 +1,13 @@
 """``corral foxglove SCENARIO --swarm ID [ZENOH] [--host H] [--port P]``: a running swarm
-streamed to the Foxglove app, as a process (:mod:`corral.commands.foxglove_live`;
+streamed to the Foxglove app, as a process (:mod:`corral.foxglove.process`;
 ``corral up --foxglove`` starts it)."""
 
 from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.foxglove_live import main
+    from corral.foxglove.process import main
 
     options.load_scenario(args)
     conf, a = options.zenoh_config_of(args, loop=False, login=None), args

@@ -2,30 +2,28 @@
 change a running link-fault proxy's settings, or (with no option) show them and its counts.
 
 Reads ``RUN-DIR/run.json`` for the router, the swarm id and the faulted targets, asks the
-target's proxy on ``link/<target>`` (JSON :class:`corral.link_faults.LinkRequest`) and prints
+target's proxy on ``link/<target>`` (JSON :class:`corral.faults.link.LinkRequest`) and prints
 its reply on one line (``--json``: the reply as JSON). Exit 0 accepted, 1 refused; a run
 without a proxy for TARGET (it was not started with ``--link-*`` for it), or whose proxy
-does not answer, is a :class:`corral.commands.args.BadInput` (one line, exit 2).
+does not answer, is a :class:`corral.flags.args.BadInput` (one line, exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-from typing import Optional
 
 import msgspec
 import zenoh
 
 from corral import keys
 from corral.codec import encode_json, json_decoder
-from corral.commands import args as valid
-from corral.commands import link_fault_flags as flags
-from corral.commands.args import BadInput
-from corral.commands.run_dir import read_run
-from corral.link_faults import LinkReply, LinkRequest
+from corral.faults.link import LinkReply, LinkRequest
+from corral.flags import args as valid
+from corral.flags import link_faults as flags
+from corral.flags.args import BadInput
 from corral.net.receive import get
 from corral.net.session import client_config
+from corral.up.run_dir import read_run
 
 TIMEOUT_S = 5.0
 _DECODE = json_decoder(LinkReply)
@@ -66,10 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        router, swarm = read_run(args.run_dir)
+        run = read_run(args.run_dir)
     except BadInput as exc:  # (corral edit's --run-dir is this command's RUN-DIR)
         raise BadInput("RUN-DIR", exc.message) from None
-    faulted = _faulted(args)
+    faulted = run.link_faults
     if args.target not in faulted:
         known = ", ".join(sorted(faulted)) or "none (start corral up with --link-* flags)"
         raise BadInput("TARGET", f"the run has no link proxy for {args.target} (its faulted links: {known})")
@@ -77,21 +75,14 @@ def run(args: argparse.Namespace) -> int:
         delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss, stall_s=args.stall_s, clear=args.clear
     )
     try:
-        reply = request_link(router, swarm, args.target, request)
+        reply = request_link(run.router, run.swarm, args.target, request)
     except zenoh.ZError as exc:
         first = str(exc).split("  at ", 1)[0].strip()
-        raise BadInput("RUN-DIR", f"no link proxy answered: swarm {swarm}'s router {router}: {first}") from None
+        raise BadInput("RUN-DIR", f"no link proxy answered: swarm {run.swarm}'s router {run.router}: {first}") from None
     if reply is None:
-        raise BadInput("RUN-DIR", f"no link proxy answered for {args.target} on {router} (has the run ended?)")
+        raise BadInput("RUN-DIR", f"no link proxy answered for {args.target} on {run.router} (has the run ended?)")
     if args.json:
         print(msgspec.json.encode(reply).decode())
     else:
         print(describe(reply) if reply.accepted else f"refused: {reply.reason}")
     return 0 if reply.accepted else 1
-
-
-def _faulted(args: argparse.Namespace) -> dict[str, Optional[dict]]:
-    try:
-        return dict(json.loads((args.run_dir / "run.json").read_text()).get("link_faults") or {})
-    except (OSError, ValueError, AttributeError):
-        return {}

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,8 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.runner import trackers_of
     from corral.plant.process import main
+    from corral.sim.runner import trackers_of
 
     options.load_scenario(args)
     conf, out = options.zenoh_config_of(args, loop=True, login=("plant", 0)), args.summary_out

@@ -8,8 +8,8 @@ prints ``corral proxy listening on tcp/HOST:PORT`` as its first line once it acc
 With ``--swarm`` and ``--target`` it also opens a Zenoh client session of its own,
 directly to the upstream router (its own traffic is not faulted), that
 
-- answers ``link/<target>`` (a queryable; JSON :class:`corral.link_faults.LinkRequest` in,
-  :class:`corral.link_faults.LinkReply` out): ``corral link`` changes the settings live;
+- answers ``link/<target>`` (a queryable; JSON :class:`corral.faults.link.LinkRequest` in,
+  :class:`corral.faults.link.LinkReply` out): ``corral link`` changes the settings live;
 - listens to the plant's ``status/plant/0`` (about 1 Hz) for the run's clock: the plant's
   first status goes out with tick 0, so its arrival time minus its ``t_s`` is when the run's
   clock read 0 (late by the plant's own link delay, if the plant is the target). A scheduled
@@ -33,10 +33,10 @@ from typing import Optional
 
 from corral import keys
 from corral.codec import decoder, encode_json, json_decoder
-from corral.commands import args as valid
-from corral.commands import link_fault_flags as flags
-from corral.commands.args import BadInput
-from corral.link_faults import LinkReply, LinkRequest, LinkSettings
+from corral.faults.link import LinkReply, LinkRequest, LinkSettings
+from corral.flags import args as valid
+from corral.flags import link_faults as flags
+from corral.flags.args import BadInput
 from corral.messages import Status
 from corral.net.link_proxy import LinkProxy
 

@@ -1,13 +1,13 @@
 """``corral record SCENARIO --swarm ID [ZENOH] --out FILE.mcap``: every message of a swarm
-into an MCAP file, as a process (:mod:`corral.commands.recorder`; ``corral up --record``
+into an MCAP file, as a process (:mod:`corral.recording.process`; ``corral up --record``
 starts it)."""
 
 from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.recorder import main
+    from corral.recording.process import main
 
     options.load_scenario(args)
     conf = options.zenoh_config_of(args, loop=False, login=("recorder", 0))

@@ -1,19 +1,17 @@
 """``corral ros2 SCENARIO --swarm ID [ZENOH] [--domain N] [--rate-hz HZ]``: a running swarm
 published on ROS 2 topics in rmw_zenoh's wire format, as a process
-(:mod:`corral.commands.ros2_live`; ``corral up --ros2`` starts it)."""
+(:mod:`corral.ros2.process`; ``corral up --ros2`` starts it)."""
 
 from __future__ import annotations
 
 import argparse
 
-from corral.commands import args as valid
-from corral.commands import options
-
-RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (1.8 % of a core; bench/ros2_cost.py)
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from corral.ros2_keys import DEFAULT_DOMAIN
+    from corral.ros2.keys import DEFAULT_DOMAIN, RATE_HZ
 
     options.add_scenario(parser)
     options.add_swarm_flags(parser)
@@ -36,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.ros2_live import main
+    from corral.ros2.process import main
 
     options.load_scenario(args)
     conf = options.zenoh_config_of(args, loop=False, login=None)

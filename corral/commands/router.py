@@ -34,7 +34,7 @@ from typing import Optional
 import zenoh
 
 from corral import keys
-from corral.commands import args as valid
+from corral.flags import args as valid
 from corral.net.secure import secure_router_config
 from corral.net.session import DEFAULT_ENDPOINT, session_config
 

@@ -1,5 +1,5 @@
 """``corral sim SCENARIO``: fly a scenario in one process, in lockstep
-(:func:`corral.commands.runner.run`), and say on stderr how it went (one line; the summary
+(:func:`corral.sim.runner.run`), and say on stderr how it went (one line; the summary
 JSON with ``--summary``). Ctrl-C ends the run where it is: the summary and the recording
 of the run so far are written, the line says it was interrupted, and the exit status is 130."""
 
@@ -9,8 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from corral.commands import args as valid
-from corral.commands import options
+from corral.flags import args as valid
+from corral.flags import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,10 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.cli import EXIT_INTERRUPTED
-    from corral.commands.runner import run as fly
-    from corral.commands.runner import write_summary
-    from corral.verdict import EXIT_FLIGHT_FAILED
+    from corral.exit_codes import EXIT_FLIGHT_FAILED, EXIT_INTERRUPTED
+    from corral.sim.runner import run as fly
+    from corral.sim.runner import write_summary
 
     scenario = options.load_scenario(args)
     for warning in options.resilience_warnings(scenario):

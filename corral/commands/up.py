@@ -1,6 +1,6 @@
 """``corral up SCENARIO``: the whole swarm as processes (router, plant, agents, recorder,
 dashboard, Foxglove and ROS 2 bridges, link-fault proxies), started and watched by
-:func:`corral.commands.supervisor.main`. This module checks the flags that do not go
+:func:`corral.up.process.main`. This module checks the flags that do not go
 together, warns before a dashboard binds anything but loopback, and picks the swarm id."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-from corral.commands import args as valid
-from corral.commands import options
-from corral.commands.args import BadInput
+from corral.flags import args as valid
+from corral.flags import options
+from corral.flags.args import BadInput
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -91,8 +91,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from corral.commands.supervisor import UpOptions, main
     from corral.dashboard.exposure import exposure_warning
+    from corral.up.process import UpOptions, main
 
     scenario = options.load_scenario(args)
     for warning in options.resilience_warnings(scenario):
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
 def default_run_dir(parent: Path = Path("runs")) -> Path:
     """``runs/up-<time>``, or ``-2``, ``-3`` ... after it if that one is there: a run dir the
     user did not name is a new one (one they named and another run holds is refused:
-    :mod:`corral.commands.run_lock`)."""
+    :mod:`corral.up.run_lock`)."""
     stem = time.strftime("up-%Y%m%d-%H%M%S")
     path, n = parent / stem, 1
     while path.exists():
@@ -146,24 +146,24 @@ def default_run_dir(parent: Path = Path("runs")) -> Path:
 
 def default_swarm(scenario_name: str) -> str:
     """The swarm id when none is given: the scenario's name and a random suffix, cut to a
-    length every child accepts (:func:`corral.commands.args.swarm_id_of`)."""
+    length every child accepts (:func:`corral.flags.args.swarm_id_of`)."""
     import secrets  # (here: it loads OpenSSL, 4.5 MB that every agent, plant and tool would carry)
 
     return valid.swarm_id_of(scenario_name, secrets.token_hex(3))
 
 
 def _has_edge_flags(args: argparse.Namespace) -> bool:
-    from corral.commands.edge_fault_flags import FLAGS
+    from corral.flags.edge_faults import FLAGS
 
-    return any(getattr(args, options.dest(f)) for f in FLAGS)
+    return any(getattr(args, valid.dest(f)) for f in FLAGS)
 
 
 def _link_faults(args: argparse.Namespace, uav_ids: list[int]) -> dict:
     """``corral up``'s ``--link-*`` flags: faulted target -> its link's settings."""
-    from corral.commands.link_fault_flags import UP_FLAGS, settings_of
+    from corral.flags.link_faults import UP_FLAGS, settings_of
 
     faults = settings_of(args, uav_ids, headless=args.headless, record=args.record is not None)
     if faults and args.secure:
-        flag = next(f for f in UP_FLAGS if getattr(args, options.dest(f)))
+        flag = next(f for f in UP_FLAGS if getattr(args, valid.dest(f)))
         raise BadInput(flag, "link faults are not built for --secure (the proxies have no user in its ACL)")
     return faults

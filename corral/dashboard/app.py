@@ -32,8 +32,9 @@ from typing import Optional
 import numpy as np
 import viser
 
+from corral import scene
 from corral.config import initial_config
-from corral.dashboard import fault_panel, panels, scene
+from corral.dashboard import fault_panel, panels
 from corral.dashboard.faults_tab import FaultsTab
 from corral.dashboard.panels import Formation
 from corral.dashboard.state import Snapshot

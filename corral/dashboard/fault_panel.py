@@ -5,8 +5,8 @@ or on every edge (``*``), by one :class:`corral.messages.SetFaults` edit holding
 in force (the newest configuration's ``faults``) with that edge's delay and loss replaced:
 
 - :func:`with_edge_faults`: the faults in force without the edge's ``delay`` and ``loss``
-  faults (whatever their window), plus a :class:`corral.edge_faults.DelayFault` if the delay is
-  > 0 and a :class:`corral.edge_faults.LossFault` if the probability is > 0, both from time 0
+  faults (whatever their window), plus a :class:`corral.faults.edge.DelayFault` if the delay is
+  > 0 and a :class:`corral.faults.edge.LossFault` if the probability is > 0, both from time 0
   (so acting at once); the edge's other kinds (jitter, bursts, traces) and every other
   edge's faults stay. ``*`` names the faults of ``edge = "*"`` only, not each edge's own.
 - :func:`without_edge_faults`: the faults in force without any fault of that edge (every
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from corral.dashboard.state import ProcessRow
-from corral.edge_faults import (
+from corral.faults.edge import (
     EVERY_EDGE,
     BurstFault,
     DelayFault,
@@ -211,7 +211,7 @@ def edges_markdown(config: Config, rows: Iterable[ProcessRow], alive: Iterable[s
 
 
 def faults_markdown(config: Config) -> str:
-    """The faults in force, one line each (:func:`corral.edge_faults.describe`), with the version."""
+    """The faults in force, one line each (:func:`corral.faults.edge.describe`), with the version."""
     if not config.faults:
         return f"**Faults in force** (config v{config.version}): none"
     lines = [f"**Faults in force** (config v{config.version}, seed {config.fault_seed}):", ""]

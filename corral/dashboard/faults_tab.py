@@ -1,6 +1,6 @@
 """The viser side of the dashboard's Faults tab: edge faults, share ages and process faults.
 
-Edge faults (simulation time, :mod:`corral.edge_faults`): pick an edge of the graph in force (or
+Edge faults (simulation time, :mod:`corral.faults.edge`): pick an edge of the graph in force (or
 every edge), a delay (ms) and a loss probability; "Apply fault" sends one
 :class:`corral.messages.SetFaults` edit holding the faults in force with that edge's delay
 and loss replaced (:func:`corral.dashboard.fault_panel.with_edge_faults`), "Clear edge" the faults
@@ -30,7 +30,7 @@ import viser
 
 from corral.dashboard import fault_panel
 from corral.dashboard.state import Snapshot
-from corral.edge_faults import MAX_DELAY_MS
+from corral.faults.edge import MAX_DELAY_MS
 from corral.messages import Config, Edit, ProcessFault, SetFaults
 
 SubmitEdit = Callable[[Edit, str], bool]

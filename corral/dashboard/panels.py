@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 from typing import Literal, Optional
 
 from corral import graph as g
-from corral import robustness as rb
 from corral.config import offset_for_time
-from corral.dashboard.scene import EdgeState
 from corral.dashboard.state import ProcessRow, Snapshot
 from corral.messages import Config, EdgeWeight
 from corral.offsets import CircleOffset, ConstantOffset, Offset, offset_at, settled
+from corral.scene import EdgeState
+from corral.theory import robustness as rb
 from corral.watchdog import FLOWN
 
 Vec3 = tuple[float, float, float]
@@ -139,7 +139,7 @@ def hears_markdown(config: Config, edges: Mapping[tuple[int, int], EdgeState], i
 
 
 def robustness_markdown(config: Config, ids: Sequence[int], f: int) -> str:
-    """The graph in force's robustness (:mod:`corral.robustness`) and whether ``[resilience]
+    """The graph in force's robustness (:mod:`corral.theory.robustness`) and whether ``[resilience]
     f`` is tolerated: f-local (2f+1-robust), f-total ((f+1, f+1)-robust); the two sets at
     fault when it is not; above the exact limit, the bound."""
     graph = g.Graph.of(ids, [(e.from_id, e.to_id, e.weight) for e in config.edges])

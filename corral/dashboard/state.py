@@ -33,12 +33,12 @@ import numpy as np
 
 from corral import keys
 from corral.config import initial_config
-from corral.dashboard.scene import EdgeState, Trail, edge_state
 from corral.messages import Config, GroundContact, State, Status
 from corral.metrics import margin, spread
-from corral.prediction import predicted_consensus_beta
 from corral.scenario import Scenario
+from corral.scene import EdgeState, Trail, edge_state
 from corral.swarm import SwarmView
+from corral.theory.prediction import predicted_consensus_beta
 from corral.validate import Rejections, check_config, check_state, check_status, limits_of
 
 Vec3 = tuple[float, float, float]

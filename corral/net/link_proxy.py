@@ -1,9 +1,9 @@
 """A TCP proxy that adds link faults in wall time: delay, jitter, loss (as TCP turns it into
-latency) and stalls, per :mod:`corral.link_faults`, between one process and its router.
+latency) and stalls, per :mod:`corral.faults.link`, between one process and its router.
 
 :class:`LinkProxy` runs on an asyncio event loop. For every connection it accepts it opens
 one to the upstream address and forwards both directions, each through its own FIFO delay
-line (:class:`corral.link_faults.DelayLine`): a reader task stamps every chunk it reads
+line (:class:`corral.faults.link.DelayLine`): a reader task stamps every chunk it reads
 with its departure time, a writer task sends the chunks in order when they are due and no
 stall holds them. An end of stream is forwarded the same way, behind the data, as a
 half-close. A direction holds at most :data:`MAX_QUEUED_BYTES` (then its reader stops
@@ -29,7 +29,7 @@ from typing import Optional
 
 import msgspec
 
-from corral.link_faults import DelayLine, LinkReply, LinkRequest, LinkSettings, Stalls, apply_request
+from corral.faults.link import DelayLine, LinkReply, LinkRequest, LinkSettings, Stalls, apply_request
 
 MAX_QUEUED_BYTES = 4 << 20  # per direction and connection
 READ_BYTES = 1 << 16

@@ -1,7 +1,7 @@
 """One place that turns corral's command-line flags into a ``zenoh.Config``.
 
 Every corral process takes the same Zenoh flags (:class:`ZenohOptions`, declared by
-:mod:`corral.commands.options`): ``--zenoh-config FILE`` (a Zenoh JSON5 config file, taken as the
+:mod:`corral.flags.options`): ``--zenoh-config FILE`` (a Zenoh JSON5 config file, taken as the
 base), ``--connect EP`` (repeatable; the router, or any peer), ``--listen EP``
 (repeatable; where a peer or router accepts links: give ``tcp/<this host's address>:0``
 or a fixed port to be reachable from other machines) and ``--mode peer|client``. Flags

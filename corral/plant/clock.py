@@ -19,7 +19,7 @@ holds one command per UAV over the control period:
 
 It also measures the control latency: from publishing a tick's states to the first
 command answering that tick, on the caller's clock (nanoseconds passed in). The same
-object runs inside ``corral sim`` (:mod:`corral.commands.runner`) and inside the plant process
+object runs inside ``corral sim`` (:mod:`corral.sim.runner`) and inside the plant process
 (:mod:`corral.plant.process`, which only wires Zenoh to it). Nothing here locks: the caller
 serialises the calls.
 

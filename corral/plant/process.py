@@ -55,11 +55,11 @@ from corral.net.connect import open_session
 from corral.net.receive import Counts, subscribe
 from corral.plant.clock import PlantClock, Tracker
 from corral.plant.mujoco_plant import MujocoPlant
-from corral.prediction import predicted_consensus_beta
 from corral.rotation import euler_from_quat
 from corral.scenario import Adversary, Scenario, load
 from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of, with_liars
 from corral.swarm import SwarmView
+from corral.theory.prediction import predicted_consensus_beta
 from corral.validate import COMMAND_BEHIND_S, combined, limits_of
 
 RESEND_S = 0.5

@@ -25,9 +25,8 @@ from typing import Optional
 import numpy as np
 import zenoh
 
-from corral import keys
+from corral import keys, scene
 from corral.codec import decoder
-from corral.dashboard import scene
 from corral.messages import Config, State, Status
 from corral.net.session import client_config
 from corral.scenario import load
@@ -318,14 +317,14 @@ LABEL_HALF_WIDTH_PX, LABEL_HEIGHT_PX = 24, 16  # where its text is, about that a
 
 def camera_of(scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The page's first camera for ``scenario`` (position, look-at, up): the dashboard's own
-    rule (:func:`corral.dashboard.scene.initial_camera` of the box it draws)."""
+    rule (:func:`corral.scene.initial_camera` of the box it draws)."""
     lo, hi = scene.page_box(scenario.box.bounds, [u.position for u in scenario.uav])
     return tuple(np.asarray(v, dtype=float) for v in scene.initial_camera(lo, hi))  # type: ignore[return-value]
 
 
 def project(points_m, scenario, size_px: tuple[int, int]) -> np.ndarray:
     """World points (N, 3), m, to canvas pixels (N, 2) as (x right, y down), for the page's
-    first camera on a canvas ``size_px`` = (W, H) (:func:`corral.dashboard.scene.project_px`)."""
+    first camera on a canvas ``size_px`` = (W, H) (:func:`corral.scene.project_px`)."""
     return scene.project_px(points_m, camera_of(scenario), size_px)
 
 

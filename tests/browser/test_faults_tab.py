@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from corral.commands.edit import send
-from corral.edge_faults import DelayFault
+from corral.faults.edge import DelayFault
 from corral.messages import SetFaults
 
 from procs import pid_alive, wait_for

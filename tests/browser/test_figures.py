@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from corral.dashboard.scene import box_edges, page_box, uav_colour
 from corral.scenario import load
+from corral.scene import box_edges, page_box, uav_colour
 
 from conftest import ROOT
 from swarm_page import LABEL_ABOVE_M, PAPER, box_edge_coverage, project, text_pixels_above
@@ -34,7 +34,7 @@ from swarm_page import LABEL_ABOVE_M, PAPER, box_edge_coverage, project, text_pi
 SCRIPT = ROOT / "docs" / "make_figures.py"
 COMMITTED = ROOT / "docs" / "figures"
 # file -> (width, height) px: the dashboard's viewport; matplotlib's figsize (in) times dpi 110
-# (corral/commands/plot.py, edge_fault_sweep.py, link_fault_sweep.py; 7.9 in wide with 4 UAVs' legend)
+# (corral/recording/figures.py, corral/sweeps/edge.py, corral/sweeps/link.py; 7.9 in wide with 4 UAVs' legend)
 SIZES = {
     "dashboard.png": (1400, 1000),
     "positions_3d.png": (869, 660),
