@@ -289,6 +289,11 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "sim {sc} --seed -1", "--seed"),
     (IN, "up {sc} --edge-jitter-ms x", "--edge-jitter-ms"),
     (IN, "check {sc} --edge-delay-ms 9-1=5", "--edge-delay-ms"),
+    (IN, "compare {sc}", "--law"),  # (required)
+    (IN, "compare --law paper", "SCENARIO"),  # neither a file nor --random
+    (IN, "compare {sc} --law paper --law paper", "--law"),
+    (IN, "compare {sc} --law nolaw", "--law"),  # a law that does not load, before anything flies
+    (IN, "compare --law paper --random 10001", "--random"),
     (IN, "faults {sc}", "--sweep"),
     (IN, "faults {sc} --sweep wind=1", "--sweep"),
     (IN, "faults {sc} --sweep edge-loss=0,2", "--sweep"),
@@ -375,6 +380,7 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
 # The subcommands the table covers: all of them (a new one gets rows here, and type= checks in its module).
 COVERED = {
     "check",
+    "compare",
     "faults",
     "sim",
     "plot",
@@ -437,7 +443,13 @@ def test_corral_help_imports_no_subcommand_module():
         [sys.executable, "-c", HELP_IMPORTS], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT_S
     )
     assert done.returncode == 0 and "COMMAND" in done.stdout, done.stderr
-    assert done.stderr.split() == ["corral.commands", "corral.flags.args", "corral.commands.cli"], done.stderr
+    assert done.stderr.split() == [
+        "corral.commands",
+        "corral.commands.cli",
+        "corral.exit_codes",
+        "corral.flags",
+        "corral.flags.args",
+    ], done.stderr
 
 
 def _row(how: str, template: str | list[str], name: str, problems: tuple[str, ...] = ()):

@@ -61,7 +61,7 @@ def test_the_lock_file_says_who_holds_it_and_a_file_naming_nobody_holds_nothing(
 
 
 HOLD = (
-    "import sys, subprocess\nfrom corral.commands import run_lock\n"
+    "import sys, subprocess\nfrom corral.up import run_lock\n"
     "lock = run_lock.take(sys.argv[1], command='holder')\n"
     "if len(sys.argv) > 2:  # a child that holds it too, as corral up's children do, until our stdin ends\n"
     "    child = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()'], pass_fds=(lock.fd,))\n"
