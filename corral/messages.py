@@ -107,7 +107,19 @@ class ReferenceCommand(msgspec.Struct, frozen=True, array_like=True, tag="refere
     yaw_diff_rate_rad_s: float  # sum a_ij (psi-dot_j - psi-dot_i)
 
 
-Command = Union[TorqueCommand, AttitudeCommand, ReferenceCommand]
+class LawFault(msgspec.Struct, frozen=True, array_like=True, tag="law_fault"):
+    """The agent's answer to a state when its law failed: it raised, returned a command the
+    wire refuses (not finite, out of bounds, of the wrong mode) or no command at all. The
+    vehicle flies its watchdog's failsafe for the tick, as for a command that never came;
+    the plant counts it, and the verdict names it (corral.law_interface)."""
+
+    tick: int  # tick of the state this answers
+    reason: str  # what failed, one line: "ZeroDivisionError: division by zero"
+
+
+LAW_FAULT_REASON_MAX = 200  # characters of a LawFault's reason (longer is cut by the agent)
+
+Command = Union[TorqueCommand, AttitudeCommand, ReferenceCommand, LawFault]
 
 
 class GroundContact(msgspec.Struct, frozen=True):

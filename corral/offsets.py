@@ -152,3 +152,21 @@ __all__ = [
     "CircleOffset",
     "ConstantOffset",
 ]
+
+
+class SampledOffset:
+    """A holder of one UAV's offset Delta_i and its :func:`sampler`, made again whenever the
+    offset is set (a law's: the framework sets it at every configuration change)."""
+
+    _offset: AnyOffset
+    _delta_at: Callable[[float], Parts]
+
+    @property
+    def offset(self) -> AnyOffset:
+        """Delta_i: a scenario offset, a transition, or None."""
+        return self._offset
+
+    @offset.setter
+    def offset(self, offset: AnyOffset) -> None:
+        self._offset = offset
+        self._delta_at = sampler(offset)

@@ -157,6 +157,15 @@ class Control(_Strict):
     # terms are ever late. "agent": the agent sends the thrust and torque (or attitude
     # set-point) itself, over the link. Lockstep flies the same floats either way.
     tracking: Literal["agent", "onboard"] = "onboard"
+    # The control law every agent flies (corral/law_interface.py says what a law is; docs/laws.md):
+    # "paper" (the paper's, the default), "linear" (the same loops on beta itself: no barrier
+    # transform), "MODULE:CLASS" (a law of your own: MODULE.py beside the scenario file, else an
+    # installed module; also "PATH.py:CLASS"), or the name a package offers in the entry point
+    # group corral.laws. A law without an onboard half flies tracking "agent".
+    law: str = "paper"
+
+
+BUILTIN_LAWS = ("paper", "linear")
 
 
 class Failsafe(_Strict):
@@ -319,6 +328,7 @@ def decode(data: bytes | str, *, source: str = "<scenario>", base_dir: Optional[
     except msgspec.DecodeError as exc:
         raise ScenarioError(source, "(TOML syntax)", str(exc)) from None
     scenario = _read_traces(scenario, Path.cwd() if base_dir is None else base_dir, found)
+    scenario = _resolve_law_file(scenario, Path.cwd() if base_dir is None else base_dir, found)
     _check(scenario, found, known)
     if found.items:
         raise ScenarioError.of(source, found.items)
@@ -475,6 +485,62 @@ def _read_traces(scenario: Scenario, base_dir: Path, found: _Problems) -> Scenar
     return msgspec.structs.replace(scenario, fault=faults) if faults != list(scenario.fault) else scenario
 
 
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def law_parts(law: str) -> Optional[tuple[str, str]]:
+    """``MODULE:CLASS`` or ``PATH.py:CLASS`` as (module or path, class); None for a name
+    without a colon (a built-in law or an entry point's name)."""
+    if ":" not in law:
+        return None
+    module, _, name = law.rpartition(":")
+    return module, name
+
+
+def law_problem(law: str) -> Optional[str]:
+    """Why ``[control] law`` is not a law's name (None: it is one; whether it imports is
+    the loader's, corral.laws.load)."""
+    parts = law_parts(law)
+    if parts is None:
+        if law in BUILTIN_LAWS or _IDENTIFIER.fullmatch(law.replace("-", "_")):
+            return None
+        forms = f"{' or '.join(BUILTIN_LAWS)}, MODULE:CLASS, PATH.py:CLASS or a corral.laws entry point"
+        return f"must be {forms}, got {law!r}"
+    module, name = parts
+    if not _IDENTIFIER.fullmatch(name):
+        return f"{law!r}: {name!r} is not a class name"
+    if module.endswith(".py"):
+        return None if Path(module).is_file() else f"{law!r}: no file {module}"
+    if not all(_IDENTIFIER.fullmatch(part) for part in module.split(".")):
+        return f"{law!r}: {module!r} is not a module name"
+    return None
+
+
+def resolved_law(law: str, base_dir: Path) -> str:
+    """``law`` as a scenario of the folder ``base_dir`` names it: ``MODULE:CLASS`` where
+    ``MODULE.py`` is in that folder, and ``PATH.py:CLASS`` relative to it, become
+    ``/abs/PATH.py:CLASS`` (so every process that reads the scenario, in any folder, imports
+    the same file); any other as it is."""
+    parts = law_parts(law)
+    if parts is None:
+        return law
+    module, name = parts
+    if not (module.endswith(".py") or all(_IDENTIFIER.fullmatch(p) for p in module.split("."))):
+        return law  # (law_problem says why)
+    candidate = base_dir / module if module.endswith(".py") else base_dir / (module.replace(".", "/") + ".py")
+    if not candidate.is_file():
+        return law  # an installed module (or, for a path, law_problem's "no file")
+    return f"{candidate.resolve()}:{name}"
+
+
+def _resolve_law_file(scenario: Scenario, base_dir: Path, found: _Problems) -> Scenario:
+    """The scenario with a law of its own folder named by its absolute path (:func:`resolved_law`)."""
+    law = resolved_law(scenario.control.law, base_dir)
+    if law == scenario.control.law:
+        return scenario
+    return msgspec.structs.replace(scenario, control=msgspec.structs.replace(scenario.control, law=law))
+
+
 def with_faults(scenario: Scenario, faults: list[EdgeFault], seed: Optional[int] = None) -> Scenario:
     """The scenario with ``faults`` after its own, and ``seed`` if given (the command line's);
     raises :class:`ScenarioError` (source "command line") if a fault names no edge of it."""
@@ -618,6 +684,8 @@ def _check_control(s: Scenario, found: _Problems) -> None:
         found.add("$.control.envelope_fraction", f"must be in (0, 1], got {c.envelope_fraction}")
     if not 0.0 < c.max_tilt_deg < 90.0:
         found.add("$.control.max_tilt_deg", f"must be in (0, 90), got {c.max_tilt_deg}")
+    if (why := law_problem(c.law)) is not None:
+        found.add("$.control.law", why)
 
 
 def _check_failsafe(s: Scenario, found: _Problems) -> None:

@@ -51,6 +51,10 @@ class UavResult(msgspec.Struct):
     # the shares it lied in (corral up: its agent's last process's)
     trimmed_from: Maybe[dict[str, int]] = UNSET
     lies: Maybe[int] = UNSET
+    # the ticks this UAV's law failed (it raised, or its command was refused: corral.messages.LawFault),
+    # each flown on the vehicle's failsafe, and the first: "from 2.00 s: ZeroDivisionError: ..."
+    law_faults: Maybe[int] = UNSET
+    law_fault: Maybe[str] = UNSET
 
 
 class Latency(msgspec.Struct):

@@ -11,7 +11,8 @@ channels, :mod:`corral.foxglove.model`; ROS 2's topics, :mod:`corral.ros2.model`
 - ``command``: thrust_n and thrust_fraction (of the motors' total),
   the torque (torque mode) or the attitude set-points (attitude mode); tracking onboard
   (``[control] tracking = "onboard"``, the default: the agent sends sums, the vehicle makes the
-  thrust) mode "reference", the sums of (3) and their weights;
+  thrust) mode "reference", the sums of (3) and their weights; a law that failed (a
+  :class:`corral.messages.LawFault`) mode "law_fault" and the reason;
 - ``status``: the agent's status (1 Hz): the age of each
   in-neighbour's share it used, the largest, governor time, saturated ticks, counts;
 - ``swarm``, once a tick whose states all came: spread_m, margin_m,
@@ -33,7 +34,17 @@ import msgspec
 from corral import keys
 from corral.config import initial_config
 from corral.faults.edge import EVERY_EDGE
-from corral.messages import AttitudeCommand, Command, Config, OffsetTransition, ReferenceCommand, Share, State, Status
+from corral.messages import (
+    AttitudeCommand,
+    Command,
+    Config,
+    LawFault,
+    OffsetTransition,
+    ReferenceCommand,
+    Share,
+    State,
+    Status,
+)
 from corral.metrics import cos_tilt, margin, spread
 from corral.offsets import CircleOffset, offset_at
 from corral.rotation import euler_from_quat
@@ -201,6 +212,8 @@ class Telemetry:
         if (reason := check_command(command, self.limits)) is not None:
             self.rejected.add(keys.uav(uav_id, "cmd"), reason)
             return None
+        if type(command) is LawFault:  # the law failed: the vehicle flies its failsafe
+            return {"tick": command.tick, "mode": "law_fault", "reason": command.reason}
         if type(command) is ReferenceCommand:  # tracking onboard: the vehicle's loops make the thrust, off the wire
             return {
                 "tick": command.tick,

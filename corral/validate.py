@@ -36,10 +36,12 @@ from typing import NamedTuple, Optional
 from corral import graph
 from corral.faults.edge import first_problem
 from corral.messages import (
+    LAW_FAULT_REASON_MAX,
     MAX_TRANSITION_DEPTH,
     AttitudeCommand,
     Command,
     Config,
+    LawFault,
     OffsetTransition,
     PlantEnd,
     ReferenceCommand,
@@ -229,6 +231,8 @@ def check_command(command: Command, limits: Limits) -> Optional[str]:
     """The values of an agent's command (its tick is checked against what was published):
     with ``tracking = "onboard"`` a reference and nothing else, otherwise a command of the
     scenario's mode."""
+    if type(command) is LawFault:  # (what failed is said in the reason: any mode's law may fail)
+        return None if command.tick >= 0 and len(command.reason) <= LAW_FAULT_REASON_MAX else IMPLAUSIBLE
     if type(command) is ReferenceCommand:
         return check_reference(command, limits) if limits.tracking == "onboard" else WRONG_MODE
     if limits.tracking == "onboard":

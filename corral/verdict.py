@@ -4,7 +4,8 @@ Every ``corral sim`` and ``corral up`` ends with it on stderr, and the summary h
 (``verdict``, ``flight_failed``). A flight **failed** when a UAV flipped (tilted past 90°),
 when β left the box (a violation), or when a UAV came to rest at the box's floor or ceiling
 (:data:`corral.metrics.CONTACT_S` within :data:`corral.metrics.CONTACT_M` of it), where it
-did not start and where the predicted consensus point is not. Those runs exit with
+did not start and where the predicted consensus point is not, or when a UAV's law failed
+(it raised, or the wire refused its command: the vehicle flew the failsafe for it). Those runs exit with
 :data:`corral.exit_codes.EXIT_FLIGHT_FAILED`, apart from a process failure (exit 1). Not reaching consensus
 within the run is said, but it is not a failure: the run may simply be short.
 
@@ -46,8 +47,9 @@ def contacts(summary: RunSummary) -> dict[str, tuple[str, float]]:
 
 
 def problems(summary: RunSummary) -> list[str]:
-    """What failed the flight, a phrase each: every flip (UAV and time), every ground
-    contact (UAVs, bound, since when), the violations; empty where it flew safely."""
+    """What failed the flight, a phrase each: every flip (UAV and time), every law that
+    failed (UAV, ticks, the first failure), every ground contact (UAVs, bound, since when),
+    the violations; empty where it flew safely."""
     return _events(summary) + ([_violations_phrase(summary)] if _violations(summary) else [])
 
 
@@ -57,6 +59,9 @@ def _events(summary: RunSummary) -> list[str]:
     for uid, u in summary.uav.items():
         if u.flipped:
             parts.append(f"UAV {uid} flipped" + (f" at {u.flipped_at_s:.2f} s" if u.flipped_at_s is not None else ""))
+    for uid, u in summary.uav.items():
+        if isinstance(u.law_faults, int) and u.law_faults:
+            parts.append(f"UAV {uid}'s law failed {u.law_faults} tick{'s' if u.law_faults != 1 else ''} {u.law_fault}")
     touching = contacts(summary)
     for bound in ("floor", "ceiling"):
         ids = [uid for uid, (b, _) in touching.items() if b == bound]

@@ -29,7 +29,7 @@ from corral.agents import law
 from corral.agents.governor import HEADING_BAND_RAD, IDLE_MARGIN, Governor
 from corral.agents.msr import resilient_sums, slew_limited
 from corral.messages import AttitudeCommand, Command, ReferenceCommand, Share, State, TorqueCommand
-from corral.offsets import AnyOffset, Parts, sampler
+from corral.offsets import AnyOffset, Parts, SampledOffset
 from corral.rotation import euler_rates_trig, wrap_angle
 from corral.scenario import Control, Gains, Scenario
 from corral.theory.envelope import envelope
@@ -62,7 +62,7 @@ class Observation:
         self.euler, self.euler_rate, self.trig = euler_rates_trig(state.quat_wxyz, state.rate_body_rad_s)
 
 
-class Controller:
+class Controller(SampledOffset):
     """UAV ``uav_id``'s law. Configuration (neighbours, offset) may be replaced between ticks;
     gains, control, vehicle and bounds are read once, at construction."""
 
@@ -175,16 +175,6 @@ class Controller:
             self._filter_steps.clear()
         step = self._filter_steps[dt_s] = law.filter_step(self.filters[0].omega, dt_s)
         return step
-
-    @property
-    def offset(self) -> AnyOffset:
-        """Delta_i: a scenario offset, a Transition, or None."""
-        return self._offset
-
-    @offset.setter
-    def offset(self, offset: AnyOffset) -> None:
-        self._offset = offset
-        self._delta_at = sampler(offset)
 
     def observe(self, state: State) -> Observation:
         obs = self._obs
@@ -609,11 +599,14 @@ class Controller:
         return TorqueCommand(obs.tick, thrust, (tx, ty, tz), roll_d, pitch_d, heading)  # (and its set-point (8))
 
 
-def from_scenario(scenario: Scenario, index: int, *, rigid_body: bool = True) -> Controller:
+def from_scenario(
+    scenario: Scenario, index: int, *, rigid_body: bool = True, pbar_d0: Optional[Vec3] = None
+) -> Controller:
     """The controller of ``scenario.uav[index]`` as the scenario file sets it up
     (configuration version 0: the file's in-neighbours and offset). ``rigid_body``: the
     plant is a rigid body (MuJoCo, a real vehicle), not the paper's model (1) (the ideal
-    plant); it picks the torque map where the scenario says "auto"."""
+    plant); it picks the torque map where the scenario says "auto". ``pbar_d0``: the reference to
+    start from (default: the scenario's, :func:`corral.theory.prediction.initial_reference`)."""
     uav = scenario.uav[index]
     return Controller(
         uav.id,
@@ -622,7 +615,7 @@ def from_scenario(scenario: Scenario, index: int, *, rigid_body: bool = True) ->
         vehicle=vehicle_params(scenario.vehicle),
         bounds=scenario.box.bounds,
         control_period_s=scenario.control_period_s,
-        pbar_d0=initial_reference(scenario, uav),
+        pbar_d0=initial_reference(scenario, uav) if pbar_d0 is None else pbar_d0,
         yaw_d0_rad=uav.yaw_reference,
         offset=uav.offset,
         neighbours={e.from_: e.weight for e in scenario.edge if e.to == uav.id},

@@ -79,13 +79,26 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Optional
 
+import msgspec
+
 from corral import keys
 from corral.agents.adversary import Liar
 from corral.agents.controller import Controller
 from corral.agents.predictor import Predictor
 from corral.config import neighbours_of
 from corral.faults.edge_line import EdgeLine
-from corral.messages import Command, Config, Share, State
+from corral.messages import (
+    LAW_FAULT_REASON_MAX,
+    AttitudeCommand,
+    Command,
+    Config,
+    LawFault,
+    ReferenceCommand,
+    Share,
+    State,
+    TorqueCommand,
+)
+from corral.offsets import offset_at
 from corral.scenario import Adversary
 from corral.swarm import SwarmView
 from corral.transform import Bounds
@@ -98,10 +111,20 @@ from corral.validate import (
     Limits,
     Rejections,
     TickGate,
+    check_command,
     check_config,
     check_share,
     check_state,
 )
+
+COMMANDS = (TorqueCommand, AttitudeCommand, ReferenceCommand)  # what a law may answer with
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception as one line: ``ValueError: what it said``."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
 
 KEEP_TICKS = 64  # lockstep: shares kept per neighbour, and answers kept for re-sent states
 STATE_AHEAD_TICKS = 2  # a state this far ahead of the newest is taken at once (the plant steps by 1)
@@ -131,6 +154,11 @@ class AgentProtocol:
         self.past_lies = 0  # lies of the liars before this one (a lie changed or stopped live)
         self.ever_lied = False  # whether any configuration made this agent a liar
         self.true_share: Optional[Share] = None  # the honest share of the newest tick taken
+        # the law's failures (corral.messages.LawFault): how many ticks, the first (tick, what)
+        self.law_faults = 0
+        self.first_law_fault: Optional[tuple[int, str]] = None
+        self.good_share: Optional[Share] = None  # the law's newest share that the wire takes
+        self.share_fault: Optional[LawFault] = None  # the newest tick whose share failed
         self.uav_id = controller.uav_id
         self.view = view
         self.limits = limits
@@ -398,6 +426,69 @@ class AgentProtocol:
         """Shares the edge faults lost so far (summed over the in-edges)."""
         return sum(line.lost for line in self.lines.values())
 
+    # -- the law, contained ------------------------------------------------------------
+    def _law_failed(self, tick: int, why: str) -> LawFault:
+        """Count one failure of the law, at ``tick``; the LawFault that answers the tick."""
+        why = why[:LAW_FAULT_REASON_MAX]
+        self.law_faults += 1
+        if self.first_law_fault is None:
+            self.first_law_fault = (tick, why)
+        return LawFault(tick, why)
+
+    def _law_share(self, state: State) -> Share:
+        """The law's share of ``state``. One that raises, is not a Share of the tick or is
+        one the wire refuses counts as a failure of the tick (its command is then a
+        LawFault); the neighbours get the law's last good share again, stamped with the
+        tick (else beta itself), so that lockstep flies on."""
+        try:
+            share = self.controller.share(state)
+            if not isinstance(share, Share) or share.tick != state.tick:
+                why = f"share() returned {repr(share)[:40]}, not the Share of tick {state.tick}"
+            else:
+                refused = check_share(share, self.limits)
+                why = None if refused is None else f"its share is refused by the wire ({refused})"
+        except Exception as exc:  # (a law of the user's: anything may go wrong)
+            why = _one_line(exc)
+        if why is None:
+            self.good_share = share
+            return share
+        self.share_fault = self._law_failed(state.tick, f"in share(): {why}")
+        last = self.good_share
+        if last is not None:
+            return msgspec.structs.replace(last, tick=state.tick, t_s=state.t_s)
+        delta = offset_at(self.controller.offset, state.t_s)
+        p, v = state.pos_world_m, state.vel_world_m_s
+        beta = tuple(p[k] - delta.value[k] for k in range(3))
+        rate = tuple(v[k] - delta.rate[k] for k in range(3))
+        return Share(state.tick, state.t_s, beta, rate, 0.0, 0.0)  # type: ignore[arg-type]
+
+    def _law_command(self, state: State, shares: dict[int, Share]) -> Command:
+        """The law's command answering ``state`` (tracking onboard: its reference; realtime on
+        the agent: for the state predicted over the delay). One that raises, is none or is
+        refused by the wire (:func:`corral.validate.check_command`) is a :class:`LawFault`."""
+        fault = self.share_fault
+        if fault is not None and fault.tick == state.tick:
+            return fault
+        predictor = self.predictor
+        try:
+            if self.onboard:  # the sums of (3), for the vehicle to fly (its loops count the governor's ticks)
+                command = self.controller.reference(state, shares)
+            elif predictor is None:
+                command = self.controller.command(state, shares)
+            else:  # realtime: for the state when the command will act (agents.predictor)
+                command = self.controller.command(predictor.ahead(state), shares)
+            refused = check_command(command, self.limits) if isinstance(command, COMMANDS) else "no command"
+            if refused is None and command.tick != state.tick:
+                refused = f"it answers tick {command.tick}"
+        except Exception as exc:  # (a law of the user's)
+            return self._law_failed(state.tick, f"in command(): {_one_line(exc)}")
+        if refused is not None:
+            what = type(command).__name__ if isinstance(command, COMMANDS) else repr(command)[:40]
+            return self._law_failed(state.tick, f"its command ({what}) is refused by the wire ({refused})")
+        if predictor is not None:
+            predictor.command_sent(command)
+        return command
+
     # -- the rule -----------------------------------------------------------------------
     def _take(self, state: State, now_s: float) -> None:
         answered = self.answered.get(state.tick)
@@ -412,7 +503,7 @@ class AgentProtocol:
             self.wired_at = dict.fromkeys(self.controller.neighbours, state.tick)
         if self.current is not None:  # a newer state overtakes one still waiting
             self._command(self._available(self.current.tick))
-        share = self.true_share = self.controller.share(state)
+        share = self.true_share = self._law_share(state)
         if self.liar is not None:
             share = self.liar.lie(share)
         self.send_share(share)
@@ -495,14 +586,7 @@ class AgentProtocol:
         state = self.current
         self.current = None
         self.missing = set()
-        predictor = self.predictor
-        if self.onboard:  # the sums of (3), for the vehicle to fly (its loops count the governor's ticks)
-            command = self.controller.reference(state, shares)
-        elif predictor is None:
-            command = self.controller.command(state, shares)
-        else:  # realtime: for the state when the command will act (agents.predictor)
-            command = self.controller.command(predictor.ahead(state), shares)
-            predictor.command_sent(command)
+        command = self._law_command(state, shares)
         self.used = (state.tick, shares)
         self.answered[state.tick] = (self.answered[state.tick][0], command)
         self.send_command(command)

@@ -31,17 +31,18 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Optional
 
 import zenoh
 
 from corral import keys
-from corral.agents.controller import from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.agents.rejoin import joins_under_way, rejoin
 from corral.codec import decoder, encode
 from corral.config import initial_config
+from corral.law_interface import Law
 from corral.messages import Command, Config, Share, State, Status
 from corral.net.connect import open_session
 from corral.net.plant_watch import PlantWatch
@@ -50,6 +51,7 @@ from corral.scenario import load
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
 
+MakeLaw = Callable[..., Law]  # (scenario, index, *, rigid_body) -> the UAV's law
 SHARE_WAIT_S = 10.0  # lockstep: longest wait for a neighbour's share of the same tick
 STATUS_S = 1.0  # period of the status message
 CONFIG_QUERY_S = 1.0
@@ -58,10 +60,12 @@ CONFIG_QUERY_S = 1.0
 class Agent:
     """The wiring of one agent process on an open session; ``run`` blocks until ``stop``."""
 
-    def __init__(self, session: zenoh.Session, scenario_path: str, *, uav_id: int, swarm: str, clock: str) -> None:
+    def __init__(
+        self, session: zenoh.Session, scenario_path: str, *, uav_id: int, swarm: str, clock: str, make_law: MakeLaw
+    ) -> None:
         scenario = load(scenario_path)
         self.session, self.uav_id, self.swarm = session, uav_id, swarm
-        controller = from_scenario(scenario, scenario.ids.index(uav_id))
+        controller = make_law(scenario, scenario.ids.index(uav_id), rigid_body=True)
         self.period_s = scenario.control_period_s
         view = SwarmView(scenario.ids, initial_config(scenario))
         self.protocol = AgentProtocol(
@@ -95,7 +99,7 @@ class Agent:
                     file=sys.stderr,
                     flush=True,
                 )
-            elif joins_under_way(share):  # a restarted agent: its reference starts where its UAV is
+            elif joins_under_way(share) and hasattr(self.protocol.controller, "pbar_d"):  # (the paper's reference)
                 rejoin(self.protocol.controller, share)
                 print(
                     f"agent {self.uav_id}: joins the flight at tick {share.tick}; its reference starts at its "
@@ -227,6 +231,7 @@ class Agent:
             # W-MSR (agents.msr): the values this agent left out, per in-neighbour; a liar's lies sent
             "trimmed_from": {str(j): n for j, n in sorted(p.controller.trimmed.items())},
             "lies": p.lies if p.ever_lied else None,  # (None: never a liar)
+            "law_faults": p.law_faults,  # ticks its law failed (corral.messages.LawFault)
             "shares_from": {str(j): {"count": n, "last_tick": last} for j, (n, last) in p.shares_from.items()},
         }
 
@@ -240,12 +245,14 @@ def main(
     clock: str = "lockstep",
     counts_out: Optional[str] = None,
     plant_silence_s: Optional[float] = None,
+    make_law: MakeLaw,
 ) -> int:
-    """``plant_silence_s``: started by hand, leave at the plant's end of run or after this
+    """``make_law``: the factory of the scenario's law (corral.laws.load.make_law).
+    ``plant_silence_s``: started by hand, leave at the plant's end of run or after this
     long without it (:mod:`corral.net.plant_watch`; exit 1 after the silence); None: a child of
     ``corral up``, which leaves with its supervisor."""
     with open_session(conf) as session:
-        agent = Agent(session, scenario_path, uav_id=uav_id, swarm=swarm, clock=clock)
+        agent = Agent(session, scenario_path, uav_id=uav_id, swarm=swarm, clock=clock, make_law=make_law)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: agent.stop.set())
         if plant_silence_s is not None:

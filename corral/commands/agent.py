@@ -25,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from corral.agents.process import main
+    from corral.laws.load import make_law
 
     scenario = options.load_scenario(args)
     if args.id not in scenario.ids:
@@ -38,4 +39,5 @@ def run(args: argparse.Namespace) -> int:
         clock=args.clock,
         counts_out=args.counts_out,
         plant_silence_s=args.plant_silence_s,
+        make_law=make_law,
     )

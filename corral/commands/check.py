@@ -20,13 +20,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 from corral.flags import link_faults, options
 from corral.flags.args import BadInput
 from corral.scenario import ScenarioError, load
-from corral.sim.check import check, error_report, link_delay_landing, strict_refusal
+from corral.sim.check import check, error_report, law_line, law_name, link_delay_landing, strict_refusal
 from corral.theory import robustness as rb
+from corral.theory.prediction import has_theory
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,7 +69,13 @@ def run(args: argparse.Namespace) -> int:
     if refused is not None:
         report["errors"] = [refused]
     link = None
-    if args.link_delay_ms is not None:
+    if args.link_delay_ms is not None and not has_theory(scenario):
+        print(
+            "corral check: warning: --link-delay-ms: the delay margin is the paper's law's, "
+            f"not {law_name(scenario.control.law)}'s",
+            file=sys.stderr,
+        )
+    elif args.link_delay_ms is not None:
         link = link_delay_report(scenario, args.link_delay_ms)
         link["tracking"] = scenario.control.tracking
         if scenario.control.tracking == "onboard":
@@ -87,14 +95,16 @@ def run(args: argparse.Namespace) -> int:
 
 def _print_report(report: dict[str, Any]) -> None:
     print(f"scenario {report['scenario']}: {report['n_uav']} UAVs, {report['n_edge']} edges")
+    print(f"  {law_line(report)}")
     if report["spanning_tree"]:
         print(f"  directed spanning tree: yes, root component {report['roots']}")
         omega = ", ".join(f"{k}: {v:.4g}" for k, v in report["omega"].items())
         print(f"  omega: {omega}")
-        beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
-        f = report["resilience_f"]
-        law = f" (the paper's law; W-MSR with f = {f} lands elsewhere)" if f else ""
-        print(f"  predicted consensus beta: [{beta}] m{law}")
+        if report["predicted_consensus_beta_m"] is not None:
+            beta = ", ".join(f"{x:.4f}" for x in report["predicted_consensus_beta_m"])
+            f = report["resilience_f"]
+            law = f" (the paper's law; W-MSR with f = {f} lands elsewhere)" if f else ""
+            print(f"  predicted consensus beta: [{beta}] m{law}")
         print(f"  {_landed_line(report['governor_shift'])}")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
@@ -113,7 +123,9 @@ def _print_report(report: dict[str, Any]) -> None:
             f"{fastest['axis']}" + (": needs the governor" if d["needs_governor"] else "")
         )
     print(f"  verdict: {report['verdict']}")
-    if report["governor"] == "on":
+    if report["analyses"]["governor_shift"] != "applies" and not report["demands"]:
+        pass  # (a law of your own: the paper's governor is not in it)
+    elif report["governor"] == "on":
         acts = "yes" if report["governor_expected_to_act"] else "no"
         print(f"  governor: on; expected to act at the start: {acts}")
     else:

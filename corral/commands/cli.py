@@ -85,6 +85,10 @@ COMMANDS = {  # name -> (its module, its line in corral --help), in corral --hel
         "corral.commands.faults",
         "sweep edge-fault levels in lockstep (or link faults in realtime) and hold them to the theory",
     ),
+    "compare": (
+        "corral.commands.compare",
+        "fly laws side by side on the same scenarios under the same faults (the paper's, linear, your own)",
+    ),
     "plot": ("corral.commands.plot", "draw the paper's figures from a recording"),
     "router": ("corral.commands.router", "run a Zenoh router for the other corral processes"),
     "certs": ("corral.commands.certs", "make a CA and a router certificate for tls/ links"),

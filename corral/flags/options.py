@@ -82,6 +82,10 @@ def load_scenario(args: argparse.Namespace) -> Scenario:
         scenario = load(args.scenario)
     except ScenarioError as exc:
         raise BadInput("SCENARIO", str(exc)) from None
+    from corral.laws.load import problem
+
+    if (why := problem(scenario)) is not None:  # (a law that cannot fly: before anything starts)
+        raise BadInput("SCENARIO", str(ScenarioError(str(args.scenario), "$.control.law", why)))
     if not hasattr(args, "edge_delay_ms"):
         return scenario
     faults = edge_faults.faults_of(args, {(e.from_, e.to) for e in scenario.edge})

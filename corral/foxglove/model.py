@@ -14,7 +14,8 @@ panel plots any field by name (``/uav/1/state.beta_m.x``). The topics:
 - ``/uav/<i>/cmd``  ``corral.Command``: thrust_n and thrust_fraction (of the motors' total),
   the torque (torque mode) or the attitude set-points (attitude mode); tracking onboard
   (``[control] tracking = "onboard"``, the default: the agent sends sums, the vehicle makes the
-  thrust) mode "reference", the sums of (3) and their weights;
+  thrust) mode "reference", the sums of (3) and their weights; a law that failed
+  mode "law_fault" and the reason;
 - ``/uav/<i>/status``  ``corral.AgentStatus``: the agent's status (1 Hz): the age of each
   in-neighbour's share it used, the largest, governor time, saturated ticks, counts;
 - ``/swarm``  ``corral.Swarm``, once a tick whose states all came: spread_m, margin_m,
@@ -123,7 +124,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "tracking onboard, the in-neighbours' sums of (3) that its vehicle flies (reference)",
         {
             "tick": _INT,
-            "mode": {"type": "string", "enum": ["torque", "attitude", "reference"]},
+            "mode": {"type": "string", "enum": ["torque", "attitude", "reference", "law_fault"]},
             "thrust_n": _NUMBER,
             "thrust_fraction": _NUMBER,
             "torque_body_n_m": _VEC,
@@ -134,6 +135,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "diff": _VEC,
             "diff_rate": _VEC,
             "yaw_diff_rad": _NUMBER,
+            "reason": {"type": "string"},
         },
         optional=(
             "thrust_n",
@@ -146,6 +148,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "diff",
             "diff_rate",
             "yaw_diff_rad",
+            "reason",
         ),
     ),
     "status": _object(

@@ -41,7 +41,7 @@ from collections.abc import Mapping, Sequence
 from typing import Optional, Protocol
 
 from corral import keys
-from corral.messages import AttitudeCommand, Command, Config, ReferenceCommand, State, TorqueCommand
+from corral.messages import AttitudeCommand, Command, Config, LawFault, ReferenceCommand, State, TorqueCommand
 from corral.offsets import AnyOffset
 from corral.rotation import euler_from_quat, thrust_and_tilt
 from corral.scenario import Failsafe
@@ -158,6 +158,9 @@ class PlantClock:
         self.late_ticks = 0  # lockstep ticks flown without every command
         self.failsafe_ticks = 0  # realtime ticks with some UAV on the failsafe
         self.failsafe_ticks_by_uav = dict.fromkeys(self.ids, 0)  # realtime ticks each UAV was on it
+        # each UAV's law's failures (LawFault answers, flown on the failsafe) and the first (tick, reason)
+        self.law_faults = dict.fromkeys(self.ids, 0)
+        self.first_law_fault: dict[int, tuple[int, str]] = {}
 
     # -- events -------------------------------------------------------------------------
     def on_config(self, config: Config) -> None:
@@ -192,6 +195,8 @@ class PlantClock:
         (lockstep: the moment to wake whoever waits in :meth:`complete`). A command that
         is not valid is counted and dropped."""
         tick = command.tick
+        if type(command) is LawFault:
+            return self._on_law_fault(uid, command)
         latest = self.latest.get(uid)
         reason = check_command(command, self.limits)
         if reason is None:
@@ -221,6 +226,36 @@ class PlantClock:
         by_tick[tick] = command
         answered = self.answered[tick] = self.answered.get(tick, 0) + 1
         return answered == self.n_uav
+
+    def _on_law_fault(self, uid: int, fault: LawFault) -> bool:
+        """The agent's law failed for ``fault.tick``: counted; the tick is answered with no
+        command (lockstep: the failsafe flies it; realtime: the watchdog's silence runs on)."""
+        tick = fault.tick
+        reason = check_command(fault, self.limits)
+        if reason is None:
+            newest = self.newest_published
+            reason = self.gates[uid].admit(tick, newest - self.stale_ticks, newest)
+        if reason is not None:
+            self.rejected.add(self.cmd_keys[uid], reason)
+            return False
+        self.law_faults[uid] += 1
+        self.first_law_fault.setdefault(uid, (tick, fault.reason))
+        if not self.lockstep:
+            return False
+        by_tick = self.commands[uid]
+        if tick in by_tick:
+            return False
+        by_tick[tick] = None  # type: ignore[assignment]  (answered: with nothing to fly)
+        answered = self.answered[tick] = self.answered.get(tick, 0) + 1
+        return answered == self.n_uav
+
+    def law_fault_figures(self, uid: int, period_s: float) -> dict:
+        """UAV ``uid``'s law failures for its summary: ``law_faults`` (ticks) and
+        ``law_fault`` (the first: when and what), none where its law never failed."""
+        if not self.law_faults[uid]:
+            return {}
+        tick, reason = self.first_law_fault[uid]
+        return {"law_faults": self.law_faults[uid], "law_fault": f"from {tick * period_s:.2f} s: {reason}"}
 
     def resumed(self, paused_from_ns: int, resumed_ns: int) -> None:
         """Realtime: the plant was paused from ``paused_from_ns`` to ``resumed_ns`` (its clock

@@ -343,6 +343,7 @@ class PlantNode:
                 max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
                 **metrics.events(k),
                 **self._vehicle_figures(uid),
+                **protocol.law_fault_figures(uid, self.scenario.control_period_s),
             )
             for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
         }

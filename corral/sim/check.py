@@ -17,7 +17,13 @@ from corral.scenario import Scenario
 from corral.theory import robustness as rb
 from corral.theory.delay import delays_of, held_start_point
 from corral.theory.feasibility import initial_demands, verdict_of, warnings_of
-from corral.theory.prediction import predicted_consensus_beta, predicted_consensus_yaw, scenario_graph
+from corral.theory.prediction import (
+    as_flown,
+    has_theory,
+    predicted_consensus_beta,
+    predicted_consensus_yaw,
+    scenario_graph,
+)
 
 
 def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
@@ -35,16 +41,27 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
             f"dead band of {scenario.control.dead_band_m} m: references freeze early, "
             "so the consensus point is only approximately the predicted one"
         )
-    env, demands = initial_demands(scenario)
-    warnings += warnings_of(scenario, demands)
+    theory, flown = has_theory(scenario), as_flown(scenario)
+    env, demands = initial_demands(flown)
+    if not theory:  # (the demands are the paper's loops'; the vehicle's envelope is every law's)
+        demands = []
+    warnings += warnings_of(flown, demands)
     acts = [d.uav_id for d in demands if d.governor_acts]
-    landed = governor_shift(scenario, run=shift, spanning_tree=bool(root_ids))
+    landed = governor_shift(scenario, run=shift and theory, spanning_tree=bool(root_ids))
+    if not theory:
+        landed["reason"] = f"the law {law_name(scenario.control.law)} is not the paper's"
     warnings += landed.pop("warnings")
     tolerance = rb.tolerance(graph, scenario.resilience.f)
     warnings += rb.warnings_of(graph, tolerance)
-    verdict = verdict_of(scenario, env, demands, landed["shift_m"] if landed["estimated"] else None)
+    verdict = (
+        verdict_of(flown, env, demands, landed["shift_m"] if landed["estimated"] else None)
+        if theory
+        else f"not judged: the start's feasibility is the paper's law's, and {law_name(scenario.control.law)} flies"
+    )
     return {
         "scenario": scenario.name,
+        "law": scenario.control.law,
+        "analyses": analyses_of(scenario),
         "n_uav": len(scenario.uav),
         "n_edge": len(scenario.edge),
         "spanning_tree": bool(root_ids),
@@ -82,6 +99,43 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         "warnings": warnings,
         "edge_faults": edge_faults(scenario),
     }
+
+
+LAWS = {  # a built-in law -> what it is, for the report
+    "paper": "the paper's law",
+    "linear": "the paper's loops on beta itself, without the barrier transform",
+}
+ANALYSES = ("omega_point", "delay_theory", "delay_margin", "governor_shift")
+
+
+def analyses_of(scenario: Scenario) -> dict[str, str]:
+    """Which of the report's analyses apply to the scenario's law: "applies", or why not
+    (the omega point, the delay theory, the position loop's delay margin, the governor's
+    shift are the paper's law's; the linear law is the same law on beta, so they apply there
+    too, without the transform; a law of your own has none of them)."""
+    law = scenario.control.law
+    if law == "paper":
+        return dict.fromkeys(ANALYSES, "applies")
+    if law == "linear":
+        return dict.fromkeys(ANALYSES, "applies, to beta itself (no transform)")
+    return dict.fromkeys(ANALYSES, "not computed: the paper's law's, and this law is your own")
+
+
+def law_name(law: str) -> str:
+    """``[control] law`` as a person wrote it: a law of the scenario's folder by its file's
+    name (the decoder made its path absolute)."""
+    if ":" in law and law.rpartition(":")[0].endswith(".py"):
+        path, _, name = law.rpartition(":")
+        return f"{path.rpartition('/')[2]}:{name}"
+    return law
+
+
+def law_line(report: dict[str, Any]) -> str:
+    """The text report's line of the law."""
+    law = law_name(report["law"])
+    what = LAWS.get(law, "a law of your own")
+    applies = sorted({v for v in report["analyses"].values()})
+    return f"law: {law} ({what}); the omega point, delay theory, delay margin and governor shift: {'; '.join(applies)}"
 
 
 def robustness_report(t: rb.Tolerance) -> dict[str, Any]:
@@ -150,7 +204,9 @@ def edge_faults(scenario: Scenario) -> Any:
         "zero_delay_consensus_beta_m": predicted_consensus_beta(scenario),
         "delay_ticks": uniform,
         "tau_s": tau_s,
-        "estimate_consensus_beta_m": None if tau_s is None else held_start_point(scenario, tau_s * 1000.0),
+        "estimate_consensus_beta_m": None
+        if tau_s is None or scenario.control.law != "paper"
+        else held_start_point(scenario, tau_s * 1000.0),
     }
     if tau_s is not None:
         out["note"] = (

@@ -29,7 +29,7 @@ from collections import deque
 from collections.abc import Mapping
 from typing import NamedTuple, Optional
 
-from corral.agents.controller import from_scenario
+from corral.laws.load import make_law
 from corral.messages import ReferenceCommand
 from corral.plant.clock import failsafe, hold_point
 from corral.scenario import Scenario
@@ -63,7 +63,7 @@ def fly(
     ids = scenario.ids
     d = {uid: delay_ticks_of(delays_ms.get(uid, 0.0), period) for uid in ids}
     body = make_plant(scenario, plant)
-    agents = {uid: from_scenario(scenario, k, rigid_body=plant != "ideal") for k, uid in enumerate(ids)}
+    agents = {uid: make_law(scenario, k, rigid_body=plant != "ideal") for k, uid in enumerate(ids)}
     vehicles = trackers_of(scenario, rigid_body=plant != "ideal")
     hover_n = body.params.hover_thrust_n
     longest = max(d.values(), default=0)

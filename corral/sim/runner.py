@@ -24,25 +24,28 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import msgspec
 
 from corral import keys
-from corral.agents.controller import Controller, from_scenario
 from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
 from corral.config import initial_config
 from corral.faults.edge import describe
-from corral.messages import Command, Share
+from corral.law_interface import Law
+from corral.laws.load import make_law
+from corral.messages import Command, Share, State
 from corral.metrics import SwarmMetrics
+from corral.offsets import offset_at
 from corral.plant.clock import PlantClock
 from corral.plant.plants import make_plant
+from corral.rotation import euler_from_quat
 from corral.scenario import Scenario
 from corral.sim.progress import Progress
 from corral.summary import Outcome, RunSummary, UavResult, normal_indices, normals_of, with_outcome
 from corral.swarm import SwarmView
-from corral.theory.prediction import predicted_consensus_beta
+from corral.theory.prediction import as_flown, has_theory, predicted_consensus_beta
 from corral.validate import combined, limits_of
 from corral.verdict import judged
 
@@ -97,7 +100,8 @@ class LockstepSim:
             scenario.box.bounds, len(ids), predicted_consensus_beta(scenario), normals=normal_indices(scenario)
         )
         self.hover_n = self.plant.params.hover_thrust_n
-        self.history: Optional[list] = [] if scenario.fault else None  # per tick, for corral.theory.delay
+        # per tick, for corral.theory.delay (the paper's and the linear law's theory)
+        self.history: Optional[list] = [] if scenario.fault and has_theory(scenario) else None
 
     def _agent(self, index: int, config, limits) -> AgentProtocol:
         uid = self.ids[index]
@@ -107,7 +111,7 @@ class LockstepSim:
             self.clock.on_command(uid, command, 0)
 
         return AgentProtocol(
-            from_scenario(self.scenario, index, rigid_body=self.plant_kind != "ideal"),
+            make_law(self.scenario, index, rigid_body=self.plant_kind != "ideal"),
             SwarmView(self.ids, config),
             limits=limits,
             lockstep=True,
@@ -119,7 +123,7 @@ class LockstepSim:
     def observe(self) -> list:
         """The plant's states now, into the metrics; returns them."""
         states = self.plant.states()
-        self.obs = [c.observe(s) for c, s in zip(self.controllers, states)]
+        self.obs = [observed(c, s) for c, s in zip(self.controllers, states)]
         self.metrics.observe(states[0].t_s, [o.beta for o in self.obs], [o.euler[2] for o in self.obs])
         self.metrics.observe_attitude(states)
         return states
@@ -174,13 +178,14 @@ class LockstepSim:
             uav={
                 str(i): uav_result(
                     s,
-                    c.observe(s).beta,
-                    c.observe(s).euler[2],
+                    observed(c, s).beta,
+                    observed(c, s).euler[2],
                     metrics,
                     k,
                     c,
                     scenario.control_period_s,
                     vehicle=self.trackers.get(i, c),
+                    law_fault=self.clock.law_fault_figures(i, scenario.control_period_s),
                 )
                 for k, (i, c, s) in enumerate(zip(ids, self.controllers, final_states))
             },
@@ -195,11 +200,12 @@ class LockstepSim:
         rejected = combined(self.clock.rejected.by_key, *(a.rejected.by_key for a in self.agents))
         out_of_sync = combined(*(a.out_of_sync.by_key for a in self.agents))
         summary = msgspec.structs.replace(summary, rejected=rejected, out_of_sync=out_of_sync)
-        if self.history is not None:
+        if scenario.fault:
+            no_theory = {"applies": False, "why_not": f"the law {scenario.control.law!r} has no delay theory here"}
             summary = msgspec.structs.replace(
                 summary,
                 faults=[describe(f) for f in scenario.fault],
-                fault_theory=theory_of(scenario, self.history),
+                fault_theory=no_theory if self.history is None else theory_of(as_flown(scenario), self.history),
                 lost_shares=sum(a.lost_shares() for a in self.agents),
             )
         return judged(with_outcome(summary, Outcome.of(metrics)), scenario.control_period_s)
@@ -293,17 +299,36 @@ def theory_of(scenario: Scenario, history: list) -> dict:
     return fault_theory(scenario, pbar, pbar_d, yaw, yaw_d, int(grew[-1]) if grew.size else -1)
 
 
-def trackers_of(scenario: Scenario, *, rigid_body: bool = True) -> dict[int, Controller]:
-    """With ``[control] tracking = "onboard"``: UAV id -> the vehicle's own loops, which fly
-    its agent's references (:meth:`Controller.track`); empty otherwise. ``rigid_body``: as
-    :func:`corral.agents.controller.from_scenario`'s."""
+def trackers_of(scenario: Scenario, *, rigid_body: bool = True) -> dict[int, Law]:
+    """With ``[control] tracking = "onboard"``: UAV id -> the vehicle's own half of its law,
+    which flies its agent's references (:meth:`corral.law_interface.OnboardLaw.track`); empty
+    otherwise. ``rigid_body``: the plant is a rigid body (not the ideal plant)."""
     if scenario.control.tracking != "onboard":
         return {}
-    out = {u.id: from_scenario(scenario, k, rigid_body=rigid_body) for k, u in enumerate(scenario.uav)}
-    bound = reference_bound(scenario)
+    out = {u.id: make_law(scenario, k, rigid_body=rigid_body) for k, u in enumerate(scenario.uav)}
+    bound = reference_bound(as_flown(scenario))
     for tracker in out.values():
-        tracker.reference_bound = bound
+        if hasattr(tracker, "reference_bound"):  # (the paper's loops keep the reference off the walls)
+            tracker.reference_bound = bound
     return out
+
+
+class Observed(NamedTuple):
+    """What the metrics need of a state: beta (m) and the Euler angles (rad)."""
+
+    beta: tuple[float, float, float]
+    euler: tuple[float, float, float]
+
+
+def observed(law, state: State):
+    """``state`` as the metrics take it: the law's own observation where it has one (the
+    paper's, the linear law's: the same floats as its share), else beta = p - Delta under
+    its offset and the Euler angles of the state's attitude."""
+    if hasattr(law, "observe"):
+        return law.observe(state)
+    delta = offset_at(law.offset, state.t_s).value
+    p = state.pos_world_m
+    return Observed((p[0] - delta[0], p[1] - delta[1], p[2] - delta[2]), euler_from_quat(state.quat_wxyz))
 
 
 REFERENCE_WALL_FRACTION = 0.05  # a vehicle tracking onboard keeps its reference this fraction of the width off a wall
@@ -321,7 +346,7 @@ def reference_bound(scenario: Scenario) -> tuple[float, float, float]:
 
 
 def uav_result(
-    state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float, *, vehicle=None
+    state, beta, yaw, metrics: SwarmMetrics, index: int, controller, period_s: float, *, vehicle=None, law_fault=None
 ) -> UavResult:
     """One UAV's part of the summary: where it ended, and what its vehicle went through (the
     thrust, saturation and governor's figures from ``vehicle``'s loops where it tracks
@@ -339,6 +364,7 @@ def uav_result(
         saturated_ticks=vehicle.saturated_ticks,
         governor_active_s=vehicle.governor_ticks * period_s,
         **metrics.events(index),
+        **(law_fault or {}),
     )
 
 

@@ -5,6 +5,10 @@ the left eigenvector of L-bar = diag(k1) L for eigenvalue 0 with sum 1 (:func:`c
 so every UAV's p-bar_d tends to omega^T p-bar_d(0) and beta to its inverse transform.
 This module computes p-bar_d(0) as the scenario sets it up (the runner, the agents and
 ``corral check`` all take it from here) and that predicted point.
+
+The theory is the paper's law's, and the linear law's (``[control] law = "linear"``, the
+same law on beta itself: :func:`as_flown` drops the walls); a law of your own has none
+here, and its predicted point is None.
 """
 
 from __future__ import annotations
@@ -12,12 +16,25 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Optional
 
+import msgspec
+
 from corral import graph as g
 from corral.offsets import offset_at
-from corral.scenario import Scenario, Uav
+from corral.scenario import Box, Scenario, Uav
 from corral.transform import beta_of, pbar_of
 
 Vec3 = tuple[float, float, float]
+
+
+def has_theory(scenario: Scenario) -> bool:
+    """Whether this module's theory is the law's: the paper's or the linear law."""
+    return scenario.control.law in ("paper", "linear")
+
+
+def as_flown(scenario: Scenario) -> Scenario:
+    """The scenario as its law's transform sees it: the linear law's without walls (beta
+    itself), any other's as it is."""
+    return msgspec.structs.replace(scenario, box=Box()) if scenario.control.law == "linear" else scenario
 
 
 def scenario_graph(scenario: Scenario) -> g.Graph:
@@ -37,9 +54,23 @@ def initial_reference(scenario: Scenario, uav: Uav) -> Vec3:
     return tuple(f if (f := fixed.axis(k)) is not None else reference[k] for k in range(3))  # type: ignore[return-value]
 
 
+def law_reference(scenario: Scenario, uav: Uav) -> Vec3:
+    """The reference the scenario's law starts ``uav`` from: the paper's p-bar_d(0)
+    (:func:`initial_reference`); the linear law's the same point in beta, m (its inverse
+    transform: both laws start from one reference)."""
+    pbar = initial_reference(scenario, uav)
+    if scenario.control.law != "linear":
+        return pbar
+    bounds = scenario.box.bounds
+    return (beta_of(pbar[0], bounds[0]), beta_of(pbar[1], bounds[1]), beta_of(pbar[2], bounds[2]))
+
+
 def predicted_consensus_beta(scenario: Scenario) -> Optional[list[float]]:
-    """Inverse transform of omega^T p-bar_d(0) per axis, m; None without a spanning tree."""
-    return consensus_beta(scenario, [initial_reference(scenario, u) for u in scenario.uav])
+    """Inverse transform of omega^T p-bar_d(0) per axis, m; None without a spanning tree or
+    for a law without this theory (:func:`has_theory`)."""
+    if not has_theory(scenario):
+        return None
+    return consensus_beta(scenario, [law_reference(scenario, u) for u in scenario.uav])
 
 
 def consensus_beta(scenario: Scenario, pbar_d: Sequence[Sequence[float]]) -> Optional[list[float]]:
@@ -52,14 +83,14 @@ def consensus_beta(scenario: Scenario, pbar_d: Sequence[Sequence[float]]) -> Opt
     import numpy as np  # only here: an agent process, which needs none of this, does not load it
 
     pbar = w @ np.asarray(pbar_d)
-    bounds = scenario.box.bounds
+    bounds = as_flown(scenario).box.bounds
     return [beta_of(float(pbar[k]), bounds[k]) for k in range(3)]
 
 
 def predicted_consensus_yaw(scenario: Scenario) -> Optional[float]:
-    """omega_2^T psi_d(0) (omega of diag(k2) L), rad; None without a spanning tree or
-    without yaw consensus."""
-    if not scenario.control.yaw_consensus:
+    """omega_2^T psi_d(0) (omega of diag(k2) L), rad; None without a spanning tree,
+    without yaw consensus or for a law without this theory."""
+    if not scenario.control.yaw_consensus or not has_theory(scenario):
         return None
     import numpy as np
 

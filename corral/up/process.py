@@ -59,7 +59,7 @@ from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, route
 from corral.scenario import Scenario, adversary_problems, to_toml
 from corral.sim.runner import write_summary
 from corral.summary import PlantPart, RunSummary, with_outcome
-from corral.theory.prediction import predicted_consensus_beta
+from corral.theory.prediction import has_theory, predicted_consensus_beta
 from corral.up import run_lock
 from corral.up.child_output import first_line
 from corral.up.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
@@ -516,6 +516,8 @@ class Supervisor:
             return predicted_consensus_beta(self.scenario), "lockstep: the links' delays change no float"
         if self.scenario.control.tracking != "onboard":
             return None, "the link delays' point is predicted for tracking onboard only"
+        if not has_theory(self.scenario):
+            return None, f"the law {self.scenario.control.law!r} has no predicted point"
         if any(s.jitter_ms > 0.0 or s.loss > 0.0 or s.stalls for s in loop.values()):
             return None, "jitter, loss or a stall on a link: the delays are not constant"
         if "plant" in loop:

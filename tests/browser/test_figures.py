@@ -45,6 +45,7 @@ SIZES = {
     "resilience-f0.png": (869, 825),
     "fault-sweep.png": (1320, 495),
     "link-delay-sweep.png": (1320, 495),
+    "compare-laws.png": (616, 462),  # (corral/compare/report.py: 5.6 by 4.2 in with two laws)
 }
 PANELS = {
     "beta_x.png": 1,
@@ -54,6 +55,7 @@ PANELS = {
     "resilience-f0.png": 1,
     "fault-sweep.png": 2,
     "link-delay-sweep.png": 2,
+    "compare-laws.png": 1,
 }
 STACKED = {"resilience-f1.png": 3, "resilience-f0.png": 3}  # axes one above the other (x, y, z)
 # the curves' colours: matplotlib's cycle is Tableau 10, which is also uav_colour's first ten;
@@ -68,6 +70,7 @@ CURVE_COLOURS = {  # figure -> how many distinct colours of the cycle its curves
     "resilience-f0.png": 4,
     "fault-sweep.png": 2,  # one curve per level (at least two levels)
     "link-delay-sweep.png": 2,  # the runs' markers and the watchdog's steps as bars
+    "compare-laws.png": 2,  # the flights' dots (blue), the medians (orange), the walls (red)
 }
 PLOT_TITLES = ("spread", "minimum margin", "β_x per UAV", "β_y per UAV")  # the dashboard's four plots, in order
 CONSENSUS_CM = 5.0
