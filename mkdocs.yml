@@ -82,6 +82,7 @@ nav:
       - Commands: commands.md
       - Scenario files: scenarios.md
       - Fault injection: faults.md
+      - Fly your own law: laws.md
       - Several machines and containers: machines.md
       - Secure mode: security.md
       - Foxglove: foxglove.md
@@ -94,6 +95,7 @@ nav:
           - api/index.md
           - The scenario loader: api/scenario.md
           - The law: api/law.md
+          - Laws: api/laws.md
           - corral check's analysis: api/check.md
           - The summary: api/summary.md
   - How it works:

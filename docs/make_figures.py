@@ -1,6 +1,6 @@
 """Every figure the docs show, made from real runs by one command (``make figures``).
 
-    .venv/bin/python docs/make_figures.py [--out DIR] [--quick] [--only dashboard,paper,sweeps]
+    .venv/bin/python docs/make_figures.py [--out DIR] [--quick] [--only dashboard,paper,sweeps,laws]
 
 Each figure comes from the product's own commands, run as child processes from the
 repository's root on ``topologies/paper-sim.toml``:
@@ -25,10 +25,15 @@ repository's root on ``topologies/paper-sim.toml``:
   (``link-delay-sweep.png``, about 10 minutes on 2 cores). A sweep with a failed flight (a flip,
   a violation, a ground contact) exits 3, its verdict; its figure is still the sweep's and is
   kept.
+- ``laws``: ``corral compare`` of the paper's law and the linear one on paper-sim and 200
+  random scenarios (seeds 1-200; about 8 minutes on 2 cores), the README's table (kept in
+  ``figures.json`` as the command's output) and ``compare-laws.png``, the minimum margins
+  per law. It exits 3 when a law failed a scenario (the linear law does); the figure shows it.
 
 ``--quick`` flies the same commands shorter (an 8 s simulation, two levels per sweep, no
-bisection; the dashboard as in the full run), about 1.5 minutes: ``tests/browser/test_figures.py``
-runs it and checks every image. ``DIR/figures.json`` records, per figure, the commands, their
+bisection, two random scenarios to compare; the dashboard as in the full run), about 2
+minutes: ``tests/browser/test_figures.py`` runs it and checks every image.
+``DIR/figures.json`` records, per figure, the commands, their
 exit codes, the date, commit and machine, the time it took and the 1-minute load average
 before and after (a realtime run shares the 2 cores with whatever else runs), and for the
 dashboard what the page showed when it was captured (the canvas's and the plots' places,
@@ -60,7 +65,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = "topologies/paper-sim.toml"
-GROUPS = ("paper", "resilience", "dashboard", "sweeps")
+GROUPS = ("paper", "resilience", "dashboard", "sweeps", "laws")
 FIGURES = {  # file name -> the group that makes it
     "dashboard.png": "dashboard",
     "positions_3d.png": "paper",
@@ -71,6 +76,7 @@ FIGURES = {  # file name -> the group that makes it
     "resilience-f0.png": "resilience",
     "fault-sweep.png": "sweeps",
     "link-delay-sweep.png": "sweeps",
+    "compare-laws.png": "laws",
 }
 MANIFEST = "figures.json"
 
@@ -244,6 +250,25 @@ def sweeps(out: Path, quick: bool) -> dict[str, dict]:
             "output": done.stdout.splitlines(),
         }
     return made
+
+
+def laws(out: Path, quick: bool) -> dict[str, dict]:
+    name = "compare-laws.png"
+    argv = corral(
+        "compare", SCENARIO, "--random", "2" if quick else "200", "--seed", "1", "--law", "paper", "--law", "linear",
+        "--quiet", "--plot", str(out / name),
+    )  # fmt: skip
+    done = run(argv, ok=(0, 3))  # 3: a law failed a scenario (the figure shows it)
+    if not (out / name).is_file():
+        raise FigureError(f"{shown(argv)} wrote no {name}")
+    verdict = done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ""
+    return {
+        name: {
+            "commands": [shown(argv)],
+            "exit_codes": [done.returncode],
+            "output": [*done.stdout.splitlines(), verdict],
+        }
+    }
 
 
 # -- dashboard: corral up, headless Chromium -----------------------------------------------------
@@ -510,6 +535,7 @@ def main(argv: list[str] | None = None) -> int:
                 "paper": lambda: paper(out, tmp, args.quick),
                 "resilience": lambda: resilience(out, tmp, args.quick),
                 "sweeps": lambda: sweeps(out, args.quick),
+                "laws": lambda: laws(out, args.quick),
             }.get(group, lambda: dashboard(out, tmp))()
             seconds = round(time.monotonic() - t0, 1)
             load = [round(load_before, 2), round(os.getloadavg()[0], 2)]  # others' work on the cores shows here
