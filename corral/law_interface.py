@@ -58,6 +58,8 @@ from typing import Protocol, runtime_checkable
 
 from corral.messages import Command, ReferenceCommand, Share, State
 from corral.offsets import AnyOffset
+from corral.scenario import Control, Scenario
+from corral.vehicle import VehicleParams
 
 
 @runtime_checkable
@@ -66,8 +68,19 @@ class Law(Protocol):
 
     uav_id: int
     control_period_s: float  # the scenario's control period, s
+    control: Control  # the scenario's [control] (mode, tracking, delay prediction)
+    vehicle: VehicleParams  # the vehicle's parameters
     neighbours: dict[int, float]  # in-neighbour j -> a_ij, set by the framework
+    # what the framework reports of the UAV (corral.laws.base.Law has them all)
     missing_shares: int  # in-neighbour shares that were not there when needed
+    trimmed: dict[int, int]  # j -> values of j that W-MSR left out
+    saturated_ticks: int  # ticks a bound cut the command
+    governor_ticks: int  # ticks a governor shaped the command (0 for a law without one)
+
+    @property
+    def max_thrust_fraction(self) -> float:
+        """The largest thrust commanded so far / the motors' total."""
+        ...
 
     @property
     def offset(self) -> AnyOffset:
@@ -101,3 +114,10 @@ class OnboardLaw(Law, Protocol):
     def hold(self) -> None:
         """The vehicle holds (its watchdog): the reference stands still until it tracks again."""
         ...
+
+
+def share_bounds(scenario: Scenario) -> tuple:
+    """The bounds of the coordinates a scenario's law shares in, per axis: the paper's law
+    shares p-bar, the transform (2) of the box's walls; every other law shares beta in metres,
+    as an axis without walls (a lying agent's lies and the wire's limits follow them)."""
+    return scenario.box.bounds if scenario.control.law == "paper" else (None, None, None)

@@ -116,12 +116,14 @@ class Limits(NamedTuple):
 
 
 def limits_of(scenario: Scenario) -> Limits:
-    """The limits of ``scenario``'s box and vehicle."""
+    """The limits of ``scenario``'s box and vehicle; a share's in its law's coordinates (the
+    paper's p-bar, any other law's beta in metres, as on an axis without walls)."""
     veh = vehicle_params(scenario.vehicle)
     bounds = scenario.box.bounds
     widths = tuple(None if b is None else b[1] - b[0] for b in bounds)
     edge = math.log((1.0 - CLAMP_FRACTION) / CLAMP_FRACTION) * (1.0 + 1e-9)  # p-bar at the clamp
-    pbar_max = tuple(UNBOUNDED_REACH_M if w is None else edge for w in widths)
+    shared = widths if scenario.control.law == "paper" else (None, None, None)  # (beta in m: corral.law_interface)
+    pbar_max = tuple(UNBOUNDED_REACH_M if w is None else edge for w in shared)
     # from rest, at full thrust plus gravity, across the box's diagonal
     accel_max = GRAVITY_M_S2 + veh.max_thrust_n / veh.mass_kg
     diagonal = math.sqrt(sum((UNBOUNDED_REACH_M if w is None else w) ** 2 for w in widths))
@@ -130,7 +132,7 @@ def limits_of(scenario: Scenario) -> Limits:
     return Limits(
         pbar_max=pbar_max,  # type: ignore[arg-type]
         speed_max_m_s=speed_max,
-        pbar_dot_scale=tuple(None if w is None else 2.0 * speed_max / w for w in widths),  # type: ignore[arg-type]
+        pbar_dot_scale=tuple(None if w is None else 2.0 * speed_max / w for w in shared),  # type: ignore[arg-type]
         thrust_min_n=veh.mass_kg * scenario.control.alpha_z_min_g * GRAVITY_M_S2 * (1.0 - 1e-9),
         thrust_max_n=veh.max_thrust_n,
         torque_max_n_m=(roll_pitch, roll_pitch, TORQUE_MARGIN * veh.yaw_torque_per_thrust_m * veh.max_thrust_n),

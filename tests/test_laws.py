@@ -59,7 +59,7 @@ BROKEN = {  # [control] law -> what the error line says (the law file is tests' 
     "no_such_module:Law": "does not import: ModuleNotFoundError",
     "broken:Missing": "has no 'Missing'",
     "broken:Raises": "fails to make UAV 1's law: RuntimeError: no gains",
-    "broken:NotALaw": "makes no law: it has no uav_id, neighbours, share, command, missing_shares",
+    "broken:NotALaw": "makes no law: it has no uav_id, control_period_s, control, vehicle, neighbours, offset, share",
     "pd_consensus:PdConsensus": 'has no onboard half (reference, track, hold), and [control] tracking is "onboard"',
     "a b": "must be paper or linear, MODULE:CLASS",
     "gone.py:Law": "no file gone.py",
@@ -312,3 +312,126 @@ def test_a_law_fault_is_a_command_the_wire_takes_and_the_bridges_show():
     assert check_command(LawFault(-1, "x"), limits) == IMPLAUSIBLE
     value = Telemetry(scenario).command(1, LawFault(5, "boom"))
     assert value == {"tick": 5, "mode": "law_fault", "reason": "boom"}
+
+
+@pytest.mark.process
+def test_compare_with_a_link_delay_flies_each_law_as_a_realtime_up(tmp_path):
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-m", "corral", "compare", str(PAPER), "--law", "paper", "--law", "linear"]
+    argv += ["--link-delay-ms", "50", "--duration", "12", "--json", "--quiet"]
+    done = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = json.loads(done.stdout)
+    assert [r["law"] for r in rows] == ["paper", "linear"]
+    assert all(r["error"] is None and not r["failed"] and r["time_to_consensus_s"] for r in rows), rows
+
+
+@pytest.mark.process
+def test_a_failing_law_in_lockstep_up_is_held_as_in_sim_and_nothing_waits_for_it(up_factory, tmp_path):
+    """The LawFault answers the tick at once: the lockstep plant does not wait out its
+    give-up time for a command that is not coming, and the run is sim's, bit for bit."""
+    shutil.copy(TUTORIAL_LAW, tmp_path / "pd_consensus.py")
+    (tmp_path / "failing.py").write_text(FAILING)
+    path = tmp_path / "failing.toml"
+    path.write_text(TUTORIAL.read_text().replace("pd_consensus:PdConsensus", "failing:Raises"))
+    up = up_factory("--clock", "lockstep", "--duration", "6", scenario=path)
+    code, err = up.finish(timeout_s=60.0)
+    assert code == EXIT_FLIGHT_FAILED, err
+    distributed = json.loads(up.summary.read_text())
+    local = run(load(path), plant="mujoco", duration_s=6.0)
+    assert distributed["uav"]["2"]["law_faults"] == local.uav["2"].law_faults == 400
+    assert "UAV 2's law failed 400 ticks from 2.00 s: in command(): ZeroDivisionError" in distributed["verdict"]
+    for uid, uav in local.uav.items():
+        assert distributed["uav"][uid]["final_position_m"] == list(uav.final_position_m)
+
+
+def test_a_package_offers_a_law_by_name_in_the_entry_point_group(tmp_path, monkeypatch):
+    """An installed distribution's entry point ``corral.laws`` (a dist-info folder on
+    sys.path, as pip makes one) names a law a scenario can fly by that name."""
+    import sys
+
+    from corral.laws import load as law_load
+
+    shutil.copy(TUTORIAL_LAW, tmp_path / "tutorial_laws.py")
+    info = tmp_path / "tutorial_laws-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: tutorial-laws\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[corral.laws]\npd = tutorial_laws:PdConsensus\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(law_load, "_FOUND", {})
+    text = TUTORIAL.read_text().replace('law = "pd_consensus:PdConsensus"', 'law = "pd"')
+    scenario = decode(text, source="s.toml", base_dir=tmp_path / "elsewhere")
+    assert scenario.control.law == "pd"
+    law = make_law(scenario, 0)
+    assert type(law).__name__ == "PdConsensus" and law.uav_id == scenario.ids[0]
+    assert "tutorial_laws" in sys.modules
+
+
+def _clock(scenario, trackers=None):
+    from corral.config import initial_config
+    from corral.plant.clock import PlantClock
+    from corral.swarm import SwarmView
+    from corral.validate import limits_of
+
+    ids = scenario.ids
+    return PlantClock(
+        ids, SwarmView(ids, initial_config(scenario)), limits=limits_of(scenario), lockstep=True, stale_ticks=1,
+        trackers=trackers or {},
+    )  # fmt: skip
+
+
+def test_the_plant_counts_a_tick_s_law_fault_once_and_refuses_a_command_against_it():
+    """A re-sent state's answer again is no second failure; a command for a tick its law
+    failed (or a law fault for a tick that has a command) conflicts and is dropped."""
+    from corral.messages import AttitudeCommand, LawFault
+    from corral.validate import CONFLICT
+
+    scenario = load(TUTORIAL)
+    clock = _clock(scenario)
+    clock.published(0, 0)
+    assert clock.on_command(1, LawFault(0, "boom"), 0) is False
+    assert clock.on_command(1, LawFault(0, "boom"), 0) is False  # (the re-send's answer)
+    assert clock.law_faults[1] == 1 and clock.first_law_fault[1] == (0, "boom")
+    clock.on_command(1, AttitudeCommand(0, 0.3, 0.0, 0.0, 0.0), 0)
+    clock.on_command(2, AttitudeCommand(0, 0.3, 0.0, 0.0, 0.0), 0)
+    clock.on_command(2, LawFault(0, "late"), 0)
+    assert clock.rejected.by_key == {"uav/1/cmd": {CONFLICT: 1}, "uav/2/cmd": {CONFLICT: 1}}
+    assert clock.law_faults == {1: 1, 2: 0, 3: 0, 4: 0}
+    assert clock.take(0)[:2] == [None, clock.latest[2]]  # UAV 1 flies the failsafe, UAV 2 its command
+
+
+def test_a_vehicle_s_own_half_that_raises_or_is_not_finite_flies_the_failsafe_and_is_counted():
+    from corral.messages import ReferenceCommand, TorqueCommand
+    from corral.plant.clock import failsafe, hold_point
+
+    class Onboard:
+        def __init__(self, how):
+            self.how = how
+
+        def track(self, state, ref):
+            if self.how == "raise":
+                raise ValueError("no reference")
+            return TorqueCommand(state.tick, math.nan, (0.0, 0.0, 0.0))
+
+        def hold(self):
+            pass
+
+    scenario = load(PAPER)
+    states = run_states(scenario)
+    clock = _clock(scenario, trackers={1: Onboard("raise"), 2: Onboard("nan")})
+    ref = ReferenceCommand(0, 0.0, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, (1.0,) * 3, 1.0, (0.0,) * 3, (0.0,) * 3,
+                           (0.0,) * 3, 0.0, 0.0)  # fmt: skip
+    flown = clock.fly(states[:2] + states[2:], [ref, ref, None, None], 0.26)
+    for k in (0, 1):
+        assert flown[k] == failsafe(states[k], 0.26, hold_point(states[k].pos_world_m, scenario.box.bounds))
+    assert clock.law_faults[1] == clock.law_faults[2] == 1
+    assert clock.first_law_fault[1] == (0, "in track(): ValueError: no reference")
+    assert clock.first_law_fault[2] == (0, "in track(): non-finite")
+
+
+def run_states(scenario):
+    from corral.plant.ideal import IdealPlant
+
+    return IdealPlant(scenario).states()

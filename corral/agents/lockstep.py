@@ -121,8 +121,12 @@ COMMANDS = (TorqueCommand, AttitudeCommand, ReferenceCommand)  # what a law may 
 
 
 def _one_line(exc: BaseException) -> str:
-    """An exception as one line: ``ValueError: what it said``."""
-    text = str(exc).strip().splitlines()
+    """An exception as one line: ``ValueError: what it said`` (its name alone where saying
+    raises too)."""
+    try:
+        text = str(exc).strip().splitlines()
+    except Exception:  # (a user's exception whose __str__ fails)
+        text = []
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 

@@ -42,7 +42,7 @@ from corral.agents.lockstep import AgentProtocol
 from corral.agents.rejoin import joins_under_way, rejoin
 from corral.codec import decoder, encode
 from corral.config import initial_config
-from corral.law_interface import Law
+from corral.law_interface import Law, share_bounds
 from corral.messages import Command, Config, Share, State, Status
 from corral.net.connect import open_session
 from corral.net.plant_watch import PlantWatch
@@ -75,7 +75,7 @@ class Agent:
             lockstep=clock == "lockstep",
             send_share=self._send_share,
             send_command=self._send_command,
-            bounds=scenario.box.bounds,  # (a lying agent's: its lies come with the configuration)
+            bounds=share_bounds(scenario),  # (a lying agent's, in its law's coordinates)
         )
         self.counts = Counts()
         self.stop = threading.Event()

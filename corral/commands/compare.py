@@ -4,7 +4,9 @@ laws side by side on the same scenarios under the same faults.
 Every law flies every scenario (the files given, and N random ones of the class
 :mod:`corral.random_scenario` draws, seeds S, S+1, ...) in lockstep on MuJoCo with the
 shipped vehicle, under the scenario's edge faults and the ``--edge-*`` flags'
-(:mod:`corral.compare.flights`). It prints a line per law (:func:`corral.compare.report.table`),
+(:mod:`corral.compare.flights`); with ``--link-delay-ms``, ``--link-jitter-ms`` or
+``--link-loss`` (each on every agent's link) every flight is a realtime ``corral up``
+instead, one at a time. It prints a line per law (:func:`corral.compare.report.table`),
 with ``--plot F.png`` draws the distribution of the minimum margin per law, and ends with a
 verdict line on stderr; exit 3 if any law failed any scenario (a flip, a violation, a ground
 contact, a failure of the law), as ``corral faults`` does for a level.
@@ -22,7 +24,7 @@ import msgspec
 
 from corral.exit_codes import EXIT_FLIGHT_FAILED
 from corral.flags import args as valid
-from corral.flags import options
+from corral.flags import link_faults, options
 from corral.flags.args import BadInput
 
 RANDOM_MAX = 10000
@@ -47,6 +49,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", type=valid.output_file, default=None, metavar="F.png", help="the margins' figure")
     parser.add_argument("--json", action="store_true", help="print every flight's row as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    link = parser.add_argument_group(
+        "link faults on every agent's link (each flight a realtime corral up, one at a time)"
+    )
+    link.add_argument("--link-delay-ms", type=link_faults.delay_ms, default=None, metavar="MS", help="each way")
+    link.add_argument("--link-jitter-ms", type=link_faults.delay_ms, default=None, metavar="MS", help="uniform +-MS")
+    link.add_argument("--link-loss", type=link_faults.loss, default=None, metavar="P", help="per chunk (<= 0.5)")
+    parser.add_argument(
+        "--duration",
+        type=valid.positive_number,
+        default=None,
+        metavar="S",
+        help="simulated s per flight (default: each scenario's)",
+    )
     options.add_edge_faults(parser, with_seed=False)  # (--seed is the random scenarios')
 
 
@@ -71,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         except LawError as exc:
             raise BadInput("--law", str(exc)) from None
     flights = _flights(args)
-    jobs = args.jobs or os.cpu_count() or 1
+    jobs = 1 if _link_of(args) else args.jobs or os.cpu_count() or 1  # (realtime runs: one at a time)
     progress = None if args.quiet or not sys.stderr.isatty() else _progress
     rows = fly_all(flights, max(1, jobs), on_row=progress)
     if progress:
@@ -82,11 +97,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(table(rows))
     if args.plot is not None:
-        n = len({r.scenario for r in rows})
-        plot(rows, f"{n} scenario{'s' if n != 1 else ''}, one flight per law each (MuJoCo, lockstep)", args.plot)
+        n, how = len({r.scenario for r in rows}), "realtime, link faults" if _link_of(args) else "lockstep"
+        plot(rows, f"{n} scenario{'s' if n != 1 else ''}, one flight per law each (MuJoCo, {how})", args.plot)
         print(f"corral compare: figure {args.plot}", file=sys.stderr)
     print(verdict(rows), file=sys.stderr)
     return EXIT_FLIGHT_FAILED if failed_laws(rows) else 0
+
+
+def _link_of(args: argparse.Namespace) -> dict[str, float]:
+    """The link faults of every agent's link (none: lockstep flights)."""
+    given = {"link-delay-ms": args.link_delay_ms, "link-jitter-ms": args.link_jitter_ms, "link-loss": args.link_loss}
+    return {k: v for k, v in given.items() if v}
 
 
 def _progress(done: int, total: int) -> None:
@@ -106,7 +127,10 @@ def _flights(args: argparse.Namespace) -> list:
         one = argparse.Namespace(**{**vars(args), "scenario": path, "seed": None})
         scenario = options.load_scenario(one)  # (bad input names the file and the field)
         text = to_toml(scenario)
-        out += [Flight(scenario.name, law, text, str(Path(path).parent), None) for law in args.law]
+        out += [
+            Flight(scenario.name, law, text, str(Path(path).parent), args.duration, link=_link_of(args))
+            for law in args.law
+        ]
     for seed in range(args.seed, args.seed + args.random):
         text = scenario_text(seed)
         try:

@@ -1,4 +1,5 @@
-"""The flights of ``corral compare``: every law on every scenario, in lockstep, on MuJoCo.
+"""The flights of ``corral compare``: every law on every scenario, on MuJoCo, in lockstep (or,
+with link faults, in real time).
 
 A scenario is a file given on the command line or one of the random class of
 :mod:`corral.random_scenario` (``--random N --seed S``: seeds S, S+1, ..., each flown for
@@ -7,7 +8,9 @@ its :func:`corral.random_scenario.duration_s`). Each law flies each scenario wit
 ``CONTROL``, such as ``{"mode": "attitude", "tracking": "agent"}``; the paper's and the
 linear law need nothing), under the same edge faults. Every flight is one
 :func:`corral.sim.runner.run`, the product's runner with the shipped vehicle, in a pool of
-worker processes (``--jobs``); its summary becomes one :class:`Row`.
+worker processes (``--jobs``); with link faults (a delay, jitter or loss on every agent's
+link) each is a realtime ``corral up``, one at a time (a realtime run must not share the
+cores). Its summary becomes one :class:`Row`.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ class Flight(msgspec.Struct, frozen=True):
     base_dir: str  # the scenario's folder (its trace files, a law beside it)
     duration_s: Optional[float]  # None: the scenario's
     long_enough: bool = True  # the run is long enough to judge consensus (random ones may be capped)
+    link: dict[str, float] = {}  # link-delay-ms, link-jitter-ms, link-loss on every agent's link: realtime
 
 
 class Row(msgspec.Struct, frozen=True):
@@ -67,7 +71,8 @@ def law_control(scenario: Scenario, law: str) -> dict[str, Any]:
 
 
 def fly(flight: Flight) -> Row:
-    """Make one flight (in a worker process)."""
+    """Make one flight (in a worker process): lockstep in this process, or with link faults
+    a realtime ``corral up`` (headless) as a child."""
     from pathlib import Path
 
     from corral.laws.load import problem
@@ -81,15 +86,57 @@ def fly(flight: Flight) -> Row:
         why = problem(scenario)
         if why is not None:
             raise ScenarioError(flight.name, "$.control.law", why)
-        summary = run(scenario, plant="mujoco", duration_s=flight.duration_s)
+        if flight.link:
+            summary = _realtime(scenario, flight)
+        else:
+            summary = run(scenario, plant="mujoco", duration_s=flight.duration_s)
     except Exception as exc:  # (a scenario or a law that cannot fly: the row says so)
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return Row(
             flight.name, flight.law, True, f"not flown: {why}", 0, 0, 0, None, None, 0.0, 0.0, 0, 0.0, False, error=why
         )
-    period = scenario.control_period_s
+    return row_of(summary, flight, scenario.control_period_s)
+
+
+def _realtime(scenario: Scenario, flight: Flight):
+    """A realtime ``corral up`` of ``scenario`` with ``flight.link`` on every agent's link;
+    its summary (a run that did not end with one: RuntimeError with its last line)."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from corral.scenario import to_toml
+    from corral.summary import RunSummary
+
+    with tempfile.TemporaryDirectory(prefix="corral-compare-") as tmp:
+        folder = Path(tmp)
+        path, summary = folder / "scenario.toml", folder / "summary.json"
+        path.write_text(to_toml(scenario))
+        argv = [sys.executable, "-m", "corral", "up", str(path), "--headless", "--clock", "realtime"]
+        argv += ["--run-dir", str(folder / "run"), "--summary", str(summary)]
+        if flight.duration_s is not None:
+            argv += ["--duration", f"{flight.duration_s:g}"]
+        for name, value in flight.link.items():
+            argv += [x for uid in scenario.ids for x in (f"--{name}", f"agent/{uid}={value:g}")]
+        budget_s = 120.0 + 3.0 * (flight.duration_s or scenario.duration_s)  # (start, stop, and realtime itself)
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=budget_s)
+        if not summary.exists():
+            raise RuntimeError((done.stderr.strip().splitlines() or [f"corral up exited {done.returncode}"])[-1])
+        return msgspec.json.decode(summary.read_bytes(), type=RunSummary)
+
+
+def row_of(summary, flight: Flight, period_s: float) -> Row:
+    """A flight's row from its run's summary."""
+    from corral.watchdog import FLOWN, WAITING
+
     uavs = list(summary.uav.values())
     law_faults = [u.law_faults if isinstance(u.law_faults, int) else 0 for u in uavs]
+    held = [
+        sum(n for step, n in (u.watchdog_ticks if isinstance(u.watchdog_ticks, dict) else {}).items()
+            if step not in FLOWN and step != WAITING)
+        for u in uavs
+    ]  # fmt: skip
     return Row(
         scenario=flight.name,
         law=flight.law,
@@ -101,9 +148,9 @@ def fly(flight: Flight) -> Row:
         time_to_consensus_s=summary.time_to_consensus_s if isinstance(summary.time_to_consensus_s, float) else None,
         min_margin_m=summary.min_margin_m if isinstance(summary.min_margin_m, float) else None,
         peak_thrust_fraction=max(u.max_thrust_fraction for u in uavs),
-        saturated_s=sum(u.saturated_ticks for u in uavs) * period / len(uavs),
+        saturated_s=sum(u.saturated_ticks for u in uavs) * period_s / len(uavs),
         law_faults=sum(law_faults),
-        failsafe_s=max(law_faults) * period,
+        failsafe_s=max(max(f, h) for f, h in zip(law_faults, held)) * period_s,
         long_enough=flight.long_enough,
     )
 
@@ -118,11 +165,19 @@ def fly_all(flights: list[Flight], jobs: int, on_row=None) -> list[Row]:
             if on_row:
                 on_row(k + 1, len(flights))
         return rows
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"))
+    try:
         futures = [pool.submit(fly, f) for f in flights]
         rows = []
-        for k, future in enumerate(futures):
-            rows.append(future.result())
+        for k, (flight, future) in enumerate(zip(flights, futures)):
+            try:
+                rows.append(future.result())
+            except Exception as exc:  # (a worker that died: a crash in the law or the physics)
+                why = f"the flight's worker died: {type(exc).__name__}: {exc}".splitlines()[0]
+                rows.append(Row(flight.name, flight.law, True, f"not flown: {why}", 0, 0, 0, None, None, 0.0, 0.0, 0,
+                                0.0, False, error=why))  # fmt: skip
             if on_row:
                 on_row(k + 1, len(flights))
         return rows
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # (Ctrl-C: the flights not started are dropped)

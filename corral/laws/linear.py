@@ -21,11 +21,17 @@ import msgspec
 from corral.agents.controller import Controller, from_scenario
 from corral.scenario import Box, Scenario
 from corral.theory.prediction import law_reference
+from corral.transform import beta_of
 
 
 def unbounded(scenario: Scenario) -> Scenario:
-    """The scenario as the linear law sees it: no walls on any axis."""
-    return msgspec.structs.replace(scenario, box=Box())
+    """The scenario as the linear law sees it: no walls on any axis, and a fixed reference
+    (``[control.fixed_reference]``, given in the paper's p-bar) at the same point in beta."""
+    bounds = scenario.box.bounds
+    fixed = scenario.control.fixed_reference
+    held = {name: beta_of(v, bounds[k]) for k, name in enumerate("xyz") if (v := fixed.axis(k)) is not None}
+    control = msgspec.structs.replace(scenario.control, fixed_reference=msgspec.structs.replace(fixed, **held))
+    return msgspec.structs.replace(scenario, box=Box(), control=control)
 
 
 def make(scenario: Scenario, index: int, *, rigid_body: bool = True) -> Controller:

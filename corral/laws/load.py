@@ -127,7 +127,10 @@ def problem(scenario: Scenario) -> Optional[str]:
         return str(exc)
     except Exception as exc:  # (a user's constructor)
         return f"{law!r} fails to make UAV {scenario.ids[0]}'s law: {type(exc).__name__}: {exc}"
-    needs = ("uav_id", "neighbours", "share", "command", "missing_shares")
+    needs = (
+        "uav_id", "control_period_s", "control", "vehicle", "neighbours", "offset", "share", "command",
+        "missing_shares", "trimmed", "saturated_ticks", "governor_ticks", "max_thrust_fraction",
+    )  # fmt: skip
     missing = [name for name in needs if not hasattr(made, name)]
     if missing:
         return f"{law!r} makes no law: it has no {', '.join(missing)} (subclass corral.laws.base.Law)"

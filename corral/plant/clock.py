@@ -40,6 +40,8 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Optional, Protocol
 
+import msgspec
+
 from corral import keys
 from corral.messages import AttitudeCommand, Command, Config, LawFault, ReferenceCommand, State, TorqueCommand
 from corral.offsets import AnyOffset
@@ -50,6 +52,18 @@ from corral.transform import Bounds
 from corral.validate import CONFLICT, Limits, Rejections, TickGate, check_command, check_config
 from corral.vehicle import GRAVITY_M_S2
 from corral.watchdog import FLOWN, HOLD_SETPOINT, LAND, ONBOARD, STEPS, WAITING, step_of
+
+TRACKED = (TorqueCommand, AttitudeCommand)  # what a vehicle's own loops may make of a reference
+
+
+def _finite(command: Command) -> bool:
+    """Every number of ``command`` is finite (an absent set-point is None)."""
+    for value in msgspec.structs.astuple(command):
+        for x in value if isinstance(value, tuple) else (value,):
+            if x is not None and not math.isfinite(x):
+                return False
+    return True
+
 
 Vec3 = tuple[float, float, float]
 
@@ -161,6 +175,7 @@ class PlantClock:
         # each UAV's law's failures (LawFault answers, flown on the failsafe) and the first (tick, reason)
         self.law_faults = dict.fromkeys(self.ids, 0)
         self.first_law_fault: dict[int, tuple[int, str]] = {}
+        self.law_fault_tick: dict[int, int] = {}  # id -> the newest tick answered by a LawFault
 
     # -- events -------------------------------------------------------------------------
     def on_config(self, config: Config) -> None:
@@ -199,6 +214,8 @@ class PlantClock:
             return self._on_law_fault(uid, command)
         latest = self.latest.get(uid)
         reason = check_command(command, self.limits)
+        if reason is None and self.law_fault_tick.get(uid) == tick:
+            reason = CONFLICT  # (its law failed for this tick already)
         if reason is None:
             if latest is not None and tick == latest.tick:
                 reason = None if command == latest else CONFLICT
@@ -235,19 +252,39 @@ class PlantClock:
         if reason is None:
             newest = self.newest_published
             reason = self.gates[uid].admit(tick, newest - self.stale_ticks, newest)
+        if reason is None and tick <= self.law_fault_tick.get(uid, -1):
+            return False  # (the same tick's again: an answer to a re-sent state)
+        if reason is None and self.lockstep and self.commands[uid].get(tick) is not None:
+            reason = CONFLICT  # (a command of the tick came already)
         if reason is not None:
             self.rejected.add(self.cmd_keys[uid], reason)
             return False
+        self.law_fault_tick[uid] = tick
         self.law_faults[uid] += 1
         self.first_law_fault.setdefault(uid, (tick, fault.reason))
         if not self.lockstep:
             return False
         by_tick = self.commands[uid]
-        if tick in by_tick:
-            return False
         by_tick[tick] = None  # type: ignore[assignment]  (answered: with nothing to fly)
         answered = self.answered[tick] = self.answered.get(tick, 0) + 1
         return answered == self.n_uav
+
+    def _tracked(self, uid: int, state: State, ref: ReferenceCommand) -> Optional[Command]:
+        """The vehicle's own half of its law (``track``) on ``ref``: its command, or None (the
+        failsafe flies) where it raised or made no command or one that is not finite, counted
+        as a failure of the law as the agent's are. (The bounds are the vehicle's: its own
+        loops may command what the wire would not carry.)"""
+        try:
+            command = self.trackers[uid].track(state, ref)
+            refused = (None if _finite(command) else "non-finite") if isinstance(command, TRACKED) else "no command"
+        except Exception as exc:  # (a law of the user's, onboard)
+            refused = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
+            command = None
+        if refused is None:
+            return command
+        self.law_faults[uid] += 1
+        self.first_law_fault.setdefault(uid, (state.tick, f"in track(): {refused}"[:200]))
+        return None
 
     def law_fault_figures(self, uid: int, period_s: float) -> dict:
         """UAV ``uid``'s law failures for its summary: ``law_faults`` (ticks) and
@@ -304,9 +341,10 @@ class PlantClock:
                 if self.holds:
                     self.holds.pop(uid, None)
                 if type(command) is ReferenceCommand:  # tracked by the vehicle's own loops, from this state
-                    command = self.trackers[uid].track(state, command)
-                out.append(command)
-                continue
+                    command = self._tracked(uid, state, command)
+                if command is not None:
+                    out.append(command)
+                    continue
             hold = self.holds.get(uid)
             if hold is None:
                 hold = self.holds[uid] = hold_point(state.pos_world_m, self.bounds)

@@ -33,7 +33,7 @@ from corral.agents.lockstep import AgentProtocol
 from corral.codec import encode
 from corral.config import initial_config
 from corral.faults.edge import describe
-from corral.law_interface import Law
+from corral.law_interface import Law, share_bounds
 from corral.laws.load import make_law
 from corral.messages import Command, Share, State
 from corral.metrics import SwarmMetrics
@@ -117,7 +117,7 @@ class LockstepSim:
             lockstep=True,
             send_share=lambda share: self.sent_shares.append((uid, share)),
             send_command=send_command,
-            bounds=self.scenario.box.bounds,  # (where a lying agent's lies stay, as corral agent flies it)
+            bounds=share_bounds(self.scenario),  # (where a lying agent's lies stay, as corral agent flies it)
         )
 
     def observe(self) -> list:
