@@ -328,6 +328,19 @@ def test_compare_with_a_link_delay_flies_each_law_as_a_realtime_up(tmp_path):
     assert all(r["error"] is None and not r["failed"] and r["time_to_consensus_s"] for r in rows), rows
 
 
+def test_compare_gives_a_random_scenario_the_link_faults_and_the_duration_a_file_gets():
+    from corral.commands import cli
+    from corral.commands.compare import _flights
+
+    argv = ["compare", str(PAPER), "--random", "2", "--law", "paper", "--law", "linear"]
+    args = cli.parser().parse_args([*argv, "--link-delay-ms", "20", "--link-loss", "0.1", "--duration", "3"])
+    flights = _flights(args)
+    assert [f.name for f in flights] == ["paper-sim"] * 2 + ["random-1"] * 2 + ["random-2"] * 2
+    assert all(f.link == {"link-delay-ms": 20.0, "link-loss": 0.1} and f.duration_s == 3.0 for f in flights), flights
+    plain = _flights(cli.parser().parse_args(argv))  # (no flags: lockstep, each random one its own length)
+    assert all(not f.link for f in plain) and all(f.duration_s for f in plain if f.name != "paper-sim")
+
+
 @pytest.mark.process
 def test_a_failing_law_in_lockstep_up_is_held_as_in_sim_and_nothing_waits_for_it(up_factory, tmp_path):
     """The LawFault answers the tick at once: the lockstep plant does not wait out its

@@ -142,5 +142,9 @@ def _flights(args: argparse.Namespace) -> list:
             scenario = with_faults(scenario, faults)
             text = to_toml(scenario)
         long = long_enough(scenario)
-        out += [Flight(f"random-{seed}", law, text, str(Path.cwd()), duration_s(scenario), long) for law in args.law]
+        duration = args.duration if args.duration is not None else duration_s(scenario)
+        out += [
+            Flight(f"random-{seed}", law, text, str(Path.cwd()), duration, long, link=_link_of(args))
+            for law in args.law
+        ]
     return out
