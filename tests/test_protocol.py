@@ -88,9 +88,11 @@ def test_a_newer_state_overtakes_one_still_waiting_and_a_silent_neighbour_is_ove
     a.p.on_state(states(0)[1], now_s=0.0)
     a.p.on_state(states(1)[1], now_s=0.1)  # tick 0 is answered with the shares it has (none)
     assert [c.tick for c in a.commands] == [0] and a.p.controller.missing_shares == 1
+    assert a.p.overdue_at(wait_s=10.0) == 10.1  # (the agent's main thread sleeps until then)
     assert not a.p.overdue(now_s=5.0, wait_s=10.0)
     assert a.p.overdue(now_s=10.2, wait_s=10.0)
     assert [c.tick for c in a.commands] == [0, 1] and a.p.controller.missing_shares == 2
+    assert a.p.overdue_at(wait_s=10.0) is None  # nothing waits: no deadline
 
 
 def test_realtime_commands_at_once_with_the_newest_share_of_each_neighbour():

@@ -344,6 +344,10 @@ class AgentProtocol:
         self.view.add_config(config)
         return bool(self.parked)
 
+    def overdue_at(self, wait_s: float) -> Optional[float]:
+        """When the waiting state becomes overdue (:meth:`overdue`), on its clock; None: none waits."""
+        return None if self.current is None else self.current_since_s + wait_s
+
     def overdue(self, now_s: float, wait_s: float) -> bool:
         """Answer the waiting state with the shares there are, if it waited over ``wait_s``."""
         if self.current is not None and now_s - self.current_since_s > wait_s:

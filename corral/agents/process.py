@@ -16,7 +16,8 @@ and run there, under one lock and without hand-off to another thread (in lockste
 command often goes out in the callback of the last share to arrive). The main thread only
 does what a callback must not: re-wiring the subscriptions when a state carries a new
 configuration version, the status message, and going on without a neighbour whose share
-does not come within ``SHARE_WAIT_S``. Undecodable messages are counted and dropped.
+does not come within ``SHARE_WAIT_S``; it sleeps until one of those is due (no polling, so a
+paused or waiting agent costs next to nothing). Undecodable messages are counted and dropped.
 
 An agent whose first state is not tick 0 (restarted by the supervisor, or started late)
 joins the flight under way: its reference starts at its UAV's own p-bar
@@ -178,7 +179,9 @@ class Agent:
         next_status = 0.0
         protocol = self.protocol
         while not self.stop.is_set():
-            if self.wake.wait(0.1):
+            with self.lock:  # (no polling: sleep until there is work, a status or a deadline)
+                due = protocol.overdue_at(SHARE_WAIT_S)
+            if self.wake.wait(max(0.0, min(next_status, due or next_status) - time.monotonic())):
                 self.wake.clear()
                 self._unpark()
             now = time.monotonic()
@@ -205,6 +208,11 @@ class Agent:
             with self.lock:  # a neighbour that stays silent: go on without it
                 protocol.overdue(time.monotonic(), SHARE_WAIT_S)
         alive.undeclare()
+
+    def leave(self) -> None:
+        """End :meth:`run` (from a signal handler or another thread)."""
+        self.stop.set()
+        self.wake.set()
 
     def rejected(self) -> dict[str, dict[str, int]]:
         """Every message this agent dropped: undecodable (``counts``) or not valid (the protocol)."""
@@ -254,14 +262,14 @@ def main(
     with open_session(conf) as session:
         agent = Agent(session, scenario_path, uav_id=uav_id, swarm=swarm, clock=clock, make_law=make_law)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: agent.stop.set())
+            signal.signal(sig, lambda *_: agent.leave())
         if plant_silence_s is not None:
             agent.watch = PlantWatch(
                 session,
                 swarm,
                 period_s=agent.period_s,
                 silence_s=plant_silence_s,
-                on_leave=lambda _: agent.stop.set(),
+                on_leave=lambda _: agent.leave(),
                 who=f"agent {uav_id}",
                 counts=agent.counts,
             )
