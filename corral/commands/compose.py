@@ -20,10 +20,10 @@ session, so that the clients' view of a frozen router also expires within a seco
 ``corral router`` is the same Zenoh runtime in a Python session; outside containers it
 needs no image.
 
-**Links.** As ``corral up --links auto``: up to 16 UAVs the plant and the agents are
+**Links.** As ``corral up --links auto``: up to 4 UAVs the plant and the agents are
 Zenoh peers, each with ``--listen tcp/0.0.0.0:0`` (Zenoh advertises the container's
 address on the compose network, so the other peers can open direct links after meeting
-at the router), which saves the router's hop; above 16 (or ``--links routed``) they are
+at the router), which saves the router's hop; above 4 (or ``--links routed``) they are
 clients of the router, as the tools always are. A peer retries its router until it is up;
 a client exits at once if the router is not listening yet, so every corral container but
 the plant restarts on failure (a restarted agent joins the flight under way, as with
@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_clock(parser, "realtime")
     options.add_duration(parser, help="the plant's (default: the scenario's)")
     parser.add_argument(
-        "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 16 UAVs)"
+        "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 4 UAVs)"
     )
 
 

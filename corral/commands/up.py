@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--links",
         choices=("auto", "peer", "routed"),
         default="auto",
-        help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 16 UAVs)",
+        help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 4 UAVs)",
     )
     p.add_argument(
         "--restart",

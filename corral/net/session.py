@@ -17,13 +17,15 @@ router went away tries to connect again every 100 ms, up to every 500 ms (:data:
 and its declarations (subscribers, queryables, tokens) come back with the link. Zenoh's
 shared-memory transport is off (it put a 16 MB pool into every agent of 32 and more UAVs).
 
-The processes in the control loop (plant, agents) are *peers* by default: they connect
+The processes in the control loop (plant, agents) of a small swarm are *peers*: they connect
 to the router, learn about each other through its gossip, and then talk over direct
 links, which saves the router's hop (ping-pong of a share on loopback, bench/transport.py on
 an idle machine: 159 us p50 peer-to-peer against 327 us through corral's router). Peers link all to all, N^2
-links, which at 64 UAVs cost 7x more than routing (measured 0.018x against 0.129x real
-time), so ``corral up`` makes them clients of the router (``--mode client``) above 16
-UAVs. Tools off the loop (supervisor, recorder, dashboard, ``corral edit``) are clients.
+links, each with its keep-alives (four a second each way): a paused agent of 16 peers
+burns 12.8 ms of CPU a second, a client of the router 1.1 ms; in lockstep peers win only
+at 4 UAVs (6.7x against 6.4x real time; at 16 1.28x against 1.31x, 2026-12-24). So
+``corral up`` makes them clients of the router (``--mode client``) above 4 UAVs. Tools off
+the loop (supervisor, recorder, dashboard, ``corral edit``) are clients.
 
 The router, the plant and the agents run Zenoh's Rust runtime on two threads
 (:data:`LOOP_RUNTIME`, set by :func:`use_loop_runtime` unless ``ZENOH_RUNTIME`` is set):
@@ -61,9 +63,9 @@ LOOP_RUNTIME = (
 )
 
 
-# --links auto: peers up to this many UAVs, routed above (lockstep, measured: peers 1.65x
-# against routed 1.47x at 16 UAVs, 0.63x against 0.71x at 32)
-PEER_MAX_UAVS = 16
+# --links auto: peers up to this many UAVs, routed above (see the module docstring: peer
+# links cost each agent keep-alives in proportion to the swarm, even while it waits)
+PEER_MAX_UAVS = 4
 
 
 def routed(links: str, n_uav: int) -> bool:
