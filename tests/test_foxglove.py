@@ -421,9 +421,14 @@ def plant_asked(summary: dict) -> int:
 
 @pytest.mark.process
 def test_corral_up_foxglove_streams_scenes_transforms_and_commands_on_demand(tmp_path):
+    from websockets.exceptions import InvalidStatus
+
     up = UpFoxglove(tmp_path)
     try:
         client = up.client
+        with pytest.raises(InvalidStatus) as refused:  # (docs/foxglove.md: the subprotocol to offer)
+            connect(f"ws://127.0.0.1:{up.port}", subprotocols=["foxglove.websocket.v1"], open_timeout=TIMEOUT_S)
+        assert refused.value.response.status_code == 400
         topics = client.topics()
         assert topics["/scene"]["schemaName"] == "foxglove.SceneUpdate"
         assert topics["/scene"]["encoding"] == "protobuf"
