@@ -64,6 +64,16 @@ def plant_states(swarm: str) -> str:
 PLANT_END = "plant/end"  # the end-of-run key relative to the swarm (rejection counts)
 
 
+def plant_tick(swarm: str) -> str:
+    """The lead plant shard -> the other shards, once a tick: :class:`corral.messages.PlantTick`."""
+    return f"{ROOT}/{swarm}/plant/tick"
+
+
+def shard_states(swarm: str, shard: int) -> str:
+    """Plant shard ``shard`` (1, 2, ...) -> the lead, once a tick: :class:`corral.messages.ShardStates`."""
+    return f"{ROOT}/{swarm}/plant/shard/{shard}/states"
+
+
 def plant_end(swarm: str) -> str:
     """Plant -> everyone, once at the normal end of its run: :class:`corral.messages.PlantEnd`
     (in secure mode only the plant may put it, :mod:`corral.acl`)."""

@@ -162,6 +162,27 @@ class StateSnapshot(msgspec.Struct, frozen=True):
     states: list[State]
 
 
+class PlantTick(msgspec.Struct, frozen=True):
+    """The lead plant shard -> the other shards on ``plant/tick``, once a tick (``corral up
+    --plant-shards``): publish the states of ``tick`` stamped ``config_version``, fly it; or,
+    with ``end``, send the states of ``tick`` and end the run there."""
+
+    tick: int
+    t_s: float  # the tick's time, s
+    config_version: int  # the version in force at the tick (every shard stamps the same)
+    end: bool = False
+
+
+class ShardStates(msgspec.Struct, frozen=True):
+    """A plant shard -> the lead on ``plant/shard/<i>/states``, once a tick: the states of
+    its UAVs (its contiguous range of the scenario's UAVs, in order) at ``tick``, for the
+    swarm's metrics and the ``plant/states`` answers that the lead keeps."""
+
+    tick: int
+    states: list[State]
+    late_ticks: int = 0  # the shard's ticks so far that waited out GIVE_UP_S for a command
+
+
 class PlantEnd(msgspec.Struct, frozen=True):
     """Plant -> everyone on ``plant/end``, once: its run has ended normally (its ``--duration``
     flown, or SIGINT / SIGTERM), put just before it undeclares ``alive/plant/0``. A process

@@ -171,6 +171,16 @@ class PlantPart(msgspec.Struct, omit_defaults=True):  # control_latency_us realt
     normals: Optional[Normals] = None  # with W-MSR or an adversary (the agents' trimming: the supervisor's)
 
 
+class ShardPart(msgspec.Struct, frozen=True):
+    """A plant shard's part of a ``corral up --plant-shards`` summary (``plant-shard-<k>.json``):
+    what its clock knows of its UAVs (law faults, the vehicle's own loops) and its counts; the
+    lead's ``plant.json`` has the rest, for every UAV."""
+
+    shard: int
+    uav: dict[str, dict[str, Any]]  # id -> fields of its UavResult
+    counts: dict[str, Any]
+
+
 class Restart(msgspec.Struct):
     """A child that ``corral up`` started again (:mod:`corral.faults.processes`)."""
 

@@ -44,6 +44,7 @@ from corral.messages import (
     LawFault,
     OffsetTransition,
     PlantEnd,
+    PlantTick,
     ReferenceCommand,
     Share,
     State,
@@ -274,6 +275,13 @@ def check_command(command: Command, limits: Limits) -> Optional[str]:
 def _on_time(tick: int, t_s: float, period_s: float) -> bool:
     """``t_s`` is tick ``tick``'s time (within half a period: the plant's clock sums steps)."""
     return abs(t_s - tick * period_s) <= 0.5 * period_s
+
+
+def check_plant_tick(message: PlantTick, limits: Limits) -> Optional[str]:
+    """The lead plant shard's tick: a sane tick and version, its time on time."""
+    if message.tick >= 0 and message.config_version >= 0 and _on_time(message.tick, message.t_s, limits.period_s):
+        return None
+    return _why(message.t_s)
 
 
 def check_state(state: State, limits: Limits) -> Optional[str]:

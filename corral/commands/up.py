@@ -52,6 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plant and agents link directly as Zenoh peers, or all through the router (auto: peers up to 4 UAVs)",
     )
     p.add_argument(
+        "--plant-shards",
+        type=valid.count,
+        default=1,
+        metavar="K",
+        help="fly the UAVs in K plant processes, each a contiguous range of them (lockstep; default 1)",
+    )
+    p.add_argument(
         "--restart",
         choices=("on-failure", "never"),
         default="on-failure",
@@ -104,6 +111,14 @@ def run(args: argparse.Namespace) -> int:
     if args.secure and args.router is not None:
         raise BadInput("--secure", "starts its own router (for a router of your own, see corral credentials)")
     link_faults = _link_faults(args, scenario.ids)
+    if args.plant_shards > len(scenario.uav):
+        raise BadInput(
+            "--plant-shards", f"{args.plant_shards} shards for {len(scenario.uav)} UAVs: at most one per UAV"
+        )
+    if args.plant_shards > 1 and args.clock != "lockstep":
+        raise BadInput("--plant-shards", "plant shards fly lockstep only (realtime shards are not built)")
+    if args.plant_shards > 1 and args.secure:
+        raise BadInput("--plant-shards", "is not built for --secure (the shards have no users in the ACL)")
     if args.foxglove is not None and args.secure:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
     if args.ros2 is not None and args.secure:
@@ -125,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         tls=args.tls,
         link_faults=link_faults,
         restart=args.restart,
+        plant_shards=args.plant_shards,
         foxglove_port=args.foxglove,
         ros2_domain=args.ros2,
         changed_scenario=_has_edge_flags(args) or args.seed is not None,

@@ -93,6 +93,14 @@ def whole_number(text: str) -> int:
     return _whole(text, "an integer >= 0")
 
 
+def count(text: str) -> int:
+    """An integer >= 1 (how many of something: plant shards)."""
+    value = _whole(text, "an integer >= 1")
+    if value < 1:
+        raise ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
 def lease_ms(text: str) -> int:
     """A link lease in ms: an integer from 100 to 3600000."""
     value = _whole(text, "a lease in ms (an integer from 100 to 3600000)")

@@ -182,7 +182,7 @@ class PlantClock:
         """Keep a newer, well-formed configuration version (the newest again: ignored)."""
         if self.view.configs.get(config.version) == config:
             return
-        reason = check_config(config, tuple(self.ids), max(self.view.configs))
+        reason = check_config(config, tuple(self.view.ids), max(self.view.configs))  # (the swarm's: a shard flies some)
         if reason is not None:
             self.rejected.add(keys.CONFIG, reason)
             return
@@ -197,6 +197,15 @@ class PlantClock:
             for uid, tracker in self.trackers.items():  # (the offset its beta is taken against)
                 tracker.offset = self.view.offset(uid, newest)
         return self.version
+
+    def adopt(self, version: int, t_s: float) -> None:
+        """Version ``version`` (here already) comes into force at ``t_s``: a plant shard takes
+        the version its lead adopted for the tick (:meth:`adopt_newest` is the lead's)."""
+        if version != self.version:
+            self.version = version
+            self.view.adopt(version, t_s)
+            for uid, tracker in self.trackers.items():
+                tracker.offset = self.view.offset(uid, version)
 
     def published(self, tick: int, now_ns: int) -> None:
         """Tick ``tick``'s states went out at ``now_ns`` (a re-send counts anew)."""

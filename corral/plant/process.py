@@ -32,11 +32,25 @@ realtime the pause is taken out of the wall-clock schedule and out of every watc
 
 The plant keeps the run's metrics (spread, margin, violations) and, at the end, writes its
 part of the summary (:class:`corral.summary.PlantPart`), including the control latency.
+
+Shards (``--shard K --shards N``, lockstep; ``corral up --plant-shards N`` starts them): N
+plant processes, each flying a contiguous range of the UAVs (:mod:`corral.plant.shards`).
+Shard 0, the lead, is the plant as above (its clock, the pause, the configuration versions,
+``plant/states``, ``status/plant/0``, ``plant/end``, the metrics of every UAV, the summary);
+before each tick it puts a :class:`corral.messages.PlantTick` on ``plant/tick``; each other
+shard flies that tick with that version (states of its UAVs, their commands, its physics),
+puts its states on ``plant/shard/<k>/states`` (:class:`corral.messages.ShardStates`, which
+the lead checks as an agent checks a state) and holds ``alive/plant/<k>``. The lead waits
+for every shard's token before tick 0 and for every shard's states of each tick, at most
+``GIVE_UP_S``: a shard that falls silent ends the run, failed (exit 1). A shard leaves on
+the lead's end tick, when the lead's token goes, or on a signal, and writes
+:class:`corral.summary.ShardPart`.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -49,18 +63,30 @@ import zenoh
 from corral import keys
 from corral.codec import decoder, encode
 from corral.config import initial_config
-from corral.messages import Command, Config, GroundContact, PlantEnd, RunControl, State, StateSnapshot, Status
+from corral.messages import (
+    Command,
+    Config,
+    GroundContact,
+    PlantEnd,
+    PlantTick,
+    RunControl,
+    ShardStates,
+    State,
+    StateSnapshot,
+    Status,
+)
 from corral.metrics import SwarmMetrics
 from corral.net.connect import open_session
 from corral.net.receive import Counts, subscribe
 from corral.plant.clock import PlantClock, Tracker
 from corral.plant.mujoco_plant import MujocoPlant
+from corral.plant.shards import shard_range
 from corral.rotation import euler_from_quat
 from corral.scenario import Adversary, Scenario, load
-from corral.summary import Latency, Outcome, PlantPart, UavResult, normal_indices, normals_of, with_liars
+from corral.summary import Latency, Outcome, PlantPart, ShardPart, UavResult, normal_indices, normals_of, with_liars
 from corral.swarm import SwarmView
 from corral.theory.prediction import predicted_consensus_beta
-from corral.validate import COMMAND_BEHIND_S, combined, limits_of
+from corral.validate import COMMAND_BEHIND_S, OUT_OF_ORDER, check_plant_tick, check_state, combined, limits_of
 
 RESEND_S = 0.5
 GIVE_UP_S = 10.0
@@ -88,14 +114,31 @@ class PlantNode:
         clock: str,
         await_recorder: bool = False,
         trackers: Optional[Callable[[Scenario], Mapping[int, Tracker]]] = None,
+        shard: int = 0,
+        shards: int = 1,
     ) -> None:
         self.session = session
         self.scenario = load(scenario_path)
-        self.ids = self.scenario.ids
+        self.all_ids = list(self.scenario.ids)  # the swarm's; the metrics are of all of them
+        self.shard, self.shards = shard, shards
+        own = shard_range(len(self.all_ids), shard, shards)
+        self.ids = self.all_ids[own.start : own.stop]  # the UAVs this process flies
         self.swarm, self.clock = swarm, clock
         self.lockstep = clock == "lockstep"
-        self.plant = MujocoPlant(self.scenario)
-        self.view = SwarmView(self.ids, initial_config(self.scenario))
+        flown = (
+            self.scenario
+            if shards == 1
+            else msgspec.structs.replace(self.scenario, uav=self.scenario.uav[own.start : own.stop])
+        )
+        self.plant = MujocoPlant(flown)
+        self.view = SwarmView(self.all_ids, initial_config(self.scenario))
+        self.shard_states: dict[int, ShardStates] = {}  # the lead: each other shard's newest
+        self.shard_ranges = [shard_range(len(self.all_ids), k, shards) for k in range(shards)]
+        self.alive_shards: set[int] = set()
+        self.ticks: list[PlantTick] = []  # a shard: the lead's ticks not yet flown
+        self.next_tick = 0  # a shard: the tick the lead's next PlantTick must be
+        self.lead_seen = False  # a shard: the lead's liveliness token was seen (its going ends the run)
+        self.failure = ""  # why this process ended its run early (exit 1)
         self.liars: dict[int, Adversary] = {}  # every UAV whose agent lied in the run, its first lie
         period_s = self.scenario.control_period_s
         stale_ticks = max(1, round((STALE_S if self.lockstep else COMMAND_BEHIND_S) / period_s))
@@ -108,7 +151,11 @@ class PlantNode:
             bounds=self.scenario.box.bounds,
             failsafe=self.scenario.failsafe,
             period_s=period_s,
-            trackers=trackers(self.scenario) if trackers is not None else None,  # (tracking "onboard")
+            trackers=(
+                {uid: t for uid, t in trackers(self.scenario).items() if uid in self.ids}
+                if trackers is not None
+                else None
+            ),  # (tracking "onboard")
         )
         self.cond = threading.Condition()
         self.alive_agents: set[int] = set()
@@ -154,6 +201,12 @@ class PlantNode:
         with self.cond:
             if parsed[0] == "recorder":
                 self.recorder_alive = sample.kind == zenoh.SampleKind.PUT
+            elif parsed[0] == "plant":  # (the shards of one plant)
+                if sample.kind == zenoh.SampleKind.PUT:
+                    self.alive_shards.add(int(parsed[1]))
+                    self.lead_seen = self.lead_seen or parsed[1] == "0"
+                else:
+                    self.alive_shards.discard(int(parsed[1]))
             elif sample.kind == zenoh.SampleKind.PUT:
                 self.alive_agents.add(int(parsed[1]))
             else:
@@ -162,7 +215,71 @@ class PlantNode:
 
     # -- the loop -----------------------------------------------------------------------
     def _all_up(self) -> bool:
-        return self.alive_agents >= set(self.ids) and (self.recorder_alive or not self.await_recorder)
+        shards_up = self.alive_shards >= set(range(1, self.shards))
+        return self.alive_agents >= set(self.all_ids) and shards_up and (self.recorder_alive or not self.await_recorder)
+
+    # -- shards (corral up --plant-shards) --------------------------------------------------
+    def _shard_handler(self, k: int):
+        """The lead's receiver of shard ``k``'s states: its range, this tick's, valid."""
+        size, key = len(self.shard_ranges[k]), f"plant/shard/{k}/states"  # (relative to the swarm: the counts')
+        limits = self.protocol.limits
+
+        def on_states(message: ShardStates) -> None:
+            reason = None
+            if len(message.states) != size:
+                reason = f"{len(message.states)} states, the shard flies {size}"
+            elif any(st.tick != message.tick for st in message.states):
+                reason = "a state of another tick"
+            else:
+                reason = next((r for r in (check_state(st, limits) for st in message.states) if r), None)
+            with self.cond:
+                if reason is not None:
+                    self.protocol.rejected.add(key, reason)
+                    return
+                newest = self.shard_states.get(k)
+                if newest is None or message.tick > newest.tick:
+                    self.shard_states[k] = message
+                    self.cond.notify_all()
+
+        return on_states
+
+    def _on_tick(self, message: PlantTick) -> None:
+        """A shard's receiver of the lead's ticks: the next one in order, on time."""
+        with self.cond:
+            expected = self.next_tick
+            reason = check_plant_tick(message, self.protocol.limits)
+            if reason is None and message.tick != expected:
+                reason = OUT_OF_ORDER
+            if reason is not None:
+                self.protocol.rejected.add("plant/tick", reason)
+                return
+            self.ticks.append(message)
+            self.next_tick += 1
+            self.cond.notify_all()
+
+    def _gather(self, own: list[State]) -> Optional[list[State]]:
+        """The lead: every UAV's state of the tick of ``own`` (its shards' in order after its
+        own), waiting up to ``GIVE_UP_S`` for them; None (and ``failure`` said) if a shard
+        did not send."""
+        if self.shards == 1:
+            return own
+        tick = own[0].tick
+
+        def have() -> bool:
+            return all(k in self.shard_states and self.shard_states[k].tick == tick for k in range(1, self.shards))
+
+        deadline = time.monotonic() + GIVE_UP_S
+        with self.cond:
+            while not have() and not self.stop.is_set() and time.monotonic() < deadline:
+                self.cond.wait(RESEND_S)  # (a signal sets stop between waits)
+            if not have():
+                silent = [
+                    k for k in range(1, self.shards) if k not in self.shard_states or self.shard_states[k].tick != tick
+                ]
+                if not self.stop.is_set():
+                    self.failure = f"plant shard {silent[0]} sent no states for tick {tick} within {GIVE_UP_S:g} s"
+                return None
+            return own + [st for k in range(1, self.shards) for st in self.shard_states[k].states]
 
     def _publish(self, pubs, states: list[State]) -> None:
         with self.cond:
@@ -171,7 +288,8 @@ class PlantNode:
             pub.put(encode(st))
         self.counts.sent += len(states)
 
-    def run(self, duration_s: float) -> SwarmMetrics:
+    def run(self, duration_s: float) -> Optional[SwarmMetrics]:
+        """Fly the run: the metrics; None for a shard that is not the lead (it keeps none)."""
         s, swarm, counts = self.session, self.swarm, self.counts
         block = zenoh.CongestionControl.BLOCK
         pubs = [s.declare_publisher(keys.state(swarm, uid), congestion_control=block, express=True) for uid in self.ids]
@@ -179,13 +297,11 @@ class PlantNode:
         for uid in self.ids:
             subscribe(s, keys.cmd(swarm, uid), decode_cmd, self._cmd_handler(uid), counts)
         subscribe(s, keys.config(swarm), decoder(Config), self._on_config, counts)
-        subscribe(s, keys.run_control(swarm), decoder(RunControl), self._on_run_control, counts)
-        s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
-        s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
-        if self.await_recorder:
-            s.liveliness().declare_subscriber(keys.alive(swarm, "recorder", 0), self._on_alive, history=True)
-        end_pub = s.declare_publisher(keys.plant_end(swarm), congestion_control=block)
-        alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
+        if self.shards > 1:
+            s.liveliness().declare_subscriber(keys.alive(swarm, "plant", "*"), self._on_alive, history=True)
+        if self.shard > 0:
+            return self._follow(pubs)
+        tick_pub, end_pub, alive = self._declare_lead()
         deadline = time.monotonic() + START_TIMEOUT_S
         with self.cond:  # every agent (and the recorder) must be listening before tick 0 (woken every 0.1 s: SIGTERM)
             while not (self._all_up() or self.stop.is_set()) and time.monotonic() < deadline:
@@ -194,7 +310,7 @@ class PlantNode:
         next_status = 0.0
         metrics = SwarmMetrics(
             self.scenario.box.bounds,
-            len(self.ids),
+            len(self.all_ids),
             predicted_consensus_beta(self.scenario),
             normals=normal_indices(self.scenario),  # (with W-MSR or a liar: corral.summary.Normals)
         )
@@ -221,8 +337,16 @@ class PlantNode:
                     msgspec.structs.replace(x, config_version=version, command_delay_s=d)
                     for x, d in zip(self.plant.states(), delays)
                 ]
-            self.newest_states = states
+            if self.shards == 1:
+                self.newest_states = states
             if tick == n_ticks or self.stop.is_set():
+                if self.shards > 1:
+                    tick_pub.put(encode(PlantTick(tick, states[0].t_s, version, end=True)))
+                    gathered = self._gather(states)
+                    if gathered is None:
+                        end = PlantEnd(states[0].tick, states[0].t_s, "stopped")
+                        break
+                    states = self.newest_states = gathered
                 self._observe(metrics, states)
                 status_pub.put(encode(self._status(states[0].t_s, version, metrics)))  # the run's last
                 end = PlantEnd(states[0].tick, states[0].t_s, "duration" if tick == n_ticks else "stopped")
@@ -233,18 +357,17 @@ class PlantNode:
                 next_status, events = time.monotonic() + STATUS_S, metrics.event_count
                 status_pub.put(encode(self._status(states[0].t_s, version, metrics)))
             if not self.running.is_set():
-                paused_from_ns = time.monotonic_ns()
-                while not self.running.is_set() and not self.stop.is_set():  # paused: hold the clock
-                    if self.running.wait(STATUS_S) or self.stop.is_set():
-                        break
-                    status_pub.put(encode(self._status(states[0].t_s, version, metrics)))  # (still here, paused)
-                resumed_ns = time.monotonic_ns()
-                if not self.lockstep:  # the pause is no time on the wall clock's schedule nor any watchdog's
-                    t0 += resumed_ns - paused_from_ns
-                    with self.cond:
-                        self.protocol.resumed(paused_from_ns, resumed_ns)
+                t_s = states[0].t_s
+                t0 += self._hold(lambda t_s=t_s, v=version: status_pub.put(encode(self._status(t_s, v, metrics))))
+            if self.shards > 1:  # the shards fly the tick too, at the version stamped here
+                tick_pub.put(encode(PlantTick(tick, states[0].t_s, version)))
             self._publish(pubs, states)
-            self._observe(metrics, states)  # while the agents work on this tick
+            swarm_states = self._gather(states)
+            if swarm_states is None:  # (a shard fell silent: the run ends, failed)
+                end = PlantEnd(states[0].tick, states[0].t_s, "stopped")
+                break
+            self.newest_states = swarm_states
+            self._observe(metrics, swarm_states)  # while the agents work on this tick
             if self.lockstep:
                 self._apply(states, self._lockstep_commands(pubs, states))
                 self.plant.step()
@@ -256,13 +379,112 @@ class PlantNode:
                 delay = t0 + (tick + 1) * period_ns - time.monotonic_ns()
                 if delay > 0:
                     self.stop.wait(delay / 1e9)
-        self.final_states = self.plant.states()
+        self.final_states = self.plant.states() if self.shards == 1 else self.newest_states
         end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
         alive.undeclare()
         return metrics
 
+    def _hold(self, still_here: Callable[[], None]) -> int:
+        """Paused: hold the clock (``still_here`` once a second) until resumed or stopped; the
+        pause in ns, which realtime takes out of its schedule and every watchdog (lockstep: 0)."""
+        paused_from_ns = time.monotonic_ns()
+        while not self.running.is_set() and not self.stop.is_set():
+            if self.running.wait(STATUS_S) or self.stop.is_set():
+                break
+            still_here()
+        resumed_ns = time.monotonic_ns()
+        if self.lockstep:
+            return 0
+        with self.cond:
+            self.protocol.resumed(paused_from_ns, resumed_ns)
+        return resumed_ns - paused_from_ns
+
+    def _declare_lead(self) -> tuple:
+        """What only the lead (or the one plant) declares: the pause, ``plant/states``, the
+        liveliness it waits on, its shards' states; its tick, end and token."""
+        s, swarm, counts, block = self.session, self.swarm, self.counts, zenoh.CongestionControl.BLOCK
+        subscribe(s, keys.run_control(swarm), decoder(RunControl), self._on_run_control, counts)
+        s.declare_queryable(keys.plant_states(swarm), self._on_states_query)
+        s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
+        tick_pub = None  # (one plant: no shards to tell)
+        if self.shards > 1:
+            tick_pub = s.declare_publisher(keys.plant_tick(swarm), congestion_control=block, express=True)
+        for k in range(1, self.shards):
+            subscribe(s, keys.shard_states(swarm, k), decoder(ShardStates), self._shard_handler(k), counts)
+        if self.await_recorder:
+            s.liveliness().declare_subscriber(keys.alive(swarm, "recorder", 0), self._on_alive, history=True)
+        end_pub = s.declare_publisher(keys.plant_end(swarm), congestion_control=block)
+        alive = s.liveliness().declare_token(keys.alive(swarm, "plant", 0))
+        return tick_pub, end_pub, alive
+
+    def _follow(self, pubs) -> None:
+        """A shard (not the lead): fly each of the lead's ticks as it comes, in lockstep, with
+        the version it stamps; send the lead the states of each; end on its end, when it
+        goes, or on a signal."""
+        s, swarm, block = self.session, self.swarm, zenoh.CongestionControl.BLOCK
+        states_pub = s.declare_publisher(keys.shard_states(swarm, self.shard), congestion_control=block, express=True)
+        subscribe(s, keys.plant_tick(swarm), decoder(PlantTick), self._on_tick, self.counts)
+        alive = s.liveliness().declare_token(keys.alive(swarm, "plant", self.shard))
+        status_pub = s.declare_publisher(keys.status(swarm, "plant", self.shard))
+        protocol = self.protocol
+        while True:
+            with self.cond:  # (woken by the lead's tick, a configuration, the lead's going, a signal)
+
+                def ready() -> bool:
+                    known = bool(self.ticks) and self.ticks[0].config_version in self.view.configs
+                    return known or self.stop.is_set() or (self.lead_seen and 0 not in self.alive_shards)
+
+                self.cond.wait_for(ready, timeout=STATUS_S)
+                if self.stop.is_set() or (self.lead_seen and 0 not in self.alive_shards):
+                    break
+                if not ready():
+                    status_pub.put(encode(self._shard_status()))
+                    continue
+                tick = self.ticks.pop(0)
+                protocol.adopt(tick.config_version, tick.t_s)
+            states = [msgspec.structs.replace(x, config_version=tick.config_version) for x in self.plant.states()]
+            states_pub.put(encode(ShardStates(tick.tick, states, protocol.late_ticks)))
+            self.counts.sent += 1
+            if tick.end:
+                break
+            self._publish(pubs, states)
+            self._apply(states, self._lockstep_commands(pubs, states))
+            self.plant.step()
+        status_pub.put(encode(self._shard_status()))
+        self.final_states = self.plant.states()
+        alive.undeclare()
+
+    def _shard_status(self) -> Status:
+        counts = self.counts
+        t_s = self.plant.t_s
+        return Status(
+            "plant",
+            self.shard,
+            counts.sent,
+            counts.received,
+            counts.malformed,
+            t_s,
+            self.protocol.version,
+            rejected=self.rejected(),
+        )
+
+    def shard_part(self) -> ShardPart:
+        """A shard's part of the run summary."""
+        protocol, period_s = self.protocol, self.scenario.control_period_s
+        uav = {
+            str(uid): {**self._vehicle_figures(uid), **protocol.law_fault_figures(uid, period_s)} for uid in self.ids
+        }
+        counts = {
+            "sent": self.counts.sent,
+            "received": self.counts.received,
+            "malformed": self.counts.malformed,
+            "late_ticks": protocol.late_ticks,
+            "rejected": self.rejected(),
+        }
+        return ShardPart(self.shard, {k: v for k, v in uav.items() if v}, counts)
+
     def _status(self, t_s: float, version: int, metrics: SwarmMetrics) -> Status:
-        counts, ids = self.counts, self.ids
+        counts, ids = self.counts, self.all_ids
         contacts = {ids[k]: GroundContact(*c) for k, c in enumerate(metrics.contact) if c is not None}
         return Status(
             "plant",
@@ -292,7 +514,7 @@ class PlantNode:
         metrics.observe_attitude(states)
         metrics.observe(
             states[0].t_s,
-            [self.view.beta(u, x) for u, x in zip(self.ids, states)],
+            [self.view.beta(u, x) for u, x in zip(self.all_ids, states)],
             [euler_from_quat(x.quat_wxyz)[2] for x in states],
         )
 
@@ -343,9 +565,13 @@ class PlantNode:
                 max_body_rate_rad_s=metrics.max_body_rate_rad_s(k),
                 **metrics.events(k),
                 **self._vehicle_figures(uid),
-                **protocol.law_fault_figures(uid, self.scenario.control_period_s),
+                **(
+                    protocol.law_fault_figures(uid, self.scenario.control_period_s)
+                    if uid in protocol.law_faults
+                    else {}
+                ),
             )
-            for k, (uid, st) in enumerate(zip(self.ids, self.final_states))
+            for k, (uid, st) in enumerate(zip(self.all_ids, self.final_states))
         }
         counts = {
             "sent": self.counts.sent,
@@ -392,12 +618,24 @@ def main(
     summary_out: Optional[str] = None,
     await_recorder: bool = False,
     trackers: Optional[Callable[[Scenario], Mapping[int, Tracker]]] = None,
+    shard: int = 0,
+    shards: int = 1,
 ) -> int:
     """``trackers``: the scenario -> each UAV's own loops, where it tracks its agent's
-    references onboard (the law's, given by the caller: the plant assumes none)."""
+    references onboard (the law's, given by the caller: the plant assumes none).
+    ``shard`` of ``shards``: this process flies that contiguous range of the UAVs
+    (:mod:`corral.plant.shards`; 0 is the lead). Exit 1 if the run ended early (a shard fell
+    silent)."""
     with open_session(conf) as session:
         node = PlantNode(
-            session, scenario_path, swarm=swarm, clock=clock, await_recorder=await_recorder, trackers=trackers
+            session,
+            scenario_path,
+            swarm=swarm,
+            clock=clock,
+            await_recorder=await_recorder,
+            trackers=trackers,
+            shard=shard,
+            shards=shards,
         )
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: node.stop.set())
@@ -406,5 +644,9 @@ def main(
         metrics = node.run(duration_s)
         wall_s = time.perf_counter() - wall0
         if summary_out:
-            Path(summary_out).write_bytes(msgspec.json.encode(node.summary(metrics, wall_s)))
+            part = node.summary(metrics, wall_s) if metrics is not None else node.shard_part()
+            Path(summary_out).write_bytes(msgspec.json.encode(part))
+    if node.failure:
+        print(f"corral plant: {node.failure}", file=sys.stderr, flush=True)
+        return 1
     return 0

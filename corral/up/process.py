@@ -58,7 +58,7 @@ from corral.net.secure import ACL_FILE, USERS_FILE, credential_path, write_secre
 from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, routed
 from corral.scenario import Scenario, adversary_problems, to_toml
 from corral.sim.runner import write_summary
-from corral.summary import PlantPart, RunSummary, with_outcome
+from corral.summary import PlantPart, RunSummary, ShardPart, with_outcome
 from corral.theory.prediction import has_theory, predicted_consensus_beta
 from corral.up import run_lock
 from corral.up.child_output import first_line
@@ -88,6 +88,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     tls: bool = False
     link_faults: dict[str, Any] = msgspec.field(default_factory=dict)  # target -> its LinkSettings
     restart: str = DEFAULT_POLICY
+    plant_shards: int = 1  # plant processes, each a contiguous range of the UAVs (lockstep)
     foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
     ros2_domain: Optional[int] = None  # --ros2: the ROS 2 bridge's domain
     changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
@@ -272,6 +273,17 @@ class Supervisor:
         end = ["--duration", str(self.duration_s), "--summary-out", str(self.run_dir / "plant.json")]
         if self.record is not None:
             end.append("--await-recorder")  # the recording holds the run from tick 0
+        shards = self.options.plant_shards
+        if shards > 1:  # the shards first: the lead waits for their tokens before tick 0
+            for k in range(1, shards):
+                part = [
+                    "--summary-out",
+                    str(self.run_dir / f"plant-shard-{k}.json"),
+                    "--duration",
+                    str(self.duration_s),
+                ]
+                self._start("plant-shard", k, "plant", scen, *common, "--shard", str(k), "--shards", str(shards), *part)
+            end += ["--shards", str(shards)]
         net = self.proxies.net_args("plant", common)
         self._start("plant", 0, "plant", scen, *net, *self.secure_args("plant", 0), *end)
         self.write_run_json()
@@ -440,6 +452,16 @@ class Supervisor:
         plant_path = self.run_dir / "plant.json"
         plant = msgspec.json.decode(plant_path.read_bytes(), type=PlantPart) if plant_path.exists() else None
         uav = dict(plant.uav) if plant is not None else {}
+        shard_counts = {}
+        for k in range(1, self.options.plant_shards):  # what each shard's clock knows of its UAVs
+            path = self.run_dir / f"plant-shard-{k}.json"
+            if not path.exists():
+                continue
+            part = msgspec.json.decode(path.read_bytes(), type=ShardPart)
+            shard_counts[f"plant-shard-{k}"] = part.counts
+            for uid, fields in part.uav.items():
+                if uid in uav:
+                    uav[uid] = msgspec.structs.replace(uav[uid], **fields)
         for u in self.scenario.uav:
             path = self.run_dir / f"agent-{u.id}.json"
             agent = processes[f"agent-{u.id}"] = json.loads(path.read_text()) if path.exists() else None
@@ -457,7 +479,7 @@ class Supervisor:
                         lies=(agent.get("lies") or 0) if u.id not in plant.normals.normal_ids else msgspec.UNSET,
                     )
         if plant is not None:
-            processes = {"plant": plant.counts, **processes}
+            processes = {"plant": plant.counts, **shard_counts, **processes}
             out = msgspec.structs.replace(
                 out,
                 sim_time_s=plant.sim_time_s,
@@ -592,6 +614,9 @@ def main(options: UpOptions, scenario: Scenario) -> int:
         last += f", interrupted by {signal.Signals(signalled[0]).name}"
     if isinstance(result.verdict, str):
         last += f"; {result.verdict}"
+    if sup.children.failures:  # (the flight's verdict is of what flew; the run itself failed)
+        k = len(sup.children.failures)
+        last += f"; {k} process failure{'s' if k > 1 else ''} (above)"
     print(last, file=sys.stderr)
     return exit_code(result, signalled[0] if signalled else None)
 
