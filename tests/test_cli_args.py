@@ -347,6 +347,18 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (SUB, "ros2 {sc} --swarm x --domain zero", "--domain"),
     (IN, "up {sc} --ros2 300", "--ros2"),
     (IN, "up {sc} --secure --ros2", "--ros2"),
+    # corral new: how many, the kinds, where it goes (never over a file without --force)
+    (IN, "new 0", "N"),
+    (IN, "new 10001", "N"),
+    (IN, "new 12 --graph star", "--graph"),
+    (IN, "new 12 --offset spiral", "--offset"),
+    (IN, "new 12 --graph circulant --degree 6", "--degree"),
+    (IN, "new 12 --out {file}", "--out"),
+    (IN, "new 12 --out {tmp}", "--out"),
+    (SUB, "new twelve", "N"),
+    # plant shards
+    (IN, "up {sc} --plant-shards 0", "--plant-shards"),
+    (IN, "plant {sc} --swarm x --shard 2 --shards 2", "--shard"),
 ]
 
 
@@ -379,6 +391,7 @@ def _run_process(argv: list[str]) -> tuple[int, str, str]:
 
 # The subcommands the table covers: all of them (a new one gets rows here, and type= checks in its module).
 COVERED = {
+    "new",
     "check",
     "compare",
     "faults",

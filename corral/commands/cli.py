@@ -5,6 +5,7 @@ declares its arguments (the shared ones from :mod:`corral.flags.options`) and it
 ``run(args)`` runs it and renders its output, returning the exit code. Only the module of
 the subcommand being parsed is imported (``corral --help`` imports none).
 
+    corral new N [--graph ring|ring-chords|complete|random|circulant] [--offset circle|constant|none] [--out F]
     corral check SCENARIO [--json] [--link-delay-ms MS] [--no-shift] [--edge-* ...]
     corral sim SCENARIO [--plant mujoco|ideal] [--duration S] [--summary PATH] [--record PATH.mcap]
     corral faults SCENARIO --sweep edge-delay-ms=0,50,200 [--sweep edge-loss=0,0.2] [--plant ideal|mujoco]
@@ -79,6 +80,7 @@ from corral.flags.args import BadInput
 DEBUG_ENV = "CORRAL_DEBUG"
 
 COMMANDS = {  # name -> (its module, its line in corral --help), in corral --help's order
+    "new": ("corral.commands.new", "write a scenario of N UAVs: a graph kind, an offset kind, a box that holds them"),
     "check": ("corral.commands.check", "analyse a scenario's graph and predict its consensus point"),
     "sim": ("corral.commands.sim", "fly a scenario in one process (lockstep)"),
     "faults": (
