@@ -35,6 +35,8 @@ import pytest
 
 from corral.commands import cli
 from corral.exit_codes import EXIT_BAD_INPUT
+from corral.new_scenario import scenario_text
+from corral.plant.shards import shard_range
 from corral.recording import mcap_file as rec
 from corral.scenario import load
 from corral.sim.runner import run
@@ -429,3 +431,95 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
             (r.uav_id, r.message.tick) for r in records if r.kind == kind
         }
         assert not missing, (kind, len(missing), min(missing))
+
+
+# -- a swarm over four hosts: a router each, meshed, a plant shard and agents each -----------
+
+
+def _mesh_commands(hosts: Hosts, swarm: str, scenario: Path, n: int, runs: Path, flight_s: float) -> dict:
+    """docs/machines.md's commands for a swarm over the four hosts: on host k its router
+    (linked to the routers of the hosts before it: a full mesh), plant shard k of four and the
+    agents of shard k's UAVs, clients of their host's router only."""
+    out: dict[str, tuple[str, list[str]]] = {}
+    ids = load(scenario).ids
+    for k, host in enumerate(HOSTS):
+        own = f"tcp/{hosts.addr[host]}:{compose.ROUTER_PORT}"
+        mesh = [w for h in HOSTS[:k] for w in ("--connect", f"tcp/{hosts.addr[h]}:{compose.ROUTER_PORT}")]
+        out[f"router-{k}"] = (host, ["router", "--listen", own, *mesh, "--id", str(k), "--swarm", swarm])
+        net = ["--swarm", swarm, "--connect", own, "--mode", "client", "--clock", "lockstep"]
+        for i in shard_range(n, k, len(HOSTS)):
+            out[f"agent-{ids[i]}"] = (host, ["agent", str(scenario), "--id", str(ids[i]), *net])
+        part = runs / ("plant.json" if k == 0 else f"plant-shard-{k}.json")
+        shard = [
+            "--shard",
+            str(k),
+            "--shards",
+            str(len(HOSTS)),
+            "--duration",
+            str(flight_s),
+            "--summary-out",
+            str(part),
+        ]
+        out[f"plant-{k}"] = (host, ["plant", str(scenario), *net, *shard])
+    return out
+
+
+def _fly_mesh(hosts: Hosts, procs: Procs, commands: dict, timeout_s: float) -> float:
+    """The routers first (each listening), then the agents, the shards, the lead last; until
+    the lead's end, after which every process but the routers leaves by itself. The wall time."""
+    t0 = time.perf_counter()
+    for name in [n for n in commands if n.startswith("router-")]:
+        router = procs.start(name, *commands[name])
+        wait_for(lambda n=name, r=router: "listening" in procs.log(n) or r.poll() is not None, what=name)
+        assert router.poll() is None, procs.log(name)
+    wait_for(  # the mesh: every host's namespace holds TCP links to the other three routers
+        lambda: all(hosts.peers_of(h) >= {hosts.addr[o] for o in HOSTS if o != h} for h in HOSTS), what="the mesh"
+    )
+    order = [n for n in commands if n.startswith("agent-")] + [f"plant-{k}" for k in range(len(HOSTS) - 1, -1, -1)]
+    for name in order:
+        procs.start(name, *commands[name])
+    try:
+        code = procs.started["plant-0"].wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        raise AssertionError("the lead plant did not finish\n" + procs.logs_text()) from None
+    wall_s = time.perf_counter() - t0
+    assert code == 0, procs.logs_text()
+    others = {n: p for n, p in procs.started.items() if not n.startswith("router-") and n != "plant-0"}
+    wait_for(lambda: all(p.poll() is not None for p in others.values()), timeout_s=30.0, what="all gone after the lead")
+    assert all(p.returncode == 0 for p in others.values()), procs.logs_text()
+    return wall_s
+
+
+def _assert_mesh_flies_as_sim(hosts: Hosts, procs: Procs, tmp_path: Path, n: int, flight_s: float, timeout_s: float):
+    scenario = tmp_path / f"mesh-{n}.toml"
+    scenario.write_text(scenario_text(n, name=f"mesh-{n}", duration_s=flight_s))
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    wall_s = _fly_mesh(hosts, procs, _mesh_commands(hosts, f"mesh-{n}", scenario, n, runs, flight_s), timeout_s)
+    for host in HOSTS:  # each host's processes link to its own router; across hosts only the routers
+        assert hosts.peers_of(host) <= {hosts.addr[h] for h in HOSTS}
+    distributed = json.loads((runs / "plant.json").read_text())
+    local = run(load(scenario), plant="mujoco", duration_s=flight_s)
+    for uid, uav in local.uav.items():
+        assert distributed["uav"][uid]["final_position_m"] == list(uav.final_position_m), uid  # bit for bit
+    assert distributed["outcome"]["final_spread_m"] == local.final_spread_m
+    for k in range(1, len(HOSTS)):
+        assert json.loads((runs / f"plant-shard-{k}.json").read_text())["counts"]["late_ticks"] == 0
+    print(
+        f"{n} UAVs over {len(HOSTS)} hosts: {flight_s} s of lockstep flight in {wall_s:.1f} s wall (start-up included)"
+    )
+
+
+@pytest.mark.process
+def test_a_swarm_over_four_hosts_each_with_its_router_shard_and_agents_flies_as_sim(hosts, procs, tmp_path):
+    """16 UAVs, four a host: about 15 s here."""
+    _assert_isolated(hosts)
+    _assert_mesh_flies_as_sim(hosts, procs, tmp_path, 16, flight_s=2.0, timeout_s=RUN_TIMEOUT_S)
+
+
+@pytest.mark.slow
+@pytest.mark.process
+def test_256_uavs_over_four_hosts_fly_as_sim(hosts, procs, tmp_path):
+    """256 UAVs, 64 a host (each its router, its plant shard and 64 agents): about 60 s here
+    (most of it the agents' start-up on two cores; 0.5 s of flight)."""
+    _assert_mesh_flies_as_sim(hosts, procs, tmp_path, 256, flight_s=0.5, timeout_s=900.0)

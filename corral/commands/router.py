@@ -2,8 +2,9 @@
 
 There is no ``zenohd`` on these machines; an eclipse-zenoh session opened with
 ``mode = "router"`` and a listen endpoint routes between client sessions just as well.
-It holds the liveliness token ``alive/router/0`` of its swarm (if given) and runs until
-SIGINT or SIGTERM.
+It holds the liveliness token ``alive/router/<id>`` of its swarm (if given) and runs until
+SIGINT or SIGTERM. With ``--connect`` it links to other routers (one per host, each host's
+processes its clients): the routers mesh and Zenoh routes between them (docs/machines.md).
 
 Secure mode (docs/security.md): ``users`` (a dictionary file of ``user:password`` lines)
 makes every link authenticate, ``acl`` (a JSON file, the ``access_control`` object of
@@ -51,6 +52,8 @@ ROUTER_RUNTIME = (
 def main(
     *,
     listen: str,
+    connect: tuple[str, ...] = (),
+    ident: int = 0,
     swarm: Optional[str] = None,
     ready_stream=sys.stdout,
     users: Optional[str] = None,
@@ -63,10 +66,14 @@ def main(
         signal.signal(sig, lambda *_: stop.set())
     os.environ.setdefault("ZENOH_RUNTIME", ROUTER_RUNTIME)  # before the session opens (the docstring says why)
     conf = secure_router_config(
-        session_config(mode="router", listen=[listen]), users=users, acl=acl, tls_cert=tls_cert, tls_key=tls_key
+        session_config(mode="router", listen=[listen], connect=connect),
+        users=users,
+        acl=acl,
+        tls_cert=tls_cert,
+        tls_key=tls_key,
     )
     with zenoh.open(conf) as session:
-        token = session.liveliness().declare_token(keys.alive(swarm, "router", 0)) if swarm else None
+        token = session.liveliness().declare_token(keys.alive(swarm, "router", ident)) if swarm else None
         print(f"corral router listening on {listen}", file=ready_stream, flush=True)
         while not stop.wait(SIGNAL_POLL_S):  # (not one untimed wait: see SIGNAL_POLL_S)
             pass
@@ -84,7 +91,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"default {DEFAULT_ENDPOINT}",
     )
     parser.add_argument(
-        "--swarm", default=None, type=valid.swarm_id, help="hold the liveliness token alive/router/0 of this swarm"
+        "--connect",
+        action="append",
+        default=[],
+        type=valid.endpoint,
+        metavar="ENDPOINT",
+        help="another router to link to (repeatable): the routers of several hosts mesh",
+    )
+    parser.add_argument(
+        "--id", type=valid.whole_number, default=0, metavar="N", help="this router's number (0; one per host)"
+    )
+    parser.add_argument(
+        "--swarm", default=None, type=valid.swarm_id, help="hold the liveliness token alive/router/<id> of this swarm"
     )
     s = parser.add_argument_group("secure mode (docs/security.md)")
     s.add_argument(
@@ -107,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
 
     return main(
         listen=args.listen,
+        connect=tuple(args.connect),
+        ident=args.id,
         swarm=args.swarm,
         users=path(args.users),
         acl=path(args.acl),
