@@ -12,7 +12,8 @@ the subcommand being parsed is imported (``corral --help`` imports none).
               [--duration S] [--tolerance] [--plot PATH.png] [--json] [--edge-* ...] [--seed N]
     corral plot RECORDING.mcap [--out DIR]
     corral export RUN.mcap --foxglove OUT.mcap | --ros2 OUT
-    corral router [--listen tcp/127.0.0.1:7447] [--connect EP ...] [--id N] [--swarm ID] [--users FILE --acl FILE] [--tls-cert F --tls-key F]
+    corral router [--listen tcp/127.0.0.1:7447] [--connect EP ...] [--id N] [--swarm ID]
+              [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
               [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--secure [--tls]]
