@@ -32,9 +32,11 @@ $(DOCKER_COMPOSE):
 
 # The paper's scenario as processes in real time with the dashboard; corral up prints its
 # URL ("dashboard: http://127.0.0.1:8080"). Runs for an hour; Ctrl-C stops every process.
+# Quietly: the recipe's shell outlives the SIGINT (trap :) and takes corral up's 130 as the end
+# it is, so make has no failed recipe to report (tests/test_first_hour.py).
 demo: setup
 	mkdir -p runs
-	$(VENV)/bin/corral up topologies/paper-sim.toml --clock realtime --duration 3600 --run-dir runs/demo
+	trap : INT; $(VENV)/bin/corral up topologies/paper-sim.toml --clock realtime --duration 3600 --run-dir runs/demo || [ $$? -eq 130 ]
 
 # ruff (lint and format) and the layers (import-linter's contracts in pyproject.toml)
 lint: setup
