@@ -16,6 +16,8 @@ Pure: no I/O beyond reading the file in :func:`load` (and a trace fault's CSV fi
 
 from __future__ import annotations
 
+import difflib
+import functools
 import math
 import re
 from collections.abc import Sequence
@@ -23,6 +25,7 @@ from pathlib import Path
 from typing import Any, Literal, NamedTuple, Optional, get_args
 
 import msgspec
+import msgspec.inspect as mi
 
 from corral.faults.edge import EdgeFault, TraceFault, first_problem, parse_trace_csv, problem
 from corral.offsets import CircleOffset, Offset, offset_at
@@ -372,10 +375,99 @@ def _by_id(path: str, raw: object) -> str:
     return uav_field(k, uav.get("id") if isinstance(uav, dict) else None) + path[m.end() :]
 
 
-def _split(exc: msgspec.ValidationError) -> tuple[str, str]:
-    """(reason, path) of a msgspec error: ``Expected `float`... - at `$.x[1]``` -> (..., ``$.x[1]``)."""
+def _split(exc: msgspec.ValidationError, within: str = "") -> tuple[str, str]:
+    """(reason, path) of a msgspec error: ``Expected `float`... - at `$.x[1]``` -> (..., ``$.x[1]``),
+    the reason with a hint where one helps (:func:`_hinted`; ``within``: the path of the
+    table that was decoded on its own, ``.uav[2]``)."""
     reason, _, path = str(exc).rpartition(" - at `")
-    return (reason, path.rstrip("`")) if reason else (str(exc), "$")
+    reason, path = (reason, path.rstrip("`")) if reason else (str(exc), "$")
+    return _hinted(reason, "$" + within + path[1:]), path
+
+
+_UNKNOWN_FIELD = re.compile(r"^Object contains unknown field `(.+)`$")
+_BAD_VALUE = re.compile(r"^Invalid (?:enum )?value (.+)$")
+
+
+def _hinted(reason: str, path: str) -> str:
+    """``reason`` and what may have been meant: the nearest known field to an unknown one
+    (``did you mean `position`?``), every value an enumerated field takes (a kind, a mode)."""
+    _, values = _vocabulary()
+    parts = [p for p in re.split(r"\[[^]]*\]|\.", path) if p and p != "$"]
+    if (m := _UNKNOWN_FIELD.match(reason)) is not None:
+        near = difflib.get_close_matches(m.group(1), _fields_at(tuple(parts)), n=1, cutoff=0.6)
+        return reason + (f" (did you mean `{near[0]}`?)" if near else "")
+    if (m := _BAD_VALUE.match(reason)) is not None:
+        allowed = values.get(".".join(parts[-2:])) or (values.get(parts[-1]) if parts else None)
+        if allowed:
+            got = m.group(1).strip("'\"")
+            near = difflib.get_close_matches(got, [str(v) for v in allowed], n=1, cutoff=0.6)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            return f"{reason}: one of {', '.join(repr(v) for v in allowed)}{hint}"
+    return reason
+
+
+def _fields_at(parts: tuple[str, ...]) -> tuple[str, ...]:
+    """The field names of the table at ``parts`` (``("uav",)``: a ``[[uav]]``'s; a union's
+    tables: all of theirs); every field name of a scenario where the path is not one."""
+    here = [mi.type_info(Scenario)]
+    for part in parts:
+        nxt = []
+        for t in _tables(here):
+            nxt += [f.type for f in t.fields if f.encode_name == part]
+        if not nxt:
+            return _vocabulary()[0]
+        here = nxt
+    return tuple(sorted({f.encode_name for t in _tables(here) for f in t.fields})) or _vocabulary()[0]
+
+
+def _tables(types: list) -> list:
+    """The Struct types in ``types``, through lists, options and unions."""
+    out = []
+    for t in types:
+        if isinstance(t, mi.StructType):
+            out.append(t)
+        elif isinstance(t, mi.UnionType):
+            out += _tables(list(t.types))
+        elif isinstance(t, (mi.ListType, mi.SetType, mi.FrozenSetType, mi.VarTupleType)):
+            out += _tables([t.item_type])
+        elif isinstance(t, mi.DictType):
+            out += _tables([t.value_type])
+    return out
+
+
+@functools.cache
+def _vocabulary() -> tuple[tuple[str, ...], dict[str, tuple]]:
+    """Every field name of a scenario file, and the values each enumerated field takes:
+    ``"offset.kind"`` -> a tagged union's tags, ``"tracking"`` -> a Literal's values."""
+    names: set[str] = set()
+    values: dict[str, list] = {}
+    seen: set[tuple] = set()
+
+    def walk(t: Any, name: str) -> None:
+        if isinstance(t, mi.StructType):
+            if t.tag_field is not None and name:
+                values.setdefault(f"{name}.{t.tag_field}", []).append(t.tag)
+            if (t.cls, name) in seen:
+                return
+            seen.add((t.cls, name))
+            for f in t.fields:
+                names.add(f.encode_name)
+                walk(f.type, f.encode_name)
+        elif isinstance(t, mi.UnionType):
+            for member in t.types:
+                walk(member, name)
+        elif isinstance(t, (mi.ListType, mi.SetType, mi.FrozenSetType, mi.VarTupleType)):
+            walk(t.item_type, name)
+        elif isinstance(t, mi.TupleType):
+            for member in t.item_types:
+                walk(member, name)
+        elif isinstance(t, mi.DictType):
+            walk(t.value_type, name)
+        elif isinstance(t, mi.LiteralType) and name:
+            values.setdefault(name, []).extend(v for v in t.values if v not in values.get(name, []))
+
+    walk(mi.type_info(Scenario), "")
+    return tuple(sorted(names)), {k: tuple(dict.fromkeys(v)) for k, v in values.items()}
 
 
 class _Known(NamedTuple):
@@ -423,7 +515,7 @@ def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Kno
     fields = {f.encode_name: f for f in msgspec.structs.fields(Scenario)}
     for key in raw:
         if key not in fields:
-            found.add("$", f"Object contains unknown field `{key}`")
+            found.add("$", _hinted(f"Object contains unknown field `{key}`", "$"))
     values: dict[str, Any] = {"name": "", "uav": []}
     ids: set[int] = set()
     edges: set[tuple[int, int]] = set()
@@ -443,7 +535,7 @@ def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Kno
                 try:
                     items.append(msgspec.convert(item, item_type))
                 except msgspec.ValidationError as exc:
-                    reason, path = _split(exc)
+                    reason, path = _split(exc, f".{key}[{k}]")
                     found.add(label + path[1:], reason)
                     if key == "uav":
                         failed_uavs += 1
@@ -456,7 +548,7 @@ def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Kno
         try:
             values[info.name] = msgspec.convert(value, info.type)
         except msgspec.ValidationError as exc:
-            reason, path = _split(exc)
+            reason, path = _split(exc, f".{key}")
             found.add(f"$.{key}" + path[1:], reason)
     return Scenario(**values), _Known(frozenset(ids), frozenset(edges), failed_uavs)
 

@@ -253,7 +253,7 @@ def test_decoding_errors_are_collected_per_section_and_per_table_and_the_rest_st
         ("$.uav[id=1].position[1]", "Expected `float`, got `str`"),
         ("$.uav[id=2]", "Object contains unknown field `colour`"),
         ("$.uav[2] (the 3rd [[uav]])", "Object missing required field `id`"),
-        ("$.control.mode", "Invalid enum value 'thrust'"),
+        ("$.control.mode", "Invalid enum value 'thrust': one of 'attitude', 'torque'"),
         ("$.edge[1].weight", "must be > 0, got -1.0"),
     ]
 
@@ -267,6 +267,42 @@ def test_one_mistake_is_one_error_not_its_consequences():
         with pytest.raises(ScenarioError) as info:
             decode(text, source="one.toml")
         assert [f for f, _ in info.value.problems] == [field]
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "reason"),
+    [
+        (
+            "position = [1.0, 0.0, 1.0]",
+            "postion = [1.0, 0.0, 1.0]",
+            "$.uav[id=2]",
+            "Object contains unknown field `postion` (did you mean `position`?)",
+        ),
+        (
+            'name = "t"',
+            'name = "t"\nduraton_s = 3.0',
+            "$",
+            "Object contains unknown field `duraton_s` (did you mean `duration_s`?)",
+        ),
+        ("[box]", "[box]\nqq = [0.0, 4.0]", "$.box", "Object contains unknown field `qq`"),  # (nothing near: no guess)
+        (
+            "position = [1.0, 0.0, 1.0]",
+            'position = [1.0, 0.0, 1.0]\noffset = { kind = "constnt" }',
+            "$.uav[id=2].offset.kind",
+            "Invalid value 'constnt': one of 'circle', 'constant' (did you mean 'constant'?)",
+        ),
+        (
+            "[box]",
+            '[control]\ntracking = "vehicle"\n[box]',
+            "$.control.tracking",
+            "Invalid enum value 'vehicle': one of 'agent', 'onboard'",
+        ),
+    ],
+)
+def test_a_mistyped_field_or_value_is_told_what_was_near_and_what_is_allowed(old, new, field, reason):
+    with pytest.raises(ScenarioError) as info:
+        decode(_edit(MINIMAL, old, new), source="m.toml")
+    assert info.value.problems == [(field, reason)]
 
 
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.stem)
