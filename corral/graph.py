@@ -65,6 +65,27 @@ def has_spanning_tree(graph: Graph) -> bool:
     return bool(roots(graph))
 
 
+def leader_groups(graph: Graph) -> list[list[int]]:
+    """The groups that hear no one outside themselves (each a strongly connected set no edge
+    enters): one is the root component of a spanning tree; two or more are why there is none,
+    each leading whom it reaches and none the others."""
+    reach = {uid: reachable_from(graph, uid) for uid in graph.ids}
+    groups: list[list[int]] = []
+    for uid in graph.ids:
+        group = sorted(v for v in reach[uid] if uid in reach[v])
+        entered = any(j not in group and i in group for j, i, _ in graph.edges)
+        if not entered and group not in groups:
+            groups.append(group)
+    return groups
+
+
+def no_spanning_tree_reason(graph: Graph) -> str:
+    """Why a graph without a spanning tree cannot reach consensus, one phrase."""
+    groups = leader_groups(graph)
+    named = "; ".join("UAV " + ", ".join(map(str, g)) if len(g) > 1 else f"UAV {g[0]}" for g in groups)
+    return f"the graph has no directed spanning tree: {len(groups)} groups hear no one else ({named})"
+
+
 def omega(graph: Graph, k1: Sequence[float]) -> Optional[np.ndarray]:
     """Left eigenvector of L-bar = diag(k1) L for eigenvalue 0 with sum 1, or None if the
     graph has no spanning tree (then 0 is not simple and there is no single omega)."""

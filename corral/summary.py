@@ -215,6 +215,9 @@ class RunSummary(msgspec.Struct):
     sim_time_s: Maybe[float] = UNSET
     wall_time_s: Maybe[float] = UNSET  # the loop's, s
     real_time_factor: Maybe[Optional[float]] = UNSET
+    # why no consensus can come: the graph in force at the end has no directed spanning tree
+    # (corral.graph.no_spanning_tree_reason); UNSET where it has one
+    no_consensus_because: Maybe[str] = UNSET
     control_rate_hz: Maybe[float] = UNSET  # sim
     physics_dt_s: Maybe[float] = UNSET  # sim
     final_spread_m: Maybe[float] = UNSET

@@ -116,6 +116,10 @@ def line(summary: RunSummary, period_s: float) -> str:
         elif summary.predicted_consensus_beta_m is None and isinstance(allowing, str):
             parts.append(f"no point predicted ({allowing})")
     head = "FAILED" if failed(summary) else "ok"
+    because = summary.no_consensus_because
+    if isinstance(because, str) and not isinstance(summary.time_to_consensus_s, float):
+        head = "FAILED" if failed(summary) else "NO CONSENSUS"  # (not a plain ok: it could not converge)
+        parts.append(because)
     return f"{head}: " + ", ".join(parts)
 
 

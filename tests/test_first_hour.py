@@ -1,15 +1,18 @@
-"""What a newcomer meets in the first hour: ``make demo`` ends quietly on Ctrl-C."""
+"""What a newcomer meets in the first hour: ``make demo`` ends quietly on Ctrl-C; a graph without a
+directed spanning tree is said first and named as the cause of no consensus."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 
 import pytest
 
-from conftest import ROOT
+from conftest import PAPER, ROOT
 from procs import TIMEOUT_S, wait_for
 
 
@@ -45,3 +48,64 @@ def test_make_demo_ends_quietly_on_ctrl_c():
     out = "".join(lines)
     assert proc.returncode == -signal.SIGINT, out  # (make itself ends by the signal, as Ctrl-C asks: no message)
     assert "make: ***" not in out and "interrupted by SIGINT" in out.splitlines()[-1], out
+
+
+# -- a graph without a directed spanning tree: said first, and named as the cause ---------------
+
+
+def _two_pairs(tmp_path):
+    """paper-sim with edges 1 -> 2 and 3 -> 4 only: no directed spanning tree."""
+    text = PAPER.read_text()
+    text = text[: text.index("[[edge]]")] + "[[edge]]\nfrom = 1\nto = 2\n\n[[edge]]\nfrom = 3\nto = 4\n"
+    path = tmp_path / "two-pairs.toml"
+    path.write_text(text)
+    return path
+
+
+def test_leader_groups_are_the_sets_no_edge_enters():
+    from corral.graph import Graph, leader_groups, no_spanning_tree_reason
+
+    assert leader_groups(Graph.of([1, 2, 3, 4], [(1, 2, 1.0), (3, 4, 1.0)])) == [[1], [3]]
+    ring = Graph.of([1, 2, 3], [(1, 2, 1.0), (2, 3, 1.0), (3, 1, 1.0)])
+    assert leader_groups(ring) == [[1, 2, 3]]  # (one: the root component of a spanning tree)
+    assert no_spanning_tree_reason(Graph.of([1, 2, 3], [(1, 2, 1.0), (2, 1, 1.0)])) == (
+        "the graph has no directed spanning tree: 2 groups hear no one else (UAV 1, 2; UAV 3)"
+    )
+
+
+def test_check_says_first_that_the_graph_has_no_spanning_tree_and_its_verdict_is_no_consensus(tmp_path, capsys):
+    from corral.commands import cli
+
+    path = _two_pairs(tmp_path)
+    assert cli.main(["check", str(path)]) == 0  # (an analysis that succeeded; --strict refuses it)
+    lines = capsys.readouterr().out.splitlines()
+    why = "2 groups hear no one else (UAV 1; UAV 3)"
+    assert lines[1] == f"  directed spanning tree: NO: {why}: consensus is impossible"
+    (verdict,) = [x for x in lines if x.startswith("  verdict: ")]
+    assert verdict.startswith(f"  verdict: no consensus: the graph has no directed spanning tree: {why} (the start: ")
+    assert cli.main(["check", str(path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["spanning_tree"] is False and report["verdict"].startswith("no consensus: ")
+
+
+@pytest.mark.process
+def test_sim_warns_before_it_flies_and_its_verdict_names_the_graph(tmp_path):
+    path = _two_pairs(tmp_path)
+    argv = [sys.executable, "-m", "corral", "sim", str(path), "--duration", "2", "--summary", str(tmp_path / "s.json")]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert done.returncode == 0, done.stderr
+    err = done.stderr.splitlines()
+    why = "the graph has no directed spanning tree: 2 groups hear no one else (UAV 1; UAV 3)"
+    assert err[0] == f"corral sim: warning: {why}: consensus is impossible"
+    assert " NO CONSENSUS: 0 violations, no consensus within 2.0 s" in err[-1] and err[-1].endswith(why), err[-1]
+    assert json.loads((tmp_path / "s.json").read_text())["no_consensus_because"] == why
+
+
+@pytest.mark.process
+def test_up_says_so_too(up_factory, tmp_path):
+    up = up_factory("--clock", "lockstep", "--duration", "2", scenario=_two_pairs(tmp_path))
+    code, err = up.finish()
+    assert code == 0, err
+    last = err.splitlines()[-1]
+    assert last.startswith("corral up: 2.0 s simulated; NO CONSENSUS: "), last
+    assert last.endswith("(UAV 1; UAV 3)") and "corral up: warning: the graph has no directed spanning tree" in err

@@ -95,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _print_report(report: dict[str, Any]) -> None:
     print(f"scenario {report['scenario']}: {report['n_uav']} UAVs, {report['n_edge']} edges")
+    if not report["spanning_tree"]:  # (first: no consensus can come, whatever follows)
+        why = report["no_spanning_tree_reason"].removeprefix("the graph has no directed spanning tree: ")
+        print(f"  directed spanning tree: NO: {why}: consensus is impossible")
     print(f"  {law_line(report)}")
     if report["spanning_tree"]:
         print(f"  directed spanning tree: yes, root component {report['roots']}")

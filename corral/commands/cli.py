@@ -42,7 +42,8 @@ declared in :func:`corral.flags.options.add_zenoh_flags`): ``--connect EP`` (rep
 ``--zenoh-config FILE``; secure mode (docs/security.md): ``--credentials FILE`` (this
 process's user and password), ``--tls-ca FILE``.
 
-Exit codes: 0 success (a graph without a spanning tree is a warning, not an error);
+Exit codes: 0 success (a graph without a spanning tree is said first by ``corral check`` and
+named in the last line of a flight, ``NO CONSENSUS: ...``, not an error);
 1 a failure while running (``corral up``: a process failed; ``corral faults --realtime``: a
 level's ``corral up`` did not finish; ``corral edit``: the edit was refused; a Zenoh session
 the router refused or nobody answered, one line naming the flags to look at,

@@ -50,7 +50,7 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
 
 def resilience_warnings(scenario: Scenario) -> list[str]:
     """What ``corral sim`` and ``corral up`` warn of before they fly, as ``corral check``
-    does: a ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
+    does: a graph without a directed spanning tree (no consensus can come); a ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
     at fault, :func:`corral.theory.robustness.warnings_of`), and ``[[adversary]]`` liars the
     supervisor would refuse as a live lie (:func:`corral.config.untolerated_liars`: any
     under f = 0, whom the paper's law does not trim; more than f, or heard too often)."""
@@ -58,8 +58,12 @@ def resilience_warnings(scenario: Scenario) -> list[str]:
     from corral.config import initial_config, untolerated_liars
     from corral.theory import robustness as rb
 
+    from corral.theory.prediction import scenario_graph, why_no_consensus
+
     f, liars = scenario.resilience.f, tuple(scenario.adversary)
     out, tolerance = [], None
+    if (why := why_no_consensus(scenario_graph(scenario))) is not None:
+        out.append(f"{why}: consensus is impossible")
     if f >= 1:
         graph = g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])
         tolerance = rb.tolerance(graph, f)  # (once: the liars' check below takes it)

@@ -34,8 +34,7 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
     w = g.omega(graph, k1)
     warnings: list[str] = []
     root_ids = g.roots(graph)
-    if not root_ids:
-        warnings.append("the graph has no directed spanning tree: consensus is impossible")
+    no_tree = None if root_ids else g.no_spanning_tree_reason(graph)
     if scenario.control.dead_band_m > 0.0:
         warnings.append(
             f"dead band of {scenario.control.dead_band_m} m: references freeze early, "
@@ -58,6 +57,8 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         if theory
         else f"not judged: the start's feasibility is the paper's law's, and {law_name(scenario.control.law)} flies"
     )
+    if no_tree is not None:  # (first: whatever the start's demands, no consensus can come)
+        verdict = f"no consensus: {no_tree} (the start: {verdict})"
     return {
         "scenario": scenario.name,
         "law": scenario.control.law,
@@ -65,6 +66,7 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         "n_uav": len(scenario.uav),
         "n_edge": len(scenario.edge),
         "spanning_tree": bool(root_ids),
+        "no_spanning_tree_reason": no_tree,
         "roots": root_ids,
         "omega": None if w is None else {str(uid): float(x) for uid, x in zip(scenario.ids, w)},
         "predicted_consensus_beta_m": predicted_consensus_beta(scenario),

@@ -45,7 +45,7 @@ from corral.scenario import Scenario
 from corral.sim.progress import Progress
 from corral.summary import Outcome, RunSummary, UavResult, normal_indices, normals_of, with_outcome
 from corral.swarm import SwarmView
-from corral.theory.prediction import as_flown, has_theory, predicted_consensus_beta
+from corral.theory.prediction import as_flown, has_theory, predicted_consensus_beta, scenario_graph, why_no_consensus
 from corral.validate import combined, limits_of
 from corral.verdict import judged
 
@@ -175,6 +175,7 @@ class LockstepSim:
             real_time_factor=sim_s / wall_s if wall_s > 0 else None,
             control_rate_hz=1.0 / scenario.control_period_s,
             physics_dt_s=scenario.clock.physics_dt_s,
+            no_consensus_because=why_no_consensus(scenario_graph(scenario)) or msgspec.UNSET,
             uav={
                 str(i): uav_result(
                     s,

@@ -37,6 +37,11 @@ def as_flown(scenario: Scenario) -> Scenario:
     return msgspec.structs.replace(scenario, box=Box()) if scenario.control.law == "linear" else scenario
 
 
+def why_no_consensus(graph: g.Graph) -> Optional[str]:
+    """Why no consensus can come on ``graph`` (no directed spanning tree); None: it can."""
+    return None if g.has_spanning_tree(graph) else g.no_spanning_tree_reason(graph)
+
+
 def scenario_graph(scenario: Scenario) -> g.Graph:
     """The scenario file's graph (edges j -> i with weight a_ij)."""
     return g.Graph.of(scenario.ids, [(e.from_, e.to, e.weight) for e in scenario.edge])

@@ -50,6 +50,7 @@ from corral.faults.edge import describe
 from corral.faults.processes import DEFAULT_POLICY
 from corral.flags.args import BadInput
 from corral.flags.options import DASHBOARD_PORT
+from corral.graph import Graph
 from corral.messages import Config, Edit, EditReply, Lie, Pause, Reset, RunControl, SetOffset, Status
 from corral.net.connect import open_session
 from corral.net.plant_states import ask_states
@@ -59,7 +60,7 @@ from corral.net.session import DEFAULT_ENDPOINT, client_config, free_port, route
 from corral.scenario import Scenario, adversary_problems, to_toml
 from corral.sim.runner import write_summary
 from corral.summary import PlantPart, RunSummary, ShardPart, with_outcome
-from corral.theory.prediction import has_theory, predicted_consensus_beta
+from corral.theory.prediction import has_theory, predicted_consensus_beta, why_no_consensus
 from corral.up import run_lock
 from corral.up.child_output import first_line
 from corral.up.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
@@ -447,6 +448,10 @@ class Supervisor:
             swarm=self.swarm,
             command_wall_time_s=wall_s,
             config_version=self.config.version,
+            no_consensus_because=why_no_consensus(  # (the graph in force at the end)
+                Graph.of(self.scenario.ids, [(e.from_id, e.to_id, e.weight) for e in self.config.edges])
+            )
+            or msgspec.UNSET,
         )
         processes: dict[str, Any] = {}
         plant_path = self.run_dir / "plant.json"
