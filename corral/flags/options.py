@@ -50,14 +50,14 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
 
 def resilience_warnings(scenario: Scenario) -> list[str]:
     """What ``corral sim`` and ``corral up`` warn of before they fly, as ``corral check``
-    does: a graph without a directed spanning tree (no consensus can come); a ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
+    does: a graph without a directed spanning tree (no consensus can come); a
+    ``[resilience] f`` >= 1 the graph is not shown to tolerate (naming the two sets
     at fault, :func:`corral.theory.robustness.warnings_of`), and ``[[adversary]]`` liars the
     supervisor would refuse as a live lie (:func:`corral.config.untolerated_liars`: any
     under f = 0, whom the paper's law does not trim; more than f, or heard too often)."""
     from corral import graph as g
     from corral.config import initial_config, untolerated_liars
     from corral.theory import robustness as rb
-
     from corral.theory.prediction import scenario_graph, why_no_consensus
 
     f, liars = scenario.resilience.f, tuple(scenario.adversary)
