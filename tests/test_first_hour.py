@@ -1,10 +1,12 @@
-"""What a newcomer meets in the first hour: ``make demo`` ends quietly on Ctrl-C; a graph without a
-directed spanning tree is said first and named as the cause of no consensus."""
+"""What a newcomer meets in the first hour: the README's tour runs as printed in a fresh shell,
+``make demo`` ends quietly on Ctrl-C, a graph without a directed spanning tree is said first and
+named as the cause of no consensus."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -109,3 +111,78 @@ def test_up_says_so_too(up_factory, tmp_path):
     last = err.splitlines()[-1]
     assert last.startswith("corral up: 2.0 s simulated; NO CONSENSUS: "), last
     assert last.endswith("(UAV 1; UAV 3)") and "corral up: warning: the graph has no directed spanning tree" in err
+
+
+# -- the README's tour, as printed, in a fresh shell after make setup ---------------------------
+
+README = ROOT / "README.md"
+FRESH_ENV = {
+    "PATH": "/usr/local/bin:/usr/bin:/bin",
+    "LANG": "C.UTF-8",
+}  # (no venv on it: the README's step puts it there)
+
+
+def _tour() -> tuple[list[str], str]:
+    """The corral commands of the README's tour in its order, and the Watch step's command."""
+    text = README.read_text()
+    start = text.index("## A five-minute tour")
+    tour = text[start : text.index("\n## ", start)]
+    assert "`make setup` and then `source .venv/bin/activate` put `corral` on the PATH" in tour
+    blocks = re.findall(r"```(?:sh)?\n(.*?)```", tour, re.S)
+    lines = [line for block in blocks for line in block.splitlines() if line.startswith("corral ")]
+    watch = re.search(r"`(corral up topologies/paper-sim\.toml --clock realtime --run-dir\s+runs/demo)`", tour)
+    assert watch is not None
+    return lines, " ".join(watch.group(1).split())
+
+
+def _shell(line: str, home) -> subprocess.Popen:
+    """``line`` as a newcomer types it: a fresh bash, the README's activation first."""
+    env = {**FRESH_ENV, "HOME": str(home)}
+    argv = ["bash", "--noprofile", "--norc", "-c", f"source .venv/bin/activate && {line}"]
+    return subprocess.Popen(
+        argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+
+
+def _ran(line: str, home, timeout_s: float = 300.0) -> tuple[str, str]:
+    proc = _shell(line, home)
+    out, err = proc.communicate(timeout=timeout_s)
+    assert proc.returncode == 0, (line, err[-2000:])
+    return out, err
+
+
+@pytest.mark.process
+def test_the_readme_tour_runs_as_printed_in_a_fresh_shell(tmp_path):
+    lines, watch = _tour()
+    home = tmp_path / "home"
+    home.mkdir()
+    live = [x for x in lines if x.startswith(("corral edit --run-dir runs/demo", "corral fault runs/demo"))]
+    before = lines[: lines.index(live[0])]
+    after = lines[lines.index(live[-1]) + 1 :]
+    assert [x.split()[1] for x in before] == ["check", "sim"] and len(live) == 5, lines
+    _ran(before[0], home)
+    _, err = _ran(before[1], home)
+    assert "ok: 0 violations, consensus at 6.46 s (spread 0.001 cm), 0.001 m from the predicted point" in err
+    run_json = ROOT / "runs" / "demo" / "run.json"
+    run_json.unlink(missing_ok=True)
+    demo = _shell(watch, home)  # the Watch step, and the edits and faults while it flies
+    try:
+        wait_for(lambda: run_json.exists() or demo.poll() is not None, timeout_s=60.0, what="the demo's run.json")
+        assert demo.poll() is None, demo.communicate()[1][-2000:]
+        for line in live:
+            out, _ = _ran(line, home, timeout_s=60.0)
+            assert out.startswith("accepted") or line.startswith("corral fault"), (line, out)
+        os.killpg(demo.pid, signal.SIGINT)  # (Ctrl-C)
+        _, err = demo.communicate(timeout=TIMEOUT_S)
+        assert demo.returncode == 130 and "interrupted by SIGINT" in err.splitlines()[-1], err[-2000:]
+    finally:
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGKILL)
+            demo.wait()
+    up, record, plot = after
+    _, err = _ran(up, home)
+    assert err.splitlines()[-1].startswith("corral up: 15.0 s simulated; ok: 0 violations, failsafe "), err[-500:]
+    _ran(record, home)
+    _ran(plot, home)
+    for name in ("positions_3d.png", "beta_x.png", "beta_y.png", "spread_margin.png"):
+        assert (ROOT / "runs" / "plots" / name).stat().st_size > 0, name

@@ -164,7 +164,7 @@ class Children:
                     )
         for c in groups[0] + groups[1]:
             code = c.proc.returncode
-            stopped_by_us = c.expected_exit and (code == -signal.SIGTERM or ours(c))
+            stopped_by_us = (c.expected_exit and code == -signal.SIGTERM) or ours(c)
             if code not in (0, None) and not stopped_by_us and not self.has_failed(c):
                 self.failures.append(f"{c.role} {c.ident} (pid {c.proc.pid}) ended with code {code}")
             c.log.close()

@@ -251,7 +251,8 @@ class ProcessFaults:
 
     def was_injected(self, child: Child) -> bool:
         """Whether ``child`` died of a kill or restart that was asked for (not a failure)."""
-        return child.proc.pid in self.injected_deaths or self.expected.get(child.proc.pid) == "restart"
+        # (a kill whose death the supervisor's loop had not yet seen when the run stopped counts too)
+        return child.proc.pid in self.injected_deaths or self.expected.get(child.proc.pid) in ("kill", "restart")
 
     def restart_due(self) -> None:
         """Start again every child whose backoff is over (the supervisor's loop calls this)."""
