@@ -261,6 +261,9 @@ class Uav(_Strict):
     position: Vec3  # initial position of the centre of mass, world, m
     attitude: Vec3 = (0.0, 0.0, 0.0)  # initial roll, pitch, yaw, rad
     reference: Optional[Vec3] = None  # p-bar_d(0); default: the transformed initial position
+    # beta_d(0) in m, the same reference in the box's own coordinates (decode turns it into
+    # ``reference``, with the transform (2), and leaves this None); not with ``reference``
+    reference_m: Optional[Vec3] = None
     yaw_reference: float = 0.0  # psi_d(0), rad
     offset: Optional[Offset] = None  # default: no offset
     gains: Optional[GainsOverride] = None
@@ -330,6 +333,7 @@ def decode(data: bytes | str, *, source: str = "<scenario>", base_dir: Optional[
             found.add(_by_id(path, raw), reason)
     except msgspec.DecodeError as exc:
         raise ScenarioError(source, "(TOML syntax)", str(exc)) from None
+    scenario = _metre_references(scenario, found)
     scenario = _read_traces(scenario, Path.cwd() if base_dir is None else base_dir, found)
     scenario = _resolve_law_file(scenario, Path.cwd() if base_dir is None else base_dir, found)
     _check(scenario, found, known)
@@ -551,6 +555,36 @@ def _decode_parts(raw: dict[str, Any], found: _Problems) -> tuple[Scenario, _Kno
             reason, path = _split(exc, f".{key}")
             found.add(f"$.{key}" + path[1:], reason)
     return Scenario(**values), _Known(frozenset(ids), frozenset(edges), failed_uavs)
+
+
+def _metre_references(scenario: Scenario, found: _Problems) -> Scenario:
+    """Every ``reference_m`` (beta in m) turned into its ``reference`` (p-bar, the transform
+    (2) of the box); one outside the box, or beside a ``reference``, a problem."""
+    from corral.transform import pbar_of
+
+    if not any(u.reference_m is not None for u in scenario.uav):
+        return scenario
+    bounds = scenario.box.bounds
+    uavs = []
+    for k, u in enumerate(scenario.uav):
+        if u.reference_m is None:
+            uavs.append(u)
+            continue
+        field = uav_field(k, u.id)
+        if u.reference is not None:
+            found.add(f"{field}.reference_m", "give reference (p-bar) or reference_m (beta, m), not both")
+        elif not all(isinstance(x, (int, float)) and math.isfinite(x) for x in u.reference_m):
+            found.not_finite(f"{field}.reference_m", list(u.reference_m))
+        elif any(b is not None and not b[0] < x < b[1] for x, b in zip(u.reference_m, bounds)):
+            axis = next("xyz"[a] for a, (x, b) in enumerate(zip(u.reference_m, bounds)) if b and not b[0] < x < b[1])
+            found.add(
+                f"{field}.reference_m", f"must be strictly inside the box, {axis} is not (p-bar is infinite at a wall)"
+            )
+        else:
+            pbar = tuple(pbar_of(float(x), b) for x, b in zip(u.reference_m, bounds))
+            u = msgspec.structs.replace(u, reference=pbar, reference_m=None)
+        uavs.append(u)
+    return msgspec.structs.replace(scenario, uav=uavs)
 
 
 def _read_traces(scenario: Scenario, base_dir: Path, found: _Problems) -> Scenario:

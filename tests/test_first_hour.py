@@ -186,3 +186,51 @@ def test_the_readme_tour_runs_as_printed_in_a_fresh_shell(tmp_path):
     _ran(plot, home)
     for name in ("positions_3d.png", "beta_x.png", "beta_y.png", "spread_margin.png"):
         assert (ROOT / "runs" / "plots" / name).stat().st_size > 0, name
+
+
+# -- a reference in metres ------------------------------------------------------------------------
+
+
+def _with_reference(line: str) -> str:
+    return PAPER.read_text().replace("reference = [-0.4, -0.1, 2.1]", line)
+
+
+def test_a_reference_in_metres_is_the_transformed_reference_the_law_flies(capsys, tmp_path):
+    from corral.commands import cli
+    from corral.scenario import decode
+    from corral.theory.prediction import predicted_consensus_beta
+    from corral.transform import pbar_of
+
+    scenario = decode(_with_reference("reference_m = [0.5, -0.25, 2.0]"), source="m.toml")
+    box = scenario.box.bounds
+    assert scenario.uav[0].reference == tuple(pbar_of(x, b) for x, b in zip((0.5, -0.25, 2.0), box))
+    assert scenario.uav[0].reference_m is None  # (one reference, in p-bar, as the law takes it)
+    same = "\n".join(x for x in PAPER.read_text().splitlines() if not x.startswith("reference = "))
+    same = same.replace("[[uav]]\nid = ", "[[uav]]\nreference_m = [0.0, 0.0, 2.0]\nid = ")
+    alike = decode(same, source="alike.toml")  # every UAV's reference at beta [0, 0, 2] m: consensus there
+    assert predicted_consensus_beta(alike) == pytest.approx([0.0, 0.0, 2.0], abs=1e-12)
+    path = tmp_path / "m.toml"
+    path.write_text(_with_reference("reference_m = [0.5, -0.25, 2.0]"))
+    assert cli.main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "  UAV 1: reference p-bar [0.2877, -0.1431, 0.0000] = beta [0.5000, -0.2500, 2.0000] m" in out
+    assert "  UAV 2: reference p-bar [-0.3000, 0.2000, 2.4000] = beta [-0.5211, 0.3488, 3.6673] m" in out
+
+
+@pytest.mark.parametrize(
+    ("line", "reason"),
+    [
+        (
+            "reference = [0.0, 0.0, 2.0]\nreference_m = [0.0, 0.0, 2.0]",
+            "give reference (p-bar) or reference_m (beta, m), not both",
+        ),
+        ("reference_m = [0.0, 0.0, 4.0]", "must be strictly inside the box, z is not (p-bar is infinite at a wall)"),
+        ("reference_m = [-9.0, 0.0, 1.0]", "must be strictly inside the box, x is not (p-bar is infinite at a wall)"),
+    ],
+)
+def test_a_reference_in_metres_that_cannot_be_is_refused_naming_it(line, reason):
+    from corral.scenario import ScenarioError, decode
+
+    with pytest.raises(ScenarioError) as info:
+        decode(_with_reference(line), source="m.toml")
+    assert info.value.problems == [("$.uav[id=1].reference_m", reason)]

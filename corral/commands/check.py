@@ -111,6 +111,10 @@ def _print_report(report: dict[str, Any]) -> None:
         print(f"  {_landed_line(report['governor_shift'])}")
         if report["rate_bound_per_s"] is not None:
             print(f"  rate bound min Re(lambda != 0): {report['rate_bound_per_s']:.4g} 1/s")
+    for uid, ref in report["references"].items():  # (the ones the file sets)
+        pbar = ", ".join(f"{x:.4f}" for x in ref["pbar"])
+        beta = ", ".join(f"{x:.4f}" for x in ref["beta_m"])
+        print(f"  UAV {uid}: reference p-bar [{pbar}] = beta [{beta}] m")
     print(f"  {_robustness_line(report)}")
     env = report["envelope"]
     print(

@@ -26,6 +26,19 @@ from corral.theory.prediction import (
 )
 
 
+def references_of(scenario: Scenario) -> dict[str, dict[str, list[float]]]:
+    """Each reference a scenario sets, in both coordinates: ``pbar`` (as the paper writes it,
+    ``reference``) and ``beta_m`` (the box's metres, ``reference_m``)."""
+    from corral.transform import beta_of
+
+    bounds = scenario.box.bounds
+    return {
+        str(u.id): {"pbar": list(u.reference), "beta_m": [beta_of(p, b) for p, b in zip(u.reference, bounds)]}
+        for u in scenario.uav
+        if u.reference is not None
+    }
+
+
 def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
     """The report ``corral check --json`` prints; ``shift``: fly the ideal-plant run that
     says where the governor lands the consensus point (``--no-shift``: False)."""
@@ -67,6 +80,7 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
         "n_edge": len(scenario.edge),
         "spanning_tree": bool(root_ids),
         "no_spanning_tree_reason": no_tree,
+        "references": references_of(scenario),
         "roots": root_ids,
         "omega": None if w is None else {str(uid): float(x) for uid, x in zip(scenario.ids, w)},
         "predicted_consensus_beta_m": predicted_consensus_beta(scenario),
