@@ -130,7 +130,9 @@ def _tour() -> tuple[list[str], str]:
     assert "`make setup` and then `source .venv/bin/activate` put `corral` on the PATH" in tour
     blocks = re.findall(r"```(?:sh)?\n(.*?)```", tour, re.S)
     lines = [line for block in blocks for line in block.splitlines() if line.startswith("corral ")]
-    watch = re.search(r"`(corral up topologies/paper-sim\.toml --clock realtime --run-dir\s+runs/demo)`", tour)
+    watch = re.search(
+        r"`(corral up topologies/paper-sim\.toml --clock realtime --duration 3600\s+--run-dir runs/demo)`", tour
+    )
     assert watch is not None
     return lines, " ".join(watch.group(1).split())
 
@@ -234,3 +236,34 @@ def test_a_reference_in_metres_that_cannot_be_is_refused_naming_it(line, reason)
     with pytest.raises(ScenarioError) as info:
         decode(_with_reference(line), source="m.toml")
     assert info.value.problems == [("$.uav[id=1].reference_m", reason)]
+
+
+# -- a bridge's run lasts until Ctrl-C -----------------------------------------------------------
+
+
+@pytest.mark.process
+def test_up_with_foxglove_and_no_duration_says_so_and_flies_past_the_scenarios_end(tmp_path):
+    from conftest import Watcher
+    from procs import free_port
+
+    argv = [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--clock", "lockstep"]
+    argv += ["--foxglove", str(free_port()), "--run-dir", str(tmp_path / "run")]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stderr.readline()
+        assert first == "corral up: --foxglove without --duration: flies until Ctrl-C (at most 24 h)\n", first
+        wait_for(lambda: (tmp_path / "run" / "run.json").exists(), what="run.json")
+        info = json.loads((tmp_path / "run" / "run.json").read_text())
+        watcher = Watcher(info["router"], info["swarm"])
+        try:  # past the scenario's 20 s (lockstep: a few seconds of wall time)
+            wait_for(lambda: watcher.tick > 2500 or proc.poll() is not None, timeout_s=120.0, what="25 s flown")
+        finally:
+            watcher.close()
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=TIMEOUT_S)
+        assert proc.returncode == 130, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

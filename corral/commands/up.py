@@ -14,6 +14,8 @@ from corral.flags import args as valid
 from corral.flags import options
 from corral.flags.args import BadInput
 
+WATCHED_S = 24 * 3600.0  # --foxglove or --ros2 without --duration: a day, Ctrl-C ends it sooner
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = parser
@@ -123,12 +125,20 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
     if args.ros2 is not None and args.secure:
         raise BadInput("--ros2", "is not built for --secure (the ROS 2 bridge has no user in its ACL)")
+    duration_s = args.duration
+    if duration_s is None and (args.foxglove is not None or args.ros2 is not None):
+        duration_s = WATCHED_S  # (time to connect the Foxglove app or RViz2: until Ctrl-C)
+        what = "--foxglove" if args.foxglove is not None else "--ros2"
+        print(
+            f"corral up: {what} without --duration: flies until Ctrl-C (at most {WATCHED_S / 3600:g} h)",
+            file=sys.stderr,
+        )
     up = UpOptions(
         scenario_path=Path(args.scenario),
         run_dir=args.run_dir or default_run_dir(),
         swarm=args.swarm or default_swarm(scenario.name),
         clock=args.clock,
-        duration_s=args.duration,
+        duration_s=duration_s,
         router=args.router,
         record=args.record,
         summary=args.summary,
