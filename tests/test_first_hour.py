@@ -267,3 +267,42 @@ def test_up_with_foxglove_and_no_duration_says_so_and_flies_past_the_scenarios_e
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+# -- progress on a terminal ----------------------------------------------------------------------
+
+
+@pytest.mark.process
+def test_a_realtime_up_on_a_terminal_shows_its_progress_and_off_one_nothing(tmp_path):
+    import pty
+
+    leader, follower = pty.openpty()  # (stderr a terminal, as a user's shell gives it)
+    argv = [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--clock", "realtime", "--duration", "3"]
+    proc = subprocess.Popen(
+        [*argv, "--run-dir", str(tmp_path / "tty")], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=follower
+    )
+    os.close(follower)
+    seen = b""
+    try:
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:  # (the child closed the terminal: it ended)
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        proc.wait(TIMEOUT_S)
+        os.close(leader)
+    text = seen.decode(errors="replace")
+    assert proc.returncode == 0, text
+    drawn = [x for x in text.replace("\r\n", "\n").split("\r") if x.startswith("corral up paper-sim  [")]
+    assert drawn, text
+    assert re.search(r"/ 3\.00 s .*spread \d+\.\d cm, margin \d\.\d\d m, failsafe 0", drawn[-1]), drawn[-1]
+    off = subprocess.run(
+        [*argv, "--run-dir", str(tmp_path / "pipe")], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert off.returncode == 0 and "\r" not in off.stderr and len(off.stderr.splitlines()) == 2, (
+        off.stderr
+    )  # (start, verdict)

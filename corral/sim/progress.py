@@ -8,7 +8,8 @@ from typing import TextIO
 
 
 class Progress:
-    """``Progress(total_s)``; ``update(t_s)`` redraws "label  t / total s  RTF"; silent off a tty."""
+    """``Progress(total_s)``; ``update(t_s, note)`` redraws "label  t / total s  RTF  note";
+    silent off a tty."""
 
     def __init__(
         self, total_s: float, *, label: str = "", stream: TextIO | None = None, period_s: float = 0.25
@@ -20,9 +21,10 @@ class Progress:
         self.wall0 = time.perf_counter()
         self.next_draw = self.wall0
         self.t_s = 0.0
+        self.note = ""
 
-    def update(self, t_s: float) -> None:
-        self.t_s = t_s
+    def update(self, t_s: float, note: str = "") -> None:
+        self.t_s, self.note = t_s, note
         now = time.perf_counter()
         if self.enabled and now >= self.next_draw:
             self.next_draw = now + self.period_s
@@ -33,7 +35,8 @@ class Progress:
         rtf = f"{self.t_s / wall:6.1f}x real time" if wall > 0 else ""
         frac = self.t_s / self.total_s if self.total_s > 0 else 1.0
         bar = "#" * int(20 * frac)
-        self.stream.write(f"\r{self.label}  [{bar:<20}] {self.t_s:7.2f} / {self.total_s:.2f} s  {rtf}")
+        note = f"  {self.note}" if self.note else ""
+        self.stream.write(f"\r{self.label}  [{bar:<20}] {self.t_s:7.2f} / {self.total_s:.2f} s  {rtf}{note}\x1b[K")
         self.stream.flush()
 
     def close(self) -> None:

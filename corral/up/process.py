@@ -65,6 +65,7 @@ from corral.up import run_lock
 from corral.up.child_output import first_line
 from corral.up.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
 from corral.up.faults import ProcessFaults
+from corral.up.progress import RunProgress
 from corral.up.run_dir import RunFile, RunProcess, write_run
 from corral.validate import combined
 from corral.verdict import judged
@@ -141,6 +142,7 @@ class Supervisor:
         self.edit_queue: queue.Queue[zenoh.Query] = queue.Queue()
         self.counts = Counts()
         self._next_status = 0.0
+        self.progress: Optional[RunProgress] = None  # (declared with the supervisor's session)
         self.headless = o.headless
         self.secure, self.tls = o.secure or o.tls, o.tls
         # every process a client of the router in secure mode, so that its ACL sees every message
@@ -346,6 +348,7 @@ class Supervisor:
         self.process_faults.declare(s)
         self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
         self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
+        self.progress = RunProgress(s, self.swarm, self.scenario, self.duration_s, self.counts)  # (a terminal's)
 
     def _on_config_query(self, query: zenoh.Query) -> None:
         with self.lock:
@@ -407,6 +410,7 @@ class Supervisor:
             paced = lengthened(edit, self.config, new)
             self.config = new
             self.config_pub.put(encode(new))
+            self.progress.config(new)
         return EditReply(True, f"version {new.version}{paced_note(paced)}", new.version)
 
     # -- life -----------------------------------------------------------------------
@@ -426,6 +430,7 @@ class Supervisor:
             self.process_faults.restart_due()
             self.stop.wait(0.1)
             self._announce_dashboard()
+            self.progress.update()
             if time.monotonic() >= self._next_status:
                 self._next_status = time.monotonic() + 1.0
                 c = self.counts
@@ -569,6 +574,8 @@ class Supervisor:
     def shutdown(self) -> None:
         if not self._shut_down:
             self._shut_down = True
+            if self.progress is not None:
+                self.progress.close()
             self.process_faults.before_stop()  # no restarts from here on; stopped children continue
             self.children.stop(self.process_faults.was_injected)
 
