@@ -261,12 +261,11 @@ def laws(out: Path, quick: bool) -> dict[str, dict]:
     done = run(argv, ok=(0, 3))  # 3: a law failed a scenario (the figure shows it)
     if not (out / name).is_file():
         raise FigureError(f"{shown(argv)} wrote no {name}")
-    verdict = done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ""
     return {
         name: {
             "commands": [shown(argv)],
             "exit_codes": [done.returncode],
-            "output": [*done.stdout.splitlines(), verdict],
+            "output": done.stdout.splitlines(),  # (the table, then the verdict)
         }
     }
 

@@ -179,8 +179,10 @@ class Up:
         return [p["pid"] for p in self.info["processes"]]
 
     def finish(self, timeout_s: float = 120.0) -> tuple[int, str]:
-        _, err = self.proc.communicate(timeout=timeout_s)
-        return self.proc.returncode, err
+        """The exit code, and what a terminal shows: stderr, then stdout (its last line, the
+        run's result, is the last of all)."""
+        out, err = self.proc.communicate(timeout=timeout_s)
+        return self.proc.returncode, err + out
 
     def interrupt(self) -> tuple[int, str]:
         self.proc.send_signal(signal.SIGINT)

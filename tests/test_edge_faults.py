@@ -338,11 +338,10 @@ def test_corral_faults_of_a_vehicle_that_cannot_hover_names_each_failed_level_an
         timeout=300,
     )
     assert done.returncode == EXIT_FLIGHT_FAILED, done.stdout + done.stderr
-    last = done.stderr.strip().splitlines()[-1]
+    head, *lines, last = done.stdout.strip().splitlines()  # the table, then the verdict (stdout: the result)
     assert last.startswith("FAILED: at edge-loss=0: UAVs 1, 2, 3, 4 at the box's floor from "), last
     assert "; at edge-loss=0.5: UAVs 1, 2, 3, 4 at the box's floor from " in last, last
     assert last.endswith("; no consensus within 6.0 s at any level"), last
-    head, *lines = done.stdout.strip().splitlines()
     assert head.split()[-3:] == ["flips", "contact", "flight"]
     assert len(lines) == 2 and all(row.split()[-1] == "FAILED" and "floor" in row for row in lines), lines
 

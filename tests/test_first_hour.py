@@ -96,10 +96,10 @@ def test_sim_warns_before_it_flies_and_its_verdict_names_the_graph(tmp_path):
     argv = [sys.executable, "-m", "corral", "sim", str(path), "--duration", "2", "--summary", str(tmp_path / "s.json")]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=TIMEOUT_S)
     assert done.returncode == 0, done.stderr
-    err = done.stderr.splitlines()
+    err, (last,) = done.stderr.splitlines(), done.stdout.splitlines()  # (the warning on stderr, the result on stdout)
     why = "the graph has no directed spanning tree: 2 groups hear no one else (UAV 1; UAV 3)"
     assert err[0] == f"corral sim: warning: {why}: consensus is impossible"
-    assert " NO CONSENSUS: 0 violations, no consensus within 2.0 s" in err[-1] and err[-1].endswith(why), err[-1]
+    assert " NO CONSENSUS: 0 violations, no consensus within 2.0 s" in last and last.endswith(why), last
     assert json.loads((tmp_path / "s.json").read_text())["no_consensus_because"] == why
 
 
@@ -163,8 +163,8 @@ def test_the_readme_tour_runs_as_printed_in_a_fresh_shell(tmp_path):
     after = lines[lines.index(live[-1]) + 1 :]
     assert [x.split()[1] for x in before] == ["check", "sim"] and len(live) == 5, lines
     _ran(before[0], home)
-    _, err = _ran(before[1], home)
-    assert "ok: 0 violations, consensus at 6.46 s (spread 0.001 cm), 0.001 m from the predicted point" in err
+    out, _ = _ran(before[1], home)
+    assert "ok: 0 violations, consensus at 6.46 s (spread 0.001 cm), 0.001 m from the predicted point" in out
     run_json = ROOT / "runs" / "demo" / "run.json"
     run_json.unlink(missing_ok=True)
     demo = _shell(watch, home)  # the Watch step, and the edits and faults while it flies
@@ -175,15 +175,15 @@ def test_the_readme_tour_runs_as_printed_in_a_fresh_shell(tmp_path):
             out, _ = _ran(line, home, timeout_s=60.0)
             assert out.startswith("accepted") or line.startswith("corral fault"), (line, out)
         os.killpg(demo.pid, signal.SIGINT)  # (Ctrl-C)
-        _, err = demo.communicate(timeout=TIMEOUT_S)
-        assert demo.returncode == 130 and "interrupted by SIGINT" in err.splitlines()[-1], err[-2000:]
+        out, err = demo.communicate(timeout=TIMEOUT_S)
+        assert demo.returncode == 130 and "interrupted by SIGINT" in out.splitlines()[-1], err[-2000:]
     finally:
         if demo.poll() is None:
             os.killpg(demo.pid, signal.SIGKILL)
             demo.wait()
     up, record, plot = after
-    _, err = _ran(up, home)
-    assert err.splitlines()[-1].startswith("corral up: 15.0 s simulated; ok: 0 violations, failsafe "), err[-500:]
+    out, err = _ran(up, home)
+    assert out.splitlines()[-1].startswith("corral up: 15.0 s simulated; ok: 0 violations, failsafe "), err[-500:]
     _ran(record, home)
     _ran(plot, home)
     for name in ("positions_3d.png", "beta_x.png", "beta_y.png", "spread_margin.png"):
@@ -303,6 +303,7 @@ def test_a_realtime_up_on_a_terminal_shows_its_progress_and_off_one_nothing(tmp_
     off = subprocess.run(
         [*argv, "--run-dir", str(tmp_path / "pipe")], cwd=ROOT, capture_output=True, text=True, timeout=120
     )
-    assert off.returncode == 0 and "\r" not in off.stderr and len(off.stderr.splitlines()) == 2, (
+    assert off.returncode == 0 and "\r" not in off.stderr and len(off.stderr.splitlines()) == 1, (
         off.stderr
-    )  # (start, verdict)
+    )  # (its start)
+    assert off.stdout.startswith("corral up: 3.0 s simulated; ") and len(off.stdout.splitlines()) == 1, off.stdout

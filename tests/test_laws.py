@@ -221,10 +221,10 @@ def test_compare_exits_3_when_a_law_fails(tmp_path, capsys):
     code = cli.main(
         ["compare", str(TUTORIAL), "--law", "paper", "--law", str(tmp_path / "failing.py") + ":Raises", "--jobs", "1"]
     )
-    err = capsys.readouterr().err
+    out = capsys.readouterr().out  # (the table, then the verdict)
     assert code == EXIT_FLIGHT_FAILED
     assert (
-        err.splitlines()[-1]
+        out.splitlines()[-1]
         == "compare: FAILED: paper failed none of 1; failing.py:Raises failed 1 of 1 scenarios (the law failed in 1)"
     )
 
@@ -296,7 +296,8 @@ def test_the_tutorials_commands_run_as_written(tmp_path):
             [sys.executable, "-m", "corral", *argv[1:]], cwd=tmp_path, capture_output=True, text=True, timeout=600
         )
         assert done.returncode == 0, (command, done.stderr[-3000:])
-        last = done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ""
+        shown = (done.stderr + done.stdout).strip()  # (as a terminal shows them: the result last)
+        last = shown.splitlines()[-1] if shown else ""
         assert "FAILED" not in last, (command, last)
 
 

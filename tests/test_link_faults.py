@@ -651,7 +651,7 @@ def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_tak
     )  # fmt: skip
     assert link.main(args, load(PAPER)) == EXIT_FLIGHT_FAILED
     out, err = capsys.readouterr()
-    assert err.strip().splitlines()[-1] == (
+    assert out.strip().splitlines()[-1] == (  # (the verdict: stdout, the sweep's result)
         "FAILED: at link-delay-ms=200: UAV 2 flipped at 3.10 s; "
         "consensus at link-delay-ms=0, none within 6.0 s at link-delay-ms=200"
     )
@@ -660,7 +660,7 @@ def test_a_realtime_level_whose_flight_failed_is_judged_from_its_summary_not_tak
     args.sweep = [("link-delay-ms", (0.0, 500.0))]
     assert link.main(args, load(PAPER)) == 1  # a process failed: as corral up's exit status
     out, err = capsys.readouterr()
-    assert err.strip().splitlines()[-1] == (
+    assert out.strip().splitlines()[-1] == (
         "FAILED: at link-delay-ms=500: the run did not finish (corral up: ended with 1); consensus at link-delay-ms=0"
     )
     assert "did not finish: corral up: ended with 1" in out
@@ -748,7 +748,11 @@ def _fly_example(tmp_path: Path, argv: list[str]) -> tuple[int, str, dict]:
         timeout=120,
         cwd=ROOT,
     )
-    return done.returncode, done.stderr.strip().splitlines()[-1], json.loads(summary.read_text())
+    return (
+        done.returncode,
+        done.stdout.strip().splitlines()[-1],
+        json.loads(summary.read_text()),
+    )  # (stdout: the result)
 
 
 @pytest.mark.process

@@ -138,7 +138,7 @@ def test_cli_sim_writes_the_summary(tmp_path):
         s["runner"] == "sim" and s["clock"] == "lockstep" and s["n_uav"] == 4 and s["sim_time_s"] == pytest.approx(2.0)
     )
     assert set(s["uav"]) == {"1", "2", "3", "4"} and len(s["uav"]["1"]["final_position_m"]) == 3
-    assert rec.stat().st_size > 0 and "2.0 s simulated" in proc.stderr
+    assert rec.stat().st_size > 0 and "2.0 s simulated" in proc.stdout
 
 
 def test_sim_is_deterministic(paper_sim, tmp_path):
@@ -179,17 +179,18 @@ def test_ctrl_c_on_corral_sim_keeps_the_run_so_far_says_where_it_stopped_and_exi
     argv = ["sim", str(TOPOLOGIES / "paper-sim.toml"), "--duration", "600", "--quiet"]
     proc = subprocess.Popen(
         [sys.executable, "-m", "corral", *argv, "--record", str(record), "--summary", str(summary)],
+        stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     try:  # the recording's first chunk on disk: the flight is under way
         wait_for(lambda: record.exists() and record.stat().st_size > 64_000, timeout_s=60.0, what="the recording")
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == 130, err
-    last = err.strip().splitlines()[-1]
+    last = out.strip().splitlines()[-1]  # (stdout: the run's result)
     s = json.loads(summary.read_text())
     assert s["interrupted"] == "SIGINT" and 0 < s["sim_time_s"] < 600
     assert f"{s['sim_time_s']:.1f} s simulated" in last and "interrupted by SIGINT; ok: " in last, last

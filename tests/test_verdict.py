@@ -192,7 +192,7 @@ def test_corral_sim_of_a_vehicle_that_cannot_hover_exits_3_and_says_where_it_cam
         cwd=ROOT,
     )
     assert done.returncode == EXIT_FLIGHT_FAILED, done.stderr
-    last = done.stderr.strip().splitlines()[-1]
+    last = done.stdout.strip().splitlines()[-1]  # (stdout: the run's result)
     assert "FAILED: " in last and "at the box's floor from" in last and "no consensus within 6.0 s" in last, last
     s = json.loads(summary.read_text())
     assert s["flight_failed"] is True and s["verdict"] in last

@@ -100,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
         n, how = len({r.scenario for r in rows}), "realtime, link faults" if _link_of(args) else "lockstep"
         plot(rows, f"{n} scenario{'s' if n != 1 else ''}, one flight per law each (MuJoCo, {how})", args.plot)
         print(f"corral compare: figure {args.plot}", file=sys.stderr)
-    print(verdict(rows), file=sys.stderr)
+    sys.stderr.flush()
+    print(verdict(rows), file=sys.stderr if args.json else sys.stdout, flush=True)  # (stdout, unless JSON is)
     return EXIT_FLIGHT_FAILED if failed_laws(rows) else 0
 
 

@@ -51,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{s.scenario} on {s.plant}: {s.sim_time_s:.1f} s simulated in {s.wall_time_s:.2f} s "
             f"({rate}){stopped}; {s.verdict}",
-            file=sys.stderr,
-        )
+            flush=True,
+        )  # (stdout: the run's result; warnings and progress are stderr's)
     if isinstance(summary.interrupted, str):
         return EXIT_INTERRUPTED
     return EXIT_FLIGHT_FAILED if summary.flight_failed else 0

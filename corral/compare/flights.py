@@ -122,7 +122,8 @@ def _realtime(scenario: Scenario, flight: Flight):
         budget_s = 120.0 + 3.0 * (flight.duration_s or scenario.duration_s)  # (start, stop, and realtime itself)
         done = subprocess.run(argv, capture_output=True, text=True, timeout=budget_s)
         if not summary.exists():
-            raise RuntimeError((done.stderr.strip().splitlines() or [f"corral up exited {done.returncode}"])[-1])
+            lines = done.stderr.strip().splitlines() or done.stdout.strip().splitlines()
+            raise RuntimeError((lines or [f"corral up exited {done.returncode}"])[-1])
         return msgspec.json.decode(summary.read_bytes(), type=RunSummary)
 
 

@@ -310,6 +310,6 @@ def main(args: Namespace, scenario: Scenario) -> int:
             print(f"figure: {args.plot}")
     if not rows:
         return 0
-    sys.stdout.flush()  # (the verdict is the last line, also where both streams share a pipe)
-    print(out["verdict"], file=sys.stderr)
+    sys.stderr.flush()  # (the verdict is the last line, also where both streams share a pipe)
+    print(out["verdict"], file=sys.stderr if args.json else sys.stdout, flush=True)  # (stdout: the table's, or JSON)
     return EXIT_FLIGHT_FAILED if out["flight_failed"] else 0

@@ -10,7 +10,7 @@ docs/design.md#link-faults). Per level the table shows the final spread, the tim
 consensus, the violations, the flips and ground contacts, the ticks per step of the
 vehicles' watchdog (summed over the UAVs), the control latency p50 and p99, the measured
 command delay and how the flight went (its ``corral up``'s verdict, :mod:`corral.verdict`).
-The last line is the sweep's verdict (:func:`corral.verdict.sweep_line`, on stderr; in the
+The last line is the sweep's verdict (:func:`corral.verdict.sweep_line`, on stdout, or stderr with ``--json``; in the
 JSON too): a level whose flight failed (a flip, a violation, a ground contact) makes the
 command exit 3, a level whose run did not finish exit 1; a level without consensus fails
 nothing (the sweep is there to find where it stops), nor do the ``--tolerance`` runs.
@@ -92,7 +92,7 @@ def fly(scenario_path: Path, scenario: Scenario, level: dict[str, float], *, dur
     argv += ["--duration", f"{duration_s:g}", "--run-dir", str(folder / name), "--summary", str(summary)]
     done = subprocess.run(argv + link_fault_flags(scenario, level), capture_output=True, text=True)
     if not summary.exists():
-        last = (done.stderr.strip().splitlines() or ["no summary"])[-1]
+        last = (done.stderr.strip().splitlines() or done.stdout.strip().splitlines() or ["no summary"])[-1]
         return Row(level, done.returncode, None, None, None, {}, {}, None, None, None, error=last)
     judged = msgspec.json.decode(summary.read_bytes(), type=RunSummary)
     s = json.loads(summary.read_text())
@@ -113,7 +113,9 @@ def fly(scenario_path: Path, scenario: Scenario, level: dict[str, float], *, dur
         latency_p50_ms=None if latency.get("p50") is None else latency["p50"] / 1e3,
         latency_p99_ms=None if latency.get("p99") is None else latency["p99"] / 1e3,
         command_delay_s=max(delays) if delays else None,
-        error=None if done.returncode in (0, EXIT_FLIGHT_FAILED) else (done.stderr.strip().splitlines() or [""])[-1],
+        error=None
+        if done.returncode in (0, EXIT_FLIGHT_FAILED)
+        else (done.stderr.strip().splitlines() or done.stdout.strip().splitlines() or [""])[-1],
         ground_contact=contacts(judged),
         flight_failed=judged.flight_failed is True,
         problems=problems(judged),
@@ -299,8 +301,8 @@ def main(args: Namespace, scenario: Scenario) -> int:
             print(f"figure: {args.plot}")
     if not rows:
         return 0
-    sys.stdout.flush()  # (the verdict is the last line, also where both streams share a pipe)
-    print(out["verdict"], file=sys.stderr)
+    sys.stderr.flush()  # (the verdict is the last line, also where both streams share a pipe)
+    print(out["verdict"], file=sys.stderr if args.json else sys.stdout, flush=True)  # (stdout: the table's, or JSON)
     if any(r.error is not None for r in rows):
         return 1  # a process failed, as corral up's exit status
     return EXIT_FLIGHT_FAILED if out["flight_failed"] else 0

@@ -424,6 +424,8 @@ class Supervisor:
                 break
             for c in self.children:  # (a copy: a restart replaces its child in the list)
                 code = c.proc.poll()
+                if code == 0 and c.role == "plant-shard":  # (a shard ends on the lead's end tick: the run's end)
+                    c.expected_exit = True
                 if code is not None and not c.expected_exit and c is not plant:
                     c.expected_exit = True
                     self.process_faults.exited(c, code)  # a failure unless injected; restarted per --restart
@@ -629,7 +631,8 @@ def main(options: UpOptions, scenario: Scenario) -> int:
     if sup.children.failures:  # (the flight's verdict is of what flew; the run itself failed)
         k = len(sup.children.failures)
         last += f"; {k} process failure{'s' if k > 1 else ''} (above)"
-    print(last, file=sys.stderr)
+    sys.stderr.flush()
+    print(last, flush=True)  # (stdout: the run's result; what happened on the way is stderr's)
     return exit_code(result, signalled[0] if signalled else None)
 
 
