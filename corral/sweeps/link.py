@@ -264,9 +264,16 @@ def main(args: Namespace, scenario: Scenario) -> int:
     rows: list[Row] = []
     with tempfile.TemporaryDirectory(prefix="corral-faults-") as tmp:
         folder = Path(tmp)
-        for k, level in enumerate(levels_of(args.sweep or [])):
-            print(f"corral faults: level {k + 1}: {level_name(level)}", file=sys.stderr, flush=True)
+        todo = levels_of(args.sweep or [])
+        for k, level in enumerate(todo):
+            print(
+                f"corral faults: level {k + 1} of {len(todo)}: {level_name(level)}, {duration_s:g} s in real time",
+                file=sys.stderr,
+                flush=True,
+            )
             rows.append(fly(Path(args.scenario), scenario, level, duration_s=duration_s, folder=folder))
+            if rows[-1].verdict is not None:  # (what the level came to, as it comes)
+                print(f"corral faults: {level_name(level)}: {rows[-1].verdict}", file=sys.stderr, flush=True)
         out["rows"] = [msgspec.to_builtins(r) for r in rows]
         if args.tolerance:
             out["tolerance"] = tolerance_ms(Path(args.scenario), scenario, duration_s=duration_s, folder=folder)
