@@ -90,9 +90,11 @@ from corral.validate import COMMAND_BEHIND_S, OUT_OF_ORDER, check_plant_tick, ch
 
 RESEND_S = 0.5
 GIVE_UP_S = 10.0
+GATHER_S = 2 * GIVE_UP_S + 5.0  # the lead's wait for a shard's states: longer than the shard waits for a command
 STALE_S = 0.1
-START_TIMEOUT_S = 60.0
+START_TIMEOUT_S = 60.0  # the longest tick 0 waits for the next agent (or shard) to come up
 STATUS_S = 1.0
+END_LINGER_S = 0.5  # the session stays open this long after the end of the run
 
 
 def percentile(values: Sequence[float], q: float) -> Optional[float]:
@@ -139,6 +141,12 @@ class PlantNode:
         self.next_tick = 0  # a shard: the tick the lead's next PlantTick must be
         self.lead_seen = False  # a shard: the lead's liveliness token was seen (its going ends the run)
         self.failure = ""  # why this process ended its run early (exit 1)
+        # shards (the lead): tick 0 also waits for every edge's wire token, so that over a mesh
+        # of routers every share subscription has reached the routers before the first share
+        self.wires: set[tuple[int, int]] = set()
+        self.edges_in_force = (
+            {(e.from_id, e.to_id) for e in initial_config(self.scenario).edges} if shards > 1 and shard == 0 else set()
+        )
         self.liars: dict[int, Adversary] = {}  # every UAV whose agent lied in the run, its first lie
         period_s = self.scenario.control_period_s
         stale_ticks = max(1, round((STALE_S if self.lockstep else COMMAND_BEHIND_S) / period_s))
@@ -214,8 +222,16 @@ class PlantNode:
             self.cond.notify_all()
 
     # -- the loop -----------------------------------------------------------------------
+    def _on_wire(self, sample: zenoh.Sample) -> None:
+        edge = keys.parse_wire(str(sample.key_expr))
+        if edge is None:
+            return
+        with self.cond:
+            (self.wires.add if sample.kind == zenoh.SampleKind.PUT else self.wires.discard)(edge)
+            self.cond.notify_all()
+
     def _all_up(self) -> bool:
-        shards_up = self.alive_shards >= set(range(1, self.shards))
+        shards_up = self.alive_shards >= set(range(1, self.shards)) and self.wires >= self.edges_in_force
         return self.alive_agents >= set(self.all_ids) and shards_up and (self.recorder_alive or not self.await_recorder)
 
     # -- shards (corral up --plant-shards) --------------------------------------------------
@@ -268,7 +284,7 @@ class PlantNode:
         def have() -> bool:
             return all(k in self.shard_states and self.shard_states[k].tick == tick for k in range(1, self.shards))
 
-        deadline = time.monotonic() + GIVE_UP_S
+        deadline = time.monotonic() + GATHER_S
         with self.cond:
             while not have() and not self.stop.is_set() and time.monotonic() < deadline:
                 self.cond.wait(RESEND_S)  # (a signal sets stop between waits)
@@ -277,7 +293,7 @@ class PlantNode:
                     k for k in range(1, self.shards) if k not in self.shard_states or self.shard_states[k].tick != tick
                 ]
                 if not self.stop.is_set():
-                    self.failure = f"plant shard {silent[0]} sent no states for tick {tick} within {GIVE_UP_S:g} s"
+                    self.failure = f"plant shard {silent[0]} sent no states for tick {tick} within {GATHER_S:g} s"
                 return None
             return own + [st for k in range(1, self.shards) for st in self.shard_states[k].states]
 
@@ -302,10 +318,13 @@ class PlantNode:
         if self.shard > 0:
             return self._follow(pubs)
         tick_pub, end_pub, alive = self._declare_lead()
-        deadline = time.monotonic() + START_TIMEOUT_S
+        deadline, up = time.monotonic() + START_TIMEOUT_S, 0
         with self.cond:  # every agent (and the recorder) must be listening before tick 0 (woken every 0.1 s: SIGTERM)
             while not (self._all_up() or self.stop.is_set()) and time.monotonic() < deadline:
                 self.cond.wait(0.1)
+                if len(self.alive_agents) + len(self.alive_shards) > up:  # (a big swarm still coming up)
+                    up = len(self.alive_agents) + len(self.alive_shards)
+                    deadline = time.monotonic() + START_TIMEOUT_S
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
         metrics = SwarmMetrics(
@@ -382,6 +401,9 @@ class PlantNode:
         self.final_states = self.plant.states() if self.shards == 1 else self.newest_states
         end_pub.put(encode(end))  # the end of the run, then the token: a process by hand leaves on both
         alive.undeclare()
+        # A moment before the session closes: what is still queued when it closes is lost (measured:
+        # 1 agent of 256 over four namespaces heard the token go and no end, and left on the silence)
+        time.sleep(END_LINGER_S)
         return metrics
 
     def _hold(self, still_here: Callable[[], None]) -> int:
@@ -409,6 +431,7 @@ class PlantNode:
         tick_pub = None  # (one plant: no shards to tell)
         if self.shards > 1:
             tick_pub = s.declare_publisher(keys.plant_tick(swarm), congestion_control=block, express=True)
+            s.liveliness().declare_subscriber(keys.wire(swarm, "*", "*"), self._on_wire, history=True)
         for k in range(1, self.shards):
             subscribe(s, keys.shard_states(swarm, k), decoder(ShardStates), self._shard_handler(k), counts)
         if self.await_recorder:
