@@ -318,13 +318,7 @@ class PlantNode:
         if self.shard > 0:
             return self._follow(pubs)
         tick_pub, end_pub, alive = self._declare_lead()
-        deadline, up = time.monotonic() + START_TIMEOUT_S, 0
-        with self.cond:  # every agent (and the recorder) must be listening before tick 0 (woken every 0.1 s: SIGTERM)
-            while not (self._all_up() or self.stop.is_set()) and time.monotonic() < deadline:
-                self.cond.wait(0.1)
-                if len(self.alive_agents) + len(self.alive_shards) > up:  # (a big swarm still coming up)
-                    up = len(self.alive_agents) + len(self.alive_shards)
-                    deadline = time.monotonic() + START_TIMEOUT_S
+        self._await_all_up()
         status_pub = s.declare_publisher(keys.status(swarm, "plant", 0))
         next_status = 0.0
         metrics = SwarmMetrics(
@@ -405,6 +399,17 @@ class PlantNode:
         # 1 agent of 256 over four namespaces heard the token go and no end, and left on the silence)
         time.sleep(END_LINGER_S)
         return metrics
+
+    def _await_all_up(self) -> None:
+        """Until every agent (and shard, and the recorder) listens: tick 0 waits for them, as long
+        as they keep coming up (``START_TIMEOUT_S`` for the next one; woken every 0.1 s: SIGTERM)."""
+        deadline, up = time.monotonic() + START_TIMEOUT_S, 0
+        with self.cond:
+            while not (self._all_up() or self.stop.is_set()) and time.monotonic() < deadline:
+                self.cond.wait(0.1)
+                if len(self.alive_agents) + len(self.alive_shards) > up:  # (a big swarm still coming up)
+                    up = len(self.alive_agents) + len(self.alive_shards)
+                    deadline = time.monotonic() + START_TIMEOUT_S
 
     def _hold(self, still_here: Callable[[], None]) -> int:
         """Paused: hold the clock (``still_here`` once a second) until resumed or stopped; the
