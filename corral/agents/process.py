@@ -48,6 +48,7 @@ from corral.messages import Command, Config, Share, State, Status
 from corral.net.connect import open_session
 from corral.net.plant_watch import PlantWatch
 from corral.net.receive import Counts, get, subscribe
+from corral.net.session import hot_publisher
 from corral.scenario import load
 from corral.swarm import SwarmView
 from corral.validate import combined, limits_of
@@ -167,9 +168,8 @@ class Agent:
     def run(self) -> None:
         s, i, swarm = self.session, self.uav_id, self.swarm
         self._wire(dict(self.protocol.controller.neighbours))
-        block = zenoh.CongestionControl.BLOCK
-        self.share_pub = s.declare_publisher(keys.share(swarm, i), congestion_control=block, express=True)
-        self.cmd_pub = s.declare_publisher(keys.cmd(swarm, i), congestion_control=block, express=True)
+        self.share_pub = hot_publisher(s, keys.share(swarm, i))
+        self.cmd_pub = hot_publisher(s, keys.cmd(swarm, i))
         subscribe(s, keys.config(swarm), self.decode_config, self._on_config, self.counts)
         for config in get(s, keys.config(swarm), self.decode_config, timeout_s=CONFIG_QUERY_S, counts=self.counts):
             self._on_config(config)  # the version in force, for an agent that starts late

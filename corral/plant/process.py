@@ -78,6 +78,7 @@ from corral.messages import (
 from corral.metrics import SwarmMetrics
 from corral.net.connect import open_session
 from corral.net.receive import Counts, subscribe
+from corral.net.session import hot_publisher
 from corral.plant.clock import PlantClock, Tracker
 from corral.plant.mujoco_plant import MujocoPlant
 from corral.plant.shards import shard_range
@@ -307,8 +308,7 @@ class PlantNode:
     def run(self, duration_s: float) -> Optional[SwarmMetrics]:
         """Fly the run: the metrics; None for a shard that is not the lead (it keeps none)."""
         s, swarm, counts = self.session, self.swarm, self.counts
-        block = zenoh.CongestionControl.BLOCK
-        pubs = [s.declare_publisher(keys.state(swarm, uid), congestion_control=block, express=True) for uid in self.ids]
+        pubs = [hot_publisher(s, keys.state(swarm, uid)) for uid in self.ids]
         decode_cmd = decoder(Command)
         for uid in self.ids:
             subscribe(s, keys.cmd(swarm, uid), decode_cmd, self._cmd_handler(uid), counts)
@@ -435,7 +435,7 @@ class PlantNode:
         s.liveliness().declare_subscriber(keys.alive(swarm, "agent", "*"), self._on_alive, history=True)
         tick_pub = None  # (one plant: no shards to tell)
         if self.shards > 1:
-            tick_pub = s.declare_publisher(keys.plant_tick(swarm), congestion_control=block, express=True)
+            tick_pub = hot_publisher(s, keys.plant_tick(swarm))
             s.liveliness().declare_subscriber(keys.wire(swarm, "*", "*"), self._on_wire, history=True)
         for k in range(1, self.shards):
             subscribe(s, keys.shard_states(swarm, k), decoder(ShardStates), self._shard_handler(k), counts)
@@ -449,8 +449,8 @@ class PlantNode:
         """A shard (not the lead): fly each of the lead's ticks as it comes, in lockstep, with
         the version it stamps; send the lead the states of each; end on its end, when it
         goes, or on a signal."""
-        s, swarm, block = self.session, self.swarm, zenoh.CongestionControl.BLOCK
-        states_pub = s.declare_publisher(keys.shard_states(swarm, self.shard), congestion_control=block, express=True)
+        s, swarm = self.session, self.swarm
+        states_pub = hot_publisher(s, keys.shard_states(swarm, self.shard))
         subscribe(s, keys.plant_tick(swarm), decoder(PlantTick), self._on_tick, self.counts)
         alive = s.liveliness().declare_token(keys.alive(swarm, "plant", self.shard))
         status_pub = s.declare_publisher(keys.status(swarm, "plant", self.shard))
