@@ -70,8 +70,10 @@ def scenario_text(
     duration_s: float = 30.0,
     control_rate_hz: float = 100.0,
     physics_dt_s: float = 0.002,
+    share_delay_ticks: int = 0,
 ) -> str:
-    """The TOML text of an ``n``-UAV scenario (see the module docstring)."""
+    """The TOML text of an ``n``-UAV scenario (see the module docstring); ``share_delay_ticks``:
+    its ``[clock]`` field (written when not 0)."""
     if n < 1:
         raise ValueError(f"{n} UAVs: at least 1")
     if offset not in OFFSETS:
@@ -89,6 +91,7 @@ def scenario_text(
         "[clock]",
         f"physics_dt_s = {physics_dt_s!r}",
         f"control_rate_hz = {control_rate_hz!r}",
+        *([f"share_delay_ticks = {share_delay_ticks}"] if share_delay_ticks else []),
         "",
         "[box]",
         f"x = [{-half!r}, {half!r}]",

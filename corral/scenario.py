@@ -62,6 +62,9 @@ class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=T
     pass
 
 
+MAX_SHARE_DELAY_TICKS = 10  # [clock] share_delay_ticks: at most this (the shares an agent keeps are 64 ticks)
+
+
 class Clock(_Strict):
     """Rates. The control period must be a whole number of physics steps.
 
@@ -71,6 +74,13 @@ class Clock(_Strict):
 
     physics_dt_s: float = 0.002  # MuJoCo / ideal-model integration step, s
     control_rate_hz: float = 100.0  # rate of states, shares and commands, Hz
+    # Lockstep: the command of tick k uses each in-neighbour's share of tick k - share_delay_ticks.
+    # 0 (the default): the same tick's shares, the paper's law sampled without delay; each agent
+    # waits a second time a tick, for its neighbours. 1: a share is heard the tick after it is
+    # sent, as over a real wire, and each agent wakes once a tick (its neighbours' shares are in
+    # when its state comes): cheaper for a big swarm (docs/performance.md), but a delay the
+    # law's margins must carry. Realtime flies the wire's own delay and ignores it.
+    share_delay_ticks: int = 0
 
 
 class Box(_Strict):
@@ -788,6 +798,8 @@ def _check_clock(s: Scenario, found: _Problems) -> None:
     _positive(s.clock.control_rate_hz, "$.clock.control_rate_hz", found)
     if not (s.clock.physics_dt_s > 0.0 and s.clock.control_rate_hz > 0.0):
         return
+    if not 0 <= s.clock.share_delay_ticks <= MAX_SHARE_DELAY_TICKS:
+        found.add("$.clock.share_delay_ticks", f"must be 0 to {MAX_SHARE_DELAY_TICKS}, got {s.clock.share_delay_ticks}")
     ratio = 1.0 / (s.clock.control_rate_hz * s.clock.physics_dt_s)
     if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
         found.add(

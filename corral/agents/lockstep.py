@@ -14,11 +14,13 @@ Events, in the order the wire delivers them:
 - :meth:`AgentProtocol.overdue` (the caller's clock): a neighbour that stays silent.
 
 The rule (lockstep): the command answering tick k uses exactly the in-neighbours' shares
-of tick k, and waits for all of them (bounded by the caller's ``overdue``). Realtime:
-the command uses the newest share of each neighbour, at once.
+of tick k - D (D the scenario's ``[clock] share_delay_ticks``, 0 by default; none for k < D),
+and waits for all of them (bounded by the caller's ``overdue``). With D = 1 those shares are
+usually in before the state of tick k: the command goes out at once, one wake-up a tick.
+Realtime: the command uses the newest share of each neighbour, at once.
 
 Edge faults (:mod:`corral.faults.edge`, in the configuration): on a faulted edge j -> i the
-share of tick m *arrives* at tick m + d(m), or never (:class:`corral.faults.edge_line.EdgeLine`),
+share of tick m *arrives* at tick m + D + d(m), or never (:class:`corral.faults.edge_line.EdgeLine`),
 and the command of tick k uses the newest share of j that has arrived by tick k (lockstep:
 it waits for that tick's share to be here; realtime: the newest received one of those).
 A neighbour none of whose shares has arrived yet is left out of the sum (3), as a
@@ -148,8 +150,13 @@ class AgentProtocol:
         send_share: Callable[[Share], None],
         send_command: Callable[[Command], None],
         bounds: Optional[tuple[Bounds, Bounds, Bounds]] = None,
+        share_delay_ticks: int = 0,
     ) -> None:
         self.controller = controller
+        # lockstep: the command of tick k uses the in-neighbours' shares of tick k - this (the
+        # scenario's [clock] share_delay_ticks; realtime: the newest, whatever this is)
+        self.share_delay_ticks = share_delay_ticks if lockstep else 0
+        self.by_need = False  # lockstep: the shares each command uses are chosen per edge (self.need)
         # an adversary of the configuration (agents.adversary): its shares lie from start_s on; its
         # commands do not. ``bounds``: the box's, where a lie stays (None: unbounded)
         self.bounds = bounds if bounds is not None else (None, None, None)
@@ -308,7 +315,7 @@ class AgentProtocol:
         if not self.lockstep:
             return
         missing = self.missing  # empty unless a state waits
-        if j in missing and (self.need[j] if self.lines else self.current.tick) == tick:
+        if j in missing and (self.need[j] if self.by_need else self.current.tick) == tick:
             missing.discard(j)
             if not missing:
                 self._command(self._available(tick))
@@ -394,7 +401,7 @@ class AgentProtocol:
         current = self.current
         if current is not None and self.lockstep:  # the state still waiting: for its new neighbours
             shares = self.shares
-            if self.lines:
+            if self.by_need:
                 need = self.need = self._needed(current.tick)
                 self.missing = {j for j, m in need.items() if self._awaited(j, m)}
             else:
@@ -421,6 +428,7 @@ class AgentProtocol:
                 line.set_faults(faults, indices)
             lines[j] = line
         self.lines = lines
+        self.by_need = bool(lines) or self.share_delay_ticks > 0
         # (j's shares may run SHARE_AHEAD_TICKS ahead of the own state; one more for the tick itself)
         self.keep_ticks = max([KEEP_TICKS] + [line.max_delay_ticks + SHARE_AHEAD_TICKS + 2 for line in lines.values()])
 
@@ -523,7 +531,7 @@ class AgentProtocol:
             self._command(self._arrived(state.tick) if self.lines else dict(self.latest))
             return
         tick, shares = state.tick, self.shares  # wait for the in-neighbours' shares of this tick
-        if self.lines:  # with faults: of the tick each edge's newest arrival has (none: -1)
+        if self.by_need:  # delayed, or with faults: of the tick each edge's newest arrival has (none: -1)
             need = self.need = self._needed(tick)
             self.missing = {j for j, m in need.items() if self._awaited(j, m)}
         elif tick > self.newest_share_tick:  # none of them is here yet (the usual case in corral sim)
@@ -535,7 +543,7 @@ class AgentProtocol:
 
     def _available(self, tick: int) -> dict[int, Share]:
         shares = self.shares
-        if self.lines:
+        if self.by_need:
             out = {}
             for j, m in self.need.items():
                 share = self._share(j, m) if m >= 0 else None
@@ -570,9 +578,12 @@ class AgentProtocol:
         return share
 
     def _needed(self, tick: int) -> dict[int, int]:
-        """With faults: per in-neighbour, the tick of its newest share arrived by ``tick``."""
-        lines = self.lines
-        return {j: (lines[j].newest_at(tick) if j in lines else tick) for j in self.controller.neighbours}
+        """Delayed or with faults: per in-neighbour, the tick of its newest share arrived by
+        ``tick`` (a share of tick m arrives at m + share_delay_ticks + the faults' delay)."""
+        lines, heard = self.lines, tick - self.share_delay_ticks
+        if heard < 0:
+            return dict.fromkeys(self.controller.neighbours, -1)
+        return {j: (lines[j].newest_at(heard) if j in lines else heard) for j in self.controller.neighbours}
 
     def _arrived(self, tick: int) -> dict[int, Share]:
         """Realtime with faults: the newest share of each neighbour, of those that have

@@ -78,6 +78,7 @@ class Agent:
             send_share=self._send_share,
             send_command=self._send_command,
             bounds=share_bounds(scenario),  # (a lying agent's, in its law's coordinates)
+            share_delay_ticks=scenario.clock.share_delay_ticks,
         )
         self.counts = Counts()
         self.stop = threading.Event()

@@ -25,6 +25,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=valid.whole_number, default=1, metavar="S", help="random: the seed (1)")
     parser.add_argument("--name", type=valid.swarm_id, default=None, help="the scenario's name (GRAPH-N)")
     parser.add_argument("--duration", type=valid.positive_number, default=30.0, metavar="S", help="simulated s (30)")
+    parser.add_argument(
+        "--share-delay-ticks",
+        type=valid.whole_number,
+        default=0,
+        metavar="D",
+        help="lockstep: a share is heard D ticks after it is sent ([clock] share_delay_ticks; 0)",
+    )
     parser.add_argument("--out", type=valid.output_file, default=None, metavar="FILE.toml", help="write it here")
     parser.add_argument("--force", action="store_true", help="replace --out if it exists")
 
@@ -46,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
             degree=args.degree,
             name=args.name,
             duration_s=args.duration,
+            share_delay_ticks=args.share_delay_ticks,
         )
     except ValueError as exc:
         raise BadInput("--degree" if args.graph == "circulant" else "N", str(exc)) from None

@@ -118,6 +118,7 @@ class LockstepSim:
             send_share=lambda share: self.sent_shares.append((uid, share)),
             send_command=send_command,
             bounds=share_bounds(self.scenario),  # (where a lying agent's lies stay, as corral agent flies it)
+            share_delay_ticks=self.scenario.clock.share_delay_ticks,
         )
 
     def observe(self) -> list:

@@ -5,7 +5,8 @@ run), agent i's Euler update of (3a) at tick k is
 
     p-bar_d,i[k+1] = p-bar_d,i[k] + h k1_i sum_j a_ij (p-bar_j[k - d_ij] - p-bar_i[k])
 
-(its own p-bar is not delayed). Then, with omega the left eigenvector of diag(k1) L
+(its own p-bar is not delayed; d_ij counts the scenario's ``[clock] share_delay_ticks``, the
+delay every lockstep edge has, and the faults' on top). Then, with omega the left eigenvector of diag(k1) L
 (sum 1, :func:`corral.graph.omega`), so that omega^T K D = omega^T K A,
 
     J[k] = omega^T p-bar_d[k] + h sum_i omega_i k1_i sum_j a_ij sum_{m=k-d_ij}^{k-1} p-bar_j[m]
@@ -41,6 +42,7 @@ from corral import graph as g
 from corral.faults.edge import DelayFault
 from corral.faults.edge_line import delay_ticks
 from corral.scenario import Scenario
+from corral.theory.prediction import held_point
 from corral.transform import beta_of
 
 
@@ -62,7 +64,7 @@ def delays_of(scenario: Scenario) -> tuple[Optional[dict[tuple[int, int], int]],
     delays = {}
     for e in scenario.edge:
         ms = sum(f.delay_ms for f in scenario.fault if f.applies_to(e.from_, e.to))
-        delays[e.from_, e.to] = delay_ticks(ms, h)
+        delays[e.from_, e.to] = delay_ticks(ms, h) + scenario.clock.share_delay_ticks
     return delays, ""
 
 
@@ -162,35 +164,11 @@ def fault_theory(
 
 
 def held_start_point(scenario: Scenario, delay_ms: float) -> Optional[list[float]]:
-    """Before flight: the consensus point (beta, m) under ``delay_ms`` on every edge if the
+    """Before flight: the consensus point (beta, m) under ``delay_ms`` on every edge (on top of
+    the scenario's ``[clock] share_delay_ticks``, which every lockstep edge has) if the
     UAVs held still at their initial beta for the first tau (what J at onset is when the
     references hold and the UAVs start at their references); None without a spanning tree.
     The true point depends on how they move in that first tau: this is the estimate
-    ``corral check`` and the sweep's theory curve use."""
-    from corral.offsets import offset_at
-    from corral.theory.prediction import initial_reference, scenario_graph
-    from corral.transform import pbar_of
-
-    d = delay_ticks(delay_ms, scenario.control_period_s)
-    k1 = [scenario.gains_of(u).k1 for u in scenario.uav]
-    w = g.omega(scenario_graph(scenario), k1)
-    if w is None:
-        return None
-    bounds = scenario.box.bounds
-    index = {uid: k for k, uid in enumerate(scenario.ids)}
-    ref = np.asarray([initial_reference(scenario, u) for u in scenario.uav])
-    start = np.asarray(
-        [
-            [pbar_of(u.position[a] - offset_at(u.offset, 0.0).value[a], bounds[a]) for a in range(3)]
-            for u in scenario.uav
-        ]
-    )
-    h = scenario.control_period_s
-    j = w @ ref
-    s = 0.0
-    for e in scenario.edge:
-        c = w[index[e.to]] * k1[index[e.to]] * e.weight
-        j = j + h * d * c * start[index[e.from_]]
-        s += c * d
-    point = j / (1.0 + h * s)
-    return [beta_of(float(point[a]), bounds[a]) for a in range(3)]
+    ``corral check`` and the sweep's theory curve use (exact for one tick of delay: only the
+    positions of tick 0 enter J)."""
+    return held_point(scenario, delay_ticks(delay_ms, scenario.control_period_s) + scenario.clock.share_delay_ticks)

@@ -72,10 +72,45 @@ def law_reference(scenario: Scenario, uav: Uav) -> Vec3:
 
 def predicted_consensus_beta(scenario: Scenario) -> Optional[list[float]]:
     """Inverse transform of omega^T p-bar_d(0) per axis, m; None without a spanning tree or
-    for a law without this theory (:func:`has_theory`)."""
+    for a law without this theory (:func:`has_theory`). With ``[clock] share_delay_ticks``
+    (lockstep hears a share that many ticks after it is sent) the point of that delay
+    (:func:`held_point`, exact for one tick)."""
     if not has_theory(scenario):
         return None
+    if scenario.clock.share_delay_ticks:
+        return held_point(scenario, scenario.clock.share_delay_ticks)
     return consensus_beta(scenario, [law_reference(scenario, u) for u in scenario.uav])
+
+
+def held_point(scenario: Scenario, delay_ticks: int) -> Optional[list[float]]:
+    """The consensus point (beta, m) with ``delay_ticks`` on every edge if the UAVs held still at
+    their initial beta for the first ``delay_ticks`` ticks (J at onset,
+    :mod:`corral.theory.delay`, when the references hold and the UAVs start at them); None
+    without a spanning tree. Exact for one tick (only the positions of tick 0 enter J)."""
+    import numpy as np
+
+    k1 = [scenario.gains_of(u).k1 for u in scenario.uav]
+    w = g.omega(scenario_graph(scenario), k1)
+    if w is None:
+        return None
+    bounds = scenario.box.bounds
+    index = {uid: k for k, uid in enumerate(scenario.ids)}
+    ref = np.asarray([initial_reference(scenario, u) for u in scenario.uav])
+    start = np.asarray(
+        [
+            [pbar_of(u.position[a] - offset_at(u.offset, 0.0).value[a], bounds[a]) for a in range(3)]
+            for u in scenario.uav
+        ]
+    )
+    h, d = scenario.control_period_s, delay_ticks
+    j = w @ ref
+    s = 0.0
+    for e in scenario.edge:
+        c = w[index[e.to]] * k1[index[e.to]] * e.weight
+        j = j + h * d * c * start[index[e.from_]]
+        s += c * d
+    point = j / (1.0 + h * s)
+    return [beta_of(float(point[a]), bounds[a]) for a in range(3)]
 
 
 def consensus_beta(scenario: Scenario, pbar_d: Sequence[Sequence[float]]) -> Optional[list[float]]:
