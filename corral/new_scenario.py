@@ -37,6 +37,19 @@ HEIGHT_M = 4.0  # the box's height
 START_Z_M = 0.3
 
 
+def _bernoulli_indices(draw: random.Random, count: int, p: float) -> list[int]:
+    """The indices 0 .. count - 1 each kept with probability ``p``, in order: the gaps between
+    kept ones are geometric, so the cost is the number kept, not ``count``."""
+    if p >= 1.0:
+        return list(range(count))
+    out, k, log_q = [], -1, math.log1p(-p)
+    while True:
+        k += 1 + int(math.log(1.0 - draw.random()) / log_q)
+        if k >= count:
+            return out
+        out.append(k)
+
+
 def edges_of(n: int, graph: str, *, seed: Optional[int] = None, degree: int = 2) -> dict[tuple[int, int], float]:
     """(j, i) -> weight over the scenario indices 0 .. n - 1 (see the module docstring)."""
     if graph not in GRAPHS:
@@ -52,8 +65,11 @@ def edges_of(n: int, graph: str, *, seed: Optional[int] = None, degree: int = 2)
     if graph == "random":
         draw = random.Random(seed)
         p = min(1.0, 3.0 / n)
-        extra = {(j, i): round(draw.uniform(0.5, 2.0), 3) for i in range(n) for j in range(n)}
-        return {**{e: w for e, w in extra.items() if e[0] != e[1] and draw.random() < p}, **ring}
+        extra = {}
+        for i in range(n):  # (per UAV, its in-neighbours drawn by geometric skips: O(n) in all, not n^2)
+            for c in _bernoulli_indices(draw, n - 1, p):
+                extra[c if c < i else c + 1, i] = round(draw.uniform(0.5, 2.0), 3)
+        return {**extra, **ring}
     if not 1 <= degree <= max(1, (n - 1) // 2):
         raise ValueError(f"circulant degree {degree} for {n} UAVs: between 1 and {max(1, (n - 1) // 2)}")
     return {((i + d) % n, i): 1.0 for i in range(n) for s in (1, -1) for d in range(s, s * (degree + 1), s)}
