@@ -19,6 +19,15 @@ Variants (``--variants``; each a set of the knobs a corral process has):
   thread per subscriber, no hand-off per sample;
 - ``batched``: direct, and puts not express: Zenoh may put several messages of a link in one
   batch (one write, one wake-up at the other end).
+- ``fifo``: routed, each agent on one thread, blocking on its state's channel, then on each
+  neighbour's;
+- ``peer-batched``, ``routed-batched``: callbacks on a thread each, puts not express: what
+  ``corral up`` does (:func:`corral.net.session.hot_publisher`);
+- ``peer-lagged``, ``routed-lagged``: the same with ``[clock] share_delay_ticks = 1``: the
+  command of tick k on the shares of tick k - 1, so an agent waits for nothing after its state;
+- ``lagged``, ``lagged-plant``, ``lagged-batched``, ``lagged-direct``: one-tick lag with a
+  FIFO agent (and a FIFO plant; puts not express; callbacks on Zenoh's thread);
+- ``routed-pinned``, ``lagged-pinned``: each agent's threads on one core (i mod cores).
 
 CPU is every process's user + system time over the timed window (``--duration`` s after
 ``--warmup`` s), per tick: per agent (the mean over the agents), the plant, the router; the
@@ -63,6 +72,18 @@ VARIANTS = {
     "direct": ("loop", True, False, True, "block"),
     "batched": ("loop", True, False, False, "block"),
     "fifo": ("loop", True, None, True, "block"),  # (indirect None: FIFO channels drained by the main thread)
+    "lagged": ("loop", True, "lagged", True, "block"),  # (fifo, command k on the shares of k - 1)
+    "lagged-plant": ("loop", True, "lagged-plant", True, "block"),  # (and the plant's commands in one FIFO)
+    "lagged-batched": ("loop", True, "lagged-plant", False, "block"),  # (and puts not express)
+    # what corral up does now (corral.net.session.hot_publisher: puts not express), peers or
+    # routed; "-lagged": with [clock] share_delay_ticks = 1 (command k on the shares of k - 1)
+    "peer-batched": ("loop", False, True, False, "block", 0),
+    "routed-batched": ("loop", True, True, False, "block", 0),
+    "peer-lagged": ("loop", False, True, False, "block", 1),
+    "routed-lagged": ("loop", True, True, False, "block", 1),
+    "routed-pinned": ("loop", True, True, False, "block", 0, "pin"),  # (each agent on one core: i mod cores)
+    "lagged-pinned": ("loop", True, True, False, "block", 1, "pin"),
+    "lagged-direct": ("loop", True, False, False, "block", 1),  # (callbacks on Zenoh's thread, lag 1, batched)
 }
 
 
@@ -92,12 +113,15 @@ def agent(i: int, n: int, router: str, variant: str) -> None:
     """Agent i: on state k, share k; on both in-neighbours' shares k, command k."""
     import zenoh
 
-    _, routed, indirect, express, congestion = VARIANTS[variant]
+    _, routed, indirect, express, congestion, *rest = VARIANTS[variant]
+    lag = rest[0] if rest else 0
+    if "pin" in rest:  # (before the session: its threads inherit the mask)
+        os.sched_setaffinity(0, {i % os.cpu_count()})
     lock, stop = threading.Lock(), threading.Event()
     state = {"tick": -1, "got": {}, "sent": -1}
     neighbours = sorted({(i - 1) % n, (i + 1) % n} - {i})
-    if indirect is None:
-        return _fifo_agent(i, neighbours, router, express, congestion)
+    if indirect is None or isinstance(indirect, str):
+        return _fifo_agent(i, neighbours, router, express, congestion, lag=int(isinstance(indirect, str)))
     with _session(router, routed) as s:
         block = getattr(zenoh.CongestionControl, congestion.upper())
         share_pub = s.declare_publisher(f"{SWARM}/uav/{i}/share", congestion_control=block, express=express)
@@ -105,7 +129,7 @@ def agent(i: int, n: int, router: str, variant: str) -> None:
 
         def maybe_command() -> None:
             k = state["tick"]
-            if k > state["sent"] and all(state["got"].get(j, -1) >= k for j in neighbours):
+            if k > state["sent"] and all(state["got"].get(j, -1) >= k - lag for j in neighbours):
                 state["sent"] = k
                 cmd_pub.put(_payload(k, CMD_B))
 
@@ -136,7 +160,7 @@ def agent(i: int, n: int, router: str, variant: str) -> None:
         del token, subs
 
 
-def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, congestion: str) -> None:
+def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, congestion: str, lag: int = 0) -> None:
     """Agent i on one thread: block on its state, put the share, block on each in-neighbour's
     channel until its share of the tick is there, put the command (no callback, no thread)."""
     import zenoh
@@ -157,7 +181,7 @@ def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, conge
                 break
             share_pub.put(_payload(k, SHARE_B))
             for j, sub in shares.items():
-                while got[j] < k:
+                while got[j] < k - lag:
                     got[j] = max(got[j], _tick(sub.recv().payload))
             cmd_pub.put(_payload(k, CMD_B))
         del token
@@ -167,8 +191,10 @@ def plant(n: int, router: str, variant: str, warmup_s: float, duration_s: float)
     """Tick as fast as the agents answer; print the window's start and its ticks."""
     import zenoh
 
-    _, routed, indirect, express, congestion = VARIANTS[variant]
-    indirect = True if indirect is None else indirect  # (the plant keeps its callbacks)
+    _, routed, indirect, express, congestion, *lag = VARIANTS[variant]
+    if indirect == "lagged-plant":
+        return _fifo_plant(n, router, express, congestion, warmup_s, duration_s)
+    indirect = True if indirect in (None, "lagged") else indirect  # (the plant keeps its callbacks)
     got, cond = [-1] * n, threading.Condition()
     with _session(router, routed) as s:
         block = getattr(zenoh.CongestionControl, congestion.upper())
@@ -209,6 +235,58 @@ def plant(n: int, router: str, variant: str, warmup_s: float, duration_s: float)
         for pub in pubs:  # the end of the run
             pub.put(_payload(END_TICK, STATE_B))
         del subs
+
+
+def _fifo_plant(n: int, router: str, express: bool, congestion: str, warmup_s: float, duration_s: float) -> None:
+    """The plant on one thread: every command through one wildcard subscriber's FIFO, drained by
+    the main thread (a helper re-sends the states of a tick that has waited 0.2 s: tick 0)."""
+    import zenoh
+
+    got = [-1] * n
+    with _session(router, True) as s:
+        block = getattr(zenoh.CongestionControl, congestion.upper())
+        pubs = [
+            s.declare_publisher(f"{SWARM}/uav/{i}/state", congestion_control=block, express=express) for i in range(n)
+        ]
+        sub = s.declare_subscriber(f"{SWARM}/uav/*/cmd", zenoh.handlers.FifoChannel(4 * n))
+        now_tick, stop = [0], threading.Event()
+
+        def resend() -> None:
+            last = -1
+            while not stop.wait(0.2):
+                k = now_tick[0]
+                if k == last:
+                    for i in range(n):
+                        if got[i] < k:
+                            pubs[i].put(_payload(k, STATE_B))
+                last = k
+
+        threading.Thread(target=resend, daemon=True).start()
+        k, t0, window = 0, time.monotonic(), None
+        while True:
+            now = time.monotonic()
+            if window is None and now - t0 >= warmup_s:
+                window = (now, k)
+                print(f"window {k}", flush=True)
+            elif window is not None and now - window[0] >= duration_s:
+                print(f"done {k - window[1]} {now - window[0]:.6f}", flush=True)
+                break
+            now_tick[0] = k
+            for pub in pubs:
+                pub.put(_payload(k, STATE_B))
+            missing = sum(1 for g in got if g < k)
+            while missing:
+                sample = sub.recv()
+                i = int(str(sample.key_expr).split("/")[2])
+                t = _tick(sample.payload)
+                if got[i] < k <= t:
+                    missing -= 1
+                got[i] = max(got[i], t)
+            k += 1
+        stop.set()
+        for pub in pubs:
+            pub.put(_payload(END_TICK, STATE_B))
+        del sub
 
 
 def _env(variant: str) -> dict[str, str]:

@@ -35,12 +35,22 @@ LOCKSTEP_S = {4: 10.0, 8: 5.0, 16: 4.0, 32: 2.0, 64: 2.0}
 REALTIME_S = 10.0
 
 
-def scenario_path(n: int, tmp: Path) -> Path:
+def scenario_path(n: int, tmp: Path, share_delay_ticks: int = 0) -> Path:
+    """N = 4: topologies/paper-sim.toml; else bench/swarm.py's N at paper-sim's rates; with
+    ``share_delay_ticks``, a copy whose ``[clock]`` says so."""
+    paper_path = ROOT / "topologies" / "paper-sim.toml"
+    paper = load(paper_path)
+    path = tmp / f"bench-{n}-d{share_delay_ticks}.toml"
+    if n == 4 and not share_delay_ticks:
+        return paper_path
     if n == 4:
-        return ROOT / "topologies" / "paper-sim.toml"
-    paper = load(ROOT / "topologies" / "paper-sim.toml")
-    path = tmp / f"bench-{n}.toml"
-    path.write_text(swarm_toml(n, physics_dt_s=paper.clock.physics_dt_s, control_rate_hz=paper.clock.control_rate_hz))
+        head, sep, tail = paper_path.read_text().partition("\n[clock]")
+        line, nl, rest = tail.partition("\n")
+        assert sep and nl, "topologies/paper-sim.toml has a [clock] table"
+        path.write_text(f"{head}{sep}{line}\nshare_delay_ticks = {share_delay_ticks}\n{rest}")
+        return path
+    rates = {"physics_dt_s": paper.clock.physics_dt_s, "control_rate_hz": paper.clock.control_rate_hz}
+    path.write_text(swarm_toml(n, **rates, share_delay_ticks=share_delay_ticks))
     return path
 
 

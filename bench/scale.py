@@ -9,13 +9,17 @@ scenarios at its rates: 100 Hz control, 2 ms physics), in one run:
   at the window's ends), and the same per UAV-tick in all; the lockstep real-time factor;
   the time from the command to the first tick (start-up); resident memory per agent (median);
 - the transport floor for the same N and pattern (:mod:`bench.floor`: peers up to
-  :data:`corral.net.session.PEER_MAX_UAVS` UAVs, routed above, as ``--links auto``);
+  :data:`corral.net.session.PEER_MAX_UAVS` UAVs, routed above, as ``--links auto``; puts not
+  express, as :func:`corral.net.session.hot_publisher`);
 - ``corral sim``: CPU per UAV-tick (two durations differenced, so start-up cancels);
 - with ``--realtime-sizes``: ``corral up --clock realtime`` for ``--realtime-s`` s: control
   latency p50 / p99, the share of UAV-ticks on any failsafe step, violations, consensus.
 
     python bench/scale.py [--sizes 4,16,64,128] [--realtime-sizes 16,64] [--window 4]
-        [--plot docs/figures/scale.png] [--json]
+        [--share-delay-ticks D] [--plot docs/benches/scale.png] [--json]
+
+``--share-delay-ticks``: every scenario's ``[clock] share_delay_ticks`` (the floor then flies
+its ``-lagged`` pattern, command k on the shares of k - 1).
 
 Prints one JSON line (with the date, the CPU, and the machine's load before the run), then a
 table; ``--plot`` draws CPU per UAV-tick against N on log-log axes.
@@ -200,25 +204,29 @@ def main() -> int:
     ap.add_argument("--realtime-s", type=float, default=20.0)
     ap.add_argument("--window", type=float, default=4.0)
     ap.add_argument("--plot", type=Path, default=None)
+    ap.add_argument("--share-delay-ticks", type=int, default=0, help="the scenarios' [clock] share_delay_ticks")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    delay = args.share_delay_ticks
     load = os.getloadavg()
     rows, realtime = [], []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         for n in [int(x) for x in args.sizes.split(",")]:
-            path = scenario_path(n, tmp)
+            path = scenario_path(n, tmp, delay)
             row = {"n": n, **up_cost(path, n, args.window, tmp), **sim_cost(path, n, tmp)}
-            floor = floor_row(n, "peer" if n <= PEER_MAX_UAVS else "routed", 2.0, args.window)
+            links = "peer" if n <= PEER_MAX_UAVS else "routed"
+            floor = floor_row(n, f"{links}-{'lagged' if delay else 'batched'}", 2.0, args.window)
             row |= {"floor_agent_us": floor["agent_us_per_tick"], "floor_per_uav_tick_us": floor["per_uav_tick_us"]}
             row |= {"floor_rtf": floor["real_time_factor"]}
             row["up_over_floor"] = row["up_per_uav_tick_us"] / row["floor_per_uav_tick_us"]
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
         for n in [int(x) for x in args.realtime_sizes.split(",") if x]:
-            realtime.append(realtime_row(scenario_path(n, tmp), n, args.realtime_s, tmp))
+            realtime.append(realtime_row(scenario_path(n, tmp, delay), n, args.realtime_s, tmp))
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    head = {"bench": "scale", "date": when, "cpu": _cpu_model(), "cores": os.cpu_count(), "load_before": load}
+    head = {"bench": "scale", "share_delay_ticks": delay, "date": when, "cpu": _cpu_model(), "cores": os.cpu_count()}
+    head["load_before"] = load
     print(json.dumps({**head, "lockstep": rows, "realtime": realtime}))
     if args.plot is not None:
         plot(rows, args.plot, f"lockstep at 100 Hz, {os.cpu_count()} cores ({_cpu_model()}), {when}")

@@ -36,8 +36,20 @@ def start_up(
     return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def swarm_toml(n: int, *, physics_dt_s: float = 0.001, control_rate_hz: float = 250.0, duration_s: float = 10.0) -> str:
+def swarm_toml(
+    n: int,
+    *,
+    physics_dt_s: float = 0.001,
+    control_rate_hz: float = 250.0,
+    duration_s: float = 10.0,
+    share_delay_ticks: int = 0,
+) -> str:
     """``corral new N`` (ring with chords, circle offsets) at these rates, named ``bench-N``."""
     return scenario_text(
-        n, name=f"bench-{n}", duration_s=duration_s, control_rate_hz=control_rate_hz, physics_dt_s=physics_dt_s
+        n,
+        name=f"bench-{n}",
+        duration_s=duration_s,
+        control_rate_hz=control_rate_hz,
+        physics_dt_s=physics_dt_s,
+        share_delay_ticks=share_delay_ticks,
     )
