@@ -13,7 +13,9 @@ scenarios at its rates: 100 Hz control, 2 ms physics), in one run:
   express, as :func:`corral.net.session.hot_publisher`);
 - ``corral sim``: CPU per UAV-tick (two durations differenced, so start-up cancels);
 - with ``--realtime-sizes``: ``corral up --clock realtime`` for ``--realtime-s`` s: control
-  latency p50 / p99, the share of UAV-ticks on any failsafe step, violations, consensus.
+  latency p50 / p99, the share of UAV-ticks on any failsafe step, violations, consensus; then
+  another realtime up: an agent's CPU per tick over ``--window`` s of flight (and against its
+  lockstep cost at that N, when measured), and per second over ``--window`` s paused.
 
     python bench/scale.py [--sizes 4,16,64,128] [--realtime-sizes 16,64] [--window 4]
         [--share-delay-ticks D] [--plot docs/benches/scale.png] [--json]
@@ -101,15 +103,16 @@ def _cpu(pids: dict[str, list[int]]) -> dict[str, float]:
     return out
 
 
-def up_cost(path: Path, n: int, window_s: float, tmp: Path) -> dict:
-    """A lockstep corral up's CPU per tick by kind of process, over a window of its flight."""
+def up_cost(path: Path, n: int, window_s: float, tmp: Path, clock: str = "lockstep") -> dict:
+    """A corral up's CPU per tick by kind of process, over a window of its flight; realtime,
+    also the agents' CPU per second over a window paused (``corral edit pause``)."""
     import zenoh
 
     from corral.net.session import client_config
     from corral.up.run_dir import read_run
 
-    run_dir = tmp / f"up-{n}"
-    argv = [sys.executable, "-m", "corral", "up", str(path), "--clock", "lockstep", "--headless"]
+    run_dir = tmp / f"up-{n}-{clock}"
+    argv = [sys.executable, "-m", "corral", "up", str(path), "--clock", clock, "--headless"]
     argv += ["--duration", "100000", "--run-dir", str(run_dir)]
     t_start = time.monotonic()
     proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -134,6 +137,7 @@ def up_cost(path: Path, n: int, window_s: float, tmp: Path) -> dict:
             t0, tick0, cpu0 = time.monotonic(), _tick(session, run.swarm), _cpu(pids)
             time.sleep(window_s)  # (bench: the window of wall time the CPU is measured over)
             t1, tick1, cpu1 = time.monotonic(), _tick(session, run.swarm), _cpu(pids)
+            paused_ms_s = _paused_agent_ms_per_s(run_dir, pids["agent"], window_s) if clock == "realtime" else None
         rss = [kb for kb in (rss_kb(pid) for pid in pids.get("agent", [])) if kb is not None]
     finally:
         proc.send_signal(signal.SIGINT)
@@ -153,7 +157,20 @@ def up_cost(path: Path, n: int, window_s: float, tmp: Path) -> dict:
         "up_per_uav_tick_us": sum(per_tick.values()) / n,
         "start_up_s": start_up_s,
         "agent_rss_mb": statistics.median(rss) / 1024 if rss else None,
+        "paused_agent_ms_per_s": paused_ms_s,
     }
+
+
+def _paused_agent_ms_per_s(run_dir: Path, agents: list[int], window_s: float) -> float:
+    """Pause the run, wait 1 s, the agents' mean CPU per second over ``window_s``; resume."""
+    edit = [sys.executable, "-m", "corral", "edit", "--run-dir", str(run_dir)]
+    subprocess.run([*edit, "pause"], cwd=ROOT, check=True, capture_output=True)
+    time.sleep(1.0)  # (bench: the last ticks in flight settle)
+    t0, cpu0 = time.monotonic(), _cpu({"agent": agents})["agent"]
+    time.sleep(window_s)  # (bench: the window of wall time the CPU is measured over)
+    t1, cpu1 = time.monotonic(), _cpu({"agent": agents})["agent"]
+    subprocess.run([*edit, "resume"], cwd=ROOT, check=True, capture_output=True)
+    return (cpu1 - cpu0) / len(agents) / (t1 - t0) * 1e3
 
 
 def realtime_row(path: Path, n: int, duration_s: float, tmp: Path) -> dict:
@@ -212,7 +229,7 @@ def main() -> int:
     rows, realtime = [], []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        for n in [int(x) for x in args.sizes.split(",")]:
+        for n in [int(x) for x in args.sizes.split(",") if x]:
             path = scenario_path(n, tmp, delay)
             row = {"n": n, **up_cost(path, n, args.window, tmp), **sim_cost(path, n, tmp)}
             links = "peer" if n <= PEER_MAX_UAVS else "routed"
@@ -223,7 +240,13 @@ def main() -> int:
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
         for n in [int(x) for x in args.realtime_sizes.split(",") if x]:
-            realtime.append(realtime_row(scenario_path(n, tmp, delay), n, args.realtime_s, tmp))
+            path = scenario_path(n, tmp, delay)
+            row = realtime_row(path, n, args.realtime_s, tmp)
+            cost = up_cost(path, n, args.window, tmp, clock="realtime")
+            row |= {"agent_us": cost["up_agent_us"], "paused_agent_ms_per_s": cost["paused_agent_ms_per_s"]}
+            lockstep = next((r for r in rows if r["n"] == n), None)
+            row["agent_over_lockstep"] = row["agent_us"] / lockstep["up_agent_us"] if lockstep else None
+            realtime.append(row)
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     head = {"bench": "scale", "share_delay_ticks": delay, "date": when, "cpu": _cpu_model(), "cores": os.cpu_count()}
     head["load_before"] = load
@@ -243,8 +266,9 @@ def main() -> int:
             print_table(
                 "realtime",
                 realtime,
-                "N=n:d | p50 ms=p50_ms:.2f | p99 ms=p99_ms:.2f | failsafe %=failsafe_pct:.2f"
-                " | violations:d | consensus s=consensus_s",
+                "N=n:d | p50 ms=p50_ms:.2f | p99 ms=p99_ms:.2f | failsafe %=failsafe_pct:.4f"
+                " | violations:d | consensus s=consensus_s:.1f | agent us/tick=agent_us:.0f"
+                " | / lockstep=agent_over_lockstep:.2f | paused agent ms/s=paused_agent_ms_per_s:.2f",
             )
     return 0
 
