@@ -21,6 +21,7 @@ where namespaces cannot be made.
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import json
 import os
@@ -41,6 +42,7 @@ from corral.recording import mcap_file as rec
 from corral.scenario import load
 from corral.sim.runner import run
 from corral.up import compose
+from corral.up.hosts import host_commands
 
 from conftest import PAPER, ROOT, TOPOLOGIES, process_fixture
 from procs import pid_alive, wait_for
@@ -275,9 +277,13 @@ class Procs:
         self.hosts, self.logs = hosts, logs
         self.started: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, host: str, argv: list[str]) -> subprocess.Popen:
+    def start(self, name: str, host: str, argv: list[str], *, script: Path | None = None) -> subprocess.Popen:
+        """``corral ARGV`` in the host's namespace (``script``: that bash script, its ``corral``
+        this interpreter's; it leads a process group of its own)."""
         log = open(self.logs / f"{name}.log", "wb")  # noqa: SIM115  (the child's, for its life)
-        cmd = ["ip", "netns", "exec", self.hosts.ns[host], sys.executable, "-m", "corral", *argv]
+        corral = [sys.executable, "-m", "corral"]
+        run = ["env", f"CORRAL={' '.join(corral)}", "bash", str(script)] if script is not None else [*corral, *argv]
+        cmd = ["ip", "netns", "exec", self.hosts.ns[host], *run]
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         log.close()
         self.started[name] = proc
@@ -300,6 +306,8 @@ class Procs:
             except subprocess.TimeoutExpired:
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait(STOP_TIMEOUT_S)
+            with contextlib.suppress(ProcessLookupError):  # (a script's children: its process group)
+                os.killpg(proc.pid, signal.SIGKILL)
 
 
 @pytest.fixture
@@ -437,31 +445,24 @@ def test_a_swarm_over_four_namespaces_flies_as_on_one_machine(how, hosts, procs,
 
 
 def _mesh_commands(hosts: Hosts, swarm: str, scenario: Path, n: int, runs: Path, flight_s: float) -> dict:
-    """docs/machines.md's commands for a swarm over the four hosts: on host k its router
-    (linked to the routers of the hosts before it: a full mesh), plant shard k of four and the
-    agents of shard k's UAVs, clients of their host's router only."""
+    """What ``corral compose --hosts`` writes for the four hosts (corral/up/hosts.py, the
+    commands of docs/machines.md): on host k its router (linked to the routers of the hosts
+    before it: a full mesh), plant shard k of four and the agents of shard k's UAVs, clients
+    of their host's router only."""
+    parts = host_commands(
+        load(scenario),
+        str(scenario),
+        [hosts.addr[h] for h in HOSTS],
+        swarm=swarm,
+        duration_s=flight_s,
+        runs_dir=str(runs),
+    )
+    assert [len(p.uav_ids) for p in parts] == [len(shard_range(n, k, len(HOSTS))) for k in range(len(HOSTS))]
     out: dict[str, tuple[str, list[str]]] = {}
-    ids = load(scenario).ids
-    for k, host in enumerate(HOSTS):
-        own = f"tcp/{hosts.addr[host]}:{compose.ROUTER_PORT}"
-        mesh = [w for h in HOSTS[:k] for w in ("--connect", f"tcp/{hosts.addr[h]}:{compose.ROUTER_PORT}")]
-        out[f"router-{k}"] = (host, ["router", "--listen", own, *mesh, "--id", str(k), "--swarm", swarm])
-        net = ["--swarm", swarm, "--connect", own, "--mode", "client", "--clock", "lockstep"]
-        patient = ["--plant-silence-s", "600"]  # (hundreds of agents take a minute to come up before the plant)
-        for i in shard_range(n, k, len(HOSTS)):
-            out[f"agent-{ids[i]}"] = (host, ["agent", str(scenario), "--id", str(ids[i]), *net, *patient])
-        part = runs / ("plant.json" if k == 0 else f"plant-shard-{k}.json")
-        shard = [
-            "--shard",
-            str(k),
-            "--shards",
-            str(len(HOSTS)),
-            "--duration",
-            str(flight_s),
-            "--summary-out",
-            str(part),
-        ]
-        out[f"plant-{k}"] = (host, ["plant", str(scenario), *net, *shard])
+    for part, host in zip(parts, HOSTS):
+        for name, argv in part.commands.items():
+            key = f"{name}-{part.index}" if name in ("router", "plant") else name
+            out[key] = (host, argv)
     return out
 
 
@@ -529,6 +530,49 @@ def test_a_swarm_over_four_hosts_each_with_its_router_shard_and_agents_flies_as_
     """16 UAVs, four a host: about 15 s here."""
     _assert_isolated(hosts)
     _assert_mesh_flies_as_sim(hosts, procs, tmp_path, 16, flight_s=2.0, timeout_s=RUN_TIMEOUT_S)
+
+
+@pytest.mark.process
+def test_the_scripts_of_corral_compose_hosts_fly_as_sim_one_a_namespace(hosts, procs, tmp_path):
+    """``corral compose --hosts`` for 16 UAVs over the four namespaces, each host's script run
+    in its namespace as written (the lead's last, as docs/machines.md says): every script
+    ends 0 once its shard has, and lockstep equals ``corral sim`` bit for bit."""
+    scenario, out, runs = tmp_path / "hosts-16.toml", tmp_path / "scripts", tmp_path / "runs"
+    scenario.write_text(scenario_text(16, name="hosts-16", duration_s=2.0))
+    addresses = ",".join(hosts.addr[h] for h in HOSTS)
+    argv = ["compose", str(scenario), "--hosts", addresses, "--out-dir", str(out), "--runs-dir", str(runs)]
+    assert cli.main(argv) == 0
+    runs.mkdir()
+    for k in reversed(range(len(HOSTS))):
+        script = out / f"host-{k}.sh"
+        assert os.access(script, os.X_OK) and f"host {k} of 4 ({hosts.addr[HOSTS[k]]})" in script.read_text()
+        procs.start(f"host-{k}", HOSTS[k], [], script=script)
+    for k in range(len(HOSTS)):
+        try:
+            code = procs.started[f"host-{k}"].wait(RUN_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"host {k}'s script did not end\n" + procs.logs_text()) from None
+        assert code == 0, procs.logs_text()
+    distributed = json.loads((runs / "plant.json").read_text())
+    local = run(load(scenario), plant="mujoco", duration_s=2.0)
+    for uid, uav in local.uav.items():
+        assert distributed["uav"][uid]["final_position_m"] == list(uav.final_position_m), uid  # bit for bit
+    for k in range(1, len(HOSTS)):
+        assert json.loads((runs / f"plant-shard-{k}.json").read_text())["counts"]["late_ticks"] == 0
+
+
+def test_corral_compose_hosts_refuses_what_it_cannot_place(tmp_path, capsys):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(scenario_text(3, name="s"))
+    for argv, flag, why in [
+        (["--hosts", "10.0.0.1,10.0.0.2,10.0.0.3,10.0.0.4"], "--hosts", "4 hosts for 3 UAVs"),
+        (["--hosts", "10.0.0.1,10.0.0.1"], "--hosts", "each host once"),
+        (["--hosts", "10.0.0.1", "--clock", "realtime"], "--clock", "lockstep only"),
+    ]:
+        assert cli.main(["compose", str(scenario), *argv, "--out-dir", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert f"argument {flag}" in err and why in err, err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.slow

@@ -44,6 +44,7 @@ it come along), and the recording and the plant's summary go to the ``runs`` vol
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from corral.flags import args as valid
 from corral.flags import options
@@ -56,15 +57,58 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + -compose)"
     )
-    options.add_clock(parser, "realtime")
+    options.add_clock(parser, "realtime", help="lockstep or realtime (default realtime; lockstep with --hosts)")
+    parser.set_defaults(clock=None)  # (resolved in run: it depends on --hosts)
     options.add_duration(parser, help="the plant's (default: the scenario's)")
     parser.add_argument(
         "--links", choices=("auto", "peer", "routed"), default="auto", help="as corral up's (auto: peers up to 4 UAVs)"
     )
+    parser.add_argument(
+        "--hosts",
+        type=valid.hosts,
+        default=None,
+        metavar="ADDR,ADDR,...",
+        help="a swarm over these hosts instead: a bash script each (its router, plant shard, agents; lockstep)",
+    )
+    parser.add_argument("--out-dir", type=Path, default=Path("."), metavar="DIR", help="--hosts: where (default .)")
+    parser.add_argument("--runs-dir", default="runs", metavar="DIR", help="--hosts: the plants' summaries (runs)")
 
 
 def run(args: argparse.Namespace) -> int:
     scenario = options.load_scenario(args)
     swarm = args.swarm or valid.swarm_id_of(scenario.name, "compose")
-    opts = {"swarm": swarm, "clock": args.clock, "duration_s": args.duration, "links": args.links}
+    if args.hosts is not None:
+        return _hosts(args, scenario, swarm)
+    opts = {"swarm": swarm, "clock": args.clock or "realtime", "duration_s": args.duration, "links": args.links}
     return main(scenario, args.scenario, out=args.out, **opts)
+
+
+def _hosts(args: argparse.Namespace, scenario, swarm: str) -> int:
+    """``--hosts``: ``host-<k>.sh`` for each host in ``--out-dir`` (corral/up/hosts.py)."""
+    import shlex
+
+    from corral.up.hosts import host_commands, host_script
+
+    if args.clock == "realtime":
+        raise valid.BadInput("--clock", "a swarm over hosts flies plant shards, which fly lockstep only")
+    if args.out is not None:
+        raise valid.BadInput("--out", "with --hosts the scripts go to --out-dir")
+    try:
+        parts = host_commands(
+            scenario,
+            str(args.scenario),
+            args.hosts,
+            swarm=swarm,
+            duration_s=args.duration if args.duration is not None else scenario.duration_s,
+            runs_dir=args.runs_dir,
+        )
+    except ValueError as exc:
+        raise valid.BadInput("--hosts", str(exc)) from None
+    made_by = shlex.join(["corral", "compose", str(args.scenario), "--hosts", ",".join(args.hosts)])
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    for part in parts:
+        path = args.out_dir / f"host-{part.index}.sh"
+        path.write_text(host_script(part, len(parts), made_by=made_by))
+        path.chmod(0o755)
+        print(f"{path}: host {part.index} ({part.address}), UAVs {part.uav_ids[0]} to {part.uav_ids[-1]}")
+    return 0

@@ -157,6 +157,12 @@ def host(text: str) -> str:
     return text
 
 
+def hosts(text: str) -> list[str]:
+    """A comma-separated list of hosts' addresses (``corral compose --hosts``; each once, which
+    the command checks)."""
+    return [host(part.strip()) for part in text.split(",")]
+
+
 def _endpoint(text: str, lowest_port: int) -> str:
     protocol, slash, address = text.partition("/")
     where, colon, port_text = address.rpartition(":")
