@@ -11,13 +11,19 @@ import math
 
 import pytest
 
+from corral.agents.controller import from_scenario
+from corral.agents.lockstep import AgentProtocol
 from corral.commands import cli
+from corral.config import initial_config
 from corral.new_scenario import scenario_text
+from corral.plant.ideal import IdealPlant
 from corral.scenario import ScenarioError, decode, load
 from corral.sim.runner import run
+from corral.swarm import SwarmView
 from corral.theory.prediction import held_point, predicted_consensus_beta
+from corral.validate import limits_of
 
-from conftest import PAPER
+from conftest import PAPER, agent_tracking
 
 
 def _with_delay(text: str, ticks: int) -> str:
@@ -85,3 +91,68 @@ def test_lockstep_up_with_a_tick_of_delay_is_sim_bit_for_bit(up_factory, tmp_pat
     assert any(local.uav[u].final_position_m != undelayed.uav[u].final_position_m for u in local.uav)
     for key in ("final_spread_m", "min_margin_m", "violations", "flight_failed"):
         assert distributed[key] == getattr(local, key), key
+
+
+class _Agent:
+    """UAV ``uid``'s protocol of paper-sim with one tick of share delay, and what it sent."""
+
+    def __init__(self, uid: int) -> None:
+        self.shares, self.commands = [], []
+        self.p = AgentProtocol(
+            from_scenario(_RING, _RING.ids.index(uid)),
+            SwarmView(_RING.ids, initial_config(_RING)),
+            limits=limits_of(_RING),
+            lockstep=True,
+            send_share=self.shares.append,
+            send_command=self.commands.append,
+            share_delay_ticks=1,
+        )
+
+
+_RING = agent_tracking(decode(_with_delay(PAPER.read_text(), 1), source="delayed.toml"))
+
+
+def _states(tick: int) -> list:
+    plant = IdealPlant(_RING)
+    plant.tick, plant.t_s = tick, tick * _RING.control_period_s
+    return plant.states()
+
+
+def _share_of(uid: int, tick: int):
+    a = _Agent(uid)
+    a.p.on_state(_states(tick)[_RING.ids.index(uid)])
+    return a.shares[0]
+
+
+def test_the_command_of_tick_k_uses_the_share_of_k_minus_1_and_goes_out_at_once():
+    a = _Agent(2)  # hears 1 only
+    a.p.on_state(_states(0)[1])
+    assert [c.tick for c in a.commands] == [0]  # tick 0: no share to wait for (none is heard yet)
+    a.p.on_share(1, _share_of(1, 0))
+    a.p.on_share(1, _share_of(1, 1))  # (the share of tick 1, in before the own state of tick 1: not used by it)
+    a.p.on_state(_states(1)[1])
+    assert [c.tick for c in a.commands] == [0, 1]
+    reference = from_scenario(_RING, 1)
+    reference.share(_states(0)[1])
+    reference.command(_states(0)[1], {})
+    reference.share(_states(1)[1])
+    assert a.commands[1] == reference.command(_states(1)[1], {1: _share_of(1, 0)})
+
+
+def test_a_command_waits_for_the_share_of_the_tick_before():
+    a = _Agent(2)
+    a.p.on_state(_states(0)[1])
+    a.p.on_state(_states(1)[1])
+    assert [c.tick for c in a.commands] == [0]  # the share of tick 0 is not in
+    a.p.on_share(1, _share_of(1, 0))
+    assert [c.tick for c in a.commands] == [0, 1]
+
+
+def test_an_agent_that_joins_late_uses_no_share_from_before_it_heard_its_neighbour():
+    """Whether the share of the tick before its first came is a race: lockstep stays
+    reproducible because none is used, however it went."""
+    heard, missed = _Agent(2), _Agent(2)
+    heard.p.on_share(1, _share_of(1, 4))
+    for a in (heard, missed):
+        a.p.on_state(_states(5)[1])
+    assert heard.commands == missed.commands and [c.tick for c in heard.commands] == [5]

@@ -546,6 +546,8 @@ class AgentProtocol:
         if self.by_need:
             out = {}
             for j, m in self.need.items():
+                if j not in self.lines and m < self.wired_at.get(j, 0):
+                    continue  # (delayed, from before this agent heard j: whether it came is a race, so none is used)
                 share = self._share(j, m) if m >= 0 else None
                 if share is None and 0 <= m < self.wired_at.get(j, 0):
                     share = self._newest_up_to(j, m)  # sent before this agent heard j: never coming
