@@ -70,6 +70,15 @@ def test_one_tick_moves_the_consensus_to_the_delayed_invariants_point(plant):
 
 
 @pytest.mark.unit
+def test_corral_check_says_the_feasibility_is_judged_without_the_delay():
+    from corral.sim.check import check
+
+    delayed = check(decode(_with_delay(PAPER.read_text(), 1), source="delayed.toml"), shift=False)
+    assert any("share_delay_ticks = 1: lockstep uses every share 10 ms late" in w for w in delayed["warnings"])
+    assert not any("share_delay_ticks" in w for w in check(load(PAPER), shift=False)["warnings"])
+
+
+@pytest.mark.unit
 def test_corral_new_writes_the_delay(capsys):
     assert cli.main(["new", "5", "--share-delay-ticks", "1"]) == 0
     assert decode(capsys.readouterr().out, source="new.toml").clock.share_delay_ticks == 1

@@ -58,6 +58,14 @@ def check(scenario: Scenario, *, shift: bool = True) -> dict[str, Any]:
     if not theory:  # (the demands are the paper's loops'; the vehicle's envelope is every law's)
         demands = []
     warnings += warnings_of(flown, demands)
+    delay = scenario.clock.share_delay_ticks
+    if delay:
+        late_ms = delay * scenario.control_period_s * 1e3
+        warnings.append(
+            f"[clock] share_delay_ticks = {delay}: lockstep uses every share {late_ms:g} ms"
+            " late, a delay the law's margins must carry; the start's feasibility here is judged"
+            " without it (fly it: corral sim, corral faults)"
+        )
     acts = [d.uav_id for d in demands if d.governor_acts]
     landed = governor_shift(scenario, run=shift and theory, spanning_tree=bool(root_ids))
     if not theory:
