@@ -165,3 +165,15 @@ def test_an_agent_that_joins_late_uses_no_share_from_before_it_heard_its_neighbo
     for a in (heard, missed):
         a.p.on_state(_states(5)[1])
     assert heard.commands == missed.commands and [c.tick for c in heard.commands] == [5]
+
+
+@pytest.mark.unit
+def test_one_tick_flies_as_a_ten_ms_delay_fault_on_every_edge():
+    """The same rule two ways: a share heard a tick late (``share_delay_ticks = 1``) and an edge
+    fault of 10 ms (one 10 ms tick, rounded) on every edge give the same floats."""
+    delayed = decode(_with_delay(PAPER.read_text(), 1), source="delayed.toml")
+    faulted = decode(PAPER.read_text() + '\n[[fault]]\nkind = "delay"\ndelay_ms = 10.0\n', source="faulted.toml")
+    a, b = run(delayed, plant="ideal", duration_s=3.0), run(faulted, plant="ideal", duration_s=3.0)
+    assert all(a.uav[u].final_position_m == b.uav[u].final_position_m for u in a.uav)
+    undelayed = run(load(PAPER), plant="ideal", duration_s=3.0)
+    assert any(a.uav[u].final_position_m != undelayed.uav[u].final_position_m for u in a.uav)
