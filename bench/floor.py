@@ -25,9 +25,7 @@ Variants (``--variants``; each a set of the knobs a corral process has):
   ``corral up`` does (:func:`corral.net.session.hot_publisher`);
 - ``peer-lagged``, ``routed-lagged``: the same with ``[clock] share_delay_ticks = 1``: the
   command of tick k on the shares of tick k - 1, so an agent waits for nothing after its state;
-- ``lagged``, ``lagged-plant``, ``lagged-batched``, ``lagged-direct``: one-tick lag with a
-  FIFO agent (and a FIFO plant; puts not express; callbacks on Zenoh's thread);
-- ``routed-pinned``, ``lagged-pinned``: each agent's threads on one core (i mod cores).
+- ``routed-pinned``: routed-batched, each agent's threads on one core (i mod cores).
 
 CPU is every process's user + system time over the timed window (``--duration`` s after
 ``--warmup`` s), per tick: per agent (the mean over the agents), the plant, the router; the
@@ -51,6 +49,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import NamedTuple, Optional
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -62,28 +61,33 @@ RATE_HZ = 100.0
 STATE_B, SHARE_B, CMD_B = 400, 90, 100
 END_TICK = 2**62  # (a state of this tick: the run is over)
 SWARM = "floor"
-# variant -> (ZENOH_RUNTIME: None unset, "loop" corral's; routed; indirect callbacks; express; congestion)
+
+
+class Variant(NamedTuple):
+    runtime: Optional[str]  # ZENOH_RUNTIME: None unset, "loop" corral's
+    routed: bool  # clients of the router (else peers)
+    indirect: Optional[bool]  # callbacks on a Python thread each; False: on Zenoh's; None: FIFO, main thread
+    express: bool
+    lag: int = 0  # the command of tick k on the shares of tick k - lag ([clock] share_delay_ticks)
+    pin: bool = False  # each agent's threads on one core (i mod cores)
+
+
 # (Everything on one Zenoh thread, transmission handed over too, with congestion "drop" so that
 # a put cannot wait for its own thread, stalled a routed swarm of 16 at its first tick: left out.)
 VARIANTS = {
-    "naive": (None, False, True, True, "block"),
-    "peer": ("loop", False, True, True, "block"),
-    "routed": ("loop", True, True, True, "block"),
-    "direct": ("loop", True, False, True, "block"),
-    "batched": ("loop", True, False, False, "block"),
-    "fifo": ("loop", True, None, True, "block"),  # (indirect None: FIFO channels drained by the main thread)
-    "lagged": ("loop", True, "lagged", True, "block"),  # (fifo, command k on the shares of k - 1)
-    "lagged-plant": ("loop", True, "lagged-plant", True, "block"),  # (and the plant's commands in one FIFO)
-    "lagged-batched": ("loop", True, "lagged-plant", False, "block"),  # (and puts not express)
+    "naive": Variant(None, False, True, True),
+    "peer": Variant("loop", False, True, True),
+    "routed": Variant("loop", True, True, True),
+    "direct": Variant("loop", True, False, True),
+    "batched": Variant("loop", True, False, False),
+    "fifo": Variant("loop", True, None, True),
     # what corral up does now (corral.net.session.hot_publisher: puts not express), peers or
-    # routed; "-lagged": with [clock] share_delay_ticks = 1 (command k on the shares of k - 1)
-    "peer-batched": ("loop", False, True, False, "block", 0),
-    "routed-batched": ("loop", True, True, False, "block", 0),
-    "peer-lagged": ("loop", False, True, False, "block", 1),
-    "routed-lagged": ("loop", True, True, False, "block", 1),
-    "routed-pinned": ("loop", True, True, False, "block", 0, "pin"),  # (each agent on one core: i mod cores)
-    "lagged-pinned": ("loop", True, True, False, "block", 1, "pin"),
-    "lagged-direct": ("loop", True, False, False, "block", 1),  # (callbacks on Zenoh's thread, lag 1, batched)
+    # routed; "-lagged": with [clock] share_delay_ticks = 1
+    "peer-batched": Variant("loop", False, True, False),
+    "routed-batched": Variant("loop", True, True, False),
+    "peer-lagged": Variant("loop", False, True, False, lag=1),
+    "routed-lagged": Variant("loop", True, True, False, lag=1),
+    "routed-pinned": Variant("loop", True, True, False, pin=True),
 }
 
 
@@ -103,6 +107,12 @@ def _session(router: str, routed: bool):
     return zenoh.open(zenoh_config(ZenohOptions(connect=(router,)), default_mode="client" if routed else "peer"))
 
 
+def _publisher(session, key: str, express: bool):
+    import zenoh
+
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, express=express)
+
+
 def _subscribe(session, key: str, callback, indirect: bool):
     import zenoh
 
@@ -111,21 +121,18 @@ def _subscribe(session, key: str, callback, indirect: bool):
 
 def agent(i: int, n: int, router: str, variant: str) -> None:
     """Agent i: on state k, share k; on both in-neighbours' shares k, command k."""
-    import zenoh
 
-    _, routed, indirect, express, congestion, *rest = VARIANTS[variant]
-    lag = rest[0] if rest else 0
-    if "pin" in rest:  # (before the session: its threads inherit the mask)
+    _, routed, indirect, express, lag, pin = VARIANTS[variant]
+    if pin:  # (before the session: its threads inherit the mask)
         os.sched_setaffinity(0, {i % os.cpu_count()})
     lock, stop = threading.Lock(), threading.Event()
     state = {"tick": -1, "got": {}, "sent": -1}
     neighbours = sorted({(i - 1) % n, (i + 1) % n} - {i})
-    if indirect is None or isinstance(indirect, str):
-        return _fifo_agent(i, neighbours, router, express, congestion, lag=int(isinstance(indirect, str)))
+    if indirect is None:
+        return _fifo_agent(i, neighbours, router, express)
     with _session(router, routed) as s:
-        block = getattr(zenoh.CongestionControl, congestion.upper())
-        share_pub = s.declare_publisher(f"{SWARM}/uav/{i}/share", congestion_control=block, express=express)
-        cmd_pub = s.declare_publisher(f"{SWARM}/uav/{i}/cmd", congestion_control=block, express=express)
+        share_pub = _publisher(s, f"{SWARM}/uav/{i}/share", express)
+        cmd_pub = _publisher(s, f"{SWARM}/uav/{i}/cmd", express)
 
         def maybe_command() -> None:
             k = state["tick"]
@@ -160,15 +167,14 @@ def agent(i: int, n: int, router: str, variant: str) -> None:
         del token, subs
 
 
-def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, congestion: str, lag: int = 0) -> None:
+def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool) -> None:
     """Agent i on one thread: block on its state, put the share, block on each in-neighbour's
     channel until its share of the tick is there, put the command (no callback, no thread)."""
     import zenoh
 
     with _session(router, True) as s:
-        block = getattr(zenoh.CongestionControl, congestion.upper())
-        share_pub = s.declare_publisher(f"{SWARM}/uav/{i}/share", congestion_control=block, express=express)
-        cmd_pub = s.declare_publisher(f"{SWARM}/uav/{i}/cmd", congestion_control=block, express=express)
+        share_pub = _publisher(s, f"{SWARM}/uav/{i}/share", express)
+        cmd_pub = _publisher(s, f"{SWARM}/uav/{i}/cmd", express)
         fifo = zenoh.handlers.FifoChannel(64)
         shares = {j: s.declare_subscriber(f"{SWARM}/uav/{j}/share", fifo) for j in neighbours}
         state = s.declare_subscriber(f"{SWARM}/uav/{i}/state", fifo)
@@ -181,7 +187,7 @@ def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, conge
                 break
             share_pub.put(_payload(k, SHARE_B))
             for j, sub in shares.items():
-                while got[j] < k - lag:
+                while got[j] < k:
                     got[j] = max(got[j], _tick(sub.recv().payload))
             cmd_pub.put(_payload(k, CMD_B))
         del token
@@ -189,18 +195,12 @@ def _fifo_agent(i: int, neighbours: list[int], router: str, express: bool, conge
 
 def plant(n: int, router: str, variant: str, warmup_s: float, duration_s: float) -> None:
     """Tick as fast as the agents answer; print the window's start and its ticks."""
-    import zenoh
 
-    _, routed, indirect, express, congestion, *lag = VARIANTS[variant]
-    if indirect == "lagged-plant":
-        return _fifo_plant(n, router, express, congestion, warmup_s, duration_s)
-    indirect = True if indirect in (None, "lagged") else indirect  # (the plant keeps its callbacks)
+    _, routed, indirect, express, _, _ = VARIANTS[variant]
+    indirect = True if indirect is None else indirect  # (the plant keeps its callbacks)
     got, cond = [-1] * n, threading.Condition()
     with _session(router, routed) as s:
-        block = getattr(zenoh.CongestionControl, congestion.upper())
-        pubs = [
-            s.declare_publisher(f"{SWARM}/uav/{i}/state", congestion_control=block, express=express) for i in range(n)
-        ]
+        pubs = [_publisher(s, f"{SWARM}/uav/{i}/state", express) for i in range(n)]
 
         def on_cmd(i):
             def handler(sample) -> None:
@@ -235,58 +235,6 @@ def plant(n: int, router: str, variant: str, warmup_s: float, duration_s: float)
         for pub in pubs:  # the end of the run
             pub.put(_payload(END_TICK, STATE_B))
         del subs
-
-
-def _fifo_plant(n: int, router: str, express: bool, congestion: str, warmup_s: float, duration_s: float) -> None:
-    """The plant on one thread: every command through one wildcard subscriber's FIFO, drained by
-    the main thread (a helper re-sends the states of a tick that has waited 0.2 s: tick 0)."""
-    import zenoh
-
-    got = [-1] * n
-    with _session(router, True) as s:
-        block = getattr(zenoh.CongestionControl, congestion.upper())
-        pubs = [
-            s.declare_publisher(f"{SWARM}/uav/{i}/state", congestion_control=block, express=express) for i in range(n)
-        ]
-        sub = s.declare_subscriber(f"{SWARM}/uav/*/cmd", zenoh.handlers.FifoChannel(4 * n))
-        now_tick, stop = [0], threading.Event()
-
-        def resend() -> None:
-            last = -1
-            while not stop.wait(0.2):
-                k = now_tick[0]
-                if k == last:
-                    for i in range(n):
-                        if got[i] < k:
-                            pubs[i].put(_payload(k, STATE_B))
-                last = k
-
-        threading.Thread(target=resend, daemon=True).start()
-        k, t0, window = 0, time.monotonic(), None
-        while True:
-            now = time.monotonic()
-            if window is None and now - t0 >= warmup_s:
-                window = (now, k)
-                print(f"window {k}", flush=True)
-            elif window is not None and now - window[0] >= duration_s:
-                print(f"done {k - window[1]} {now - window[0]:.6f}", flush=True)
-                break
-            now_tick[0] = k
-            for pub in pubs:
-                pub.put(_payload(k, STATE_B))
-            missing = sum(1 for g in got if g < k)
-            while missing:
-                sample = sub.recv()
-                i = int(str(sample.key_expr).split("/")[2])
-                t = _tick(sample.payload)
-                if got[i] < k <= t:
-                    missing -= 1
-                got[i] = max(got[i], t)
-            k += 1
-        stop.set()
-        for pub in pubs:
-            pub.put(_payload(END_TICK, STATE_B))
-        del sub
 
 
 def _env(variant: str) -> dict[str, str]:

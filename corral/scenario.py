@@ -796,10 +796,10 @@ def _check_clock(s: Scenario, found: _Problems) -> None:
     """``[clock]``: positive rates, a whole number of physics steps per control period."""
     _positive(s.clock.physics_dt_s, "$.clock.physics_dt_s", found)
     _positive(s.clock.control_rate_hz, "$.clock.control_rate_hz", found)
-    if not (s.clock.physics_dt_s > 0.0 and s.clock.control_rate_hz > 0.0):
-        return
     if not 0 <= s.clock.share_delay_ticks <= MAX_SHARE_DELAY_TICKS:
         found.add("$.clock.share_delay_ticks", f"must be 0 to {MAX_SHARE_DELAY_TICKS}, got {s.clock.share_delay_ticks}")
+    if not (s.clock.physics_dt_s > 0.0 and s.clock.control_rate_hz > 0.0):
+        return
     ratio = 1.0 / (s.clock.control_rate_hz * s.clock.physics_dt_s)
     if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
         found.add(
