@@ -55,6 +55,14 @@ def process_fault(swarm: str) -> str:
     return f"{ROOT}/{swarm}/fault/process"
 
 
+def link_fault(swarm: str) -> str:
+    """``corral link``, the dashboard -> supervisor (a queryable): a live link fault on one
+    process's link, JSON :class:`corral.faults.link.LinkFault` in, ``LinkReply`` out; the
+    supervisor forwards it to the target's proxy, or starts one and restarts the target
+    behind it (:mod:`corral.up.link_faults`)."""
+    return f"{ROOT}/{swarm}/fault/link"
+
+
 def plant_states(swarm: str) -> str:
     """Supervisor -> plant (a queryable): the newest state of every UAV,
     :class:`corral.messages.StateSnapshot`; asked for only when an edit needs positions."""
@@ -86,7 +94,7 @@ def run_control(swarm: str) -> str:
 
 
 def link(swarm: str, target: str) -> str:
-    """``corral link`` -> the link-fault proxy of ``target`` (``agent/3``, ``plant``; a
+    """The supervisor -> the link-fault proxy of ``target`` (``agent/3``, ``plant``; a
     queryable): JSON :class:`corral.faults.link.LinkRequest` in, ``LinkReply`` out."""
     return f"{ROOT}/{swarm}/link/{target}"
 

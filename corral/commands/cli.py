@@ -122,7 +122,7 @@ COMMANDS = {  # name -> (its module, its line in corral --help), in corral --hel
         "write a recording as Foxglove (well-known encodings, named fields) or ROS 2 (a rosbag2 bag) reads it",
     ),
     "proxy": ("corral.commands.proxy", "a link-fault proxy in front of a router (corral up --link-* starts them)"),
-    "link": ("corral.commands.link", "change a running link-fault proxy's settings, or show them"),
+    "link": ("corral.commands.link", "change a process's link faults live (any agent), or show them"),
     "edit": ("corral.commands.edit", "send a configuration edit to a running swarm"),
     "fault": ("corral.commands.fault", "inject a process fault into a running swarm (kill, stop, cont, restart)"),
 }

@@ -1,11 +1,15 @@
 """``corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear]``:
-change a running link-fault proxy's settings, or (with no option) show them and its counts.
+change a process's link faults live, or (with no option) show them and its proxy's counts.
 
-Reads ``RUN-DIR/run.json`` for the router, the swarm id and the faulted targets, asks the
-target's proxy on ``link/<target>`` (JSON :class:`corral.faults.link.LinkRequest`) and prints
-its reply on one line (``--json``: the reply as JSON). Exit 0 accepted, 1 refused; a run
-without a proxy for TARGET (it was not started with ``--link-*`` for it), or whose proxy
-does not answer, is a :class:`corral.flags.args.BadInput` (one line, exit 2).
+Reads ``RUN-DIR/run.json`` for the router, the swarm id and the run's processes, sends one
+:class:`corral.faults.link.LinkFault` to the supervisor's ``fault/link`` queryable
+(:func:`corral.net.link_faults.request_link_fault`) and prints its reply on one line
+(``--json``: the reply as JSON). The supervisor forwards it to the target's proxy; an agent
+without one (no ``--link-*`` for it at the start) is given one and restarted behind it, the
+first time a request changes its link (:mod:`corral.up.link_faults`). Exit 0 accepted, 1
+refused (the reason printed: the plant without a proxy of the start, a secure run, values out
+of range ...); a target the run does not have, or a supervisor that does not answer, is a
+:class:`corral.flags.args.BadInput` (one line, exit 2).
 """
 
 from __future__ import annotations
@@ -15,39 +19,14 @@ import argparse
 import msgspec
 import zenoh
 
-from corral import keys
-from corral.codec import encode_json, json_decoder
-from corral.faults.link import LinkReply, LinkRequest
+from corral.faults.link import LinkFault, LinkReply, LinkRequest
 from corral.flags import args as valid
 from corral.flags import link_faults as flags
 from corral.flags.args import BadInput
-from corral.net.receive import get
+from corral.net.connect import zenoh_message
+from corral.net.link_faults import request_link_fault
 from corral.net.session import client_config
-from corral.up.run_dir import read_run
-
-TIMEOUT_S = 5.0
-_DECODE = json_decoder(LinkReply)
-
-
-def request_link(router: str, swarm: str, target: str, request: LinkRequest, *, timeout_s: float = TIMEOUT_S):
-    """Send ``request`` to ``target``'s proxy from a session of its own; its reply, or None."""
-    with zenoh.open(client_config(router)) as session:
-        for reply in get(session, keys.link(swarm, target), _DECODE, timeout_s=timeout_s, payload=encode_json(request)):
-            return reply
-    return None
-
-
-def describe(reply: LinkReply) -> str:
-    """One line: the settings in force and the counts."""
-    s, c = reply.settings, reply.counts
-    stalls = ", ".join(f"{x.at_s:.1f} s for {x.for_s:g} s" for x in s.stalls) or "none"
-    clock = "not known yet" if reply.run_clock_s is None else f"{reply.run_clock_s:.1f} s"
-    return (
-        f"{reply.target}: delay {s.delay_ms:g} ms, jitter {s.jitter_ms:g} ms, loss {s.loss:g}, stalls {stalls}; "
-        f"run clock {clock}; up {c.get('up_chunks', 0)} chunks ({c.get('up_stalled_chunks', 0)} stalled, "
-        f"{c.get('up_lost', 0)} lost), down {c.get('down_chunks', 0)} ({c.get('down_stalled_chunks', 0)} stalled, "
-        f"{c.get('down_lost', 0)} lost), {c.get('connections', 0)} connections"
-    )
+from corral.up.run_dir import read_run, secure_files
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,22 +46,37 @@ def run(args: argparse.Namespace) -> int:
         run = read_run(args.run_dir)
     except BadInput as exc:  # (corral edit's --run-dir is this command's RUN-DIR)
         raise BadInput("RUN-DIR", exc.message) from None
-    faulted = run.link_faults
-    if args.target not in faulted:
-        known = ", ".join(sorted(faulted)) or "none (start corral up with --link-* flags)"
-        raise BadInput("TARGET", f"the run has no link proxy for {args.target} (its faulted links: {known})")
+    processes = {f"{p.role}/{p.id}" for p in run.processes}
+    if processes and process_of(args.target) not in processes:
+        raise BadInput(
+            "TARGET",
+            f"no process {args.target} in the run in {str(args.run_dir)!r} (it has {', '.join(sorted(processes))})",
+        )
     request = LinkRequest(
         delay_ms=args.delay_ms, jitter_ms=args.jitter_ms, loss=args.loss, stall_s=args.stall_s, clear=args.clear
     )
-    try:
-        reply = request_link(run.router, run.swarm, args.target, request)
-    except zenoh.ZError as exc:
-        first = str(exc).split("  at ", 1)[0].strip()
-        raise BadInput("RUN-DIR", f"no link proxy answered: swarm {run.swarm}'s router {run.router}: {first}") from None
-    if reply is None:
-        raise BadInput("RUN-DIR", f"no link proxy answered for {args.target} on {run.router} (has the run ended?)")
+    reply = ask(run, LinkFault(args.target, request))
     if args.json:
         print(msgspec.json.encode(reply).decode())
     else:
-        print(describe(reply) if reply.accepted else f"refused: {reply.reason}")
+        print(reply.reason if reply.accepted else f"refused: {reply.reason}")
     return 0 if reply.accepted else 1
+
+
+def process_of(target: str) -> str:
+    """The run.json name of a link-fault target: ``agent/3`` as it is, ``plant`` -> ``plant/0``."""
+    return target if "/" in target else f"{target}/0"
+
+
+def ask(run, fault: LinkFault) -> LinkReply:
+    """The supervisor's reply to ``fault``; nobody answering is bad input of RUN-DIR."""
+    try:
+        with zenoh.open(client_config(run.router, **secure_files(run))) as session:
+            reply = request_link_fault(session, run.swarm, fault)
+    except zenoh.ZError as exc:
+        raise BadInput(
+            "RUN-DIR", f"no supervisor answered: swarm {run.swarm}'s router {run.router}: {zenoh_message(exc)}"
+        ) from None
+    if reply is None:
+        raise BadInput("RUN-DIR", f"no supervisor answered for {fault.target} on {run.router} (has the run ended?)")
+    return reply

@@ -97,6 +97,49 @@ class LinkReply(msgspec.Struct, frozen=True):
     counts: dict[str, int]
 
 
+class LinkFault(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A live link fault on ``target``'s link, to the supervisor (``fault/link``: ``corral
+    link`` and the dashboard's Faults tab): ``request`` as the target's proxy takes it. A
+    target without a proxy gets one (an agent only: it is restarted behind it)."""
+
+    target: str
+    request: LinkRequest = LinkRequest()
+
+
+def is_change(request: LinkRequest) -> bool:
+    """Whether ``request`` changes anything (else it only asks for the settings and counts)."""
+    return request.clear or any(getattr(request, k) is not None for k in ("delay_ms", "jitter_ms", "loss", "stall_s"))
+
+
+def why_no_live_proxy(target: str, *, secure: bool, running: set[str]) -> Optional[str]:
+    """Why ``target``, which has no proxy, cannot be given one now (None: it can). A proxy
+    started during a run carries the target's new links only: the target is restarted behind
+    it, which an agent survives (it rejoins) and the plant never is (its death ends the run)."""
+    if secure:
+        return "link faults are not built for --secure (the proxies have no user in its ACL)"
+    if target_uav(target) is None:
+        return (
+            f"{target} has no link proxy, and only an agent's can be started during a run (it is restarted "
+            f"behind it); give {target} one at the start: corral up --link-delay-ms {target}=MS"
+        )
+    if target not in running:
+        return f"no process {target} in this run (it has {', '.join(sorted(running)) or 'none'})"
+    return None
+
+
+def describe(reply: LinkReply) -> str:
+    """One line: the settings in force and the counts."""
+    s, c = reply.settings, reply.counts
+    stalls = ", ".join(f"{x.at_s:.1f} s for {x.for_s:g} s" for x in s.stalls) or "none"
+    clock = "not known yet" if reply.run_clock_s is None else f"{reply.run_clock_s:.1f} s"
+    return (
+        f"{reply.target}: delay {s.delay_ms:g} ms, jitter {s.jitter_ms:g} ms, loss {s.loss:g}, stalls {stalls}; "
+        f"run clock {clock}; up {c.get('up_chunks', 0)} chunks ({c.get('up_stalled_chunks', 0)} stalled, "
+        f"{c.get('up_lost', 0)} lost), down {c.get('down_chunks', 0)} ({c.get('down_stalled_chunks', 0)} stalled, "
+        f"{c.get('down_lost', 0)} lost), {c.get('connections', 0)} connections"
+    )
+
+
 def parse_target(text: str) -> str:
     """``agent/<id>`` (id an integer >= 0), ``plant``, ``recorder`` or ``dashboard``, as
     written; ValueError saying what a target may be."""

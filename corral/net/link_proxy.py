@@ -29,7 +29,7 @@ from typing import Optional
 
 import msgspec
 
-from corral.faults.link import DelayLine, LinkReply, LinkRequest, LinkSettings, Stalls, apply_request
+from corral.faults.link import DelayLine, LinkReply, LinkRequest, LinkSettings, Stalls, apply_request, is_change
 
 MAX_QUEUED_BYTES = 4 << 20  # per direction and connection
 READ_BYTES = 1 << 16
@@ -175,7 +175,7 @@ class LinkProxy:
         if request.clear:
             self.stalls.clear()
         self.settings = msgspec.structs.replace(new, stalls=self.stalls.scheduled)
-        self.counts["changes"] += 1
+        self.counts["changes"] += is_change(request)  # (a request that only asks changes nothing)
         if request.stall_s is not None:
             assert self.loop is not None
             self.stalls.now(self.loop.time(), request.stall_s)

@@ -266,8 +266,29 @@ class ProcessFaults:
                 if child in self.children:  # (not already started again by a request)
                     self._spawn(child, why, delay)
 
-    def _restart_now(self, child: Child, why: str) -> Optional[Child]:
-        """Stop ``child`` (SIGTERM, SIGKILL after the grace period) and start it again at once."""
+    def restart_with(
+        self, role: str, ident: str, argv_of: Callable[[list[str]], list[str]], why: str
+    ) -> ProcessFaultReply:
+        """Restart ``role/ident`` at once with the command line ``argv_of(its command line)``
+        (a link fault started during the run: behind its new proxy, :mod:`corral.up.link_faults`),
+        recorded as an injected restart; the reply says what happened."""
+        target = Target(role, ident)
+        with self.lock:
+            if self.closing or self.stop.is_set():
+                return ProcessFaultReply(False, "the run is ending")
+            child = self.children.find(role, ident)
+            if child is None:
+                return ProcessFaultReply(False, f"no process {target} in this run")
+            pid = child.proc.pid
+            self.injected.append(InjectedFault("restart", str(target), self._now_s(), pid, None))
+            new = self._restart_now(child, why, argv_of(list(child.argv)))
+            if new is None:
+                return ProcessFaultReply(False, f"{target} (pid {pid}) was stopped but could not be started again")
+            return ProcessFaultReply(True, f"restarted {target}: pid {pid} -> {new.proc.pid}", new.proc.pid)
+
+    def _restart_now(self, child: Child, why: str, argv: Optional[list[str]] = None) -> Optional[Child]:
+        """Stop ``child`` (SIGTERM, SIGKILL after the grace period) and start it again at once
+        (with ``argv``, if given, instead of its own command line)."""
         self.due = [d for d in self.due if d[1] is not child]
         proc = child.proc
         if proc.poll() is None:
@@ -284,13 +305,13 @@ class ProcessFaults:
             self.injected_deaths.add(proc.pid)
             why = f"{why} ({how_it_ended(proc.returncode)})"
         child.expected_exit = True
-        return self._spawn(child, why, 0.0)
+        return self._spawn(child, why, 0.0, argv)
 
-    def _spawn(self, old: Child, why: str, delay: float) -> Optional[Child]:
-        """The same command as ``old`` (dead) in its place; recorded in ``restarts``."""
+    def _spawn(self, old: Child, why: str, delay: float, argv: Optional[list[str]] = None) -> Optional[Child]:
+        """The same command as ``old`` (dead; or ``argv``) in its place; recorded in ``restarts``."""
         target = target_of(old)
         n = 1 + sum(r.process == str(target) for r in self.restarts)
-        argv = list(old.argv)
+        argv = list(old.argv if argv is None else argv)
         if (
             old.role == "recorder" and self.record is not None
         ):  # a new file (F.<n>.mcap): the old one holds the run so far

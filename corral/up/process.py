@@ -13,7 +13,8 @@ the plant finishes ``--duration``: SIGTERM, then SIGKILL after a grace period, a
 for every child. Exits nonzero if any process failed (a nonzero exit, or death before
 the end, unless injected). A child that dies is started again (``--restart on-failure``,
 the default: with backoff, up to a limit; never the plant), and faults are injected into
-children on request (the ``fault/process`` queryable): :mod:`corral.up.faults`.
+children on request (the ``fault/process`` queryable): :mod:`corral.up.faults`; link faults
+on any agent, live (the ``fault/link`` queryable): :mod:`corral.up.link_faults`.
 
 It is the single writer of ``config``: it answers edit requests on ``config/edit`` (a
 queryable; JSON in, JSON out), publishes every accepted version, and answers ``config``
@@ -164,6 +165,18 @@ class Supervisor:
             own_router=self.own_router,
             record=o.record,
             on_dashboard_url=self._on_dashboard_url,
+        )
+        from corral.up.link_faults import LinkFaults  # (fault/link: live link faults on any agent)
+
+        self.link_faults = LinkFaults(
+            self.proxies,
+            restart_with=self.process_faults.restart_with,
+            start=self._start,
+            running=lambda: {f"{c.role}/{c.ident}" for c in self.children},
+            swarm=self.swarm,
+            secure=self.secure,
+            stop=self.stop,
+            counts=self.counts,
         )
 
     def prepare(self) -> None:
@@ -346,6 +359,7 @@ class Supervisor:
         s.declare_queryable(keys.edit(self.swarm), self._on_edit)
         s.declare_queryable(keys.config(self.swarm), self._on_config_query)
         self.process_faults.declare(s)
+        self.link_faults.declare(s)
         self.alive_token = s.liveliness().declare_token(keys.alive(self.swarm, "supervisor", 0))
         self.status_pub = s.declare_publisher(keys.status(self.swarm, "supervisor", 0))
         self.progress = RunProgress(s, self.swarm, self.scenario, self.duration_s, self.counts)  # (a terminal's)
@@ -557,7 +571,7 @@ class Supervisor:
         if "plant" in loop:
             return None, "a delay on the plant's link"
         counts = self.proxies.counts()
-        if any((c or {}).get("changes", 0) for c in counts.values()):
+        if self.proxies.live or any((c or {}).get("changes", 0) for c in counts.values()):
             return None, "a link changed during the run (corral link)"
         if self.config.version != 0 or self.scenario.fault or self.config.faults:
             return None, "the configuration changed or edge faults acted"

@@ -7,6 +7,10 @@ connects to and listens on none, so every byte the target sends or receives, who
 other end is, goes through the proxy, and no peer can open a direct link to it. The other
 processes keep their mode and links.
 
+A target can also be given a proxy during the run (:meth:`Proxies.start_live`, on a
+``fault/link`` request: :mod:`corral.up.link_faults`): nothing runs for a link nobody
+faulted, and the target is restarted behind its new proxy with the same rule.
+
 A target whose link is slow or lossy gets a longer link lease (``--lease-ms``, :func:`lease_ms_of`):
 Zenoh drops a link that it hears nothing from within the lease, and the first keep-alive
 of a newly opened link arrives a round trip and a quarter lease after the link opened.
@@ -41,25 +45,38 @@ class Proxies:
         self.swarm, self.run_dir = swarm, Path(run_dir)
         self.router = ""
         self.endpoints: dict[str, str] = {}  # target -> the proxy's listening endpoint
+        self.live: set[str] = set()  # targets whose proxy was started during the run (fault/link)
 
     def start(self, start: Callable[..., Any], router: str) -> None:
         """Start every proxy in front of ``router`` with ``start(role, ident, *corral_args)``
         (the supervisor's ``_start``, which returns a child with ``proc``) and wait until
         each listens."""
         self.router = router
-        started = []
-        for target, s in self.settings.items():
-            args = ["--listen", "tcp/127.0.0.1:0", "--upstream", self.router, "--swarm", self.swarm]
-            args += ["--target", target, "--delay-ms", repr(s.delay_ms), "--jitter-ms", repr(s.jitter_ms)]
-            args += ["--loss", repr(s.loss), "--counts-out", str(self.counts_path(target))]
-            for stall in s.stalls:
-                args += ["--stall", f"{stall.at_s!r}:{stall.for_s!r}"]
-            started.append((target, start("proxy", file_name(target), "proxy", *args)))
+        started = [(target, self._launch(start, target, s)) for target, s in self.settings.items()]
         for target, child in started:
-            line = _first_line(child.proc.stdout, START_TIMEOUT_S)
-            if not line.startswith(READY):
-                raise RuntimeError(f"the link proxy of {target} did not start: {line!r} (see its log)")
-            self.endpoints[target] = line[len(READY) :].decode().strip()
+            self._ready(target, child)
+
+    def start_live(self, start: Callable[..., Any], target: str, settings: LinkSettings) -> None:
+        """Start a proxy for ``target`` during the run (``fault/link``, :mod:`corral.up.link_faults`)
+        and wait until it listens; the caller restarts the target behind it (:meth:`net_args`)."""
+        child = self._launch(start, target, settings)
+        self._ready(target, child)
+        self.settings[target] = settings
+        self.live.add(target)
+
+    def _launch(self, start: Callable[..., Any], target: str, s: LinkSettings):
+        args = ["--listen", "tcp/127.0.0.1:0", "--upstream", self.router, "--swarm", self.swarm]
+        args += ["--target", target, "--delay-ms", repr(s.delay_ms), "--jitter-ms", repr(s.jitter_ms)]
+        args += ["--loss", repr(s.loss), "--counts-out", str(self.counts_path(target))]
+        for stall in s.stalls:
+            args += ["--stall", f"{stall.at_s!r}:{stall.for_s!r}"]
+        return start("proxy", file_name(target), "proxy", *args)
+
+    def _ready(self, target: str, child) -> None:
+        line = _first_line(child.proc.stdout, START_TIMEOUT_S)
+        if not line.startswith(READY):
+            raise RuntimeError(f"the link proxy of {target} did not start: {line!r} (see its log)")
+        self.endpoints[target] = line[len(READY) :].decode().strip()
 
     def counts_path(self, target: str) -> Path:
         return self.run_dir / f"proxy-{file_name(target)}.json"
