@@ -19,15 +19,17 @@ router (``ingress``) or receive from it (``egress``) on the listed keys:
   agents' ``alive/agent/*`` tokens and the recorder's ``alive/recorder/0``; declares the
   ``plant/states`` queryable and replies there;
 - the supervisor puts ``config``, ``run`` and ``status/supervisor/0``; holds
-  ``alive/supervisor/0``; declares the ``config``, ``config/edit`` and ``fault/process``
-  queryables and is the only one that may reply on them; queries ``plant/states``;
+  ``alive/supervisor/0``; declares the ``config``, ``config/edit``, ``fault/process`` and
+  ``fault/link`` queryables and is the only one that may reply on them (``fault/link``
+  refuses in a secure run); queries ``plant/states``;
 - the recorder subscribes to ``corral/<swarm>/**`` (it records everything) and to the
   plant's token ``alive/plant/0``, and holds ``alive/recorder/0``;
 - the dashboard subscribes to ``config``, ``status/*/*`` and ``plant/end``, to the liveliness tokens
   ``alive/*/*`` and ``wire/*/*``, queries ``config``, ``plant/states``, ``config/edit``
-  (its edits) and ``fault/process``, puts ``status/dashboard/0`` and holds ``alive/dashboard/0``;
-- ``corral edit`` and ``corral fault`` (user ``edit-0``) only query ``config/edit`` and
-  ``fault/process``.
+  (its edits), ``fault/process`` and ``fault/link``, puts ``status/dashboard/0`` and holds
+  ``alive/dashboard/0``;
+- ``corral edit``, ``corral fault`` and ``corral link`` (user ``edit-0``) only query
+  ``config/edit``, ``fault/process`` and ``fault/link``.
 
 Everything else is denied: a put by agent 1 on ``uav/2/cmd`` stops at the router.
 :func:`allows` evaluates the list for one message (the unit tests use it), with Zenoh's
@@ -107,7 +109,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (live, "ingress", (keys.alive(s, "plant", 0),)),
         ]
     if role == "supervisor":
-        served = (keys.config(s), keys.edit(s), keys.process_fault(s))
+        served = (keys.config(s), keys.edit(s), keys.process_fault(s), keys.link_fault(s))
         return [
             (put, "ingress", (keys.config(s), keys.run_control(s), keys.status(s, "supervisor", 0))),
             (("declare_queryable", "reply"), "ingress", served),
@@ -126,7 +128,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
     if role == "dashboard":
         reads = (keys.config(s), keys.status(s, "*", "*"), keys.plant_end(s))
         tokens = (keys.alive(s, "*", "*"), keys.wire(s, "*", "*"))
-        asks = (keys.config(s), keys.plant_states(s), keys.edit(s), keys.process_fault(s))
+        asks = (keys.config(s), keys.plant_states(s), keys.edit(s), keys.process_fault(s), keys.link_fault(s))
         return [
             (sub, "ingress", reads),
             (put, "egress", reads),
@@ -138,7 +140,7 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
             (live, "ingress", (keys.alive(s, "dashboard", 0),)),
         ]
     if role == "edit":  # corral edit and corral fault
-        asks = (keys.edit(s), keys.process_fault(s))
+        asks = (keys.edit(s), keys.process_fault(s), keys.link_fault(s))
         return [(("query",), "ingress", asks), (("reply",), "egress", asks)]
     return []
 

@@ -422,13 +422,13 @@ def test_agent_i_may_put_on_its_own_keys_and_on_no_other_agent_s():
 
 
 def test_only_the_supervisor_answers_edits_and_tools_only_read():
-    edit = keys.edit(SWARM)
     users = ["supervisor-0", "plant-0", "recorder-0", "dashboard-0", "edit-0", *(f"agent-{i}" for i in IDS)]
     for user in users:
         mine = user == "supervisor-0"
-        assert allows(ACL, user, "declare_queryable", "ingress", edit) == mine, user
-        assert allows(ACL, user, "reply", "ingress", edit) == mine, user
-        assert allows(ACL, user, "query", "ingress", edit) == (user in ("dashboard-0", "edit-0")), user
+        for edit in (keys.edit(SWARM), keys.link_fault(SWARM)):  # (fault/link refuses in a secure run: it is asked)
+            assert allows(ACL, user, "declare_queryable", "ingress", edit) == mine, user
+            assert allows(ACL, user, "reply", "ingress", edit) == mine, user
+            assert allows(ACL, user, "query", "ingress", edit) == (user in ("dashboard-0", "edit-0")), user
         assert allows(ACL, user, "put", "ingress", keys.config(SWARM)) == mine, user
     for i in IDS:
         assert allows(ACL, "plant-0", "put", "ingress", keys.state(SWARM, i))

@@ -13,9 +13,10 @@ request); the reply shows in the feedback line at the top ("Accepted: ..." or
 "Refused: <reason>"), and a refused toggle springs back. The Faults tab
 (:mod:`corral.dashboard.faults_tab`) sends edge faults as edits too, and process faults through
 ``send_fault`` (:func:`corral.net.process_faults.request_fault`: the supervisor's
-``fault/process`` request), their replies shown the same way. An edge with an edge fault
-acting on it is drawn apart: a thinner arrow, purple while wired, and a label with what
-acts on it (``1 → 2: 500 ms · loss 20 %``). The controls follow the
+``fault/process`` request) and link faults through ``send_link``
+(:func:`corral.net.link_faults.request_link_fault`: ``fault/link``), their replies shown
+the same way. An edge with an edge fault acting on it is drawn apart: a thinner arrow,
+purple while wired, and a label with what acts on it (``1 → 2: 500 ms · loss 20 %``). The controls follow the
 configuration the supervisor publishes, so every browser sees the same. Every edit and
 its answer is logged on stderr. Reads and writes no Zenoh key itself.
 """
@@ -38,6 +39,7 @@ from corral.dashboard import fault_panel, panels
 from corral.dashboard.faults_tab import FaultsTab
 from corral.dashboard.panels import Formation
 from corral.dashboard.state import Snapshot
+from corral.faults.link import LinkFault, LinkReply
 from corral.messages import (
     AddEdge,
     Config,
@@ -56,6 +58,7 @@ from corral.scenario import Scenario
 
 SendEdit = Callable[[Edit], Optional[EditReply]]
 SendFault = Callable[[ProcessFault], Optional[ProcessFaultReply]]
+SendLink = Callable[[LinkFault], Optional[LinkReply]]
 ARM_M = 0.15  # drawn arm length (a Crazyflie's is 0.046 m: scaled up to be seen in the box)
 BETA_RADIUS_M = 0.05
 CLEARANCE_M = 0.22  # arrows stop this far from the UAV centres
@@ -74,11 +77,13 @@ class DashboardApp:
         *,
         send_edit: SendEdit,
         send_fault: SendFault,
+        send_link: Optional[SendLink] = None,
         presets: Mapping[str, tuple[EdgeWeight, ...]],
         clock: str,
         swarm: str,
     ) -> None:
         self.server, self.scenario, self.send_edit, self.send_fault = server, scenario, send_edit, send_fault
+        self.send_link = send_link  # (fault/link: the Faults tab's link faults)
         self.ids = list(scenario.ids)
         self.clock, self.swarm = clock, swarm
         self.presets = dict(presets)
@@ -255,6 +260,7 @@ class DashboardApp:
                 initial_config(self.scenario),
                 submit_edit=self._submit,
                 submit_fault=self._submit_fault,
+                submit_link=self._submit_link,
                 refuse=self._refuse,
             )
         with tabs.add_tab("Run", viser.Icon.PLAYER_PLAY):
@@ -348,12 +354,19 @@ class DashboardApp:
         with self._fault_lock:
             return self._ask(lambda: self.send_fault(fault), "fault", what)
 
+    def _submit_link(self, fault: LinkFault, what: str) -> bool:
+        send = self.send_link
+        with self._fault_lock:  # (the first on an agent's link restarts it: seconds)
+            return self._ask(lambda: None if send is None else send(fault), "link fault", what)
+
     def _refuse(self, reason: str) -> None:
         """A request the page itself refuses (nothing sent)."""
         print(f"dashboard: refused in the page: {reason}", file=sys.stderr, flush=True)
         self.feedback.content = f"Refused: {reason}"
 
-    def _ask(self, send: Callable[[], Optional[EditReply | ProcessFaultReply]], kind: str, what: str) -> bool:
+    def _ask(
+        self, send: Callable[[], Optional[EditReply | ProcessFaultReply | LinkReply]], kind: str, what: str
+    ) -> bool:
         """Send one request, log and show its reply; True if accepted."""
         self.feedback.content = f"Sending: {what}…"
         t0, t_wall = time.monotonic(), time.time()

@@ -22,6 +22,12 @@ simulation time (delays added, jitter, loss combined, bursts), :func:`edge_label
 scene's label of a faulty edge. :func:`edges_markdown` is the tab's table: per edge, the
 faults acting and the receiving agent's share age (its newest ``Status.share_age_s`` for
 that in-neighbour: how old the share its last command used was).
+
+Lies and link faults: :func:`lie_of` makes the :class:`corral.messages.Lie` edit of the
+tab's fields (``corral fault RUN lie``'s), :func:`link_fault_of` the
+:class:`corral.faults.link.LinkFault` of its link fields (``corral link``'s, to the
+supervisor's ``fault/link``); :func:`liars_markdown` is the status panel's line of the
+liars in force.
 """
 
 from __future__ import annotations
@@ -44,7 +50,9 @@ from corral.faults.edge import (
     describe,
     trace_delay_ms,
 )
-from corral.messages import Config
+from corral.faults.link import LinkFault, LinkRequest
+from corral.messages import Config, Lie
+from corral.scenario import Adversary
 
 EVERY_EDGE_CHOICE = "every edge (*)"
 STALE_STATUS_S = 3.0  # a status older than this (wall s) is shown as old: its agent may be down
@@ -224,3 +232,96 @@ def process_choices(ids: Sequence[int], seen: Iterable[str] = ()) -> tuple[str, 
     if the run has them (the plant is left out: its death ends the run)."""
     names = set(seen)
     return (*(f"agent/{i}" for i in ids), *(r for r in ("router/0", "recorder/0") if r in names))
+
+
+# -- lies and link faults --------------------------------------------------------------------------
+LIE_KINDS = ("constant", "ramp", "noise", "frozen")  # corral fault lie --kind's
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def agent_id(target: str) -> int:
+    """The UAV id of an ``agent/<i>`` dropdown entry; ValueError for anything else."""
+    role, _, ident = target.partition("/")
+    if role != "agent" or not (ident.isdigit() and ident.isascii()):
+        raise ValueError(f"only an agent lies or has its link faulted here: agent/<i>, got {target!r}")
+    return int(ident)
+
+
+def lie_of(
+    target: str,
+    kind: str,
+    *,
+    value_m: Sequence[object] = (0.0, 0.0, 0.0),
+    rate_m_s: Sequence[object] = (0.0, 0.0, 0.0),
+    sigma_m: object = 0.0,
+    seed: object = 0,
+    start_s: object = 0.0,
+    force: bool = False,
+) -> Lie:
+    """The :class:`corral.messages.Lie` of the tab's fields, as ``corral fault RUN lie TARGET
+    --kind KIND`` makes it: only the field the kind needs (``value_m`` for constant,
+    ``rate_m_s`` for ramp, ``sigma_m`` and ``seed`` for noise, none for frozen), ``start_s``
+    0 for now (the supervisor starts a lie no earlier than the simulation time it is
+    adopted at). ValueError, naming the field, for what is not a number; the supervisor
+    checks the rest (a known UAV, sigma > 0, whether the graph and f tolerate it)."""
+    uid = agent_id(target)
+    if kind not in LIE_KINDS:
+        raise ValueError(f"kind must be one of {', '.join(LIE_KINDS)}, got {kind!r}")
+    start = _finite("start at (s)", start_s)
+    if start < 0.0:
+        raise ValueError(f"start at (s) must be >= 0 (0: now), got {start_s!r}")
+    fields: dict[str, object] = {}
+    if kind == "constant":
+        fields["value_m"] = tuple(_finite("value (m)", v) for v in value_m)
+    elif kind == "ramp":
+        fields["rate_m_s"] = tuple(_finite("rate (m/s)", v) for v in rate_m_s)
+    elif kind == "noise":
+        fields["sigma_m"] = _finite("sigma (m)", sigma_m)
+        if isinstance(seed, bool) or not isinstance(seed, (int, float)) or seed != int(seed) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        fields["seed"] = int(seed)
+    return Lie(Adversary(id=uid, kind=kind, start_s=start, **fields), force=bool(force))  # type: ignore[arg-type]
+
+
+def link_fault_of(
+    target: str, *, delay_ms: object, jitter_ms: object, loss: object, stall_s: object = 0.0
+) -> LinkFault:
+    """The :class:`corral.faults.link.LinkFault` of "Set link": the delay, jitter and loss
+    shown, and a stall from now if "stall for" > 0 (as ``corral link RUN TARGET --delay-ms D
+    --jitter-ms J --loss P [--stall-s S]``). ValueError, naming the field, for what is not a
+    number or a negative stall; the ranges are the proxy's to check (its reason is shown)."""
+    agent_id(target)
+    stall = _finite("stall for (s)", stall_s)
+    if stall < 0.0:
+        raise ValueError(f"stall for (s) must be >= 0 (0: none), got {stall_s!r}")
+    request = LinkRequest(
+        delay_ms=_finite("link delay (ms)", delay_ms),
+        jitter_ms=_finite("link jitter (ms)", jitter_ms),
+        loss=_finite("link loss", loss),
+        stall_s=stall if stall > 0.0 else None,
+    )
+    return LinkFault(target, request)
+
+
+def describe_lie(a: Adversary) -> str:
+    """``"UAV 3: constant (0.00, 0.00, 1.00) m from 12.3 s"``: one liar, as the page shows it."""
+    what = {
+        "constant": lambda: " β = (" + ", ".join(f"{v:.2f}" for v in a.value_m or ()) + ") m",
+        "ramp": lambda: " + (" + ", ".join(f"{v:.2f}" for v in a.rate_m_s or ()) + ") m/s · t",
+        "noise": lambda: f" σ {a.sigma_m:g} m (seed {a.seed})",
+        "frozen": lambda: "",
+    }[a.kind]()
+    return f"UAV {a.id}: {a.kind}{what} from {a.start_s:.1f} s"
+
+
+def liars_markdown(config: Config) -> str:
+    """The status panel's line of the liars in force (the newest configuration's adversaries:
+    the scenario's ``[[adversary]]`` and live lies), ``none`` without."""
+    if not config.adversaries:
+        return "**liars** none"
+    return "**liars** ⚠ " + " · ".join(describe_lie(a) for a in config.adversaries)

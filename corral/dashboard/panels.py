@@ -17,6 +17,7 @@ from typing import Literal, Optional
 
 from corral import graph as g
 from corral.config import offset_for_time
+from corral.dashboard.fault_panel import liars_markdown
 from corral.dashboard.state import ProcessRow, Snapshot
 from corral.messages import Config, EdgeWeight
 from corral.offsets import CircleOffset, ConstantOffset, Offset, offset_at, settled
@@ -51,8 +52,8 @@ def events_markdown(snap: Snapshot) -> str:
 
 
 def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
-    """Sim time, real-time factor, clock mode, config versions, the swarm's figures and the
-    flight's events (flips, ground contact)."""
+    """Sim time, real-time factor, clock mode, config versions, the swarm's figures, the
+    flight's events (flips, ground contact) and the liars in force."""
     rtf = snap.real_time_factor
     rtf_text = "–" if rtf is None else ("paused or stalled" if rtf == 0.0 else f"{rtf:.2f}×")
     lines = [
@@ -66,6 +67,7 @@ def status_markdown(snap: Snapshot, *, clock: str, swarm: str) -> str:
         f"**predicted β** {_vec(snap.predicted_beta_m)} m"
         + ("" if snap.predicted_valid else " (*for the scenario's graph only: the graph was edited*)"),
         events_markdown(snap),
+        liars_markdown(snap.config),
     ]
     return "  \n".join(lines)
 

@@ -48,6 +48,7 @@ from corral.dashboard.state import DashboardModel
 from corral.messages import Config, EdgeWeight, Status
 from corral.net.connect import open_session
 from corral.net.edits import request_edit
+from corral.net.link_faults import request_link_fault
 from corral.net.plant_states import ask_states
 from corral.net.plant_watch import PlantWatch
 from corral.net.process_faults import request_fault
@@ -148,6 +149,7 @@ def main(
                 scenario,
                 send_edit=lambda edit: request_edit(session, swarm, edit),
                 send_fault=lambda fault: request_fault(session, swarm, fault),
+                send_link=lambda fault: request_link_fault(session, swarm, fault),
                 presets=load_presets(Path(scenario_path).parent, scenario.ids),
                 clock=clock,
                 swarm=swarm,
