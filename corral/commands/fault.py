@@ -15,7 +15,7 @@ line naming RUN-DIR or TARGET, exit 2).
 :class:`corral.messages.Honest` on ``config/edit``, as ``corral edit``): the agent, holding
 its valid credentials, lies from the tick its version is adopted, with the kinds and fields
 of a scenario's ``[[adversary]]`` (constant ``--value-m``, ramp ``--rate-m-s``, noise
-``--sigma-m`` and ``--seed``, frozen). The supervisor refuses a lie the graph and
+``--sigma-m`` and ``--seed``, frozen; ``--start-s`` a later simulation time). The supervisor refuses a lie the graph and
 ``[resilience] f`` do not tolerate (:mod:`corral.config`), unless ``--force``.
 """
 
@@ -76,6 +76,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     lie.add_argument("--sigma-m", type=valid.positive_number, metavar="S", help="noise: per axis, m")
     lie.add_argument("--seed", type=int, default=None, metavar="N", help="noise: its draws (default 0)")
     lie.add_argument(
+        "--start-s",
+        type=valid.non_negative_number,
+        default=None,
+        metavar="S",
+        help="lie from simulation time S (default: now, the tick its version is adopted)",
+    )
+    lie.add_argument(
         "--force", action="store_true", help="lie even where the graph and [resilience] f do not tolerate it"
     )
 
@@ -127,7 +134,8 @@ def lie_of(args: argparse.Namespace, target: str) -> Lie | Honest:
     if args.seed is not None and args.kind != "noise":
         raise BadInput("--seed", f"goes with a noise lie, not {args.kind}")
     fields = {} if need is None else {need: tuple(v) if isinstance(v := getattr(args, need), list) else v}
-    return Lie(Adversary(id=uid, kind=args.kind, seed=args.seed or 0, **fields), force=args.force)
+    start_s = args.start_s or 0.0  # (the supervisor: no earlier than the time it is adopted at)
+    return Lie(Adversary(id=uid, kind=args.kind, start_s=start_s, seed=args.seed or 0, **fields), force=args.force)
 
 
 def _kind_of(field: str) -> str:
@@ -136,7 +144,7 @@ def _kind_of(field: str) -> str:
 
 def _only_with_lie(args: argparse.Namespace) -> None:
     """The lie's flags on another action are bad input."""
-    for dest, flag in (("kind", "--kind"), ("seed", "--seed"), *KIND_FLAGS.items()):
+    for dest, flag in (("kind", "--kind"), ("seed", "--seed"), ("start_s", "--start-s"), *KIND_FLAGS.items()):
         if getattr(args, dest) is not None:
             raise BadInput(flag, f"goes with lie, not {args.action}")
     if args.force:
