@@ -443,8 +443,8 @@ def test_a_delayed_agent_talks_only_through_its_proxy_and_its_latency_rises(up_f
         reply = json.loads(shown.stdout)
         assert reply["settings"]["delay_ms"] == 20.0 and reply["counts"]["connections"] == 1
         assert 2.0 < reply["run_clock_s"] < 20.0  # on the plant's clock, about watch.tick / 100
-        other = _link(up, "agent/2")
-        assert other.returncode == 2 and "no link proxy for agent/2" in other.stderr
+        other = _link(up, "agent/2")  # (only asked: no proxy is started for it)
+        assert other.returncode == 0 and other.stdout == "agent/2 has no link proxy: its link is clean\n", other
     finally:
         watch.close()
     code, err = up.finish()
@@ -714,7 +714,47 @@ def test_corral_link_says_when_no_proxy_answers(tmp_path):
         timeout=TIMEOUT_S,
     )
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-    assert "corral link: error: argument RUN-DIR: no link proxy answered" in done.stderr, done.stderr
+    assert "corral link: error: argument RUN-DIR: no supervisor answered" in done.stderr, done.stderr
+
+
+def test_a_link_delay_on_an_agent_without_a_proxy_starts_one_and_its_uav_stays_in_the_box(up_factory):
+    """No --link-* at the start: corral link gives agent 2 a proxy during the run and restarts
+    it behind it (fault/link, corral/up/link_faults.py); UAV 2's command delay rises to the
+    round trip, the others' do not, and the restart keeps the UAV in the box."""
+    up = up_factory("--clock", "realtime", "--duration", "20")
+    info = _run_json(up)
+    assert info.get("link_faults", {}) == {}
+    watch = Watcher(info["router"], info["swarm"])
+    try:
+        wait_for(lambda: watch.tick > 300, what="3 s of flight")
+        old_pid = _pid(up, "agent", 2)
+        plant = _link(up, "plant", "--delay-ms", "5")
+        assert plant.returncode == 1 and "only an agent's can be started during a run" in plant.stdout, plant
+        bad = _link(up, "agent/2", "--delay-ms", "-1")  # the command line's refusal first
+        assert bad.returncode == 2 and "--delay-ms" in bad.stderr
+        set_ = _link(up, "agent/2", "--delay-ms", "100")
+        assert set_.returncode == 0, (set_.stdout, set_.stderr)
+        assert set_.stdout.startswith("started a link proxy for agent/2 and restarted agent/2: pid "), set_.stdout
+        assert "agent/2: delay 100 ms" in set_.stdout
+        assert _pid(up, "agent", 2) != old_pid and not pid_alive(old_pid)
+        links = _run_json(up)["link_faults"]
+        assert list(links) == ["agent/2"] and links["agent/2"]["settings"]["delay_ms"] == 100.0
+        shown = json.loads(_link(up, "agent/2", "--json").stdout)  # now forwarded to its proxy
+        assert shown["accepted"] and shown["settings"]["delay_ms"] == 100.0 and shown["counts"]["connections"] >= 1
+    finally:
+        watch.close()
+    code, err = up.finish()
+    assert code == 0, err
+    s = json.loads(up.summary.read_text())
+    delay = {uid: u["command_delay_s"] for uid, u in s["uav"].items()}
+    assert delay["2"] >= 0.18 and all(delay[u] < 0.05 for u in ("1", "3", "4")), delay
+    assert s["uav"]["2"]["control_latency_us"]["p50"] >= 150_000
+    assert s["violations"] == 0 and not s["flipped"], s.get("verdict")
+    assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/2")]
+    assert [r["process"] for r in s["restarts"]] == ["agent/2"] and s["failures"] == []
+    assert s["processes"]["proxy-agent-2"]["up_chunks"] > 500 and s["processes"]["proxy-agent-2"]["changes"] == 0
+    assert s["predicted_for"] == "a link changed during the run (corral link)"
+    assert not any(pid_alive(p) for p in up.pids())
 
 
 # -- the README's example -------------------------------------------------------------------------
