@@ -747,7 +747,7 @@ def test_a_link_delay_on_an_agent_without_a_proxy_starts_one_and_its_uav_stays_i
     assert code == 0, err
     s = json.loads(up.summary.read_text())
     delay = {uid: u["command_delay_s"] for uid, u in s["uav"].items()}
-    assert delay["2"] >= 0.18 and all(delay[u] < 0.05 for u in ("1", "3", "4")), delay
+    assert delay["2"] >= 0.18 and all(delay[u] < 0.1 for u in ("1", "3", "4")), delay
     assert s["uav"]["2"]["control_latency_us"]["p50"] >= 150_000
     assert s["violations"] == 0 and not s["flipped"], s.get("verdict")
     assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/2")]

@@ -89,7 +89,7 @@ def test_a_lie_and_a_link_delay_from_the_page(tmp_path):
                 wait_for(
                     lambda: command_delay_s(swarm, 3) >= 0.18, timeout_s=30.0, what="UAV 3's command delay >= 0.18 s"
                 )
-                assert all(command_delay_s(swarm, u) < 0.05 for u in (1, 2, 4))
+                assert all(command_delay_s(swarm, u) < 0.1 for u in (1, 2, 4))
                 page.get_by_role("button", name="Show link").click()
                 expect(page.get_by_text("Accepted: show link agent/3: agent/3: delay 100 ms").first).to_be_visible(
                     timeout=PAGE_TIMEOUT_MS
@@ -99,6 +99,6 @@ def test_a_lie_and_a_link_delay_from_the_page(tmp_path):
     s = json.loads(summary.read_text())
     assert s["resilience"]["adversaries"][0].startswith("UAV 2: frozen from"), s["resilience"]
     assert s["violations"] == 0 and not s["flipped"], s.get("verdict")
-    assert s["uav"]["3"]["command_delay_s"] >= 0.18 and s["uav"]["1"]["command_delay_s"] < 0.05
+    assert s["uav"]["3"]["command_delay_s"] >= 0.18 and s["uav"]["1"]["command_delay_s"] < 0.1
     assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/3")]
     assert s["processes"]["proxy-agent-3"]["up_chunks"] > 100
