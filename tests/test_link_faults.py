@@ -721,17 +721,13 @@ def test_a_link_delay_on_an_agent_without_a_proxy_starts_one_and_its_uav_stays_i
     """No --link-* at the start: corral link gives agent 2 a proxy during the run and restarts
     it behind it (fault/link, corral/up/link_faults.py); UAV 2's command delay rises to the
     round trip, the others' do not, and the restart keeps the UAV in the box."""
-    up = up_factory("--clock", "realtime", "--duration", "20")
+    up = up_factory("--clock", "realtime", "--duration", "25")
     info = _run_json(up)
     assert info.get("link_faults", {}) == {}
     watch = Watcher(info["router"], info["swarm"])
     try:
         wait_for(lambda: watch.tick > 300, what="3 s of flight")
         old_pid = _pid(up, "agent", 2)
-        plant = _link(up, "plant", "--delay-ms", "5")
-        assert plant.returncode == 1 and "only an agent's can be started during a run" in plant.stdout, plant
-        bad = _link(up, "agent/2", "--delay-ms", "-1")  # the command line's refusal first
-        assert bad.returncode == 2 and "--delay-ms" in bad.stderr
         set_ = _link(up, "agent/2", "--delay-ms", "100")
         assert set_.returncode == 0, (set_.stdout, set_.stderr)
         assert set_.stdout.startswith("started a link proxy for agent/2 and restarted agent/2: pid "), set_.stdout
@@ -741,6 +737,10 @@ def test_a_link_delay_on_an_agent_without_a_proxy_starts_one_and_its_uav_stays_i
         assert list(links) == ["agent/2"] and links["agent/2"]["settings"]["delay_ms"] == 100.0
         shown = json.loads(_link(up, "agent/2", "--json").stdout)  # now forwarded to its proxy
         assert shown["accepted"] and shown["settings"]["delay_ms"] == 100.0 and shown["counts"]["connections"] >= 1
+        plant = _link(up, "plant", "--delay-ms", "5")
+        assert plant.returncode == 1 and "only an agent's can be started during a run" in plant.stdout, plant
+        bad = _link(up, "agent/3", "--delay-ms", "-1")  # the command line's refusal first
+        assert bad.returncode == 2 and "--delay-ms" in bad.stderr
     finally:
         watch.close()
     code, err = up.finish()
@@ -748,7 +748,7 @@ def test_a_link_delay_on_an_agent_without_a_proxy_starts_one_and_its_uav_stays_i
     s = json.loads(up.summary.read_text())
     delay = {uid: u["command_delay_s"] for uid, u in s["uav"].items()}
     assert delay["2"] >= 0.18 and all(delay[u] < 0.1 for u in ("1", "3", "4")), delay
-    assert s["uav"]["2"]["control_latency_us"]["p50"] >= 150_000
+    assert s["uav"]["2"]["control_latency_us"]["p99"] >= 150_000  # (p50: how much of the run was delayed)
     assert s["violations"] == 0 and not s["flipped"], s.get("verdict")
     assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/2")]
     assert [r["process"] for r in s["restarts"]] == ["agent/2"] and s["failures"] == []
