@@ -19,11 +19,23 @@ Every wait is on a condition with a timeout. Run alone with
 from __future__ import annotations
 
 import json
+import signal
+
+import pytest
 
 from procs import pid_alive, wait_for
-from swarm_page import PAGE_TIMEOUT_MS, chromium, close_notices, open_page, pick, running_swarm, tab
+from swarm_page import PAGE_TIMEOUT_MS, chromium, close_notices, pick, running_swarm, tab
 
 LINK_DELAY_MS = 100.0
+
+
+def open_slowly(browser, url: str):
+    """:func:`swarm_page.open_page`, waiting up to three times as long for the first draw: on
+    2 cores shared at a load of 30 the software-rendered page took 29 s to show its tables."""
+    page = browser.new_page()
+    page.goto(url)
+    page.get_by_text("UAV 1", exact=True).first.wait_for(timeout=3 * PAGE_TIMEOUT_MS)
+    return page
 
 
 def command_delay_s(swarm, uid: int) -> float:
@@ -31,74 +43,110 @@ def command_delay_s(swarm, uid: int) -> float:
     return float("nan") if state is None else state.command_delay_s
 
 
-def test_a_lie_and_a_link_delay_from_the_page(tmp_path):
+DONE: dict[str, object] = {}  # what the tests before the summary's did (a test deselected did nothing)
+
+
+@pytest.fixture(scope="module")
+def swarm(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("faults-tab-lies-links")
+    with running_swarm(tmp, "--restart", "on-failure", "--summary", str(tmp / "summary.json")) as s:
+        s.summary = tmp / "summary.json"
+        yield s
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    with chromium(tmp_path_factory.mktemp("chromium")) as ctx:
+        yield ctx
+
+
+def test_a_lie_started_and_stopped_from_the_page_is_refused_unforced_and_shown(swarm, browser):
     from playwright.sync_api import expect
 
-    summary = tmp_path / "summary.json"
-    with running_swarm(tmp_path, "--restart", "on-failure", "--summary", str(summary)) as swarm:
-        assert swarm.info.get("link_faults", {}) == {}  # no proxy for anyone at the start
-        wait_for(lambda: len(swarm.watch.latest()) == 4, timeout_s=60.0, what="every UAV's state")
-        wait_for(lambda: command_delay_s(swarm, 3) < 0.05, timeout_s=30.0, what="UAV 3's command delay small")
-        with chromium(tmp_path / "chromium") as browser:
-            page = open_page(browser, swarm.url)
-            try:
-                close_notices(page)
-                expect(page.get_by_text("liars none").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-                tab(page, "Faults")
-                # a lie the graph does not tolerate: refused with the supervisor's reason
-                pick(page, "liar", "agent/2")
-                pick(page, "kind", "frozen")
-                version = swarm.watch.version
-                page.get_by_role("button", name="Lie", exact=True).click()
-                expect(page.get_by_text("Refused:").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-                assert "(lie agent/2 frozen from now)" in page.get_by_text("Refused:").first.inner_text()
-                assert swarm.watch.version == version  # nothing in force
-                # forced: accepted, in force, and named in the Status tab
-                page.get_by_label("force (untolerated)", exact=True).check()
-                page.get_by_role("button", name="Lie", exact=True).click()
-                expect(page.get_by_text("Accepted: lie agent/2 frozen from now (forced)").first).to_be_visible(
-                    timeout=PAGE_TIMEOUT_MS
-                )
-                wait_for(lambda: swarm.watch.version == version + 1, timeout_s=10.0, what="the lie's version")
-                liars = swarm.watch.config.adversaries
-                assert [(a.id, a.kind) for a in liars] == [(2, "frozen")] and liars[0].start_s > 0.0
-                tab(page, "Status")
-                expect(page.get_by_text("UAV 2: frozen from").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-                tab(page, "Faults")
-                page.get_by_role("button", name="Honest", exact=True).click()
-                expect(page.get_by_text("Accepted: honest agent/2").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-                wait_for(lambda: swarm.watch.config.adversaries == (), timeout_s=10.0, what="agent 2 honest")
-                tab(page, "Status")
-                expect(page.get_by_text("liars none").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+    wait_for(lambda: len(swarm.watch.latest()) == 4, timeout_s=60.0, what="every UAV's state")
+    page = open_slowly(browser, swarm.url)
+    try:
+        close_notices(page)
+        expect(page.get_by_text("liars none").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        tab(page, "Faults")
+        # a lie the graph does not tolerate (the ring, f = 0): refused with the supervisor's reason
+        pick(page, "liar", "agent/2")
+        pick(page, "kind", "frozen")
+        version = swarm.watch.version
+        page.get_by_role("button", name="Lie", exact=True).click()
+        refused = page.get_by_text("Refused: UAV 2 lying would steer the swarm").first
+        expect(refused).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        assert refused.inner_text().endswith("(force to apply anyway) (lie agent/2 frozen from now)")
+        assert swarm.watch.version == version  # nothing in force
+        # forced: accepted, in force, and named in the Status tab
+        page.get_by_label("force (untolerated)", exact=True).check()
+        page.get_by_role("button", name="Lie", exact=True).click()
+        expect(page.get_by_text("Accepted: lie agent/2 frozen from now (forced)").first).to_be_visible(
+            timeout=PAGE_TIMEOUT_MS
+        )
+        wait_for(lambda: swarm.watch.version == version + 1, timeout_s=10.0, what="the lie's version")
+        liars = swarm.watch.config.adversaries
+        assert [(a.id, a.kind) for a in liars] == [(2, "frozen")] and liars[0].start_s > 0.0
+        DONE["lie"] = liars[0]
+        tab(page, "Status")
+        expect(page.get_by_text(f"UAV 2: frozen from {liars[0].start_s:.1f} s").first).to_be_visible(
+            timeout=PAGE_TIMEOUT_MS
+        )
+        tab(page, "Faults")
+        page.get_by_role("button", name="Honest", exact=True).click()
+        expect(page.get_by_text("Accepted: honest agent/2").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        wait_for(lambda: swarm.watch.config.adversaries == (), timeout_s=10.0, what="agent 2 honest")
+        tab(page, "Status")
+        expect(page.get_by_text("liars none").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+    finally:
+        page.close()
 
-                # a link delay on agent 3, which has no proxy: one is started, agent 3 restarted behind it
-                old_pid = swarm.pid_of("agent", 3)
-                tab(page, "Faults")
-                pick(page, "link of", "agent/3")
-                page.get_by_label("link delay (ms)", exact=True).fill(f"{LINK_DELAY_MS:g}")
-                page.get_by_role("button", name="Set link").click()
-                expect(
-                    page.get_by_text("Accepted: link agent/3: delay 100 ms, jitter 0 ms, loss 0: started a link proxy")
-                ).to_be_visible(timeout=PAGE_TIMEOUT_MS)
-                wait_for(lambda: swarm.pid_of("agent", 3) not in (None, old_pid), timeout_s=10.0, what="a new PID")
-                assert not pid_alive(old_pid)
-                info = swarm.run_json()
-                assert info["link_faults"]["agent/3"]["settings"]["delay_ms"] == LINK_DELAY_MS
-                assert any(p["role"] == "proxy" and p["id"] == "agent-3" for p in info["processes"])
-                # its command delay: its state down the link and its command back up, 100 ms each
-                wait_for(
-                    lambda: command_delay_s(swarm, 3) >= 0.18, timeout_s=30.0, what="UAV 3's command delay >= 0.18 s"
-                )
-                assert all(command_delay_s(swarm, u) < 0.1 for u in (1, 2, 4))
-                page.get_by_role("button", name="Show link").click()
-                expect(page.get_by_text("Accepted: show link agent/3: agent/3: delay 100 ms").first).to_be_visible(
-                    timeout=PAGE_TIMEOUT_MS
-                )
-            finally:
-                page.close()
-    s = json.loads(summary.read_text())
-    assert s["resilience"]["adversaries"][0].startswith("UAV 2: frozen from"), s["resilience"]
+
+def test_a_link_delay_set_from_the_page_on_an_agent_without_a_proxy_shows_in_its_command_delay(swarm, browser):
+    from playwright.sync_api import expect
+
+    assert "agent/3" not in swarm.run_json().get("link_faults", {})  # no proxy for it (none at the start)
+    wait_for(lambda: len(swarm.watch.latest()) == 4, timeout_s=60.0, what="every UAV's state")
+    wait_for(lambda: command_delay_s(swarm, 3) < 0.1, timeout_s=30.0, what="UAV 3's command delay small")
+    old_pid = swarm.pid_of("agent", 3)
+    page = open_slowly(browser, swarm.url)
+    try:
+        tab(page, "Faults")
+        pick(page, "link of", "agent/3")
+        page.get_by_label("link delay (ms)", exact=True).fill(f"{LINK_DELAY_MS:g}")
+        page.get_by_role("button", name="Set link").click()
+        expect(
+            page.get_by_text("Accepted: link agent/3: delay 100 ms, jitter 0 ms, loss 0: started a link proxy").first
+        ).to_be_visible(timeout=PAGE_TIMEOUT_MS)
+        DONE["link"] = True
+        wait_for(lambda: swarm.pid_of("agent", 3) not in (None, old_pid), timeout_s=10.0, what="a new PID")
+        assert not pid_alive(old_pid)
+        info = swarm.run_json()
+        assert info["link_faults"]["agent/3"]["settings"]["delay_ms"] == LINK_DELAY_MS
+        assert any(p["role"] == "proxy" and p["id"] == "agent-3" for p in info["processes"])
+        # its command delay: its state down the link and its command back up, 100 ms each
+        wait_for(lambda: command_delay_s(swarm, 3) >= 0.18, timeout_s=30.0, what="UAV 3's command delay >= 0.18 s")
+        assert all(command_delay_s(swarm, u) < 0.1 for u in (1, 2, 4))
+        page.get_by_role("button", name="Show link").click()
+        expect(page.get_by_text("Accepted: show link agent/3: agent/3: delay 100 ms").first).to_be_visible(
+            timeout=PAGE_TIMEOUT_MS
+        )
+    finally:
+        page.close()
+
+
+def test_the_summary_lists_the_liar_and_the_restart_behind_the_proxy_and_the_uavs_stayed_in_the_box(swarm):
+    if not DONE:
+        pytest.skip("the tests before it did not run")
+    swarm.proc.send_signal(signal.SIGINT)  # (the fixture's stop finds it ended: 130, as Ctrl-C)
+    swarm.proc.wait(60)
+    s = json.loads(swarm.summary.read_text())
     assert s["violations"] == 0 and not s["flipped"], s.get("verdict")
-    assert s["uav"]["3"]["command_delay_s"] >= 0.18 and s["uav"]["1"]["command_delay_s"] < 0.1
-    assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/3")]
-    assert s["processes"]["proxy-agent-3"]["up_chunks"] > 100
+    if "lie" in DONE:
+        lie = DONE["lie"]
+        assert s["resilience"]["adversaries"] == [f"UAV 2: frozen from {lie.start_s:g} s"], s["resilience"]
+        assert s["resilience"]["normal_ids"] == [1, 3, 4]
+    if "link" in DONE:
+        assert s["uav"]["3"]["command_delay_s"] >= 0.18 and s["uav"]["1"]["command_delay_s"] < 0.1
+        assert [(f["action"], f["process"]) for f in s["process_faults"]] == [("restart", "agent/3")]
+        assert s["processes"]["proxy-agent-3"]["up_chunks"] > 100
