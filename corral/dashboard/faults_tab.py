@@ -16,12 +16,13 @@ the supervisor's ``fault/process`` queryable (:mod:`corral.net.process_faults`, 
 ``corral fault`` sends); Stop with "stop for (s)" > 0 is continued by the supervisor after
 that long. The supervisor validates every request and its reply is what the page shows.
 
-Lies: pick an agent, a kind (constant, ramp, noise, frozen: ``corral fault lie --kind``),
-the field its kind needs (value, rate, sigma and seed), a start ("start at" a simulation
-time, 0: now) and "force" (lie where the graph and ``[resilience] f`` do not tolerate it);
-Lie sends one :class:`corral.messages.Lie` edit, Honest one :class:`corral.messages.Honest`
-(:func:`corral.dashboard.fault_panel.lie_of`); the supervisor's refusals are
-``corral fault``'s. The liars in force show in the Status tab.
+Lies (a folder folded until opened, as is the next: a lighter first page): pick an agent, a
+kind (constant, ramp, noise, frozen: ``corral fault lie --kind``), the field its kind needs
+(value, rate, sigma and seed), a start ("start at" a simulation time, 0: now) and "force"
+(lie where the graph and ``[resilience] f`` do not tolerate it); Lie sends one
+:class:`corral.messages.Lie` edit, Honest one :class:`corral.messages.Honest`
+(:func:`corral.dashboard.fault_panel.lie_of`); the supervisor's refusals are ``corral
+fault``'s. The liars in force show in the Status tab.
 
 Link faults (wall time, on any agent's link): pick an agent, a delay and a jitter (ms each
 way), a loss probability and "stall for" (s from now, 0: none); Set link sends one
@@ -101,7 +102,7 @@ class FaultsTab:
                 "SIGSTOP and continue SIGCONT."
             )
         agents = tuple(f"agent/{i}" for i in self.ids)
-        with g.add_folder("Lies (an agent lies on its own share)"):
+        with g.add_folder("Lies (an agent lies on its own share)", expand_by_default=False):
             self.liar = g.add_dropdown("liar", agents, initial_value=agents[0])
             self.lie_kind = g.add_dropdown("kind", fault_panel.LIE_KINDS, initial_value="constant")
             self.lie_value = g.add_vector3("value (m)", (0.0, 0.0, 1.0), step=0.1)
@@ -117,7 +118,7 @@ class FaultsTab:
                 "of the start. The supervisor refuses a lie the graph and [resilience] f do not tolerate "
                 "unless forced; the liars in force show in the Status tab."
             )
-        with g.add_folder("Link faults (wall time, any agent)"):
+        with g.add_folder("Link faults (wall time, any agent)", expand_by_default=False):
             self.link_of = g.add_dropdown("link of", agents, initial_value=agents[0])
             self.link_delay = g.add_number("link delay (ms)", 0.0, min=0.0, step=10.0)
             self.link_jitter = g.add_number("link jitter (ms)", 0.0, min=0.0, step=5.0)

@@ -27,6 +27,7 @@ from procs import pid_alive, wait_for
 from swarm_page import PAGE_TIMEOUT_MS, chromium, close_notices, pick, running_swarm, tab
 
 LINK_DELAY_MS = 100.0
+LIES_FOLDER, LINKS_FOLDER = "Lies (an agent lies on its own share)", "Link faults (wall time, any agent)"
 
 
 def open_slowly(browser, url: str):
@@ -69,6 +70,7 @@ def test_a_lie_started_and_stopped_from_the_page_is_refused_unforced_and_shown(s
         close_notices(page)
         expect(page.get_by_text("liars none").first).to_be_visible(timeout=PAGE_TIMEOUT_MS)
         tab(page, "Faults")
+        page.get_by_text(LIES_FOLDER, exact=True).click()  # (folded until opened: a lighter first page)
         # a lie the graph does not tolerate (the ring, f = 0): refused with the supervisor's reason
         pick(page, "liar", "agent/2")
         pick(page, "kind", "frozen")
@@ -112,6 +114,7 @@ def test_a_link_delay_set_from_the_page_on_an_agent_without_a_proxy_shows_in_its
     page = open_slowly(browser, swarm.url)
     try:
         tab(page, "Faults")
+        page.get_by_text(LINKS_FOLDER, exact=True).click()
         pick(page, "link of", "agent/3")
         page.get_by_label("link delay (ms)", exact=True).fill(f"{LINK_DELAY_MS:g}")
         page.get_by_role("button", name="Set link").click()
