@@ -124,6 +124,16 @@ def page_box(bounds: Sequence[Interval], start_positions_m: Iterable[Sequence[fl
     return box_extent(bounds, start_positions_m, margin_m=PAGE_MARGIN_M)
 
 
+SWARM_MARGIN_M = 0.5  # the camera on the swarm: its UAVs' extent, this much wider on every side
+
+
+def swarm_extent(positions_m: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) corners of the UAVs' extent plus :data:`SWARM_MARGIN_M`, m: what the
+    dashboard's "camera on the swarm" frames with :func:`initial_camera`'s rule."""
+    pts = np.asarray(positions_m, dtype=float).reshape(-1, 3)
+    return pts.min(axis=0) - SWARM_MARGIN_M, pts.max(axis=0) + SWARM_MARGIN_M
+
+
 def initial_camera(lower_m: Sequence[float], upper_m: Sequence[float]) -> tuple[Vec3, Vec3, Vec3]:
     """(position, look-at point, up vector) of the page's first camera, world frame, m: from
     the front right and above the drawn box ``lower_m``..``upper_m``, far enough to see all of
@@ -140,18 +150,22 @@ UAV_LABEL_ABOVE_M = 0.12  # "UAV i" is anchored at its bottom centre this far ab
 
 
 def project_px(
-    points_m: Sequence[Sequence[float]] | np.ndarray, camera: tuple[Vec3, Vec3, Vec3], size_px: tuple[float, float]
+    points_m: Sequence[Sequence[float]] | np.ndarray,
+    camera: tuple[Vec3, Vec3, Vec3],
+    size_px: tuple[float, float],
+    *,
+    fov_rad: float = CAMERA_FOV_RAD,
 ) -> np.ndarray:
     """World points (N, 3), m, to pixels (N, 2) as (x right, y down) on a canvas ``size_px``
     = (width, height), seen by ``camera`` = (position, look-at, up) (:func:`initial_camera`),
-    a pinhole of :data:`CAMERA_FOV_RAD` vertically."""
+    a pinhole of ``fov_rad`` vertically (viser's first camera: :data:`CAMERA_FOV_RAD`)."""
     position, look_at, up = (np.asarray(v, dtype=float) for v in camera)
     forward = (look_at - position) / np.linalg.norm(look_at - position)
     right = np.cross(forward, up)
     right /= np.linalg.norm(right)
     true_up = np.cross(right, forward)
     d = np.atleast_2d(np.asarray(points_m, dtype=float)) - position
-    depth, t = d @ forward, math.tan(CAMERA_FOV_RAD / 2.0)
+    depth, t = d @ forward, math.tan(fov_rad / 2.0)
     w, h = size_px
     x = ((d @ right) / (depth * t * w / h) + 1.0) / 2.0 * w
     y = (1.0 - (d @ true_up) / (depth * t)) / 2.0 * h
@@ -193,6 +207,46 @@ def quad_body_segments(arm_m: float = 0.15, *, rotor_radius_m: float = 0.06, rot
         segments.extend(np.stack([pts[:-1], pts[1:]], axis=1))
     segments.append(np.array([[0.0, 0.0, 0.0], [arm_m * 0.8, 0.0, 0.0]]))
     return np.stack(segments)
+
+
+def _prism(outline: np.ndarray, z0_m: float, z1_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """A convex prism over a counter-clockwise outline (K, 2) in the xy plane: vertices,
+    faces (triangles, outward)."""
+    k = len(outline)
+    bottom = np.column_stack([outline, np.full(k, z0_m)])
+    top = np.column_stack([outline, np.full(k, z1_m)])
+    faces = [(0, b + 1, b) for b in range(1, k - 1)]  # bottom, seen from below
+    faces += [(k, k + b, k + b + 1) for b in range(1, k - 1)]  # top
+    for b in range(k):
+        c = (b + 1) % k
+        faces += [(b, c, k + c), (b, k + c, k + b)]
+    return np.vstack([bottom, top]), np.asarray(faces, dtype=np.int32)
+
+
+def quad_body_mesh(
+    arm_m: float = 0.15, *, rotor_radius_m: float = 0.06, rotor_sides: int = 10, thickness_m: float = 0.012
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`quad_body_segments`' quadrotor as one mesh (vertices (V, 3) m, faces (F, 3)),
+    for a batched mesh that draws a whole swarm as one scene node: two diagonal arms and a
+    nose as thin bars, a flat disc at each motor."""
+    a = arm_m / math.sqrt(2.0)
+    half = thickness_m / 2.0
+    parts = []
+    for start, end in (((a, a), (-a, -a)), ((a, -a), (-a, a)), ((0.0, 0.0), (arm_m * 0.8, 0.0))):
+        p, q = np.asarray(start), np.asarray(end)
+        along = (q - p) / np.linalg.norm(q - p)
+        side = np.array([-along[1], along[0]]) * half
+        parts.append(_prism(np.array([p - side, q - side, q + side, p + side]), -half, half))
+    angles = np.linspace(0.0, 2.0 * math.pi, rotor_sides, endpoint=False)
+    disc = np.column_stack([np.cos(angles), np.sin(angles)]) * rotor_radius_m
+    for m in ((a, a), (-a, -a), (a, -a), (-a, a)):
+        parts.append(_prism(disc + np.asarray(m), -half / 2.0, half / 2.0))
+    vertices, faces, base = [], [], 0
+    for v, f in parts:
+        vertices.append(v)
+        faces.append(f + base)
+        base += len(v)
+    return np.vstack(vertices).astype(np.float32), np.vstack(faces).astype(np.int32)
 
 
 def quad_segments(pos_world_m: Sequence[float], quat_wxyz: Sequence[float], arm_m: float = 0.15) -> np.ndarray:

@@ -34,7 +34,7 @@ import viser
 
 from corral import scene
 from corral.config import initial_config
-from corral.dashboard import fault_panel, panels
+from corral.dashboard import fault_panel, labels, panels
 from corral.dashboard.faults_tab import FaultsTab
 from corral.dashboard.panels import Formation
 from corral.dashboard.state import Snapshot
@@ -62,8 +62,15 @@ CLEARANCE_M = 0.22  # arrows stop this far from the UAV centres
 SHAFT_M, HEAD_M = 0.012, 0.04  # an edge's arrow: shaft and head radius
 FAULTY_SHAFT_M, FAULTY_HEAD_M = 0.006, 0.03  # an edge with an edge fault acting: thinner
 DASH_PX = 4.0  # a faulty edge's dashes: this wide on screen
+MEAN_LABEL_AT, PREDICTED_LABEL_AT = (0.0, 0.0, -0.1), (0.0, 0.0, 0.16)  # their labels, from their markers, m
 FAULT_LABEL_ABOVE_M = 0.06  # a faulty edge's label sits this far above its arrow's middle
-SLOW_EVERY, TEXT_EVERY = 3, 15  # frames between trail/arrow updates, text/plot updates
+SLOW_EVERY, TEXT_EVERY = 3, 15  # frames between trail/arrow/label updates, text/plot updates
+CANVAS_PX = (640, 1000)  # the 3D canvas between the two panels of a 1400 x 1000 page, until a browser says
+TOGGLES_UP_TO = 12  # with at most this many UAVs every candidate edge gets a toggle and a weight box
+PLOT_EVERY_UAV_UP_TO = 12  # past this many UAVs the beta plots show the swarm's percentiles, and the UAVs picked
+PLOT_PICKS = 4  # UAVs a plot of percentiles shows besides them, at most
+PERCENTILES = (0, 25, 50, 75, 100)
+BAND_STROKES = ("#999", "#555", "#000", "#555", "#999")
 
 
 class DashboardApp:
@@ -90,6 +97,8 @@ class DashboardApp:
         self._history_revision = -1
         self._text: dict[str, str] = {}
         self._scene_key: object = None
+        self._last_text_snap: Optional[Snapshot] = None
+        self._adjacency_key: object = None
         server.scene.set_up_direction("+z")
         # No environment map: with one, a software-rendered (SwiftShader) browser spends a
         # whole core re-lighting even a static scene; the default lights suffice, unshadowed.
@@ -119,24 +128,37 @@ class DashboardApp:
             s.add_line_segments("/box", scene.box_edges(lo, hi), scene.BOX_COLOUR, thickness=0.015)
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = scene.initial_camera(lo, hi)
-        body = scene.quad_body_segments(ARM_M)
-        self.uav_frames, self.uav_bodies, self.beta_markers = {}, {}, {}
-        for i in self.ids:
-            u = next(u for u in self.scenario.uav if u.id == i)
-            self.uav_frames[i] = s.add_frame(f"/uav/{i}", show_axes=False, position=tuple(u.position))
-            self.uav_bodies[i] = s.add_line_segments(f"/uav/{i}/body", body, self.colours[i], thickness=0.012)
-            s.add_label(
-                f"/uav/{i}/label", f"UAV {i}", position=(0.0, 0.0, scene.UAV_LABEL_ABOVE_M), anchor="bottom-center"
-            )
-            self.beta_markers[i] = s.add_icosphere(
-                f"/beta/uav{i}", radius=BETA_RADIUS_M, color=self.colours[i], visible=False
-            )
+        n = len(self.ids)
+        starts = np.array([next(u for u in self.scenario.uav if u.id == i).position for i in self.ids], dtype=float)
+        colours = np.array([self.colours[i] for i in self.ids], dtype=np.uint8)
+        vertices, faces = scene.quad_body_mesh(ARM_M)
+        # every UAV one instance of one mesh: a pose update is one message whatever the swarm's size
+        self.bodies = s.add_batched_meshes_simple(
+            "/uavs",
+            vertices,
+            faces,
+            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+            batched_positions=starts,
+            batched_colors=colours,
+            lod="off",
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self.bodies.on_click(self._on_uav_click)
+        self.betas = s.add_point_cloud(
+            "/betas", starts, colours, point_size=2 * BETA_RADIUS_M, point_shape="circle", visible=False
+        )
+        self.uav_labels: dict[int, viser.LabelHandle] = {}  # made when first shown (labels.pick_labels)
+        self.picked: Optional[int] = None  # the UAV clicked in the scene: labelled first
         self.mean_marker = s.add_icosphere("/beta/mean", radius=0.07, color=(40, 40, 40), visible=False)
-        s.add_label("/beta/mean/label", "mean β", position=(0.0, 0.0, -0.1), anchor="top-center")
+        self.mean_label = s.add_label("/beta/mean/label", "mean β", position=MEAN_LABEL_AT, anchor="top-center")
         self.predicted_marker = s.add_icosphere(
             "/beta/predicted", radius=0.13, color=(230, 170, 0), wireframe=True, visible=False
         )
-        s.add_label("/beta/predicted/label", "predicted β", position=(0.0, 0.0, 0.16), anchor="bottom-center")
+        self.predicted_label = s.add_label(
+            "/beta/predicted/label", "predicted β", position=PREDICTED_LABEL_AT, anchor="bottom-center"
+        )
+        self._labelled: set[object] = {"mean", "predicted"}
         self.arrows: Optional[viser.ArrowsHandle] = None
         self.faulty_arrows: Optional[viser.ArrowsHandle] = None
         self.fault_dashes: Optional[viser.LineSegmentsHandle] = None
@@ -237,13 +259,22 @@ class DashboardApp:
         tabs = g.add_tab_group()
         with tabs.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
             self.status_md = g.add_markdown("waiting for the swarm…")
+            self.swarm_md = g.add_markdown("")
+            self.uav_sort = self.uav_page = None
+            if len(self.ids) > panels.UAV_ROWS:  # a page of the table at a time, in the order asked
+                self.uav_sort = g.add_dropdown("sort UAVs by", panels.SORTS, initial_value="margin")
+                self.uav_page = g.add_slider("page", 1, panels.pages(len(self.ids)), 1, 1)
+                self.uav_sort.on_update(lambda ev: self._redraw_text())
+                self.uav_page.on_update(lambda ev: self._redraw_text())
             self.uav_md = g.add_markdown("")
             self.process_md = g.add_markdown("")
             g.add_markdown(
-                "Markers: small spheres are each UAV's β = p − Δ (inside the box); dark sphere: mean β; "
+                "Markers: small discs are each UAV's β = p − Δ (inside the box); dark sphere: mean β; "
                 "gold wire sphere: predicted consensus β. Arrows j → i: green wired, red down, "
                 "orange being unwired; thin and purple (labelled): an edge fault acts on it."
             )
+            self.labels_md = g.add_markdown("")
+            g.add_button_group("camera on", ("the box", "the swarm")).on_click(lambda ev: self._frame(ev.target.value))
         with tabs.add_tab("Topology", viser.Icon.TOPOLOGY_STAR_3):
             self._build_topology()
         with tabs.add_tab("Formation", viser.Icon.CIRCLE_DOTTED):
@@ -276,6 +307,16 @@ class DashboardApp:
     def _build_topology(self) -> None:
         g = self.server.gui
         self.robustness_md = g.add_markdown("")
+        small = len(self.ids) <= TOGGLES_UP_TO
+        if not small:  # no toggle per edge: the form first, then the graph as a matrix
+            self._build_edge_form()
+            self.adjacency = g.add_image(
+                panels.adjacency_rgb(initial_config(self.scenario), {}, self.ids), label="j → i", format="png"
+            )
+            g.add_markdown(
+                "Row i hears column j (scenario order): green wired, red down, orange being unwired; "
+                "a grid line every 5 UAVs. The table: whom **to i** hears."
+            )
         self.hears_md = g.add_markdown("")
         names = sorted(self.presets)  # scenario files with the same UAV ids
         if names:
@@ -284,11 +325,13 @@ class DashboardApp:
             g.add_button("Apply preset").on_click(
                 lambda ev: self._submit(SetEdges(self.presets[self.preset.value]), f"preset {self.preset.value}")
             )
+        self.edge_boxes, self.edge_weights = {}, {}
+        if not small:
+            return
         edges0 = [(e.from_, e.to) for e in self.scenario.edge]
         preset_edges = [[(e.from_id, e.to_id) for e in p] for p in self.presets.values()]
         candidates = panels.candidate_edges(self.ids, edges0, *preset_edges)
         weight0 = {(e.from_, e.to): e.weight for e in self.scenario.edge}
-        self.edge_boxes, self.edge_weights = {}, {}
         with g.add_folder("Edges j → i (i hears j)"):
             for j, i in candidates:
                 box = self.edge_boxes[(j, i)] = g.add_checkbox(f"{j} → {i}", (j, i) in weight0)
@@ -296,12 +339,18 @@ class DashboardApp:
                 box.on_update(lambda ev, pair=(j, i): self._on_edge_toggle(ev, pair))
             g.add_button("Apply weights").on_click(lambda ev: self._apply_weights())
         with g.add_folder("Any edge j → i"):  # every pair, also those without a toggle above
-            names = [str(i) for i in self.ids]
-            self.pick_from = g.add_dropdown("from j", names, initial_value=names[0])
-            self.pick_to = g.add_dropdown("to i", names, initial_value=names[-1])
-            self.pick_weight = g.add_number("weight a", 1.0, min=0.01, step=0.1)
-            g.add_button("Add edge").on_click(lambda ev: self._pick_edge(add=True))
-            g.add_button("Remove edge").on_click(lambda ev: self._pick_edge(add=False))
+            self._build_edge_form()
+
+    def _build_edge_form(self) -> None:
+        g = self.server.gui
+        names = [str(i) for i in self.ids]
+        self.pick_from = g.add_dropdown("from j", names, initial_value=names[0])
+        self.pick_to = g.add_dropdown("to i", names, initial_value=names[-1])
+        self.pick_weight = g.add_number("weight a", 1.0, min=0.01, step=0.1)
+        g.add_button_group("edge", ("Add edge", "Remove edge", "Set weight")).on_click(
+            lambda ev: self._pick_edge(ev.target.value)
+        )
+        self.pick_to.on_update(lambda ev: self._redraw_hears())
 
     def _build_formation(self) -> None:
         g = self.server.gui
@@ -311,33 +360,82 @@ class DashboardApp:
         self.form_rate = g.add_number("rate (rad/s)", round(f.rate_rad_s, 6), step=0.05)
         self.form_phase = g.add_number("phase of the first UAV (rad)", round(f.phase_rad, 6), step=0.1)
         self.form_step = g.add_number("phase step between UAVs (rad)", round(f.phase_step_rad, 6), step=0.1)
-        self.form_constants = {
-            i: g.add_vector3(f"UAV {i} constant offset (m)", f.constants_m[i], step=0.05) for i in self.ids
-        }
+        self.constants_m = dict(f.constants_m)  # what "constant" applies (the editors below write it)
+        self.form_constants: dict[int, viser.GuiVector3Handle] = {}
+        self.constant_uav = None
+        if len(self.ids) <= TOGGLES_UP_TO:
+            for i in self.ids:
+                self.form_constants[i] = g.add_vector3(f"UAV {i} constant offset (m)", f.constants_m[i], step=0.05)
+        else:  # one editor, for the UAV picked
+            names = [str(i) for i in self.ids]
+            self.constant_uav = g.add_dropdown("UAV", names, initial_value=names[0])
+            self.constant_one = g.add_vector3("its constant offset (m)", f.constants_m[self.ids[0]], step=0.05)
+            self.constant_uav.on_update(lambda ev: self._show_constant())
+            self.constant_one.on_update(lambda ev: self._keep_constant(ev))
         self.form_transition = g.add_number("transition (s)", 2.0, min=0.1, step=0.5)
         g.add_button("Apply formation").on_click(lambda ev: self._apply_formation())
 
     def _build_plots(self) -> None:
         g = self.server.gui
-        empty = tuple(np.zeros(1) for _ in range(1 + len(self.ids)))
-        x_axis = {"label": "t (s)"}
         lin = {"x": {"time": False, "auto": True}, "y": {"auto": True}}
-        t_series = {"label": "t (s)"}
-        axes = (x_axis, {"label": ""})
+        axes = ({"label": "t (s)"}, {"label": ""})
         one = (np.zeros(1), np.zeros(1))
 
         def plot(title: str, label: str, stroke: str):
-            series = (t_series, {"label": label, "stroke": stroke, "width": 1.5})
+            series = ({"label": "t (s)"}, {"label": label, "stroke": stroke, "width": 1.5})
             return g.add_uplot(one, series, title=title, scales=lin, height=170, axes=axes)
 
         self.plot_spread = plot("spread maxᵢ‖βᵢ − mean β‖: log10 of metres", "log10 spread", "#333")
         self.plot_margin = plot("minimum margin of β to the box (m)", "margin (m)", "#2a6")
-        series = (
-            t_series,
-            *({"label": f"UAV {i}", "stroke": scene.hex_colour(self.colours[i]), "width": 1.5} for i in self.ids),
+        self.many = len(self.ids) > PLOT_EVERY_UAV_UP_TO
+        self.plot_picks: tuple[int, ...] = ()
+        self._plots_lock = threading.Lock()
+        if self.many:
+            self.plot_pick_text = g.add_text(f"plot UAVs (ids, at most {PLOT_PICKS})", "")
+            self.plot_pick_text.on_update(lambda ev: self._on_plot_picks())
+        self.plot_bx = self.plot_by = None
+        self._add_beta_plots()
+
+    def _beta_series(self) -> tuple[dict, ...]:
+        """The β plots' series: one per UAV, or past :data:`PLOT_EVERY_UAV_UP_TO` the
+        swarm's percentiles and the UAVs picked."""
+
+        def uav(i: int) -> dict:
+            return {"label": f"UAV {i}", "stroke": scene.hex_colour(self.colours[i]), "width": 1.5}
+
+        if not self.many:
+            return tuple(uav(i) for i in self.ids)
+        names = {0: "min", 50: "median", 100: "max"}
+        bands = tuple(
+            {"label": names.get(q, f"{q} %"), "stroke": c, "width": 2.0 if q == 50 else 1.0}
+            for q, c in zip(PERCENTILES, BAND_STROKES)
         )
-        self.plot_bx = g.add_uplot(empty, series, title="β_x per UAV (m)", scales=lin, height=190, axes=axes)
-        self.plot_by = g.add_uplot(empty, series, title="β_y per UAV (m)", scales=lin, height=190, axes=axes)
+        return bands + tuple(uav(i) for i in self.plot_picks)
+
+    def _add_beta_plots(self) -> None:
+        g = self.server.gui
+        series = ({"label": "t (s)"}, *self._beta_series())
+        empty = tuple(np.zeros(1) for _ in series)
+        lin = {"x": {"time": False, "auto": True}, "y": {"auto": True}}
+        axes = ({"label": "t (s)"}, {"label": ""})
+        what = "the swarm's percentiles" if self.many else "per UAV"
+        for old in (self.plot_bx, self.plot_by):
+            if old is not None:
+                old.remove()
+        self.plot_bx = g.add_uplot(empty, series, title=f"β_x, {what} (m)", scales=lin, height=190, axes=axes)
+        self.plot_by = g.add_uplot(empty, series, title=f"β_y, {what} (m)", scales=lin, height=190, axes=axes)
+        self._history_revision = -1  # drawn again at the next text frame
+
+    def _on_plot_picks(self) -> None:
+        try:
+            picks = panels.parse_ids(self.plot_pick_text.value, self.ids, most=PLOT_PICKS)
+        except ValueError as exc:
+            self._refuse(f"plot UAVs: {exc}")
+            return
+        with self._plots_lock:
+            if picks != self.plot_picks:
+                self.plot_picks = picks
+                self._add_beta_plots()
 
     # -- edits (viser's callback threads) ---------------------------------------------------
     def _submit(self, edit: Edit, what: str) -> bool:
@@ -388,12 +486,27 @@ class DashboardApp:
             configured = {(e.from_id, e.to_id) for e in self.config.edges}
             self.edge_boxes[pair].value = pair in configured  # spring back
 
-    def _pick_edge(self, *, add: bool) -> None:
+    def _pick_edge(self, what: str) -> None:
         j, i = int(self.pick_from.value), int(self.pick_to.value)
-        if add:
-            self._submit(AddEdge(j, i, float(self.pick_weight.value)), f"add edge {j} → {i}")
-        else:
+        weight = float(self.pick_weight.value)
+        if what == "Add edge":
+            self._submit(AddEdge(j, i, weight), f"add edge {j} → {i}")
+        elif what == "Remove edge":
             self._submit(RemoveEdge(j, i), f"remove edge {j} → {i}")
+        elif self.config is not None:
+            weights = {(e.from_id, e.to_id): e.weight for e in self.config.edges}
+            if (j, i) not in weights:
+                self._refuse(f"{j} → {i} is not an edge of the graph in force: add it instead")
+                return
+            self._submit(SetEdges(panels.edges_with_weights(self.config, {(j, i): weight})), f"weight of {j} → {i}")
+
+    def _hears_text(self, snap: Snapshot) -> str:
+        only = () if len(self.ids) <= TOGGLES_UP_TO else (int(self.pick_to.value),)
+        return panels.hears_markdown(snap.config, snap.edges, self.ids, only=only)
+
+    def _redraw_hears(self) -> None:
+        if self._last_text_snap is not None:
+            self._set_text("hears", self.hears_md, self._hears_text(self._last_text_snap))
 
     def _apply_weights(self) -> None:
         if self.config is not None:
@@ -407,7 +520,7 @@ class DashboardApp:
             float(self.form_rate.value),
             float(self.form_phase.value),
             float(self.form_step.value),
-            constants_m={i: tuple(v.value) for i, v in self.form_constants.items()},
+            constants_m={**self.constants_m, **{i: tuple(v.value) for i, v in self.form_constants.items()}},
         )
         if self.config is not None and form.kind == "circle":
             form.center_m = panels.formation_of(self.config, self.ids).center_m
@@ -427,8 +540,18 @@ class DashboardApp:
         if f.kind == "circle":
             self.form_radius.value, self.form_rate.value = f.radius_m, round(f.rate_rad_s, 6)
             self.form_phase.value, self.form_step.value = round(f.phase_rad, 6), round(f.phase_step_rad, 6)
+        self.constants_m = {i: tuple(round(x, 3) for x in v) for i, v in f.constants_m.items()}
         for i, v in self.form_constants.items():
-            v.value = tuple(round(x, 3) for x in f.constants_m[i])
+            v.value = self.constants_m[i]
+        if self.constant_uav is not None:
+            self._show_constant()
+
+    def _show_constant(self) -> None:
+        self.constant_one.value = self.constants_m[int(self.constant_uav.value)]
+
+    def _keep_constant(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:  # a user's, not _show_constant's
+            self.constants_m[int(self.constant_uav.value)] = tuple(self.constant_one.value)
 
     # -- drawing (the draw thread) ---------------------------------------------------------------
     def draw(self, snap: Snapshot) -> None:
@@ -446,13 +569,16 @@ class DashboardApp:
                     self._draw_arrows(snap)
                 if snap.trails is not None:
                     self._draw_trails(snap)
+        if snap.trails is not None and snap.positions_m:  # (also when paused: the camera may have moved)
+            with self.server.atomic():
+                self._draw_labels(snap)
         if new_version:
             self.config = snap.config
             self._sync_controls(snap)
             self.faults_tab.sync(snap.config)
             robustness = panels.robustness_markdown(snap.config, self.ids, self.scenario.resilience.f)
             self._set_text("robustness", self.robustness_md, robustness)
-            self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
+            self._set_text("hears", self.hears_md, self._hears_text(snap))
         if snap.processes is not None:
             self._draw_text(snap)
         if snap.history is not None and snap.history_revision != self._history_revision:
@@ -460,11 +586,15 @@ class DashboardApp:
             self._draw_plots(snap.history)
 
     def _draw_poses(self, snap: Snapshot) -> None:
-        for i, pos in snap.positions_m.items():
-            self.uav_frames[i].position = pos
-            self.uav_bodies[i].wxyz = snap.quats_wxyz[i]
-            self.beta_markers[i].position = snap.betas_m[i]
-        self._show(self.beta_markers.values(), bool(snap.betas_m))
+        if len(snap.positions_m) == len(self.ids):
+            self.bodies.batched_positions = np.array([snap.positions_m[i] for i in self.ids], dtype=float)
+            self.bodies.batched_wxyzs = np.array([snap.quats_wxyz[i] for i in self.ids], dtype=float)
+        for i, label in self.uav_labels.items():
+            if label.visible and i in snap.positions_m:
+                label.position = _above(snap.positions_m[i])
+        if len(snap.betas_m) == len(self.ids):
+            self.betas.points = np.array([snap.betas_m[i] for i in self.ids], dtype=np.float32)
+        self._show([self.betas], len(snap.betas_m) == len(self.ids))
         if snap.mean_beta_m is not None:
             self.mean_marker.position = snap.mean_beta_m
         self._show([self.mean_marker], snap.mean_beta_m is not None)
@@ -472,6 +602,70 @@ class DashboardApp:
         if pred is not None:
             self.predicted_marker.position = tuple(pred)
         self._show([self.predicted_marker], bool(snap.predicted_valid and pred is not None))
+
+    def _camera(self) -> tuple[tuple, tuple[float, float], float]:
+        """(camera, canvas size px, vertical fov) of the first browser that says, else the first camera's."""
+        for client in sorted(self.server.get_clients().values(), key=lambda c: c.client_id):
+            cam = client.camera
+            if cam.image_width > 0 and cam.image_height > 0:
+                camera = (tuple(cam.position), tuple(cam.look_at), tuple(cam.up_direction))
+                return camera, (float(cam.image_width), float(cam.image_height)), float(cam.fov)
+        lo, hi = scene.page_box(self.scenario.box.bounds, [u.position for u in self.scenario.uav])
+        return scene.initial_camera(lo, hi), CANVAS_PX, scene.CAMERA_FOV_RAD
+
+    def _draw_labels(self, snap: Snapshot) -> None:
+        """Show the labels that fit without overlapping (:mod:`corral.dashboard.labels`), seen
+        from the first browser's camera: the UAV clicked, the extremes, then by id, and the
+        mean and predicted beta where they fit among them."""
+        candidates = []
+        margins = panels.uav_margins(snap, self.scenario.box.bounds)
+        for i in labels.label_priority(self.ids, snap.betas_m, margins, picked=self.picked):
+            if i in snap.positions_m:
+                candidates.append(labels.Label(i, _above(snap.positions_m[i]), f"UAV {i}"))
+        if snap.mean_beta_m is not None:
+            candidates.append(
+                labels.Label("mean", _plus(snap.mean_beta_m, MEAN_LABEL_AT), "mean β", "top-center", False)
+            )
+        if snap.predicted_valid and snap.predicted_beta_m is not None:
+            at = _plus(snap.predicted_beta_m, PREDICTED_LABEL_AT)
+            candidates.append(labels.Label("predicted", at, "predicted β", counted=False))
+        camera, size_px, fov_rad = self._camera()
+        keep = set(labels.pick_labels(candidates, camera, size_px, fov_rad=fov_rad, limit=labels.MAX_UAV_LABELS))
+        if keep == self._labelled:
+            return
+        self._labelled = keep
+        self._show([self.mean_label], "mean" in keep)
+        self._show([self.predicted_label], "predicted" in keep)
+        for i in self.ids:
+            label = self.uav_labels.get(i)
+            if i in keep and label is None:
+                self.uav_labels[i] = self.server.scene.add_label(
+                    f"/labels/uav{i}", f"UAV {i}", position=_above(snap.positions_m[i]), anchor="bottom-center"
+                )
+            elif label is not None:
+                if i in keep:
+                    label.position = _above(snap.positions_m[i])
+                self._show([label], i in keep)
+        self.labels_md.content = _labelled_text(sorted(k for k in keep if isinstance(k, int)), len(self.ids))
+
+    def _frame(self, what: str) -> None:
+        """Point every browser's camera at the box (the first camera) or at the swarm as it is now."""
+        lo, hi = scene.page_box(self.scenario.box.bounds, [u.position for u in self.scenario.uav])
+        snap = self._last_text_snap
+        if what == "the swarm" and snap is not None and snap.positions_m:
+            lo, hi = scene.swarm_extent(list(snap.positions_m.values()))
+        position, look_at, up = scene.initial_camera(lo, hi)
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.up_direction, client.camera.look_at = up, look_at
+                client.camera.position = position
+
+    def _on_uav_click(self, event) -> None:
+        index = event.instance_index
+        if index is None or not 0 <= index < len(self.ids):
+            return
+        self.picked = self.ids[index]
+        self.feedback.content = f"UAV {self.picked} picked: labelled first"
 
     def _show(self, handles, visible: bool) -> None:
         for h in handles:
@@ -489,15 +683,28 @@ class DashboardApp:
             self._text[key] = text
             handle.content = text
 
+    def _redraw_text(self) -> None:
+        if self._last_text_snap is not None:
+            self._draw_text(self._last_text_snap)
+
     def _draw_text(self, snap: Snapshot) -> None:
+        self._last_text_snap = snap
+        bounds = self.scenario.box.bounds
         self._set_text("status", self.status_md, panels.status_markdown(snap, clock=self.clock, swarm=self.swarm))
-        self._set_text("uav", self.uav_md, panels.uav_markdown(snap, self.ids))
+        self._set_text("swarm", self.swarm_md, panels.swarm_markdown(snap, self.ids, bounds))
+        sort, page = ("id", 1) if self.uav_sort is None else (self.uav_sort.value, int(self.uav_page.value))
+        self._set_text("uav", self.uav_md, panels.uav_markdown(snap, self.ids, bounds=bounds, sort=sort, page=page))
         self._set_text(
             "process",
             self.process_md,
             panels.processes_markdown(snap.processes, vehicle_on_agent=self.scenario.control.tracking == "agent"),
         )
-        self._set_text("hears", self.hears_md, panels.hears_markdown(snap.config, snap.edges, self.ids))
+        self._set_text("hears", self.hears_md, self._hears_text(snap))
+        if len(self.ids) > TOGGLES_UP_TO:
+            key = (snap.config.version, tuple(sorted(snap.edges.items())))
+            if key != self._adjacency_key:
+                self._adjacency_key = key
+                self.adjacency.image = panels.adjacency_rgb(snap.config, snap.edges, self.ids)
         self.faults_tab.draw_text(snap)
 
     def _draw_plots(self, history: np.ndarray, max_points: int = 600) -> None:
@@ -507,5 +714,32 @@ class DashboardApp:
         t = h[:, 0]
         self.plot_spread.data = (t, np.log10(np.maximum(h[:, 1], 1e-6)))
         self.plot_margin.data = (t, h[:, 2])
-        self.plot_bx.data = (t, *(h[:, 3 + k] for k in range(n)))
-        self.plot_by.data = (t, *(h[:, 3 + n + k] for k in range(n)))
+        with self._plots_lock:
+            for handle, first in ((self.plot_bx, 3), (self.plot_by, 3 + n)):
+                columns = h[:, first : first + n]
+                if not self.many:
+                    handle.data = (t, *columns.T)
+                    continue
+                bands = np.percentile(columns, PERCENTILES, axis=1)
+                picked = [columns[:, self.ids.index(i)] for i in self.plot_picks]
+                handle.data = (t, *bands, *picked)
+
+
+def _above(position_m) -> tuple[float, float, float]:
+    """Where a UAV's label is anchored: :data:`corral.scene.UAV_LABEL_ABOVE_M` above it."""
+    return (float(position_m[0]), float(position_m[1]), float(position_m[2]) + scene.UAV_LABEL_ABOVE_M)
+
+
+def _plus(a, b) -> tuple[float, float, float]:
+    return (float(a[0]) + b[0], float(a[1]) + b[1], float(a[2]) + b[2])
+
+
+def _labelled_text(labelled: list[int], n: int) -> str:
+    """The line under the scene's legend: which UAVs carry a label now."""
+    if len(labelled) == n:
+        return f"Labelled: every UAV ({n})."
+    shown = ", ".join(str(i) for i in labelled) or "none"
+    return (
+        f"Labelled: UAV {shown} ({len(labelled)} of {n}: the labels that fit without overlapping, the UAV nearest "
+        "a wall and the one farthest from the mean β first). Click a UAV to label it."
+    )
