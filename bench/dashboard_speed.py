@@ -1,6 +1,8 @@
 """Does an open dashboard slow the control loop? Lockstep real-time factor of
-``corral up topologies/paper-sim.toml --clock lockstep --duration 10`` headless against
-with the dashboard open in headless Chromium, median of REPEATS each, interleaved.
+``corral up SCENARIO --clock lockstep --duration 10`` headless against with the dashboard
+open in headless Chromium, median of REPEATS each, interleaved, for each size of
+``--sizes`` (4: topologies/paper-sim.toml; N: ``corral new N`` at paper-sim's rates,
+bench/runtime.py).
 
 So that the page is connected for the whole measured stretch, every run is paused (the
 supervisor's Pause edit) as soon as the plant is up; with the dashboard, a Chromium page
@@ -10,10 +12,10 @@ the last state, measured by this script's own Zenoh client on ``uav/1/state`` (t
 listener in both modes); the plant's own figure (which includes start-up and the pause)
 is printed too.
 
-    python bench/dashboard_speed.py [--repeats 3] [--duration 10] [--json-only]
+    python bench/dashboard_speed.py [--sizes 4,16,64] [--repeats 3] [--duration 10] [--json-only]
         [--client chromium|bare|none] [--browser-nice N] [--viewport WxH] [--scale S]
 
-Prints one JSON line, then a table. The diagnosis options separate the dashboard process's
+Prints one JSON line per size, then a table. The diagnosis options separate the dashboard process's
 own cost (``--client bare``: a websocket client that takes every update and draws nothing)
 from the browser's: Chromium here renders WebGL in software (SwiftShader) on the swarm's
 CPUs, and viser's client renders continuously while scene updates arrive.
@@ -37,6 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 import zenoh  # noqa: E402
 
+from bench.runtime import scenario_path  # noqa: E402
 from bench.swarm import start_up  # noqa: E402
 from corral import keys  # noqa: E402
 from corral.codec import decoder  # noqa: E402
@@ -168,12 +171,20 @@ class BareClient:
 
 
 def one_run(
-    with_dashboard: bool, duration_s: float, tmp: Path, browser, *, client: str = "chromium", browser_niceness: int = 0
+    with_dashboard: bool,
+    duration_s: float,
+    tmp: Path,
+    browser,
+    *,
+    scenario: Path = SCENARIO,
+    n: int = 4,
+    client: str = "chromium",
+    browser_niceness: int = 0,
 ) -> dict:
     run_dir = tmp / f"run-{'dash' if with_dashboard else 'headless'}-{time.monotonic_ns()}"
     summary = run_dir / "summary.json"
     flags = ["--dashboard-port", str(free_port())] if with_dashboard else ["--headless"]
-    proc = start_up(SCENARIO, clock="lockstep", duration_s=duration_s, run_dir=run_dir, summary=summary, flags=flags)
+    proc = start_up(scenario, clock="lockstep", duration_s=duration_s, run_dir=run_dir, summary=summary, flags=flags)
     page = listener = None
     try:
         wait_until(lambda: (run_dir / "run.json").exists(), "run.json")
@@ -195,9 +206,8 @@ def one_run(
         if with_dashboard and client == "chromium":
             page = browser.new_page()
             page.goto(url())
-            for uid in (1, 2, 3, 4):
-                page.get_by_text(f"UAV {uid}", exact=True).first.wait_for(timeout=TIMEOUT_S * 1000)
-            page.get_by_text("sim time").first.wait_for(timeout=TIMEOUT_S * 1000)
+            page.get_by_text(f"{n} UAVs", exact=True).first.wait_for(timeout=4 * TIMEOUT_S * 1000)  # the swarm line
+            page.get_by_text("sim time").first.wait_for(timeout=4 * TIMEOUT_S * 1000)
             if browser_niceness:
                 renice_browser(browser_niceness)
         n_before = len(listener.samples)
@@ -225,6 +235,7 @@ def one_run(
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="4", help="UAV counts, comma separated (default 4: paper-sim)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--json-only", action="store_true")
@@ -250,7 +261,8 @@ def main() -> int:
 
     width, height = (int(x) for x in args.viewport.split("x"))
 
-    runs: dict[str, list[dict]] = {"headless": [], "dashboard": []}
+    sizes = [int(x) for x in args.sizes.split(",")]
+    results = []
     with tempfile.TemporaryDirectory() as tmp_name, sync_playwright() as pw:
         tmp = Path(tmp_name)
         browser = pw.chromium.launch_persistent_context(
@@ -262,46 +274,60 @@ def main() -> int:
             device_scale_factor=args.scale,
         )
         try:
-            for _ in range(args.repeats):
-                runs["headless"].append(one_run(False, args.duration, tmp, browser))
-                runs["dashboard"].append(
-                    one_run(True, args.duration, tmp, browser, client=args.client, browser_niceness=args.browser_nice)
-                )
+            for n in sizes:
+                scenario = scenario_path(n, tmp)
+                runs: dict[str, list[dict]] = {"headless": [], "dashboard": []}
+                for _ in range(args.repeats):
+                    runs["headless"].append(one_run(False, args.duration, tmp, browser, scenario=scenario, n=n))
+                    runs["dashboard"].append(
+                        one_run(
+                            True,
+                            args.duration,
+                            tmp,
+                            browser,
+                            scenario=scenario,
+                            n=n,
+                            client=args.client,
+                            browser_niceness=args.browser_nice,
+                        )
+                    )
+                results.append(_result(n, scenario, runs, args))
+                print(json.dumps(results[-1]), flush=True)
         finally:
             browser.close()
-    med = {k: statistics.median(r["rtf"] for r in v) for k, v in runs.items()}
-    ratio = med["dashboard"] / med["headless"]
-    print(
-        json.dumps(
-            {
-                "bench": "dashboard_speed",
-                "scenario": SCENARIO.stem,
-                "clock": "lockstep",
-                "sim_s": args.duration,
-                "client": args.client,
-                "browser_nice": args.browser_nice,
-                "viewport": args.viewport,
-                "repeats": args.repeats,
-                "rtf_headless": med["headless"],
-                "rtf_dashboard": med["dashboard"],
-                "ratio_dashboard_over_headless": ratio,
-                "slowdown_pct": (1.0 - ratio) * 100.0,
-                "runs": runs,
-            }
-        )
-    )
     if not args.json_only:
         print(
-            f"\nlockstep {SCENARIO.stem}, {args.duration:g} s simulated, median of {args.repeats}, dashboard opened by "
+            f"\nlockstep, {args.duration:g} s simulated, median of {args.repeats}, dashboard opened by "
             f"{args.client} (RTF from the resume after the page connected to the end)"
         )
-        print(f"{'mode':>10} {'RTF runs':>26} {'median':>8} {'plant RTF (incl. start, pause)':>32}")
-        for k, v in runs.items():
-            each = " ".join(f"{r['rtf']:.2f}" for r in v)
-            plant = " ".join(f"{r['plant_rtf']:.2f}" for r in v)
-            print(f"{k:>10} {each:>26} {med[k]:>7.2f}x {plant:>32}")
-        print(f"\ndashboard / headless: {ratio:.3f}  (slowdown {(1.0 - ratio) * 100.0:.1f} %; the bound is 10 %)")
+        print(f"{'N':>4} {'headless RTF':>14} {'with page':>10} {'page / none':>12} {'slowdown':>9}")
+        for r in results:
+            print(
+                f"{r['n']:>4} {r['rtf_headless']:>13.2f}x {r['rtf_dashboard']:>9.2f}x "
+                f"{r['ratio_dashboard_over_headless']:>12.3f} {r['slowdown_pct']:>8.1f}%"
+            )
     return 0
+
+
+def _result(n: int, scenario: Path, runs: dict[str, list[dict]], args) -> dict:
+    med = {k: statistics.median(r["rtf"] for r in v) for k, v in runs.items()}
+    ratio = med["dashboard"] / med["headless"]
+    return {
+        "bench": "dashboard_speed",
+        "n": n,
+        "scenario": scenario.stem,
+        "clock": "lockstep",
+        "sim_s": args.duration,
+        "client": args.client,
+        "browser_nice": args.browser_nice,
+        "viewport": args.viewport,
+        "repeats": args.repeats,
+        "rtf_headless": med["headless"],
+        "rtf_dashboard": med["dashboard"],
+        "ratio_dashboard_over_headless": ratio,
+        "slowdown_pct": (1.0 - ratio) * 100.0,
+        "runs": runs,
+    }
 
 
 if __name__ == "__main__":

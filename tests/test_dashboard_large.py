@@ -188,3 +188,37 @@ def test_the_camera_on_the_swarm_frames_its_uavs():
     camera = scene.initial_camera(lo, hi)
     px = scene.project_px(positions, camera, CANVAS)
     assert ((px > 0) & (px < CANVAS)).all()
+
+
+def test_the_share_age_table_at_64_uavs_lists_the_faulted_and_the_oldest_and_sums_up_the_rest():
+    from corral.dashboard import fault_panel
+    from corral.faults.edge import DelayFault
+
+    sc = big()
+    config = initial_config(sc)
+    j, i = config.edges[5].from_id, config.edges[5].to_id
+    config = Config(2, config.edges, config.offsets, faults=(DelayFault(edge=(j, i), delay_ms=200.0),))
+    rows = [
+        ProcessRow(
+            "agent",
+            str(k),
+            k != 9,
+            Status("agent", k, 1, 1, 0, share_age_s={e.from_id: 0.01 * k for e in config.edges if e.to_id == k}),
+            0.5,
+        )
+        for k in sc.ids
+    ]
+    alive = {f"agent/{k}" for k in sc.ids if k != 9}
+    table = fault_panel.edges_markdown(config, rows, alive, 1.0)
+    edge_rows = [r for r in table.splitlines() if "→" in r and not r.startswith("| edge")]
+    assert len(edge_rows) == fault_panel.ROWS
+    assert any(r.startswith(f"| {j} → {i} |") and "200 ms" in r for r in edge_rows)  # the faulted edge first
+    assert f"| … {len(config.edges) - fault_panel.ROWS} more | nothing | at most" in table
+    agent_rows = [r for r in table.splitlines() if r.startswith("| agent ") and "alive" not in r]
+    assert (
+        len(agent_rows) == fault_panel.ROWS
+        and agent_rows[0].startswith("| agent 9 | **no** |")
+        or any(r.startswith("| agent 9 | **no** |") for r in agent_rows)
+    )
+    assert "| agent 64 | yes | " in table  # the oldest shares (0.64 s)
+    assert f"| … {64 - fault_panel.ROWS} more | yes | at most" in table

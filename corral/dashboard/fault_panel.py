@@ -190,23 +190,57 @@ def share_ages(rows: Iterable[ProcessRow]) -> dict[int, tuple[dict[int, float], 
     return out
 
 
-def edges_markdown(config: Config, rows: Iterable[ProcessRow], alive: Iterable[str], t_s: Optional[float]) -> str:
+ROWS = 12  # past this many edges (or agents), the tables list only those that matter most
+
+
+def edges_markdown(
+    config: Config, rows: Iterable[ProcessRow], alive: Iterable[str], t_s: Optional[float], *, most: int = ROWS
+) -> str:
     """The tab's table: per edge j -> i of the graph in force, the faults acting on it now
-    and agent i's share age for j (s); then agent i's largest share age, per agent."""
+    and agent i's share age for j (s); then agent i's largest share age, per agent. More
+    than ``most`` edges: those with a fault acting, then the oldest shares, ``most`` in
+    all, and a line for the rest; the same for the agents (those down first)."""
     edges = sorted(((e.from_id, e.to_id) for e in config.edges), key=lambda p: (p[1], p[0]))
     acting = acting_on_edges(config.faults, edges, t_s)
     ages = share_ages(rows)
     up = set(alive)
+
+    def age_of(j: int, i: int) -> float:
+        got, _ = ages.get(i, ({}, False))
+        return got.get(j, -1.0)
+
+    shown = edges
+    if len(edges) > most:
+        shown = sorted(edges, key=lambda e: (e not in acting, -age_of(*e), e[1], e[0]))[:most]
+        shown.sort(key=lambda p: (p[1], p[0]))
     out = ["| edge j → i | acting now | share age at i (s) |", "|---|---|---|"]
-    for j, i in edges:
+    for j, i in shown:
         got, stale = ages.get(i, ({}, False))
         age = "–" if j not in got else f"{got[j]:.2f}" + (" (old)" if stale else "")
         out.append(f"| {edge_name((j, i))} | {acting_text(acting.get((j, i)))} | {age} |")
+    if len(shown) < len(edges):
+        rest = [age_of(*e) for e in edges if e not in shown]
+        oldest = max(rest)
+        out.append(f"| … {len(rest)} more | nothing | {'–' if oldest < 0 else f'at most {oldest:.2f}'} |")
+    agents = sorted({i for _, i in edges} | set(ages))
+
+    def largest(i: int) -> float:
+        got, _ = ages.get(i, ({}, False))
+        return max(got.values()) if got else -1.0
+
+    listed = agents
+    if len(agents) > most:
+        listed = sorted(agents, key=lambda i: (f"agent/{i}" in up, -largest(i), i))[:most]
+        listed.sort()
     out += ["", "| agent | alive | largest share age (s) |", "|---|---|---|"]
-    for i in sorted({i for _, i in edges} | set(ages)):
+    for i in listed:
         got, stale = ages.get(i, ({}, False))
-        largest = "–" if not got else f"{max(got.values()):.2f}" + (" (old)" if stale else "")
-        out.append(f"| agent {i} | {'yes' if f'agent/{i}' in up else '**no**'} | {largest} |")
+        big = "–" if not got else f"{max(got.values()):.2f}" + (" (old)" if stale else "")
+        out.append(f"| agent {i} | {'yes' if f'agent/{i}' in up else '**no**'} | {big} |")
+    if len(listed) < len(agents):
+        rest = [largest(i) for i in agents if i not in listed]
+        oldest = max(rest)
+        out.append(f"| … {len(rest)} more | yes | {'–' if oldest < 0 else f'at most {oldest:.2f}'} |")
     return "\n".join(out)
 
 

@@ -129,10 +129,11 @@ class SwarmWatcher:
 
 
 class Swarm:
-    """``corral up`` of the paper scenario in realtime with its dashboard (``extra``: more
-    flags), run dir and stderr under ``tmp``."""
+    """``corral up`` of the paper scenario (or ``scenario``) in realtime with its dashboard
+    (``extra``: more flags), run dir and stderr under ``tmp``."""
 
-    def __init__(self, tmp: Path, *extra: str) -> None:
+    def __init__(self, tmp: Path, *extra: str, scenario: Path = PAPER) -> None:
+        self.scenario_path = Path(scenario)
         self.run_dir = tmp / "run"
         self.err_path = tmp / "up.err"
         self.err = open(self.err_path, "w")  # noqa: SIM115  (the child's stderr, closed by stop)
@@ -142,7 +143,7 @@ class Swarm:
                 "-m",
                 "corral",
                 "up",
-                str(PAPER),
+                str(self.scenario_path),
                 "--clock",
                 "realtime",
                 "--duration",
@@ -172,7 +173,7 @@ class Swarm:
         wait_for(serving, timeout_s=60.0, what="the dashboard URL in run.json")
         self.info = json.loads(run_json.read_text())
         self.url = self.info["dashboard_url"]
-        self.scenario = load(PAPER)
+        self.scenario = load(self.scenario_path)
         self.watch = SwarmWatcher(self.info["router"], self.info["swarm"], self.scenario.ids)
 
     def run_json(self) -> dict:
@@ -212,10 +213,10 @@ class Swarm:
 
 
 @contextmanager
-def running_swarm(tmp: Path, *extra: str) -> Iterator[Swarm]:
+def running_swarm(tmp: Path, *extra: str, scenario: Path = PAPER) -> Iterator[Swarm]:
     """A :class:`Swarm` ready to be watched; stopped after, which must end with exit 0 and
     leave none of its processes."""
-    s = Swarm(tmp, *extra)
+    s = Swarm(tmp, *extra, scenario=scenario)
     try:
         s.wait_ready()
         yield s
