@@ -1,7 +1,8 @@
 """``corral up SCENARIO``: the whole swarm as processes (router, plant, agents, recorder,
 dashboard, Foxglove and ROS 2 bridges, link-fault proxies), started and watched by
 :func:`corral.up.process.main`. This module checks the flags that do not go
-together, warns before a dashboard binds anything but loopback, and picks the swarm id."""
+together, warns before a dashboard binds anything but loopback, picks the swarm id and the
+dashboard's token."""
 
 from __future__ import annotations
 
@@ -47,6 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--swarm", default=None, type=valid.swarm_id, help="swarm id (default: scenario name + random suffix)"
     )
     options.add_bind(p, options.DASHBOARD_PORT, server="dashboard")
+    options.add_dashboard_token(p, server="dashboard")
     p.add_argument(
         "--links",
         choices=("auto", "peer", "routed"),
@@ -108,6 +110,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"corral up: warning: {warning}", file=sys.stderr, flush=True)
     if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
         print(warning, file=sys.stderr, flush=True)
+    token = None
+    if not args.headless:  # (its own, or none: a loopback dashboard only)
+        token = options.dashboard_token_of(args, args.dashboard_host, prog="corral up", server="dashboard")
     if args.tls and not args.secure:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
     if args.secure and args.router is not None:
@@ -145,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
         headless=args.headless,
         dashboard_host=args.dashboard_host,
         dashboard_port=args.dashboard_port,
+        dashboard_token=token,
         links=args.links,
         secure=args.secure,
         tls=args.tls,

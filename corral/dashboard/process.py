@@ -18,10 +18,13 @@ to :class:`corral.dashboard.state.DashboardModel`; the main thread polls the sta
 ``draw_hz`` (30 Hz) of wall time whatever the plant's rate (it keeps polling while no
 browser is connected, so that a late one gets the plots from the start, and skips only
 the drawing). The first line on stdout is
-``dashboard: http://HOST:PORT`` once the server listens (viser takes the next free port if
-PORT is busy); everything printed later goes to stderr. Bound to anything but loopback
-(127.0.0.1, the default), it first warns on stderr that whoever reaches the page can edit
-the swarm (:mod:`corral.dashboard.exposure`). SIGINT / SIGTERM stop it cleanly. Started by hand
+``dashboard: http://HOST:PORT/?token=TOKEN`` once the server listens (viser takes the next
+free port if PORT is busy); everything printed later goes to stderr. The page shows nothing
+and takes no edit without that token (:mod:`corral.dashboard.page_token`,
+:mod:`corral.dashboard.page_gate`); with ``token`` None (``--no-token``, loopback only) it
+is open to whoever reaches it, and the URL has no token. Bound to anything but loopback
+(127.0.0.1, the default), it first warns on stderr that whoever reaches the page (with its
+token) can edit the swarm (:mod:`corral.dashboard.exposure`). SIGINT / SIGTERM stop it cleanly. Started by hand
 (not by ``corral up``) it also stops at the plant's end of run or after
 ``--plant-silence-s`` without a plant (:mod:`corral.net.plant_watch`).
 """
@@ -44,6 +47,8 @@ from corral import keys
 from corral.codec import decoder, encode
 from corral.dashboard.app import DashboardApp
 from corral.dashboard.exposure import exposure_warning
+from corral.dashboard.page_gate import gated
+from corral.dashboard.page_token import url_with_token
 from corral.dashboard.state import DashboardModel
 from corral.messages import Config, EdgeWeight, Status
 from corral.net.connect import open_session
@@ -113,14 +118,16 @@ def main(
     clock: str = "unknown",
     draw_hz: float = DRAW_HZ,
     plant_silence_s: Optional[float] = None,
+    token: Optional[str] = None,
 ) -> int:
     """``plant_silence_s``: started by hand, stop at the plant's end of run or after this
-    long without it (exit 1); None: a child of ``corral up``, which stops it."""
+    long without it (exit 1); None: a child of ``corral up``, which stops it. ``token``:
+    the page's token (None: no token)."""
     url_out = os.fdopen(os.dup(sys.stdout.fileno()), "w")  # the URL line goes here ...
     sys.stdout.flush()
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever libraries print, to stderr
     scenario = load(scenario_path)
-    if (warning := exposure_warning(host)) is not None:
+    if (warning := exposure_warning(host, token=token is not None)) is not None:
         print(warning, file=sys.stderr, flush=True)
     model = DashboardModel(scenario)
     counts = Counts()
@@ -141,7 +148,8 @@ def main(
                 counts=counts,
             )
         watched = watch.rejected if watch is not None else dict
-        server = viser.ViserServer(host=host, port=port, label=f"corral · {scenario.name}", verbose=False)
+        with gated(token):
+            server = viser.ViserServer(host=host, port=port, label=f"corral · {scenario.name}", verbose=False)
         try:
             app = DashboardApp(
                 server,
@@ -152,9 +160,10 @@ def main(
                 clock=clock,
                 swarm=swarm,
             )
-            token = session.liveliness().declare_token(keys.alive(swarm, "dashboard", 0))
+            alive = session.liveliness().declare_token(keys.alive(swarm, "dashboard", 0))
             status_pub = session.declare_publisher(keys.status(swarm, "dashboard", 0))
-            print(f"dashboard: http://{host}:{server.get_port()}", file=url_out, flush=True)
+            url = url_with_token(f"http://{host}:{server.get_port()}", token)
+            print(f"dashboard: {url}", file=url_out, flush=True)
             poll = StatePoller(session, swarm, scenario.ids, model, counts)
 
             def publish_status() -> None:
@@ -174,7 +183,7 @@ def main(
                 )
 
             _draw_loop(server, app, model, stop, draw_hz, poll, publish_status)
-            token.undeclare()
+            alive.undeclare()
         finally:
             # viser's stop() waits for its connections to close (seconds with a browser
             # attached, more under load); give it a bounded moment, its threads are daemons.

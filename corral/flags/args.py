@@ -157,6 +157,15 @@ def host(text: str) -> str:
     return text
 
 
+def dashboard_token(text: str) -> str:
+    """A dashboard's token (:func:`corral.dashboard.page_token.token_problem`)."""
+    from corral.dashboard.page_token import token_problem
+
+    if (why := token_problem(text)) is not None:
+        raise ArgumentTypeError(why)
+    return text
+
+
 def hosts(text: str) -> list[str]:
     """A comma-separated list of hosts' addresses (``corral compose --hosts``; each once, which
     the command checks)."""

@@ -8,6 +8,9 @@ module adds its own in ``add_arguments``; :mod:`corral.commands.cli` lists the m
   ``--dashboard-port``), and the default ports :data:`DASHBOARD_PORT` and :data:`FOXGLOVE_PORT`;
 - ``--swarm`` and ZENOH, the flags of a process on the swarm's network
   (:mod:`corral.net.session`), and the ``zenoh.Config`` they make (:func:`zenoh_config_of`);
+- the dashboard's token, ``--token`` / ``--no-token`` (``corral up``: ``--dashboard-token`` /
+  ``--no-dashboard-token``) or ``CORRAL_DASHBOARD_TOKEN``, and the token they make
+  (:func:`dashboard_token_of`);
 - ``--plant-silence-s``;
 - the edge-fault flags (:mod:`corral.flags.edge_faults`) and ``corral up``'s link-fault
   flags (:mod:`corral.flags.link_faults`);
@@ -278,6 +281,59 @@ def check_login(args: argparse.Namespace, login: Optional[Login]) -> None:
             f"{str(args.credentials)!r} is the login of {user}, and {whose} logs in as {expected} "
             f"(its file: credentials/{expected}.json)",
         )
+
+
+def _token_flags(server: Optional[str]) -> tuple[str, str]:
+    return (f"--{server}-token", f"--no-{server}-token") if server else ("--token", "--no-token")
+
+
+def add_dashboard_token(parser: argparse.ArgumentParser, *, server: Optional[str] = None) -> None:
+    """``--token TOKEN`` and ``--no-token`` of the dashboard's page (``server="dashboard"``:
+    ``--dashboard-token``, ``--no-dashboard-token``), one or the other; neither: the
+    environment's ``CORRAL_DASHBOARD_TOKEN``, else a new one (:func:`dashboard_token_of`)."""
+    flag, no_flag = _token_flags(server)
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        flag,
+        type=valid.dashboard_token,
+        default=None,
+        metavar="TOKEN",
+        help="the token the dashboard's page asks for (default: $CORRAL_DASHBOARD_TOKEN, else a new random one, "
+        "printed in the page's URL); ps shows a command line to every user, the environment it does not",
+    )
+    group.add_argument(
+        no_flag,
+        action="store_true",
+        help="no token: any user of this machine can open the page and edit the swarm (loopback only)",
+    )
+
+
+def dashboard_token_of(
+    args: argparse.Namespace, host: str, *, prog: str, server: Optional[str] = None
+) -> Optional[str]:
+    """The token of a dashboard bound to ``host``, from the flags of
+    :func:`add_dashboard_token`, the environment, or new; None for ``--no-token``, which
+    only a loopback dashboard may take (a :class:`BadInput` otherwise) and which prints its
+    warning on stderr."""
+    import os
+    import sys
+
+    from corral.dashboard.exposure import is_loopback, no_token_warning
+    from corral.dashboard.page_token import TOKEN_ENV, new_token, token_problem
+
+    flag, no_flag = _token_flags(server)
+    if getattr(args, valid.dest(no_flag)):
+        if not is_loopback(host):
+            raise BadInput(no_flag, f"only on loopback: the dashboard binds {host} (anyone who reaches it would edit)")
+        print(no_token_warning(no_flag, prog=prog), file=sys.stderr, flush=True)
+        return None
+    if (given := getattr(args, valid.dest(flag))) is not None:
+        return given
+    if from_env := os.environ.get(TOKEN_ENV):
+        if (why := token_problem(from_env)) is not None:
+            raise BadInput(TOKEN_ENV, why)
+        return from_env
+    return new_token()
 
 
 def add_plant_silence(parser: argparse.ArgumentParser) -> None:

@@ -40,11 +40,21 @@ LAST = ("router", "proxy")  # stopped after the others: the links they carry go 
 class Child:
     """One child process: its role (``agent``, ``plant``, ...), id, command and log."""
 
-    def __init__(self, role: str, ident: Any, argv: list[str], log_path: Path, hold_fds: tuple[int, ...] = ()) -> None:
+    def __init__(
+        self,
+        role: str,
+        ident: Any,
+        argv: list[str],
+        log_path: Path,
+        hold_fds: tuple[int, ...] = (),
+        env: Optional[dict[str, str]] = None,
+    ) -> None:
         self.role, self.ident, self.argv = role, ident, argv
+        self.env = dict(env or {})  # added to its environment (a secret, not on its command line), and a restart's
         self.log = open(log_path, "wb")  # noqa: SIM115  (the child's log, open for its whole life)
         options = lifeline.child_options()  # it ends when this process ends, by any signal
         options["pass_fds"] = (*options["pass_fds"], *hold_fds)  # (the run dir's lock: held until it ends)
+        options["env"] = {**options["env"], **self.env}
         self.proc = subprocess.Popen(
             argv,
             stdout=subprocess.PIPE if role in READ_STDOUT else self.log,
@@ -90,8 +100,15 @@ class Children:
         self.lock = threading.RLock()
         self.hold_fds: tuple[int, ...] = ()  # every child inherits these (the run dir's lock)
 
-    def start(self, role: str, ident: Any, argv: list[str], log_name: Optional[str] = None) -> Child:
-        child = Child(role, ident, argv, self.run_dir / (log_name or f"{role}-{ident}.log"), self.hold_fds)
+    def start(
+        self,
+        role: str,
+        ident: Any,
+        argv: list[str],
+        log_name: Optional[str] = None,
+        env: Optional[dict[str, str]] = None,
+    ) -> Child:
+        child = Child(role, ident, argv, self.run_dir / (log_name or f"{role}-{ident}.log"), self.hold_fds, env)
         with self.lock:
             self.all.append(child)
             if role == "plant":
@@ -106,7 +123,7 @@ class Children:
     def replace(self, old: Child, argv: list[str], log_name: str) -> Child:
         """Start ``argv`` in ``old``'s place (``old`` has ended)."""
         old.log.close()
-        new = Child(old.role, old.ident, argv, self.run_dir / log_name, self.hold_fds)
+        new = Child(old.role, old.ident, argv, self.run_dir / log_name, self.hold_fds, old.env)
         with self.lock:
             self.all[self.all.index(old)] = new
             if old is self.plant:

@@ -6,9 +6,9 @@ lifeline, :mod:`corral.up.lifeline`, and ends by itself within about 2 s if the 
 dies, SIGKILL included):
 router (unless ``--router`` names one), the dashboard (unless ``--headless``), the Foxglove
 bridge (``--foxglove``), ROS 2 bridge (``--ros2``), plant, one agent per UAV, recorder (``--record``). Writes
-``DIR/run.json`` (swarm id, router endpoint,
-every process's role, id and PID, recording path, dashboard URL once it serves) and, at the
-end, the summary. Stops everything on SIGINT/SIGTERM or when
+``DIR/run.json`` (swarm id, router endpoint, every process's role, id and PID, recording
+path, dashboard URL once it serves, with its token, which is in ``DIR/dashboard-token`` too;
+both files 0600) and, at the end, the summary. Stops everything on SIGINT/SIGTERM or when
 the plant finishes ``--duration``: SIGTERM, then SIGKILL after a grace period, and waits
 for every child. Exits nonzero if any process failed (a nonzero exit, or death before
 the end, unless injected). A child that dies is started again (``--restart on-failure``,
@@ -45,6 +45,7 @@ import zenoh
 from corral import keys
 from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config, lengthened, paced_note
+from corral.dashboard.page_token import TOKEN_ENV, TOKEN_FILE
 from corral.exit_codes import EXIT_FLIGHT_FAILED
 from corral.faults.edge import describe
 from corral.faults.processes import DEFAULT_POLICY
@@ -66,7 +67,7 @@ from corral.up.child_output import first_line
 from corral.up.children import READY_S, ROUTER_READY, Child, Children, watch_dashboard
 from corral.up.faults import ProcessFaults
 from corral.up.progress import RunProgress
-from corral.up.run_dir import RunFile, RunProcess, write_run
+from corral.up.run_dir import RunFile, RunProcess, write_private, write_run
 from corral.validate import combined
 from corral.verdict import judged
 
@@ -85,6 +86,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     headless: bool = True
     dashboard_host: str = "127.0.0.1"
     dashboard_port: int = DASHBOARD_PORT
+    dashboard_token: Optional[str] = None  # None: the page needs none (corral.commands.up: loopback only)
     links: str = "auto"  # peer | routed | auto (corral.net.session.routed)
     secure: bool = False
     tls: bool = False
@@ -173,6 +175,8 @@ class Supervisor:
         and certificates; and our router's endpoint."""
         self.dir_lock = run_lock.take(self.run_dir)
         self.children.hold_fds = (self.dir_lock.fd,)  # the dir stays ours until the last child ends
+        if not self.headless and self.options.dashboard_token is not None:
+            write_private(self.run_dir / TOKEN_FILE, self.options.dashboard_token + "\n")
         if self.options.changed_scenario:  # every process flies this file
             self.scenario_path = self.run_dir / SCENARIO_FILE
             self.scenario_path.write_text(to_toml(self.scenario))
@@ -296,7 +300,10 @@ class Supervisor:
         net = ["--connect", self.router, "--swarm", self.swarm, "--clock", self.clock]
         net = self.proxies.net_args("dashboard", net)
         page = ["--host", self.options.dashboard_host, "--port", str(self.options.dashboard_port)]
-        child = self._start("dashboard", 0, "dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
+        token = self.options.dashboard_token  # (in its environment: ps shows a command line to every user)
+        env = {TOKEN_ENV: token} if token is not None else {}
+        argv = self._corral("dashboard", scen, *net, *self.secure_args("dashboard", 0), *page)
+        child = self.children.start("dashboard", 0, argv + ([] if token is not None else ["--no-token"]), env=env)
         watch_dashboard(child, self._on_dashboard_url)
 
     def _on_dashboard_url(self, url: str) -> None:
@@ -328,6 +335,7 @@ class Supervisor:
             restart=self.process_faults.policy,
             restarts=list(self.process_faults.restarts),
             dashboard_url=self.dashboard_url if self._dashboard_announced else None,
+            dashboard_token=None if self.headless else self.options.dashboard_token,
             secure=self.secure,
             link_faults=self.proxies.run_links(),  # target -> its proxy (corral link)
             tls_ca=str(self.certs["ca.pem"]) if self.tls else None,

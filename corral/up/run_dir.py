@@ -2,15 +2,17 @@
 ``corral link`` find it there.
 
 ``corral up`` writes ``DIR/run.json``, one :class:`RunFile` (the router, the swarm id, the
-processes, the link faults, and in secure mode where the edit credentials are), with
-:func:`write_run` at every change. :func:`read_run` reads it back, typed and checked;
-:func:`answer` asks the run's supervisor one question and prints its reply. A directory
-without a readable ``run.json``, or a supervisor that does not answer, is a
-:class:`corral.flags.args.BadInput` (one line, exit 2).
+processes, the link faults, the dashboard's URL and token, and in secure mode where the
+edit credentials are), with :func:`write_run` at every change, readable by its owner only.
+:func:`read_run` reads it back, typed and checked; :func:`answer` asks the run's
+supervisor one question and prints its reply. A directory without a readable ``run.json``,
+or a supervisor that does not answer, is a :class:`corral.flags.args.BadInput` (one line,
+exit 2).
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Optional, Union
 
@@ -57,17 +59,29 @@ class RunFile(msgspec.Struct, frozen=True, kw_only=True):
     failures: list[str] = []
     restart: str = "on-failure"  # the restart policy
     restarts: list[Restart] = []
-    dashboard_url: Optional[str] = None  # once it serves
+    dashboard_url: Optional[str] = None  # once it serves (with ?token= unless --no-dashboard-token)
+    dashboard_token: Optional[str] = None  # the page's token (also DIR/dashboard-token)
     secure: bool = False
     link_faults: dict[str, RunLink] = {}  # target -> its proxy
     tls_ca: Optional[str] = None
     edit_credentials: Optional[str] = None  # secure mode: corral edit's credential file
 
 
+def write_private(path: Path, data: Union[str, bytes]) -> None:
+    """Write ``data`` to ``path`` readable by its owner only (0600 from creation on, whatever
+    the umask), replacing any file there."""
+    path.unlink(missing_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+    os.chmod(path, 0o600)
+
+
 def write_run(run_dir: Path, run: RunFile) -> None:
-    """Write ``run`` as ``run_dir/run.json`` through a rename: readers never see half a file."""
+    """Write ``run`` as ``run_dir/run.json`` (0600: it holds the dashboard's token) through a
+    rename: readers never see half a file."""
     tmp = run_dir / (RUN_FILE + ".tmp")
-    tmp.write_bytes(msgspec.json.format(msgspec.json.encode(run), indent=2))
+    write_private(tmp, msgspec.json.format(msgspec.json.encode(run), indent=2))
     tmp.replace(run_dir / RUN_FILE)
 
 
