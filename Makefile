@@ -31,7 +31,7 @@ $(DOCKER_COMPOSE):
 	DEBIAN_FRONTEND=noninteractive apt-get install -y docker-compose
 
 # The paper's scenario as processes in real time with the dashboard; corral up prints its
-# URL ("dashboard: http://127.0.0.1:8080"). Runs for an hour; Ctrl-C stops every process.
+# URL with its token ("dashboard: http://127.0.0.1:8080/?token=..."). Runs for an hour; Ctrl-C stops every process.
 # Quietly: the recipe's shell outlives the SIGINT (trap :) and takes corral up's 130 as the end
 # it is, so make has no failed recipe to report (tests/test_first_hour.py).
 demo: setup

@@ -1,6 +1,6 @@
 # paper-sim as containers, one per corral process: written by `corral compose topologies/paper-sim.toml`
 # (corral/commands/compose.py says why each setting; generate it again rather than edit it).
-# docker-compose up --build   (the dashboard: http://127.0.0.1:8080)
+# docker-compose up --build   (the dashboard: http://127.0.0.1:8080/?token=..., its URL in `docker-compose logs dashboard`)
 x-corral: &corral
   build:
     context: "."

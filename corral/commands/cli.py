@@ -16,14 +16,16 @@ the subcommand being parsed is imported (``corral --help`` imports none).
               [--users FILE --acl FILE] [--tls-cert F --tls-key F]
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
-              [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--secure [--tls]]
+              [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--dashboard-token T | --no-dashboard-token]
+              [--secure [--tls]]
               [--link-delay-ms|--link-jitter-ms|--link-loss|--link-stall TARGET=V ...]
     corral compose SCENARIO [--out FILE] [--swarm ID] [--clock realtime|lockstep] [--duration S] [--links ...]
     corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear] [--json]
     corral proxy --upstream EP [--listen EP] [--swarm ID --target T] [--delay-ms MS] ...   (started by up)
     corral certs --out DIR [--host H ...]
     corral credentials SCENARIO --swarm ID --out DIR
-    corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--plant-silence-s 10]
+    corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--token T | --no-token]
+              [--plant-silence-s 10]
     corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
     corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 10] [--plant-silence-s 10]
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...

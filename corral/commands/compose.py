@@ -2,10 +2,11 @@
 
 One container per process, as ``corral up`` starts them, minus the supervisor: the router,
 the plant, one agent per UAV, the recorder and the dashboard (its page published on the
-host's loopback, port 8080). The top-level ``docker-compose.yml`` is this module's output
-for ``topologies/paper-sim.toml`` (a test keeps the two equal). :func:`corral.up.compose.swarm_commands`
-writes every corral process's command line, for the compose file and for processes
-started by hand on several machines alike.
+host's loopback, port 8080; its URL with its token, new at each start, in its log). The
+top-level ``docker-compose.yml`` is this module's output for ``topologies/paper-sim.toml``
+(a test keeps the two equal). :func:`corral.up.compose.swarm_commands` writes every corral
+process's command line, for the compose file and for processes started by hand on several
+machines alike.
 
 **The router is the official ``eclipse/zenoh`` image (zenohd)** at the version of the
 installed eclipse-zenoh Python package, which also pins the package in corral's image

@@ -252,7 +252,8 @@ def main(
     header = (
         f"{scenario.name} as containers, one per corral process: written by `corral compose {shown}`\n"
         "(corral/commands/compose.py says why each setting; generate it again rather than edit it).\n"
-        f"docker-compose up --build   (the dashboard: http://127.0.0.1:{options.DASHBOARD_PORT})"
+        f"docker-compose up --build   (the dashboard: http://127.0.0.1:{options.DASHBOARD_PORT}/?token=..., "
+        "its URL in `docker-compose logs dashboard`)"
     )
     text = to_yaml(doc, header=header)
     if out is None:
