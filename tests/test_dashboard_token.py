@@ -242,3 +242,24 @@ def test_run_json_and_the_token_file_are_their_owners_only(tmp_path):
     (tmp_path / "run.json").chmod(0o644)  # an older run's: rewritten 0600
     write_run(tmp_path, RunFile(swarm="s", router="tcp/127.0.0.1:7447"))
     assert stat.S_IMODE((tmp_path / "run.json").stat().st_mode) == 0o600
+
+
+@pytest.mark.process
+def test_the_dashboards_environment_holds_the_token_and_a_restart_keeps_it(tmp_path):
+    """corral up hands the dashboard its token in its environment, not on its command line,
+    and a restart (the same argv in the dead one's place) has it too."""
+    import sys
+
+    from corral.up.children import Children
+
+    children = Children(tmp_path)
+    show = [sys.executable, "-c", f"import os; print(os.environ.get({pt.TOKEN_ENV!r}))"]
+    first = children.start("dashboard", 0, show, env={pt.TOKEN_ENV: TOKEN})
+    assert first.proc.wait(30) == 0 and TOKEN not in " ".join(first.argv)
+    again = children.replace(first, show, "dashboard-0.restart-1.log")
+    assert again.proc.wait(30) == 0
+    for child in (first, again):
+        assert child.stdout.read().decode().strip() == TOKEN
+    other = children.start("plant", 0, show)
+    other.proc.wait(30)
+    assert TOKEN not in (tmp_path / "plant-0.log").read_text()  # only the dashboard is given it
