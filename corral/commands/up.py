@@ -108,11 +108,11 @@ def run(args: argparse.Namespace) -> int:
     scenario = options.load_scenario(args)
     for warning in options.resilience_warnings(scenario):
         print(f"corral up: warning: {warning}", file=sys.stderr, flush=True)
-    if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
-        print(warning, file=sys.stderr, flush=True)
     token = None
     if not args.headless:  # (its own, or none: a loopback dashboard only)
         token = options.dashboard_token_of(args, args.dashboard_host, prog="corral up", server="dashboard")
+    if not args.headless and (warning := exposure_warning(args.dashboard_host, prog="corral up")) is not None:
+        print(warning, file=sys.stderr, flush=True)
     if args.tls and not args.secure:
         raise BadInput("--tls", "needs --secure (TLS links carry the secure swarm's credentials)")
     if args.secure and args.router is not None:

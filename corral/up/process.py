@@ -177,6 +177,8 @@ class Supervisor:
         self.children.hold_fds = (self.dir_lock.fd,)  # the dir stays ours until the last child ends
         if not self.headless and self.options.dashboard_token is not None:
             write_private(self.run_dir / TOKEN_FILE, self.options.dashboard_token + "\n")
+        else:  # (an earlier run's, in a run dir named again)
+            (self.run_dir / TOKEN_FILE).unlink(missing_ok=True)
         if self.options.changed_scenario:  # every process flies this file
             self.scenario_path = self.run_dir / SCENARIO_FILE
             self.scenario_path.write_text(to_toml(self.scenario))
