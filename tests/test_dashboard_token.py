@@ -1,7 +1,7 @@
 """The dashboard's token (issue 36): the gate's decisions from a request's path, cookie and
 origin (pure), the gate on websockets' request objects (no socket), the flags that choose a
 token and the files that keep it. The page in a browser, with and without the token:
-``tests/browser/test_dashboard_token.py``."""
+``tests/browser/test_token_page.py``."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ a real ``corral up`` (realtime paper scenario), watched by this test's own Zenoh
   still shows it.
 
 Every wait is on a condition with a timeout. Run alone with
-``.venv/bin/python -m pytest tests/browser/test_dashboard_token.py -q``.
+``.venv/bin/python -m pytest tests/browser/test_token_page.py -q``.
 """
 
 from __future__ import annotations
