@@ -279,7 +279,9 @@ class DashboardApp:
                 "orange being unwired; thin and purple (labelled): an edge fault acts on it."
             )
             self.labels_md = g.add_markdown("")
-            g.add_button_group("camera on", ("the box", "the swarm")).on_click(lambda ev: self._frame(ev.target.value))
+            g.add_button_group("camera on", ("the box", "the swarm")).on_click(
+                lambda ev: self._aim_camera(ev.target.value)
+            )
         with tabs.add_tab("Topology", viser.Icon.TOPOLOGY_STAR_3):
             self._build_topology()
         with tabs.add_tab("Formation", viser.Icon.CIRCLE_DOTTED):
@@ -661,7 +663,7 @@ class DashboardApp:
                 self._show([label], i in keep)
         self.labels_md.content = _labelled_text(sorted(k for k in keep if isinstance(k, int)), len(self.ids))
 
-    def _frame(self, what: str) -> None:
+    def _aim_camera(self, what: str) -> None:
         """Point every browser's camera at the box (the first camera) or at the swarm as it is now."""
         lo, hi = scene.page_box(self.scenario.box.bounds, [u.position for u in self.scenario.uav])
         snap = self._last_text_snap
@@ -669,9 +671,10 @@ class DashboardApp:
             lo, hi = scene.swarm_extent(list(snap.positions_m.values()))
         position, look_at, up = scene.initial_camera(lo, hi)
         for client in self.server.get_clients().values():
-            with client.atomic():
-                client.camera.up_direction, client.camera.look_at = up, look_at
+            with client.atomic():  # (in this order: viser moves the look-at point with the position)
                 client.camera.position = position
+                client.camera.look_at = look_at
+                client.camera.up_direction = up
 
     def _on_uav_click(self, event) -> None:
         index = event.instance_index

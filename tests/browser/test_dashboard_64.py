@@ -2,10 +2,10 @@
 vehicle and rates), one page in headless Chromium at 1400 x 1000.
 
 - every tab fits: no part of the page scrolls past two screens (2,000 px);
-- no two labels in the scene overlap: the page says which UAVs it labels, and their labels'
-  boxes, where the page's camera projects them (the dashboard's own camera rule, as the
-  figure tests check), do not meet; and each one's text is drawn there (then the page is
-  saved for the README, ``artifacts/dashboard-64.png``);
+- no two labels in the scene overlap: with the camera on the swarm, the page says which
+  UAVs it labels, and their labels' boxes, where that camera projects them (the
+  dashboard's own camera rule, as the figure tests check), do not meet; and each one's text
+  is drawn there (then the page is saved for the README, ``artifacts/dashboard-64.png``);
 - an edge added and removed from the Topology tab's form is accepted and rewires the agents
   within 2 s of the page getting the press;
 
@@ -18,27 +18,20 @@ from __future__ import annotations
 
 import itertools
 import re
+import time
 
 import numpy as np
 import pytest
 
 from corral import scene
+from corral.commands.edit import send
 from corral.dashboard import labels
+from corral.messages import Pause
 from corral.new_scenario import scenario_text
 
 from conftest import ROOT
 from procs import wait_for
-from swarm_page import (
-    canvas_rgb,
-    chromium,
-    click_now,
-    close_notices,
-    pick,
-    project,
-    running_swarm,
-    tab,
-    text_pixels_above,
-)
+from swarm_page import canvas_rgb, chromium, click_now, close_notices, pick, running_swarm, tab, text_pixels_above
 
 pytestmark = pytest.mark.slow  # (its own timeout: the swarm and the page take minutes to come up under load)
 ARTIFACTS = ROOT / "artifacts"
@@ -99,38 +92,67 @@ def labelled(page) -> list[int]:
     text = page.get_by_text(re.compile(r"^Labelled: ")).first.inner_text(timeout=SLOW_PAGE_MS)
     if text.startswith("Labelled: every UAV"):
         return list(range(1, N + 1))
+    if text.startswith("Labelled: UAV none"):
+        return []
     return [int(x) for x in re.match(r"Labelled: UAV ([\d, ]+) \(", text).group(1).split(", ")]
 
 
+def settled_labels(page) -> list[int]:
+    """The labelled UAVs once the page's list has stayed the same for a second."""
+    seen: dict = {"list": None, "since": 0.0}
+
+    def steady() -> bool:
+        now, at = labelled(page), time.monotonic()
+        if now != seen["list"]:
+            seen["list"], seen["since"] = now, at
+        return at - seen["since"] >= 1.0
+
+    wait_for(steady, timeout_s=60.0, what="the labelled UAVs to settle")
+    return seen["list"]
+
+
 def test_no_two_labels_overlap_in_the_scene_and_each_is_drawn(swarm, page):
-    """The labels the page lists, at the UAVs' positions now, as the page's first camera
-    sees them: pairwise apart. Checked twice, a few seconds apart (the labels follow the
-    UAVs, and are picked again as they move)."""
+    """The swarm paused (the labels are picked again ten times a second as the UAVs move:
+    a check of a moving swarm would race the page), with the camera on the swarm (the
+    Status tab's "camera on: the swarm"; gathered at consensus, it then fills the canvas)
+    and then on the box: the labels the page lists, at the UAVs' positions, as that camera
+    sees them, are pairwise apart, and each one's text is drawn above its UAV."""
     tab(page, "Status")
-    sc = swarm.scenario
     wait_for(lambda: len(swarm.watch.latest()) == N, timeout_s=60.0, what="every UAV's state")
-    for _ in range(2):
-        shown = labelled(page)
-        rgb = canvas_rgb(page)
-        h, w = rgb.shape[:2]
-        latest = swarm.watch.latest()
-        anchors = project(
-            [np.asarray(latest[i].pos_world_m) + [0, 0, scene.UAV_LABEL_ABOVE_M] for i in shown], sc, (w, h)
-        )
-        boxes = [labels.label_box_px(a, f"UAV {i}") for a, i in zip(anchors, shown)]
-        assert len(shown) >= 2, shown  # (else there is nothing to check)
-        touching = [
-            (shown[a], shown[b])
-            for a, b in itertools.combinations(range(len(shown)), 2)
-            if labels.overlap(boxes[a], boxes[b])
-        ]
-        assert touching == [], f"labels overlap: {touching}"
-        for i, anchor in zip(shown, anchors):
-            assert text_pixels_above(rgb, anchor[None, :]) >= 10, f"no label text above UAV {i}"
-        later_s = max(s.t_s for s in latest.values()) + 2.0
-        wait_for(lambda: min(s.t_s for s in swarm.watch.latest().values()) > later_s, timeout_s=60.0, what="2 s more")  # noqa: B023
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / "dashboard-64.png"))  # for the README: the checks above hold for it
+    reply = send(swarm.info["router"], swarm.info["swarm"], Pause(True))
+    assert reply is not None and reply.accepted, reply
+    try:
+        for view in ("the swarm", "the box"):
+            page.get_by_role("button", name=view).click()
+            latest = swarm.watch.latest()
+            positions = [s.pos_world_m for s in latest.values()]
+            if view == "the swarm":
+                camera = scene.initial_camera(*scene.swarm_extent(positions))
+                wait_for(lambda: len(labelled(page)) >= 4, timeout_s=120.0, what="four labels, the camera on the swarm")
+            else:
+                lo, hi = scene.page_box(swarm.scenario.box.bounds, [u.position for u in swarm.scenario.uav])
+                camera = scene.initial_camera(lo, hi)
+            shown = settled_labels(page)
+            rgb = canvas_rgb(page)
+            h, w = rgb.shape[:2]
+            above = [np.asarray(latest[i].pos_world_m) + [0, 0, scene.UAV_LABEL_ABOVE_M] for i in shown]
+            anchors = scene.project_px(above, camera, (w, h))
+            boxes = [labels.label_box_px(a, f"UAV {i}") for a, i in zip(anchors, shown)]
+            touching = [
+                (shown[a], shown[b])
+                for a, b in itertools.combinations(range(len(shown)), 2)
+                if labels.overlap(boxes[a], boxes[b])
+            ]
+            print(f"camera on {view}: labelled {shown}")
+            assert shown and touching == [], f"labels overlap: {touching}"
+            for i, anchor in zip(shown, anchors):
+                assert text_pixels_above(rgb, anchor[None, :]) >= 10, f"no label text above UAV {i}"
+            if view == "the swarm":
+                ARTIFACTS.mkdir(exist_ok=True)
+                page.screenshot(path=str(ARTIFACTS / "dashboard-64.png"))  # for the README: the checks above hold
+    finally:
+        reply = send(swarm.info["router"], swarm.info["swarm"], Pause(False))
+        assert reply is not None and reply.accepted, reply
 
 
 def test_an_edge_added_and_removed_from_the_topology_tab_rewires_within_2_s(swarm, page):
