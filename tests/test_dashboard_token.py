@@ -29,9 +29,11 @@ SAME = {"origin": "http://127.0.0.1:8080", "host": "127.0.0.1:8080"}
 
 
 # -- the token itself -------------------------------------------------------------------------
-@pytest.mark.parametrize("text", ["a" * 16, pt.new_token(), "AZaz09-_" * 4, "x" * 256])
+@pytest.mark.parametrize("text", ["a" * 16, "new", "AZaz09-_" * 4, "x" * 256], ids=["16", "new", "mixed", "256"])
 def test_a_url_safe_token_of_16_to_256_characters_is_a_token(text):
-    assert pt.token_problem(text) is None
+    """(``new``: one :func:`new_token` makes, drawn in the test: a random parameter would
+    differ between pytest-xdist's workers, which then refuse to run.)"""
+    assert pt.token_problem(pt.new_token() if text == "new" else text) is None
 
 
 @pytest.mark.parametrize(
