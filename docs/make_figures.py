@@ -349,7 +349,7 @@ MID_FLIGHT_JS = """([at, cm]) => {
 
 
 MEAN_RE = re.compile(r"mean β \(([-+0-9.]+), ([-+0-9.]+), ([-+0-9.]+)\) m")
-UAV_P_RE = re.compile(r"UAV\s+(\d+)\s+\S+\s+\(([-+0-9.]+), ([-+0-9.]+), ([-+0-9.]+)\)")  # its row: agent, p (m)
+UAV_P_RE = re.compile(r"UAV\s+(\d+)\s+\S+\s+([-+0-9.]+)\s+([-+0-9.]+)\s+([-+0-9.]+)\s")  # its row: agent, p (m)
 
 
 def mean_beta_clear(shown: dict, scenario) -> bool:

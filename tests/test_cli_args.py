@@ -223,7 +223,7 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (SUB, "link {tmp} agent/1", "RUN-DIR"),  # no run.json
     (IN, "link {tmp}/nope agent/1", "RUN-DIR"),
     (IN, "link {not_json} agent/1", "RUN-DIR"),
-    (IN, "link {dead_run} agent/1", "TARGET"),  # a run without --link-* flags: no proxy
+    (IN, "link {dead_run} agent/1", "RUN-DIR"),  # its supervisor (which answers fault/link) is gone
     (IN, "link {tmp} agent/one", "TARGET"),
     (IN, "link {tmp} agent/1 --delay-ms inf", "--delay-ms"),
     (IN, "link {tmp} agent/1 --loss -0.1", "--loss"),

@@ -69,6 +69,7 @@ MEAN_LABEL_AT, PREDICTED_LABEL_AT = (0.0, 0.0, -0.1), (0.0, 0.0, 0.16)  # their 
 FAULT_LABEL_ABOVE_M = 0.06  # a faulty edge's label sits this far above its arrow's middle
 SLOW_EVERY, TEXT_EVERY = 3, 15  # frames between trail/arrow/label updates, text/plot updates
 CANVAS_PX = (640, 1000)  # the 3D canvas between the two panels of a 1400 x 1000 page, until a browser says
+NODES_PER_UAV_UP_TO = 12  # past this many UAVs every body is one instance of one batched mesh, every beta one point
 TOGGLES_UP_TO = 12  # with at most this many UAVs every candidate edge gets a toggle and a weight box
 PLOT_EVERY_UAV_UP_TO = 12  # past this many UAVs the beta plots show the swarm's percentiles, and the UAVs picked
 PLOT_PICKS = 4  # UAVs a plot of percentiles shows besides them, at most
@@ -136,23 +137,34 @@ class DashboardApp:
         n = len(self.ids)
         starts = np.array([next(u for u in self.scenario.uav if u.id == i).position for i in self.ids], dtype=float)
         colours = np.array([self.colours[i] for i in self.ids], dtype=np.uint8)
-        vertices, faces = scene.quad_body_mesh(ARM_M)
-        # every UAV one instance of one mesh: a pose update is one message whatever the swarm's size
-        self.bodies = s.add_batched_meshes_simple(
-            "/uavs",
-            vertices,
-            faces,
-            batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-            batched_positions=starts,
-            batched_colors=colours,
-            lod="off",
-            cast_shadow=False,
-            receive_shadow=False,
-        )
-        self.bodies.on_click(self._on_uav_click)
-        self.betas = s.add_point_cloud(
-            "/betas", starts, colours, point_size=2 * BETA_RADIUS_M, point_shape="circle", visible=False
-        )
+        self.batched = n > NODES_PER_UAV_UP_TO
+        self.uav_frames, self.uav_bodies, self.beta_markers = {}, {}, {}
+        self.bodies = self.betas = None
+        if not self.batched:  # a small swarm: each UAV its X frame in its colour, unlit, and its beta sphere
+            body = scene.quad_body_segments(ARM_M)
+            for i, p in zip(self.ids, starts):
+                self.uav_frames[i] = s.add_frame(f"/uav/{i}", show_axes=False, position=tuple(p))
+                self.uav_bodies[i] = s.add_line_segments(f"/uav/{i}/body", body, self.colours[i], thickness=0.012)
+                self.beta_markers[i] = s.add_icosphere(
+                    f"/beta/uav{i}", radius=BETA_RADIUS_M, color=self.colours[i], visible=False
+                )
+        else:  # every UAV one instance of one mesh: a pose update is one message whatever the swarm's size
+            vertices, faces = scene.quad_body_mesh(ARM_M)
+            self.bodies = s.add_batched_meshes_simple(
+                "/uavs",
+                vertices,
+                faces,
+                batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+                batched_positions=starts,
+                batched_colors=colours,
+                lod="off",
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+            self.bodies.on_click(self._on_uav_click)
+            self.betas = s.add_point_cloud(
+                "/betas", starts, colours, point_size=2 * BETA_RADIUS_M, point_shape="circle", visible=False
+            )
         self.uav_labels: dict[int, viser.LabelHandle] = {}  # made when first shown (labels.pick_labels)
         self.picked: Optional[int] = None  # the UAV clicked in the scene: labelled first
         self.mean_marker = s.add_icosphere("/beta/mean", radius=0.07, color=(40, 40, 40), visible=False)
@@ -426,12 +438,12 @@ class DashboardApp:
         empty = tuple(np.zeros(1) for _ in series)
         lin = {"x": {"time": False, "auto": True}, "y": {"auto": True}}
         axes = ({"label": "t (s)"}, {"label": ""})
-        what = "the swarm's percentiles" if self.many else "per UAV"
+        what = ": the swarm's percentiles" if self.many else " per UAV"
         for old in (self.plot_bx, self.plot_by):
             if old is not None:
                 old.remove()
-        self.plot_bx = g.add_uplot(empty, series, title=f"β_x, {what} (m)", scales=lin, height=190, axes=axes)
-        self.plot_by = g.add_uplot(empty, series, title=f"β_y, {what} (m)", scales=lin, height=190, axes=axes)
+        self.plot_bx = g.add_uplot(empty, series, title=f"β_x{what} (m)", scales=lin, height=190, axes=axes)
+        self.plot_by = g.add_uplot(empty, series, title=f"β_y{what} (m)", scales=lin, height=190, axes=axes)
         self._history_revision = -1  # drawn again at the next text frame
 
     def _on_plot_picks(self) -> None:
@@ -601,15 +613,23 @@ class DashboardApp:
             self._draw_plots(snap.history)
 
     def _draw_poses(self, snap: Snapshot) -> None:
-        if len(snap.positions_m) == len(self.ids):
+        every = len(snap.positions_m) == len(self.ids) and len(snap.betas_m) == len(self.ids)
+        if not self.batched:
+            for i, pos in snap.positions_m.items():
+                self.uav_frames[i].position = pos
+                self.uav_bodies[i].wxyz = snap.quats_wxyz[i]
+                if i in snap.betas_m:
+                    self.beta_markers[i].position = snap.betas_m[i]
+            self._show(self.beta_markers.values(), bool(snap.betas_m))
+        elif every:
             self.bodies.batched_positions = np.array([snap.positions_m[i] for i in self.ids], dtype=float)
             self.bodies.batched_wxyzs = np.array([snap.quats_wxyz[i] for i in self.ids], dtype=float)
+            self.betas.points = np.array([snap.betas_m[i] for i in self.ids], dtype=np.float32)
+        if self.batched:
+            self._show([self.betas], every)
         for i, label in self.uav_labels.items():
             if label.visible and i in snap.positions_m:
                 label.position = _above(snap.positions_m[i])
-        if len(snap.betas_m) == len(self.ids):
-            self.betas.points = np.array([snap.betas_m[i] for i in self.ids], dtype=np.float32)
-        self._show([self.betas], len(snap.betas_m) == len(self.ids))
         if snap.mean_beta_m is not None:
             self.mean_marker.position = snap.mean_beta_m
         self._show([self.mean_marker], snap.mean_beta_m is not None)
