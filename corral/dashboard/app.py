@@ -665,7 +665,10 @@ class DashboardApp:
             at = _plus(snap.predicted_beta_m, PREDICTED_LABEL_AT)
             candidates.append(labels.Label("predicted", at, "predicted β", counted=False))
         camera, size_px, fov_rad = self._camera()
-        keep = set(labels.pick_labels(candidates, camera, size_px, fov_rad=fov_rad, limit=labels.MAX_UAV_LABELS))
+        if self.batched:
+            keep = set(labels.pick_labels(candidates, camera, size_px, fov_rad=fov_rad, limit=labels.MAX_UAV_LABELS))
+        else:  # a small swarm: every label, as ever (two may meet for a moment as the formation turns)
+            keep = {c.key for c in candidates}
         if keep == self._labelled:
             return
         self._labelled = keep
