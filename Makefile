@@ -15,7 +15,7 @@ setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,docs]'
+	$(PY) -m pip install --quiet -e '.[test,docs,ros2]'
 	touch $(STAMP)
 
 # The browser tests drive Debian's chromium (Playwright's own browser download cannot work
