@@ -67,6 +67,7 @@ from corral.scenario import load
 
 from conftest import PAPER, ROOT, process_fixture
 from procs import stop_up, wait_for
+from ros2_native import installed_hash, padding, round_trip
 
 IDS = (1, 2, 3, 4)
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -296,6 +297,61 @@ def test_the_bags_values_are_the_recorded_states_at_their_log_times(bag):
     assert spread < 1e-3  # the run ends at consensus
 
 
+# -- against ROS 2 itself: Jazzy's rclpy and message packages from PyPI (corral[ros2]) ---------
+
+
+def test_every_type_hash_is_the_installed_ros2_packages_own():
+    for msgtype in sorted(set(topics(IDS).values())):
+        assert STORE.hash_rihs01(msgtype) == installed_hash(msgtype), msgtype
+
+
+def test_the_padding_is_found_from_rclpys_own_layout():
+    """A PoseStamped in frame "world": 84 bytes, one gap after the frame id (it ends at 22;
+    the float64s align to 8 counted after the 4-byte header). ROS 2's serializer leaves it as
+    memory was; every other byte of ROS 2's own bytes is corral's."""
+    from rclpy.serialization import serialize_message
+
+    m = Ros2Model(load(PAPER))
+    state = State(
+        tick=7,
+        t_s=0.07,
+        pos_world_m=(1.0, 2.0, 3.0),
+        vel_world_m_s=(0.0, 0.0, 0.0),
+        quat_wxyz=(1.0, 0.0, 0.0, 0.0),
+        rate_body_rad_s=(0.0, 0.0, 0.0),
+    )
+    ((_, pose),) = [(t, msg) for t, msg in m.state(1, state, 10**9 + 2, lambda t: t.endswith("pose"))]
+    payload = bytes(m.serialize(pose, POSE))
+    message, differing = round_trip(payload, POSE)
+    assert len(payload) == 84 and padding(message, 84) == set(range(22, 28))
+    assert payload[22:28] == bytes(6) and differing == set()
+    again = serialize_message(message)
+    assert again[:22] == payload[:22] and again[28:] == payload[28:]
+    assert message.header.frame_id == "world" and message.pose.position.y == 2.0
+
+
+def test_every_message_of_the_bag_round_trips_through_ros2s_own_serializer(bag):
+    """rclpy's deserializer reads each of the bag's messages into its type (the recorded state's
+    values for the poses); its serializer gives the same bytes but for CDR's padding."""
+    src, out, _ = bag
+    states = _states(src)
+    seen: dict[str, int] = {}
+    with Reader(out) as reader:
+        for c, t_ns, raw in reader.messages():
+            if seen.get(c.topic, 0) >= 50:  # the first 50 of each topic: every kind of message
+                continue
+            seen[c.topic] = seen.get(c.topic, 0) + 1
+            message, differing = round_trip(raw, c.msgtype)
+            assert differing == set(), (c.topic, sorted(differing)[:8])
+            assert type(message).__module__.startswith(c.msgtype.split("/")[0])
+            if c.msgtype == POSE:
+                i = int(c.topic.split("/")[2].removeprefix("uav_"))
+                s = dict(states[i])[t_ns]
+                p = message.pose.position
+                assert (p.x, p.y, p.z) == s.pos_world_m and message.header.frame_id == "world"
+    assert set(seen) == set(topics(IDS))
+
+
 def test_mcap_ros2_support_decodes_every_message_of_the_bag(bag):
     src, out, _ = bag
     states = _states(src)
@@ -374,6 +430,19 @@ def test_a_state_builds_only_the_topics_wanted_and_is_kept_for_the_tick_all_the_
 
 
 # -- live: corral up --ros2 ----------------------------------------------------------------------
+
+
+def _values(message):
+    """A message's fields as plain values, rclpy's class or rosbags' alike."""
+    if hasattr(message, "get_fields_and_field_types"):
+        names = list(message.get_fields_and_field_types())
+    elif hasattr(message, "__dataclass_fields__"):
+        names = [n for n in message.__dataclass_fields__ if n != "__msgtype__"]
+    else:
+        if isinstance(message, (list, tuple)) or type(message).__name__ in ("ndarray", "array"):
+            return [_values(v) for v in message]
+        return message
+    return {n: _values(getattr(message, n)) for n in names}
 
 
 def _client(router: str) -> zenoh.Session:
@@ -509,7 +578,10 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         gids.add(gid)
         for payload, _ in got[key]:
             assert payload[:4] == b"\x00\x01\x00\x00"  # the encapsulation header of little-endian CDR
+            native, differing = round_trip(payload, msgtype)  # ROS 2's own serializer both ways
+            assert differing == set(), (topic, sorted(differing)[:8])
             m = STORE.deserialize_cdr(payload, msgtype)
+            assert _values(native) == _values(m), topic  # ROS 2 reads what rosbags reads
             if msgtype == "geometry_msgs/msg/PoseStamped":
                 i = int(topic.split("/")[2].removeprefix("uav_"))
                 p = m.pose.position
