@@ -11,10 +11,12 @@ a module of their own. The formats are rmw_zenoh's, from ros2/rmw_zenoh ``docs/d
 
 - a topic's data key ``<domain>/<topic without its leading slash>/<DDS type name>/<type hash>``,
   the type as DDS names it (``geometry_msgs::msg::dds_::PoseStamped_``) and the hash
-  ``RIHS01_<sha256 hex>`` (REP 2011);
+  ``RIHS01_<sha256 hex>`` (REP 2011); a service's queryable is on the same key of its name,
+  its service type and that type's hash (``0/corral/edit/corral_msgs::srv::dds_::Edit_/RIHS01_...``);
 - a node's liveliness token ``@ros2_lv/<domain>/<zid>/<nid>/<nid>/NN/<enclave>/<namespace>/<name>``,
   a publisher's ``@ros2_lv/<domain>/<zid>/<nid>/<eid>/MP/<enclave>/<namespace>/<node name>``
-  ``/<topic>/<type>/<hash>/<qos>``,
+  ``/<topic>/<type>/<hash>/<qos>``, a service server's the same with kind ``SS``, the
+  service's name, and its type without ``_Request_`` / ``_Response_`` (``corral_msgs::srv::dds_::Edit_``),
   every name *mangled*: each ``/`` replaced by ``%`` (an empty enclave or the root
   namespace ``/`` is ``%``);
 - the QoS as ``qos_to_keyexpr`` writes it: ``reliability:durability:history,depth:deadline
@@ -29,7 +31,7 @@ import re
 import msgspec
 
 ADMIN_SPACE = "@ros2_lv"
-NODE, PUBLISHER = "NN", "MP"  # entity kinds (SUB "MS", services "SS", "SC" are not declared)
+NODE, PUBLISHER, SERVICE = "NN", "MP", "SS"  # entity kinds (subscriptions "MS" and clients "SC" are not declared)
 SLASH = "%"  # what a '/' becomes in a token's names
 DEFAULT_DOMAIN = 0  # ROS_DOMAIN_ID's default
 RATE_HZ = 10.0  # plant/states queries a second of wall time while watched (1.8 % of a core; bench/ros2_cost.py)
@@ -105,6 +107,27 @@ def publisher_token(
     head = f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{entity_id}/{PUBLISHER}"
     node = f"{mangle(enclave)}/{mangle(namespace)}/{mangle(node_name)}"
     return f"{head}/{node}/{mangle(topic)}/{dds_type(msgtype)}/{type_hash}/{qos_string(qos)}"
+
+
+def service_token(
+    domain: int,
+    zid: str,
+    node_id: int,
+    entity_id: int,
+    node_name: str,
+    service: str,
+    srvtype: str,
+    type_hash: str,
+    qos: Qos,
+    namespace: str = "/",
+    enclave: str = "/",
+) -> str:
+    """A service server's liveliness token (kind ``SS``): ``service`` its fully qualified
+    name, ``srvtype`` the service type (``corral_msgs/srv/Edit``), ``type_hash`` the
+    service type's (``ServiceData::make`` in ``rmw_service_data.cpp``)."""
+    head = f"{ADMIN_SPACE}/{domain}/{zid}/{node_id}/{entity_id}/{SERVICE}"
+    node = f"{mangle(enclave)}/{mangle(namespace)}/{mangle(node_name)}"
+    return f"{head}/{node}/{mangle(service)}/{dds_type(srvtype)}/{type_hash}/{qos_string(qos)}"
 
 
 def liveliness_everything(domain: int) -> str:

@@ -21,7 +21,10 @@ and, at most :data:`MARKERS_HZ` times a second, ``/corral/markers``), each messa
 payload with the 33-byte attachment (sequence number from 1, the wall clock in ns, the publisher's GID);
 the liveliness tokens of the node (``NN``, node id 0) and of each publisher (``MP``,
 entity ids 1, 2, ... in topic order, its QoS: reliable, volatile, keep last 100 on
-``/tf`` as tf2's broadcaster, 10 elsewhere); and corral's own ``alive/ros2/0``. Every
+``/tf`` as tf2's broadcaster, 10 elsewhere); the services ``/corral/edit``, ``/corral/pause``,
+``/corral/resume`` and ``/corral/reset`` (:mod:`corral.ros2.services`, entity ids after the
+publishers'), each request sent on to the supervisor's ``config/edit`` unless ``--no-edits``;
+and corral's own ``alive/ros2/0``. Every
 stamp is the wall clock when the states came (a live ROS 2 graph runs on wall time; the
 simulation time is ``t_s`` in ``/corral/swarm``). The first line on stdout is ``ros2:
 node /corral_<swarm>, domain N, K topics`` once every token is declared; everything later
@@ -52,6 +55,7 @@ from corral.net.receive import Counts, get, subscribe
 from corral.ros2.attachment import Attachment, encode, gid_of
 from corral.ros2.keys import RATE_HZ, Qos, data_key, node_name, node_token, publisher_token
 from corral.ros2.model import MARKERS, TF, Ros2Model, topics
+from corral.ros2.services import Services
 from corral.scenario import load
 
 MARKERS_HZ = 10.0  # /corral/markers at most this often (of wall time): it is for the eye, and the dearest
@@ -81,7 +85,7 @@ class _Publisher:
 class Ros2Bridge:
     """The ROS 2 topics of one swarm on ``session``, in ROS domain ``domain``."""
 
-    def __init__(self, session: zenoh.Session, swarm: str, scenario, domain: int) -> None:
+    def __init__(self, session: zenoh.Session, swarm: str, scenario, domain: int, *, edits: bool = True) -> None:
         self.session, self.swarm, self.domain = session, swarm, domain
         self.ids = list(scenario.ids)
         self.model = Ros2Model(scenario)
@@ -98,13 +102,25 @@ class Ros2Bridge:
             qos = TF_QOS if topic == TF else TOPIC_QOS
             token = publisher_token(domain, self.zid, NODE_ID, entity_id, self.node, topic, msgtype, type_hash, qos)
             self.publishers[topic] = _Publisher(session.declare_publisher(key), msgtype, key, token)
+        self.services = Services(
+            session,
+            swarm,
+            self.model.store,
+            domain=domain,
+            zid=self.zid,
+            node_id=NODE_ID,
+            node=self.node,
+            first_entity_id=len(self.publishers) + 1,
+            edits=edits,
+            version=self.config_version,
+        )
         self.tokens: list[Any] = []
         self.last_tick = -1
         self.next_markers_s = 0.0
 
     def start(self) -> list:
         """Subscribe to the configuration, ask for the version in force, declare the graph's
-        liveliness tokens (node, then each publisher); the handles (keep them)."""
+        liveliness tokens (node, then each publisher) and the services; the handles (keep them)."""
         handles = [subscribe(self.session, keys.config(self.swarm), decoder(Config), self.on_config, self.counts)]
         for config in get(
             self.session, keys.config(self.swarm), decoder(Config), timeout_s=CONFIG_QUERY_S, counts=self.counts
@@ -114,11 +130,17 @@ class Ros2Bridge:
         liveliness = self.session.liveliness()
         self.tokens = [liveliness.declare_token(self.node_token_key)]
         self.tokens += [liveliness.declare_token(p.token) for p in self.publishers.values()]
+        self.services.start()
         return handles
 
     def on_config(self, config: Config) -> None:
         with self.lock:
             self.model.telemetry.config(config)
+
+    def config_version(self) -> int:
+        """The newest configuration version the bridge knows."""
+        with self.lock:
+            return self.model.telemetry.view.newest.version
 
     def publish(self, topic: str, message: Any) -> None:
         p = self.publishers[topic]
@@ -153,6 +175,7 @@ class Ros2Bridge:
                 self.publish(topic, message)
 
     def close(self) -> None:
+        self.services.close()
         for token in self.tokens:
             token.undeclare()
         for p in self.publishers.values():
@@ -168,9 +191,11 @@ def main(
     domain: int,
     rate_hz: float = RATE_HZ,
     plant_silence_s: Optional[float] = None,
+    edits: bool = True,
 ) -> int:
     """``plant_silence_s``: started by hand, stop at the plant's end of run or after this
-    long without it (exit 1); None: a child of ``corral up``, which stops it."""
+    long without it (exit 1); None: a child of ``corral up``, which stops it. ``edits``:
+    whether the services send edits on to the supervisor (else each is answered refused)."""
     line_out = os.fdopen(os.dup(sys.stdout.fileno()), "w")  # the first line goes here ...
     sys.stdout.flush()
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever libraries print, to stderr
@@ -179,7 +204,7 @@ def main(
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     with open_session(conf) as session:
-        bridge = Ros2Bridge(session, swarm, scenario, domain)
+        bridge = Ros2Bridge(session, swarm, scenario, domain, edits=edits)
         handles = bridge.start()
         watch = None
         if plant_silence_s is not None:
@@ -206,6 +231,8 @@ def main(
             alive.undeclare()
             bridge.close()
         del handles
+    sc = bridge.services.counts
+    print(f"corral ros2: services: {sc.requests} requests, {sc.malformed} malformed, {sc.busy} busy", file=sys.stderr)
     rejected = bridge.model.telemetry.rejected.by_key
     if rejected or bridge.counts.malformed:
         print(f"corral ros2: rejected {rejected}, malformed {bridge.counts.malformed}", file=sys.stderr)
