@@ -29,7 +29,16 @@ router (``ingress``) or receive from it (``egress``) on the listed keys:
   (its edits), ``fault/process`` and ``fault/link``, puts ``status/dashboard/0`` and holds
   ``alive/dashboard/0``;
 - ``corral edit``, ``corral fault`` and ``corral link`` (user ``edit-0``) only query
-  ``config/edit``, ``fault/process`` and ``fault/link``.
+  ``config/edit``, ``fault/process`` and ``fault/link``;
+- with a ROS 2 bridge (:class:`Ros2Access`: ``corral up --secure --ros2 [DOMAIN]``), two more
+  users. ``ros2-0``, the bridge, reads as a tool does (subscribes to ``config``, queries
+  ``config`` and ``plant/states``, and started by hand watches the plant as the recorder does), holds
+  ``alive/ros2/0``, and in rmw_zenoh's keyspace of its domain only (:mod:`corral.ros2.keys`) puts on
+  ``<domain>/**``, declares and replies on its services' queryables under ``<domain>/corral/**`` and holds
+  ``@ros2_lv/<domain>/**`` tokens; it queries ``config/edit`` only when the run grants it edits
+  (``--ros2-edits``). ``ros2-node-0``, the login of the ROS 2 machines' sessions, may do anything in
+  that domain's keyspace (``<domain>/**``, ``@ros2_lv/<domain>/**``) and nothing under
+  ``corral/<swarm>/``: edits from ROS 2 reach the swarm only through the bridge.
 
 Everything else is denied: a put by agent 1 on ``uav/2/cmd`` stops at the router.
 :func:`allows` evaluates the list for one message (the unit tests use it), with Zenoh's
@@ -39,6 +48,7 @@ rule: a rule applies when its key expression includes the message's.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import NamedTuple, Optional
 
 from corral import keys
 
@@ -52,9 +62,20 @@ TOOLS: tuple[Principal, ...] = (
 )
 
 
-def principals(ids: Iterable[int]) -> list[Principal]:
-    """Every process of a swarm of UAVs ``ids`` that gets credentials of its own."""
-    return [TOOLS[0], TOOLS[1], *(("agent", str(i)) for i in ids), *TOOLS[2:]]
+ROS2: tuple[Principal, ...] = (("ros2", "0"), ("ros2-node", "0"))  # the bridge; the ROS 2 machines' sessions
+
+
+class Ros2Access(NamedTuple):
+    """A secure swarm's ROS 2 bridge: its ROS domain, and whether it may send edits on."""
+
+    domain: int
+    edits: bool = False
+
+
+def principals(ids: Iterable[int], ros2: Optional[Ros2Access] = None) -> list[Principal]:
+    """Every process of a swarm of UAVs ``ids`` that gets credentials of its own (with
+    ``ros2``: the bridge and the ROS 2 machines' login too)."""
+    return [TOOLS[0], TOOLS[1], *(("agent", str(i)) for i in ids), *TOOLS[2:], *(ROS2 if ros2 else ())]
 
 
 def user_name(role: str, ident: str | int) -> str:
@@ -66,10 +87,14 @@ def user_name(role: str, ident: str | int) -> str:
 Grant = tuple[tuple[str, ...], str, tuple[str, ...]]
 
 
-def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[Grant]:
+def grants(
+    swarm: str, ids: Sequence[int], role: str, ident: str | int, ros2: Optional[Ros2Access] = None
+) -> list[Grant]:
     """What the process ``role``/``ident`` of a swarm of UAVs ``ids`` may do (see the module
-    docstring); an unknown role may do nothing."""
+    docstring); an unknown role may do nothing, and so may a ROS 2 role without ``ros2``."""
     s = swarm
+    if role in ("ros2", "ros2-node"):
+        return [] if ros2 is None else _ros2_grants(swarm, role, ros2)
     put, sub, live = ("put",), ("declare_subscriber",), ("liveliness_token",)
     plant_alive = (keys.alive(s, "plant", 0),)
     watch_plant = [  # a process by hand leaves with the plant (corral.plant_presence): its token
@@ -145,6 +170,37 @@ def grants(swarm: str, ids: Sequence[int], role: str, ident: str | int) -> list[
     return []
 
 
+def _ros2_grants(swarm: str, role: str, ros2: Ros2Access) -> list[Grant]:
+    """The bridge's (``ros2``) and the ROS 2 machines' (``ros2-node``) rules (module docstring)."""
+    domain_keys, graph = (f"{ros2.domain}/**",), (f"@ros2_lv/{ros2.domain}/**",)
+    live = ("liveliness_token",)
+    if role == "ros2-node":
+        everything = ("put", "delete", "declare_subscriber", "query", "declare_queryable", "reply")
+        tokens = (*live, "declare_liveliness_subscriber", "liveliness_query")
+        return [(everything, flow, domain_keys) for flow in ("ingress", "egress")] + [
+            (tokens, flow, graph) for flow in ("ingress", "egress")
+        ]
+    s = swarm
+    plant = (keys.plant_end(s), keys.status(s, "plant", 0))
+    asks = (keys.config(s), keys.plant_states(s), *((keys.edit(s),) if ros2.edits else ()))
+    plant_alive = (keys.alive(s, "plant", 0),)
+    services = (f"{ros2.domain}/corral/**",)
+    return [
+        (("declare_subscriber",), "ingress", (keys.config(s), *plant)),
+        (("put",), "egress", (keys.config(s), *plant)),
+        (("query",), "ingress", asks),
+        (("reply",), "egress", asks),
+        (live, "ingress", (keys.alive(s, "ros2", 0),)),
+        (("declare_liveliness_subscriber", "liveliness_query"), "ingress", plant_alive),
+        (live, "egress", plant_alive),
+        (("put",), "ingress", domain_keys),
+        (("declare_queryable", "reply"), "ingress", services),
+        (("query",), "egress", services),
+        (live, "ingress", graph),
+        (("declare_subscriber", "declare_queryable"), "egress", domain_keys),  # (its publishers' matching)
+    ]
+
+
 def with_matching(swarm: str, granted: list[Grant]) -> list[Grant]:
     """``granted`` and, for a process that puts or queries anything, the declarations of
     the swarm's subscribers and queryables coming to it (``egress``, on ``corral/<swarm>/**``:
@@ -158,14 +214,17 @@ def with_matching(swarm: str, granted: list[Grant]) -> list[Grant]:
     return list(granted)
 
 
-def access_control(swarm: str, ids: Sequence[int]) -> dict:
+def access_control(swarm: str, ids: Sequence[int], ros2: Optional[Ros2Access] = None) -> dict:
     """The router's ``access_control`` config: default deny, one subject per process (its
     user name), one rule per grant, one policy per process."""
     rules, subjects, policies = [], [], []
-    for role, ident in principals(ids):
+    for role, ident in principals(ids, ros2):
         user = user_name(role, ident)
         mine = []
-        for n, (messages, flow, key_exprs) in enumerate(with_matching(swarm, grants(swarm, ids, role, ident))):
+        granted = grants(swarm, ids, role, ident, ros2)
+        if role != "ros2-node":  # (it has nothing under corral/<swarm>/, not even declarations)
+            granted = with_matching(swarm, granted)
+        for n, (messages, flow, key_exprs) in enumerate(granted):
             rule_id = f"{user}/{n}"
             rules.append(
                 {

@@ -50,6 +50,7 @@ from corral.recording import mcap_file
 from corral.recording.mcap_file import McapRecorder
 from corral.ros2.attachment import SIZE, Attachment, decode, encode, gid_of
 from corral.ros2.bag import export_bag
+from corral.ros2.edits import SERVICES
 from corral.ros2.keys import (
     BEST_EFFORT,
     KEEP_ALL,
@@ -61,6 +62,7 @@ from corral.ros2.keys import (
     node_token,
     publisher_token,
     qos_string,
+    service_token,
 )
 from corral.ros2.model import Ros2Model, topics
 from corral.scenario import load
@@ -477,8 +479,9 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
     log = (run_dir / "ros2-0.log").read_text()
     assert "corral ros2: rejected {}, malformed 1" in log, log
     assert "% of a core" in log
-    # the graph: our node and one publisher a topic, in rmw_zenoh's format; the SDK's own
-    # node and subscription are there too (kind NN / MS), named as it names them
+    # the graph: our node, one publisher a topic and one server a service (tests/test_ros2_edits.py),
+    # in rmw_zenoh's format; the SDK's own node and subscription are there too (kind NN / MS),
+    # named as it names them
     ours = [t for t in tokens if f"/{node}" in t]
     (zid,) = {t.split("/")[2] for t in ours}
     assert node_token(0, zid, 0, node) in ours
@@ -487,7 +490,11 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
         qos = Qos(depth=100 if topic == "/tf" else 10)
         h = STORE.hash_rihs01(msgtype)
         expected[topic] = publisher_token(0, zid, 0, entity_id, node, topic, msgtype, h, qos)
-    assert set(ours) == set(expected.values()) | {node_token(0, zid, 0, node)}
+    served = {
+        service_token(0, zid, 0, entity_id, node, name, srvtype, h, Qos(depth=10))
+        for entity_id, (name, (srvtype, h)) in enumerate(SERVICES.items(), start=len(expected) + 1)
+    }
+    assert set(ours) == set(expected.values()) | {node_token(0, zid, 0, node)} | served
     sdk_tokens = [t for t in tokens if "/sdk_listener" in t]
     assert {t.split("/")[5] for t in sdk_tokens} == {"NN", "MS"}
     assert any(t.split("/")[5] == "MS" and t.split("/")[9] == "%corral%uav_1%pose" for t in sdk_tokens)

@@ -97,7 +97,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=valid.ros_domain,
         metavar="DOMAIN",
         help="also publish the swarm on ROS 2 topics in rmw_zenoh's format, in ROS_DOMAIN_ID DOMAIN "
-        "(default 0), for ROS 2 machines connected to the run's router (docs/ros2.md)",
+        "(default 0), for ROS 2 machines connected to the run's router, with services that edit it (docs/ros2.md)",
+    )
+    p.add_argument(
+        "--ros2-edits",
+        action="store_true",
+        help="with --secure --ros2: grant the ROS 2 bridge edits (its services send them on to the supervisor; "
+        "without this flag they answer refused)",
     )
 
 
@@ -128,8 +134,12 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--plant-shards", "is not built for --secure (the shards have no users in the ACL)")
     if args.foxglove is not None and args.secure:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
-    if args.ros2 is not None and args.secure:
-        raise BadInput("--ros2", "is not built for --secure (the ROS 2 bridge has no user in its ACL)")
+    if args.ros2_edits and (args.ros2 is None or not args.secure):
+        raise BadInput(
+            "--ros2-edits",
+            "grants a --secure run's ROS 2 bridge edits: give it with --secure --ros2 (without --secure "
+            "the bridge's services edit already, as any client of the router may)",
+        )
     duration_s = args.duration
     if duration_s is None and (args.foxglove is not None or args.ros2 is not None):
         duration_s = WATCHED_S  # (time to connect the Foxglove app or RViz2: until Ctrl-C)
@@ -159,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
         plant_shards=args.plant_shards,
         foxglove_port=args.foxglove,
         ros2_domain=args.ros2,
+        ros2_edits=args.ros2_edits,
         changed_scenario=_has_edge_flags(args) or args.seed is not None,
     )
     return main(up, scenario)

@@ -27,7 +27,7 @@ from typing import Optional
 
 import zenoh
 
-from corral.acl import access_control, principals, user_name
+from corral.acl import Ros2Access, access_control, principals, user_name
 
 CREDENTIALS = "credentials"
 USERS_FILE = "router-users.txt"
@@ -47,8 +47,9 @@ def credential_path(folder: Path, role: str, ident: str | int) -> Path:
     return Path(folder) / CREDENTIALS / f"{user_name(role, ident)}.json"
 
 
-def write_secrets(folder: Path, swarm: str, ids: Sequence[int]) -> None:
-    """Credentials for every process, the router's dictionary and its ACL, into ``folder``."""
+def write_secrets(folder: Path, swarm: str, ids: Sequence[int], ros2: Optional[Ros2Access] = None) -> None:
+    """Credentials for every process, the router's dictionary and its ACL, into ``folder``
+    (with ``ros2``: the ROS 2 bridge's ``ros2-0`` and the ROS 2 machines' ``ros2-node-0``)."""
     import secrets  # (here, not at the top: it loads OpenSSL, 4.5 MB in every agent that imports this module)
 
     folder = Path(folder)
@@ -56,12 +57,12 @@ def write_secrets(folder: Path, swarm: str, ids: Sequence[int]) -> None:
     creds.mkdir(parents=True, exist_ok=True)
     os.chmod(creds, 0o700)
     lines = []
-    for role, ident in principals(ids):
+    for role, ident in principals(ids, ros2):
         user, password = user_name(role, ident), secrets.token_hex(24)
         _write_private(credential_path(folder, role, ident), json.dumps({"user": user, "password": password}))
         lines.append(f"{user}:{password}\n")
     _write_private(folder / USERS_FILE, "".join(lines))
-    (folder / ACL_FILE).write_text(json.dumps(access_control(swarm, list(ids)), indent=1))
+    (folder / ACL_FILE).write_text(json.dumps(access_control(swarm, list(ids), ros2), indent=1))
 
 
 def read_credentials(path: str | Path) -> tuple[str, str]:

@@ -44,6 +44,7 @@ import msgspec
 import zenoh
 
 from corral import keys
+from corral.acl import Ros2Access
 from corral.codec import Rejected, encode, encode_json, json_decoder
 from corral.config import Refused, apply_edit, check_offset_edit, initial_config, lengthened, paced_note
 from corral.dashboard.page_token import TOKEN_ENV, TOKEN_FILE
@@ -96,6 +97,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     plant_shards: int = 1  # plant processes, each a contiguous range of the UAVs (lockstep)
     foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
     ros2_domain: Optional[int] = None  # --ros2: the ROS 2 bridge's domain
+    ros2_edits: bool = False  # --ros2-edits: a secure run's bridge may send edits on (always, insecure)
     changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
 
 
@@ -198,7 +200,9 @@ class Supervisor:
         if self.own_router:
             self.router = free_endpoint()
         if self.secure:
-            write_secrets(self.run_dir, self.swarm, self.scenario.ids)
+            domain = self.options.ros2_domain
+            ros2 = None if domain is None else Ros2Access(domain, edits=self.options.ros2_edits)
+            write_secrets(self.run_dir, self.swarm, self.scenario.ids, ros2)
         if self.tls:
             from corral.net.certs import make_certs
 
@@ -281,6 +285,9 @@ class Supervisor:
             from corral.up.bridges import start_ros2
 
             net = ["--connect", self.router, "--swarm", self.swarm]
+            net += self.secure_args("ros2", 0)
+            if self.secure and not self.options.ros2_edits:  # (its user may not query config/edit)
+                net.append("--no-edits")
             start_ros2(self._start, net, scen, self.options.ros2_domain, self.router)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
