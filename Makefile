@@ -5,18 +5,28 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 CHROMIUM := /usr/bin/chromium
 DOCKER_COMPOSE := /usr/bin/docker-compose
+GXX := /usr/bin/g++
 PYTEST_ARGS ?=
 
 .PHONY: setup demo lint docs docs-serve test test-fast bench figures clean
 
 setup: $(STAMP) $(CHROMIUM) $(DOCKER_COMPOSE)
 
-# Re-install only when the project's metadata changed (idempotent and quick otherwise).
-$(STAMP): pyproject.toml
+# Re-install only when the project's metadata changed (idempotent and quick otherwise). Then the
+# ROS 2 interface packages PyPI lacks (tf2_msgs, corral_msgs) built into the venv for rclpy: about
+# 6 s, under 1 s when they are there already (corral ros2-interfaces; docs/commands.md).
+$(STAMP): pyproject.toml | $(GXX)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,docs,ros2]'
+	$(VENV)/bin/corral ros2-interfaces
 	touch $(STAMP)
+
+# corral ros2-interfaces compiles the rosidl generators' C and C++ (gcc, g++, Python's headers);
+# CI machines may lack them. Needs root, as on CI.
+$(GXX):
+	DEBIAN_FRONTEND=noninteractive apt-get update
+	DEBIAN_FRONTEND=noninteractive apt-get install -y gcc g++ python3-dev
 
 # The browser tests drive Debian's chromium (Playwright's own browser download cannot work
 # here); CI machines may lack it. Needs root, as on CI.

@@ -252,6 +252,8 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (IN, "certs --out {tmp}/certs --days nan", "--days"),
     (IN, "credentials {sc} --swarm a/b --out {tmp}/creds", "--swarm"),
     (IN, "credentials {missing} --swarm x --out {tmp}/creds", "SCENARIO"),
+    (IN, "ros2-interfaces --prefix {file}/prefix", "--prefix"),
+    (IN, "ros2-interfaces --prefix {file}", "--prefix"),
     # process faults: corral up --restart, corral fault's run dir, action, target, --for
     (IN, "up {sc} --restart always", "--restart"),
     (SUB, "fault {tmp} kill agent/1", "RUN-DIR"),
@@ -413,6 +415,7 @@ COVERED = {
     "export",
     "foxglove",
     "ros2",
+    "ros2-interfaces",
 }
 
 
@@ -426,7 +429,7 @@ def test_the_table_covers_every_subcommand_and_enough_processes():
 def test_every_subcommand_is_a_module_of_its_name_with_add_arguments_and_run():
     for name, (path, line) in cli.COMMANDS.items():
         module = importlib.import_module(path)
-        assert path == f"corral.commands.{name}" and line, name
+        assert path == f"corral.commands.{name.replace('-', '_')}" and line, name
         assert callable(module.add_arguments) and callable(module.run), name
 
 

@@ -28,6 +28,7 @@ the subcommand being parsed is imported (``corral --help`` imports none).
               [--plant-silence-s 10]
     corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
     corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 10] [--plant-silence-s 10]
+    corral ros2-interfaces [--prefix P] [--force]   (tf2_msgs and corral_msgs for rclpy; make setup runs it)
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
     corral agent|plant|record ... --swarm ID [ZENOH]   (the processes corral up starts)
@@ -118,6 +119,10 @@ COMMANDS = {  # name -> (its module, its line in corral --help), in corral --hel
     "ros2": (
         "corral.commands.ros2",
         "publish a running swarm on ROS 2 topics in rmw_zenoh's format (corral up --ros2 starts it)",
+    ),
+    "ros2-interfaces": (
+        "corral.commands.ros2_interfaces",
+        "build and install the ROS 2 interface packages PyPI lacks (tf2_msgs, corral_msgs) into this Python's prefix",
     ),
     "export": (
         "corral.commands.export",
