@@ -111,5 +111,12 @@ def test_the_wheel_installs_one_import_name(tmp_path):
     top = {n.split("/", 1)[0] for n in names if not n.split("/", 1)[0].endswith(".dist-info")}
     assert top == {"corral"}
     assert {"corral/agents/law.py", "corral/plant/README.md", "corral/commands/cli.py"} <= set(names)
+    interfaces = "corral/ros2/interfaces/"  # the definitions corral ros2-interfaces builds, and colcon's files
+    assert {
+        f"{interfaces}tf2_msgs/msg/TFMessage.msg",
+        f"{interfaces}corral_msgs/srv/Edit.srv",
+        f"{interfaces}corral_msgs/package.xml",
+        f"{interfaces}corral_msgs/CMakeLists.txt",
+    } <= set(names)
     info = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     assert "corral = corral.commands.cli:main" in zipfile.ZipFile(wheel).read(info).decode()

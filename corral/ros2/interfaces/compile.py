@@ -217,7 +217,7 @@ def _diagnose(name: str, stderr: str) -> str:
     header = re.search(r"fatal error: ([^:\s]+): No such file or directory", stderr)
     if header:
         return f"building {name}: the header {header.group(1)} is missing (is its ros-* wheel installed?)"
-    library = re.search(r"cannot find -l(\S+)", stderr)
+    library = re.search(r"cannot find -l([\w.+-]+)", stderr)
     if library:
         return f"building {name}: the library lib{library.group(1)}.so is missing (is its ros-* wheel installed?)"
     tail = "\n".join(stderr.strip().splitlines()[-15:])
