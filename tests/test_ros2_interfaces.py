@@ -188,7 +188,7 @@ class _Child:
             env=env,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
+            stderr=subprocess.STDOUT,  # (one pipe, always read: a chatty child cannot block on it)
             text=True,
         )
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -202,11 +202,13 @@ class _Child:
         """The first line starting with ``prefix``, waited for (the child failing ends the wait)."""
 
         def seen() -> bool:
-            if self.proc.poll() is not None and not any(x.startswith(prefix) for x in self.lines):
-                raise AssertionError(
-                    f"the child ended ({self.proc.returncode}) first: {self.proc.stderr.read()[-2000:]}"
-                )
-            return any(x.startswith(prefix) for x in self.lines)
+            ended = self.proc.poll() is not None
+            if ended:
+                self._reader.join(TIMEOUT_S)  # (its last lines read)
+            found = any(x.startswith(prefix) for x in self.lines)
+            if ended and not found:
+                raise AssertionError(f"the child ended ({self.proc.returncode}) first: {self.lines[-20:]}")
+            return found
 
         wait_for(seen, TIMEOUT_S, f"a line {prefix!r}")
         return next(x for x in self.lines if x.startswith(prefix))[len(prefix) :]
@@ -405,6 +407,8 @@ def test_the_command_finds_the_venv_s_packages_installed_and_touches_nothing():
         installed.lib / "libtf2_msgs__rosidl_typesupport_fastrtps_c.so",
         installed.share / "corral_msgs/srv/Edit.json",
     ]
+    missing = [str(p) for p in files if not p.is_file()]
+    assert missing == [], "not installed in this venv: make setup builds them (corral ros2-interfaces)"
     before = [p.stat().st_mtime_ns for p in files]
     done = _corral()
     assert done.returncode == 0, done.stderr
