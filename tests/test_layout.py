@@ -68,7 +68,7 @@ def test_the_forbidden_contracts_name_the_layer_contracts_core():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
     layers = config["contracts"][0]
     forbidden = [c for c in config["contracts"] if c["type"] == "forbidden"]
-    assert len(forbidden) == 2
+    assert len(forbidden) == 3  # Zenoh and viser; MuJoCo; rclpy
     core = {name.strip() for name in layers["layers"][-1].split(":")}
     assert layers["exhaustive"] and core == _packages()["corral/"] | CORE_PACKAGES
     for contract in forbidden:

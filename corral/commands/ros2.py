@@ -1,6 +1,8 @@
-"""``corral ros2 SCENARIO --swarm ID [ZENOH] [--domain N] [--rate-hz HZ]``: a running swarm
-published on ROS 2 topics in rmw_zenoh's wire format, as a process
-(:mod:`corral.ros2.process`; ``corral up --ros2`` starts it)."""
+"""``corral ros2 SCENARIO --swarm ID [ZENOH] [--domain N] [--rate-hz HZ] [--rmw zenoh|dds]``: a
+running swarm published on ROS 2 topics, as a process: in rmw_zenoh's wire format on the
+swarm's Zenoh network (``--rmw zenoh``, the default: :mod:`corral.ros2.process`), or as a
+native ROS 2 node through rclpy on DDS (``--rmw dds``: :mod:`corral.ros2.dds`, needs the
+``ros2`` extra). ``corral up --ros2 [--ros2-rmw dds]`` starts it."""
 
 from __future__ import annotations
 
@@ -8,6 +10,11 @@ import argparse
 
 from corral.flags import args as valid
 from corral.flags import options
+from corral.flags.args import BadInput
+
+RMWS = ("zenoh", "dds")
+EXTRA = "pip install 'corral[ros2]'"
+DDS_PACKAGES = ("rclpy", "geometry_msgs", "nav_msgs", "std_msgs", "visualization_msgs", "builtin_interfaces")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,13 +37,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"plant/states queries per second of wall time while a subscriber watches, each a message on "
         f"every watched topic (default {RATE_HZ:g}: about 2 %% of a core while every topic is watched; 5: 1 %%)",
     )
+    parser.add_argument(
+        "--rmw",
+        choices=RMWS,
+        default="zenoh",
+        help="zenoh (default): rmw_zenoh's wire on the swarm's router, for ROS 2 machines connected to it; "
+        f"dds: a native ROS 2 node through rclpy (Fast DDS, Jazzy's default), needs {EXTRA}",
+    )
     options.add_plant_silence(parser)
 
 
-def run(args: argparse.Namespace) -> int:
-    from corral.ros2.process import main
+def require_dds(flag: str = "--rmw") -> None:
+    """BadInput (exit 2) naming the extra to install, unless ROS 2's client library and the
+    message packages import."""
+    import importlib
 
+    for package in DDS_PACKAGES:
+        try:
+            importlib.import_module(package)
+        except ImportError as exc:
+            raise BadInput(flag, f"dds needs ROS 2 Jazzy's rclpy and message packages ({exc}): {EXTRA}") from None
+
+
+def run(args: argparse.Namespace) -> int:
     options.load_scenario(args)
+    if args.rmw == "dds":
+        require_dds()
+        from corral.ros2.dds import main
+    else:
+        from corral.ros2.process import main
     conf = options.zenoh_config_of(args, loop=False, login=None)
     return main(
         conf,

@@ -99,6 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also publish the swarm on ROS 2 topics in rmw_zenoh's format, in ROS_DOMAIN_ID DOMAIN "
         "(default 0), for ROS 2 machines connected to the run's router (docs/ros2.md)",
     )
+    p.add_argument(
+        "--ros2-rmw",
+        choices=("zenoh", "dds"),
+        default=None,
+        help="--ros2's middleware: zenoh (default, rmw_zenoh's wire on the run's router) or dds "
+        "(a native ROS 2 node through rclpy, on DDS: pip install 'corral[ros2]')",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -130,6 +137,12 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
     if args.ros2 is not None and args.secure:
         raise BadInput("--ros2", "is not built for --secure (the ROS 2 bridge has no user in its ACL)")
+    if args.ros2_rmw is not None and args.ros2 is None:
+        raise BadInput("--ros2-rmw", "needs --ros2")
+    if args.ros2_rmw == "dds":
+        from corral.commands.ros2 import require_dds
+
+        require_dds("--ros2-rmw")
     duration_s = args.duration
     if duration_s is None and (args.foxglove is not None or args.ros2 is not None):
         duration_s = WATCHED_S  # (time to connect the Foxglove app or RViz2: until Ctrl-C)
@@ -159,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
         plant_shards=args.plant_shards,
         foxglove_port=args.foxglove,
         ros2_domain=args.ros2,
+        ros2_rmw=args.ros2_rmw or "zenoh",
         changed_scenario=_has_edge_flags(args) or args.seed is not None,
     )
     return main(up, scenario)

@@ -1,6 +1,6 @@
 """What corral's messages become on ROS 2 topics: standard ROS 2 Jazzy types, built as
 rosbags' message classes and serialised by rosbags' CDR serialiser (little-endian, with
-its 4-byte encapsulation header). No I/O: the live bridge (:mod:`corral.ros2.process`)
+its 4-byte encapsulation header). No I/O: the live bridges (:mod:`corral.ros2.poll`)
 and the rosbag2 export (:mod:`corral.ros2.bag`) both feed a :class:`Ros2Model`.
 
 - ``/tf``  ``tf2_msgs/msg/TFMessage``, one per state: ``world`` -> ``uav_<i>``, the state's

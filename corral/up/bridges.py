@@ -6,7 +6,8 @@ ros2``, :mod:`corral.ros2.process`) as one more child of the supervisor, a Zenoh
 its router like the dashboard, and prints the bridge's first stdout line on the
 supervisor's stderr beside the dashboard's URL: ``foxglove: ws://127.0.0.1:PORT`` once it
 listens (bound to 127.0.0.1), ``ros2: node /corral_<swarm>, domain N, K topics`` once its
-liveliness tokens are declared, with the router a ROS 2 machine must connect to.
+liveliness tokens are declared, with the router a ROS 2 machine must connect to (``--ros2-rmw
+dds``: ``..., K topics, rmw_fastrtps_cpp`` once the rclpy node is up, :mod:`corral.ros2.dds`).
 """
 
 from __future__ import annotations
@@ -40,10 +41,12 @@ def start_foxglove(start: Callable[..., Child], net: list[str], scenario_path: s
     return child
 
 
-def start_ros2(start: Callable[..., Child], net: list[str], scenario_path: str, domain: int, router: str) -> Child:
+def start_ros2(
+    start: Callable[..., Child], net: list[str], scenario_path: str, domain: int, router: str, rmw: str = "zenoh"
+) -> Child:
     """Start the ROS 2 bridge with ``start`` as child ``ros2 0``, on the Zenoh flags ``net``,
-    in ROS domain ``domain``; returns the child. ``router``: the endpoint named in the
-    announcement."""
-    child = start("ros2", 0, "ros2", scenario_path, *net, "--domain", str(domain))
-    _announce(child, b"ros2: ", "ros2-line", f", router {router}")
+    in ROS domain ``domain``, on ``rmw`` (zenoh, dds); returns the child. ``router``: the
+    endpoint named in the announcement of the rmw_zenoh bridge (a DDS node's names its RMW)."""
+    child = start("ros2", 0, "ros2", scenario_path, *net, "--domain", str(domain), "--rmw", rmw)
+    _announce(child, b"ros2: ", "ros2-line", f", router {router}" if rmw == "zenoh" else "")
     return child

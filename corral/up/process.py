@@ -96,6 +96,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     plant_shards: int = 1  # plant processes, each a contiguous range of the UAVs (lockstep)
     foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
     ros2_domain: Optional[int] = None  # --ros2: the ROS 2 bridge's domain
+    ros2_rmw: str = "zenoh"  # --ros2-rmw: zenoh (rmw_zenoh's wire) or dds (an rclpy node)
     changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
 
 
@@ -281,7 +282,7 @@ class Supervisor:
             from corral.up.bridges import start_ros2
 
             net = ["--connect", self.router, "--swarm", self.swarm]
-            start_ros2(self._start, net, scen, self.options.ros2_domain, self.router)
+            start_ros2(self._start, net, scen, self.options.ros2_domain, self.router, self.options.ros2_rmw)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)

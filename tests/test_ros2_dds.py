@@ -1,0 +1,274 @@
+"""ROS 2 over DDS: ``corral up --ros2 DOMAIN --ros2-rmw dds`` (:mod:`corral.ros2.dds`), a native
+rclpy node on Fast DDS, held against ROS 2's own client library in another process.
+
+A realtime ``corral up`` of paper-sim (20 s) and a stock rclpy subscriber
+(``tests/ros2_listener.py``) in its own process, both with DDS confined to loopback
+(``tests/ros2_env.py``) in a ROS domain of the test's own: the subscriber matches the node's
+publishers, sees the node and its publishers' QoS in the graph, and receives poses, odometry,
+markers, the swarm's JSON and (when ``tf2_msgs`` is installed) ``/tf``; the last poses are the
+run's final positions (its summary). A second run, seen in the graph but subscribed to by
+nobody, asks the plant nothing. The hook (:class:`corral.ros2.dds.Ros2DdsNode`) and the
+publishers' own QoS are checked in this process on a real rclpy context, and ``--rmw dds``
+without rclpy is one line and exit 2.
+
+Only 127.0.0.1; no sleeps (every wait is on a line, a queue or a process, with a timeout).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from corral.ros2.keys import node_name
+from corral.ros2.model import topics
+
+from conftest import PAPER, ROOT
+from procs import wait_for
+from ros2_env import dds_sockets, domain_ports, loopback_env
+
+IDS = (1, 2, 3, 4)
+TIMEOUT_S = 60.0
+RUN_S = 20
+LISTENER = ROOT / "tests" / "ros2_listener.py"
+EXTRA = "pip install 'corral[ros2]'"
+
+
+def _tf2_msgs() -> bool:
+    try:
+        import tf2_msgs.msg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _lines(stream) -> queue.Queue:
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in stream], daemon=True).start()
+    return lines
+
+
+def _line_starting(lines: queue.Queue, prefix: str) -> str:
+    line = lines.get(timeout=TIMEOUT_S)
+    while not line.startswith(prefix):
+        line = lines.get(timeout=TIMEOUT_S)
+    return line.strip()
+
+
+class DdsRun:
+    """A realtime ``corral up --ros2 DOMAIN --ros2-rmw dds`` of paper-sim and a
+    ``ros2_listener.py`` of its node (``listener_args``), both confined to loopback; their
+    outcome once both have ended."""
+
+    def __init__(self, tmp_path, domain: int, duration_s: int, listener_args: list[str]) -> None:
+        self.domain, self.env = domain, loopback_env(tmp_path / "dds", domain)
+        self.run_dir, self.summary_path = tmp_path / "run", tmp_path / "summary.json"
+        argv = [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--clock", "realtime"]
+        argv += ["--duration", str(duration_s), "--ros2", str(domain), "--ros2-rmw", "dds"]
+        argv += ["--run-dir", str(self.run_dir), "--summary", str(self.summary_path)]
+        self.up = subprocess.Popen(argv, cwd=ROOT, env=self.env, stderr=subprocess.PIPE, text=True)
+        self.listener = None
+        try:
+            self.line = _line_starting(_lines(self.up.stderr), "ros2: ")
+            run = json.loads((self.run_dir / "run.json").read_text())
+            self.swarm = run["swarm"]
+            self.ros2_pid = next(p["pid"] for p in run["processes"] if p["role"] == "ros2")
+            self.node = node_name(self.swarm)
+            argv = [sys.executable, str(LISTENER), "--node", self.node, "--uav", *map(str, IDS), *listener_args]
+            self.listener = subprocess.Popen(argv, cwd=ROOT, env=self.env, stdout=subprocess.PIPE, text=True)
+            self.out = _lines(self.listener.stdout)
+            assert self.out.get(timeout=TIMEOUT_S).strip() == "matched"  # before the run ends
+            self.sockets = dds_sockets(self.ros2_pid, domain)  # (the node is up: its sockets are bound)
+        except BaseException:
+            self.kill()
+            raise
+
+    def finish(self) -> tuple[dict, dict]:
+        """The listener's report and the run's summary, once both ended (exit 0)."""
+        try:
+            assert self.up.wait(RUN_S + TIMEOUT_S) == 0
+            assert self.listener.wait(TIMEOUT_S) == 0
+        finally:
+            self.kill()
+        report = json.loads(self.out.get(timeout=TIMEOUT_S))
+        return report, json.loads(self.summary_path.read_text())
+
+    def kill(self) -> None:
+        for proc in (self.listener, self.up):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(TIMEOUT_S)
+
+
+def _confined(run: DdsRun) -> None:
+    """The node's sockets in its domain's ports are on loopback: the Fast DDS profile took."""
+    assert run.sockets, f"no socket of pid {run.ros2_pid} in {domain_ports(run.domain)}"
+    assert {address for address, _ in run.sockets} <= {"127.0.0.1", "239.255.0.1"}, run.sockets
+
+
+@pytest.mark.process
+def test_corral_up_ros2_dds_is_a_ros2_node_a_stock_subscriber_receives(tmp_path):
+    run = DdsRun(tmp_path, 41, RUN_S, [])
+    report, summary = run.finish()
+    tf = _tf2_msgs()
+    n_topics = len(topics(IDS)) - (0 if tf else 1)
+    expected = f"ros2: node /{run.node}, domain 41, {n_topics} topics, rmw_fastrtps_cpp"
+    assert run.line == (
+        expected if tf else f"{expected} (no /tf: tf2_msgs is not installed; corral ros2-interfaces builds it)"
+    )
+    _confined(run)
+    assert report["tf2_msgs"] is tf
+    graph = report["graph"]
+    assert f"/{run.node}" in graph["nodes"] and "/corral_test_listener" in graph["nodes"]
+    for topic, msgtype in topics(IDS).items():
+        if topic == "/tf" and not tf:
+            assert topic not in graph["types"]
+            continue
+        assert graph["types"][topic] == [msgtype]
+    # each publisher's QoS as DDS discovery reports it: reliable, volatile (the history and its
+    # depth are not in RTPS discovery data: rmw_fastrtps reports them UNKNOWN, 0)
+    for topic, publishers in graph["qos"].items():
+        assert [p["node"] for p in publishers] == [f"/{run.node}"], topic
+        (p,) = publishers
+        assert (p["reliability"], p["durability"], p["history"], p["depth"]) == ("RELIABLE", "VOLATILE", "UNKNOWN", 0)
+    counts, last = report["counts"], report["last"]
+    assert all(counts[f"/corral/uav_{i}/pose"] >= 10 for i in IDS), counts
+    assert counts["/corral/uav_1/odom"] >= 10 and counts["/corral/markers"] >= 5 and counts["/corral/swarm"] >= 10
+    finals = {int(uid): u["final_position_m"] for uid, u in summary["uav"].items()}
+    for i in IDS:
+        pose = last[f"/corral/uav_{i}/pose"]
+        assert pose["frame_id"] == "world"
+        assert max(abs(a - b) for a, b in zip(pose["position"], finals[i])) <= 0.01, (i, pose, finals[i])
+    odom = last["/corral/uav_1/odom"]
+    assert (odom["frame_id"], odom["child_frame_id"]) == ("world", "uav_1")
+    assert odom["position"] == last["/corral/uav_1/pose"]["position"]  # the same poll's state
+    assert set(last["/corral/markers"]["namespaces"]) == {"", "box", "beta", "mean_beta", "predicted_beta", "edges"}
+    assert set(last["/corral/swarm"]["keys"]) == {
+        "tick",
+        "t_s",
+        "config_version",
+        "spread_m",
+        "mean_beta_m",
+        "margin_m",
+    }
+    if tf:  # (the lead's CI installs tf2_msgs: corral ros2-interfaces)
+        assert counts["/tf"] >= 10
+        assert last["/tf"]["parents"] == ["world"] * 4 and last["/tf"]["children"] == [f"uav_{i}" for i in IDS]
+        for i in IDS:
+            got = last["/tf"]["positions"][f"uav_{i}"]
+            assert max(abs(a - b) for a, b in zip(got, finals[i])) <= 0.01
+    # each message the answer to one plant/states query, asked only while watched
+    assert summary["processes"]["plant"]["states_queries"] >= counts["/corral/uav_1/pose"]
+    log = (run.run_dir / "ros2-0.log").read_text()
+    assert "% of a core" in log and "rejected" not in log, log
+
+
+@pytest.mark.process
+def test_the_dds_node_in_the_graph_but_unwatched_asks_the_plant_nothing(tmp_path):
+    """The listener sees the node and its topics (DDS discovery has run both ways) and
+    subscribes to none: the node asks nothing over the run."""
+    run = DdsRun(tmp_path, 42, 6, ["--graph-only"])
+    report, summary = run.finish()
+    _confined(run)
+    assert f"/{run.node}" in report["graph"]["nodes"]
+    assert "/corral/uav_1/pose" in report["graph"]["types"]
+    assert report["counts"] == {topic: 0 for topic in report["counts"]}
+    assert summary["processes"]["plant"]["states_queries"] == 0
+    assert "% of a core" in (run.run_dir / "ros2-0.log").read_text()
+
+
+@pytest.mark.process
+def test_the_node_offers_its_hook_and_the_documented_qos(tmp_path, monkeypatch):
+    """On a real rclpy context in this process (DDS on loopback, domain 43): the node's
+    publishers' own QoS (the depth DDS discovery does not carry), one a topic; an ``attach``
+    function adds a service to the live node, and what it returns runs at close."""
+    import zenoh
+    from std_srvs.srv import Trigger
+
+    from corral.ros2.dds import open_node
+    from corral.ros2.poll import Poller
+    from corral.scenario import load
+
+    for key, value in loopback_env(tmp_path / "dds", 43).items():
+        monkeypatch.setenv(key, value)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    closed = []
+
+    def attach(dds):
+        dds.node.create_service(Trigger, "/corral/test_trigger", lambda req, res: res)
+        assert dds.session is session and dds.swarm == "dds-hook-test"
+        return lambda: closed.append(dds.node.get_name())
+
+    with zenoh.open(conf) as session:
+        dds = open_node(session, Poller(session, "dds-hook-test", load(PAPER)), 43, [attach])
+        try:
+            assert dds.node.get_fully_qualified_name() == "/corral_dds_hook_test"
+            assert dds.context.get_domain_id() == 43
+            assert set(dds.topics) == set(topics(IDS)) - (set() if _tf2_msgs() else {"/tf"})
+            for topic, publisher in dds.publishers.items():
+                q = publisher.qos_profile
+                assert (q.reliability.name, q.durability.name, q.history.name) == ("RELIABLE", "VOLATILE", "KEEP_LAST")
+                assert q.depth == (100 if topic == "/tf" else 10)
+                assert not dds.watched(topic)
+            wait_for(
+                lambda: ("/corral/test_trigger", ["std_srvs/srv/Trigger"]) in dds.node.get_service_names_and_types(),
+                TIMEOUT_S,
+                "the attached service in the graph",
+            )
+        finally:
+            dds.close()
+    assert closed == ["corral_dds_hook_test"]
+
+
+def _stub_without_rclpy(folder):
+    """A folder that, first on PYTHONPATH, makes ``import rclpy`` fail as it does where it is
+    not installed (the venv has it; uninstalling it is not for a test)."""
+    (folder / "rclpy").mkdir(parents=True)
+    (folder / "rclpy" / "__init__.py").write_text(
+        "raise ModuleNotFoundError(\"No module named 'rclpy'\", name='rclpy')\n"
+    )
+    return folder
+
+
+@pytest.mark.process
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["ros2", str(PAPER), "--swarm", "no-rclpy", "--rmw", "dds"],
+        ["up", str(PAPER), "--headless", "--duration", "1", "--ros2", "--ros2-rmw", "dds"],
+    ],
+    ids=["corral-ros2", "corral-up"],
+)
+def test_dds_without_rclpy_is_one_line_naming_the_extra_and_exit_2(tmp_path, argv):
+    stub = _stub_without_rclpy(tmp_path / "stub")
+    env = loopback_env(tmp_path / "dds", 44) | {"PYTHONPATH": f"{stub}:{ROOT}"}
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", *argv, *(["--run-dir", str(tmp_path / "run")] if argv[0] == "up" else [])],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith(f"corral {argv[0]}: error: argument --") and line.endswith(EXTRA), line
+
+
+@pytest.mark.process
+def test_ros2_rmw_needs_ros2(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--ros2-rmw", "dds"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert done.returncode == 2 and "argument --ros2-rmw: needs --ros2" in done.stderr, done.stderr
