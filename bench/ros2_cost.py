@@ -30,8 +30,16 @@ as a share of the machine's cores, and the plant's and agents' CPU a tick (the p
 answers the queries). The watcher counts the samples in Python on the same cores; a ROS 2
 viewer would be on another machine, so the figure holds a little more than the bridge's.
 
+The DDS node (``corral ros2 --rmw dds``, :mod:`corral.ros2.dds`) is measured in the same
+toggled run, side by side: one per rate of ``--dds-rates-hz`` (10, 0), each in a ROS domain
+of its own (from ``DDS_DOMAIN``), watched in its turn by ``bench/ros2_dds_watcher.py``, a stock
+rclpy subscriber of every topic in its own process (the rmw_zenoh bridges' watcher is this
+process); 0 is again the control, a DDS domain with no node, watched as the others. DDS is
+confined to loopback (``tests/ros2_env.py``: a Fast DDS profile of UDPv4 on 127.0.0.1,
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``). ``--repeats 0`` runs the toggled run alone.
+
     python bench/ros2_cost.py [--duration 20] [--repeats 5] [--windows 16] [--window-s 2]
-                              [--rates-hz 10 5 0] [--json-only]
+                              [--rates-hz 10 5 0] [--dds-rates-hz 10 0] [--json-only]
 
 Prints one JSON line per run, one JSON line per toggled window, one JSON line of
 medians, then the tables.
@@ -61,6 +69,7 @@ MODES = ("alone", "ros2", "ros2-watched", "foxglove")
 WATCH_TIMEOUT_S = 60.0
 SETTLE_S = 0.3  # after a (un)subscribe, before a window's first tick is read
 TOGGLE_SIM_S = 100_000.0  # the toggled run's --duration: longer than its windows; it is stopped by SIGINT
+DDS_DOMAIN = 150  # the DDS nodes' ROS domains: 150 + their kind's index (none a test's)
 
 
 def flags_of(mode: str) -> list[str]:
@@ -133,29 +142,85 @@ def counter(received: list[int]):
     return count
 
 
-def start_bridge(scenario: Path, run: dict, domain: int, rate_hz: float) -> subprocess.Popen:
-    """``corral ros2`` started by hand on the run's router, in ROS domain ``domain``, at
-    ``rate_hz``; returned once it has printed its first line (its tokens are declared)."""
-    argv = [sys.executable, "-m", "corral", "ros2", str(scenario), "--swarm", run["swarm"]]
+def start_bridge(scenario: Path, run: dict, domain: int, rate_hz: float, rmw: str, env: dict) -> subprocess.Popen:
+    """``corral ros2 --rmw RMW`` started by hand on the run's router, in ROS domain ``domain``,
+    at ``rate_hz``; returned once it has printed its first line (its tokens are declared, or
+    its rclpy node is up)."""
+    argv = [sys.executable, "-m", "corral", "ros2", str(scenario), "--swarm", run["swarm"], "--rmw", rmw]
     argv += ["--connect", run["router"], "--domain", str(domain), "--rate-hz", f"{rate_hz:g}"]
-    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     line = proc.stdout.readline()
     if not line.startswith("ros2: node"):
-        raise RuntimeError(f"corral ros2 --rate-hz {rate_hz:g} did not start: {line!r}")
+        raise RuntimeError(f"corral ros2 --rmw {rmw} --rate-hz {rate_hz:g} did not start: {line!r}")
     return proc
 
 
-def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> list[dict]:
-    """One lockstep ``corral up`` of paper-sim with one ``corral ros2`` per rate, each in its
-    own ROS domain, watched in turn (the module docstring): unwatched, the first rate's
-    domain, unwatched, the next's, ... ``windows`` watched windows a rate. Per window: the
-    rate watched (None: none), ticks a second, samples received, each process's CPU."""
+class ZenohWatch:
+    """The rmw_zenoh bridge's watcher: this process's subscriber on a domain's every key."""
+
+    def __init__(self, session, domain: int) -> None:
+        self.session, self.domain, self.sub, self.received = session, domain, None, [0]
+
+    def on(self) -> None:
+        self.received = [0]
+        self.sub = self.session.declare_subscriber(f"{self.domain}/**", counter(self.received))
+
+    def off(self) -> int:
+        self.sub.undeclare()
+        return self.received[0]
+
+
+class DdsWatch:
+    """The DDS node's watcher: ``bench/ros2_dds_watcher.py``, a stock rclpy subscriber of every
+    topic in its own process, in ROS domain ``domain``."""
+
+    def __init__(self, domain: int, env: dict, control: bool) -> None:
+        argv = [sys.executable, str(ROOT / "bench" / "ros2_dds_watcher.py"), *(["--no-publisher"] if control else [])]
+        env = env | {"ROS_DOMAIN_ID": str(domain)}
+        self.proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        if self.proc.stdout.readline().strip() != "ready":  # (its start is not in a window)
+            raise RuntimeError("the DDS watcher did not start")
+
+    def _say(self, command: str) -> str:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+        answer = self.proc.stdout.readline().strip()
+        if not answer.startswith(command):
+            raise RuntimeError(f"the DDS watcher answered {answer!r} to {command}")
+        return answer
+
+    def on(self) -> None:
+        self._say("on")
+
+    def off(self) -> int:
+        return int(self._say("off").split()[1])
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(60)
+
+
+def label(kind: tuple[str, float]) -> str:
+    """A watched kind of window: ``10 Hz zenoh``, ``0 Hz dds`` (0: the control)."""
+    return f"{kind[1]:g} Hz {kind[0]}"
+
+
+def toggled(kinds: list[tuple[str, float]], windows: int, window_s: float, tmp: Path) -> list[dict]:
+    """One lockstep ``corral up`` of paper-sim with one ``corral ros2 --rmw RMW`` per kind
+    (rmw, rate), each in its own ROS domain, watched in turn (the module docstring):
+    unwatched, the first kind's domain, unwatched, the next's, ... ``windows`` watched
+    windows a kind. Per window: the kind watched (None: none), ticks a second, messages
+    received, each process's CPU."""
     import signal
 
     from corral.net.plant_states import ask_states
     from corral.net.receive import Counts
 
+    sys.path.insert(0, str(ROOT / "tests"))
+    from ros2_env import loopback_env
+
     run_dir = tmp / f"run-toggled-{time.monotonic_ns()}"
+    env = loopback_env(tmp / "dds", DDS_DOMAIN)  # DDS on loopback only (a bench stays on 127.0.0.1)
     scenario = ROOT / "topologies" / "paper-sim.toml"
     proc = start_up(
         scenario,
@@ -168,6 +233,7 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
     session, run = client_of(run_dir, proc)
     counts = Counts()
     bridges: list[subprocess.Popen] = []
+    watches: list = []
 
     def tick() -> int:
         deadline = time.monotonic() + WATCH_TIMEOUT_S
@@ -183,36 +249,45 @@ def toggled(rates_hz: list[float], windows: int, window_s: float, tmp: Path) -> 
         roles = {
             f"{p['role']}-{p['id']}": p["pid"] for p in json.loads((run_dir / "run.json").read_text())["processes"]
         }
-        for domain, rate_hz in enumerate(rates_hz):
+        for k, (rmw, rate_hz) in enumerate(kinds):
+            domain = k if rmw == "zenoh" else DDS_DOMAIN + k
             if rate_hz > 0:  # (0: the control, a domain nobody publishes on, watched all the same)
-                bridges.append(start_bridge(scenario, run, domain, rate_hz))
-                roles[f"ros2 {rate_hz:g} Hz"] = bridges[-1].pid
+                bridges.append(start_bridge(scenario, run, domain, rate_hz, rmw, env))
+                roles[f"ros2 {label((rmw, rate_hz))}"] = bridges[-1].pid
+            if rmw == "zenoh":
+                watches.append(ZenohWatch(session, domain))
+            else:
+                watches.append(DdsWatch(domain, env, control=rate_hz == 0))
+                roles[f"dds watcher {label((rmw, rate_hz))}"] = watches[-1].proc.pid
         roles["watcher"] = os.getpid()
-        n_windows = 2 * windows * len(rates_hz) + 1  # unwatched first and last: each watched one has both neighbours
+        n_windows = 2 * windows * len(kinds) + 1  # unwatched first and last: each watched one has both neighbours
         for w in range(n_windows):
-            domain = (w // 2) % len(rates_hz) if w % 2 else None
-            received = [0]
-            sub = session.declare_subscriber(f"{domain}/**", counter(received)) if domain is not None else None
+            k = (w // 2) % len(kinds) if w % 2 else None
+            if k is not None:
+                watches[k].on()
             time.sleep(SETTLE_S)  # (a bench: the matching status reaches the bridge)
             t0, k0, cpu0, machine0 = time.monotonic(), tick(), cpu_s(roles), machine_ticks()
             time.sleep(window_s)
             t1, k1, cpu1, machine1 = time.monotonic(), tick(), cpu_s(roles), machine_ticks()
-            if sub is not None:
-                sub.undeclare()
+            received = watches[k].off() if k is not None else 0
             out.append(
                 {
                     "window": w,
-                    "watched_rate_hz": None if domain is None else rates_hz[domain],
+                    "watched_rmw": None if k is None else kinds[k][0],
+                    "watched_rate_hz": None if k is None else kinds[k][1],
                     "ticks_per_s": (k1 - k0) / (t1 - t0),
-                    "received": received[0],
+                    "received": received,
                     "wall_s": t1 - t0,
                     "cpu_s": {r: cpu1[r] - cpu0[r] for r in roles},
-                    **{f"machine_{k}_percent": v for k, v in machine_shares(machine0, machine1).items()},
+                    **{f"machine_{name}_percent": v for name, v in machine_shares(machine0, machine1).items()},
                 }
             )
             print(json.dumps({"bench": "ros2_cost", "toggled": True, **out[-1]}), flush=True)
     finally:
         session.close()
+        for watch in watches:
+            if isinstance(watch, DdsWatch):
+                watch.close()
         for bridge in bridges:
             bridge.send_signal(signal.SIGINT)
         proc.send_signal(signal.SIGINT)
@@ -247,13 +322,14 @@ def in_loop(role: str) -> bool:
     return role.startswith(("plant-", "agent-"))
 
 
-def toggled_cost(windows: list[dict], rate_hz: float) -> dict:
+def toggled_cost(windows: list[dict], kind: tuple[str, float]) -> dict:
     """The windows watched at ``rate_hz`` against their unwatched neighbours: the median of
     1 - a window's tick rate / its neighbours' mean, %, with its quartiles; and each
     process's CPU, % of a core, pooled over each kind of window (/proc counts in 10 ms
     ticks, too coarse for one 2 s window; the kinds alternate, so the machine's drift falls
     on both alike); the extra CPU of all of them, % of the machine."""
-    watched = [k for k, w in enumerate(windows) if w["watched_rate_hz"] == rate_hz]
+    rmw, rate_hz = kind
+    watched = [k for k, w in enumerate(windows) if (w["watched_rmw"], w["watched_rate_hz"]) == kind]
     neighbours = sorted({k + d for k in watched for d in (-1, 1)})
     costs = [
         100.0
@@ -272,6 +348,7 @@ def toggled_cost(windows: list[dict], rate_hz: float) -> dict:
     on, off = pooled(watched), pooled(neighbours)
     loop_on, loop_off = loop_us_per_tick(watched), loop_us_per_tick(neighbours)
     return {
+        "rmw": rmw,
         "rate_hz": rate_hz,
         "cpu_percent_of_a_core": {r: {"unwatched": off[r], "watched": on[r]} for r in on},
         # off the loop (the bridges, the router: the loop's links are peer to peer, and this
@@ -289,11 +366,11 @@ def toggled_cost(windows: list[dict], rate_hz: float) -> dict:
     }
 
 
-def print_toggled(toggle: list[dict], rates_hz: list[float], window_s: float) -> None:
-    costs = [toggled_cost(toggle, r) for r in rates_hz]
+def print_toggled(toggle: list[dict], kinds: list[tuple[str, float]], window_s: float) -> None:
+    costs = [toggled_cost(toggle, kind) for kind in kinds]
     rows = [
         {
-            "rate": f"{c['rate_hz']:g} Hz",
+            "rate": label((c["rmw"], c["rate_hz"])),
             "n": c["pairs"],
             "off": c["unwatched_ticks_per_s"],
             "on": c["watched_ticks_per_s"],
@@ -314,7 +391,7 @@ def print_toggled(toggle: list[dict], rates_hz: list[float], window_s: float) ->
         {
             "process": r,
             **{
-                f"{c['rate_hz']:g}": c["cpu_percent_of_a_core"][r]["watched"]
+                label((c["rmw"], c["rate_hz"])): c["cpu_percent_of_a_core"][r]["watched"]
                 - c["cpu_percent_of_a_core"][r]["unwatched"]
                 for c in costs
             },
@@ -322,7 +399,7 @@ def print_toggled(toggle: list[dict], rates_hz: list[float], window_s: float) ->
         }
         for r in costs[0]["cpu_percent_of_a_core"]
     ]
-    columns = "process | unwatched=off:.2f | " + " | ".join(f"extra at {r:g} Hz={r:g}:.2f" for r in rates_hz)
+    columns = "process | unwatched=off:.2f | " + " | ".join(f"extra at {label(k)}={label(k)}:.2f" for k in kinds)
     print_table("CPU of each process, % of a core (unwatched, and what watching at each rate adds)", cpu_rows, columns)
     idle = statistics.median(w["machine_idle_percent"] for w in toggle)
     steal = statistics.median(w["machine_steal_percent"] for w in toggle)
@@ -332,39 +409,9 @@ def print_toggled(toggle: list[dict], rates_hz: list[float], window_s: float) ->
     )
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--windows", type=int, default=16, help="watched windows a rate in the toggled run (0: none)")
-    ap.add_argument(
-        "--rates-hz",
-        type=float,
-        nargs="+",
-        default=[10.0, 5.0, 0.0],
-        help="the toggled run's bridges (10 5 0; 0: the control, a domain with no bridge, watched as the others)",
-    )
-    ap.add_argument("--window-s", type=float, default=2.0, help="wall seconds per toggled window (default 2)")
-    ap.add_argument("--json-only", action="store_true")
-    args = ap.parse_args()
-    rtf: dict[str, list[float]] = {mode: [] for mode in MODES}
-    finals: dict[str, dict] = {}
-    cpu: dict[str, list[float]] = {}
-    asked: dict[str, list[float]] = {mode: [] for mode in MODES}  # plant/states queries a wall second
-    with tempfile.TemporaryDirectory() as tmp_name:
-        for k in range(args.repeats):
-            for mode in MODES:  # interleaved: a drift of the machine hits every mode alike
-                s, bridge = run_once(mode, args.duration, Path(tmp_name))
-                rtf[mode].append(s["real_time_factor"])
-                finals[mode] = {uid: u["final_position_m"] for uid, u in s["uav"].items()}
-                asked[mode].append(s["processes"]["plant"]["states_queries"] / s["wall_time_s"])
-                line = {"bench": "ros2_cost", "repeat": k, "mode": mode, "real_time_factor": rtf[mode][-1]}
-                line["plant_states_queries_per_s"] = asked[mode][-1]
-                if bridge is not None:
-                    cpu.setdefault(mode, []).append(bridge)
-                    line["bridge_cpu_percent_of_a_core"] = bridge
-                print(json.dumps(line), flush=True)
-        toggle = toggled(args.rates_hz, args.windows, args.window_s, Path(tmp_name)) if args.windows else []
+def between_runs(rtf: dict, cpu: dict, asked: dict, finals: dict) -> tuple[list[dict], float]:
+    """The between-runs table's rows (one a mode) and the largest difference of a final
+    position from the run alone's, m."""
     same = max(
         abs(a - b)
         for mode in MODES[1:]
@@ -386,6 +433,52 @@ def main() -> int:
         }
         for mode, values in rtf.items()
     ]
+    return rows, same
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--windows", type=int, default=16, help="watched windows a rate in the toggled run (0: none)")
+    ap.add_argument(
+        "--rates-hz",
+        type=float,
+        nargs="+",
+        default=[10.0, 5.0, 0.0],
+        help="the toggled run's bridges (10 5 0; 0: the control, a domain with no bridge, watched as the others)",
+    )
+    ap.add_argument(
+        "--dds-rates-hz",
+        type=float,
+        nargs="*",
+        default=[10.0, 0.0],
+        help="the toggled run's DDS nodes (corral ros2 --rmw dds; 10 0; 0: the control, a DDS domain with no node, "
+        "watched by the DDS watcher as the others)",
+    )
+    ap.add_argument("--window-s", type=float, default=2.0, help="wall seconds per toggled window (default 2)")
+    ap.add_argument("--json-only", action="store_true")
+    args = ap.parse_args()
+    kinds = [("zenoh", r) for r in args.rates_hz] + [("dds", r) for r in args.dds_rates_hz]
+    rtf: dict[str, list[float]] = {mode: [] for mode in MODES}
+    finals: dict[str, dict] = {}
+    cpu: dict[str, list[float]] = {}
+    asked: dict[str, list[float]] = {mode: [] for mode in MODES}  # plant/states queries a wall second
+    with tempfile.TemporaryDirectory() as tmp_name:
+        for k in range(args.repeats):
+            for mode in MODES:  # interleaved: a drift of the machine hits every mode alike
+                s, bridge = run_once(mode, args.duration, Path(tmp_name))
+                rtf[mode].append(s["real_time_factor"])
+                finals[mode] = {uid: u["final_position_m"] for uid, u in s["uav"].items()}
+                asked[mode].append(s["processes"]["plant"]["states_queries"] / s["wall_time_s"])
+                line = {"bench": "ros2_cost", "repeat": k, "mode": mode, "real_time_factor": rtf[mode][-1]}
+                line["plant_states_queries_per_s"] = asked[mode][-1]
+                if bridge is not None:
+                    cpu.setdefault(mode, []).append(bridge)
+                    line["bridge_cpu_percent_of_a_core"] = bridge
+                print(json.dumps(line), flush=True)
+        toggle = toggled(kinds, args.windows, args.window_s, Path(tmp_name)) if args.windows else []
+    rows, same = between_runs(rtf, cpu, asked, finals) if args.repeats else ([], None)
     print(
         json.dumps(
             {
@@ -395,11 +488,11 @@ def main() -> int:
                 "repeats": args.repeats,
                 "rows": rows,
                 "max_final_position_difference_m": same,
-                "toggled": [toggled_cost(toggle, r) for r in args.rates_hz] if toggle else None,
+                "toggled": [toggled_cost(toggle, kind) for kind in kinds] if toggle else None,
             }
         )
     )
-    if not args.json_only:
+    if not args.json_only and rows:
         columns = (
             "mode | RTF median=rtf_median:.2f | min=rtf_min:.2f | max=rtf_max:.2f | cost %=cost_percent:.1f"
             " | paired cost %=paired_cost_percent:.1f"
@@ -408,8 +501,8 @@ def main() -> int:
         title = f"lockstep corral up --headless, paper-sim, {args.duration:g} s, median of {args.repeats}"
         print_table(title, rows, columns)
         print(f"final positions with a bridge vs alone: max difference {same:.1e} m")
-        if toggle:
-            print_toggled(toggle, args.rates_hz, args.window_s)
+    if not args.json_only and toggle:
+        print_toggled(toggle, kinds, args.window_s)
     return 0
 
 
