@@ -101,6 +101,11 @@ class Poller:
         with self.lock:
             self.model.telemetry.config(config)
 
+    def config_version(self) -> int:
+        """The newest configuration version read (for a service that edits it)."""
+        with self.lock:
+            return self.model.telemetry.view.newest.version
+
     def poll(self, sink: Sink) -> None:
         """One ``plant/states`` query: the messages of its tick, on every topic of ``sink``
         someone watches (none: no query either, and the plant is not asked)."""
