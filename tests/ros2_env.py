@@ -130,3 +130,21 @@ def assert_loopback_only(pids: Iterable[int]) -> dict[int, list[tuple[str, int]]
         outside = [s for s in sockets if s[0] != LOOPBACK]
         assert outside == [], f"process {pid} has UDP sockets off loopback: {outside} (all: {sockets})"
     return held
+
+
+def loopback_env(tmp: Path, domain: int) -> dict[str, str]:
+    """:func:`ros2_env` of ``os.environ`` in ``tmp`` (made if need be), for ROS domain ``domain``."""
+    Path(tmp).mkdir(parents=True, exist_ok=True)
+    return ros2_env(Path(tmp), domain)
+
+
+def domain_ports(domain: int) -> range:
+    """The UDP ports of ROS domain ``domain`` (the RTPS well-known ports: 7400 + 250 d, the
+    next 250 for its participants)."""
+    base = 7400 + 250 * domain
+    return range(base, base + 250)
+
+
+def dds_sockets(pid: int, domain: int) -> set[tuple[str, int]]:
+    """The (address, port) of each UDP socket process ``pid`` has bound in ``domain``'s ports."""
+    return {s for s in udp_sockets(pid) if s[1] in domain_ports(domain)}

@@ -105,6 +105,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --secure --ros2: grant the ROS 2 bridge edits (its services send them on to the supervisor; "
         "without this flag they answer refused)",
     )
+    p.add_argument(
+        "--ros2-rmw",
+        choices=("zenoh", "dds"),
+        default=None,
+        help="--ros2's middleware: zenoh (default, rmw_zenoh's wire on the run's router) or dds "
+        "(a native ROS 2 node through rclpy, on DDS: pip install 'corral[ros2]')",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -140,6 +147,12 @@ def run(args: argparse.Namespace) -> int:
             "grants a --secure run's ROS 2 bridge edits: give it with --secure --ros2 (without --secure "
             "the bridge's services edit already, as any client of the router may)",
         )
+    if args.ros2_rmw is not None and args.ros2 is None:
+        raise BadInput("--ros2-rmw", "needs --ros2")
+    if args.ros2_rmw == "dds":
+        from corral.commands.ros2 import require_dds
+
+        require_dds("--ros2-rmw")
     duration_s = args.duration
     if duration_s is None and (args.foxglove is not None or args.ros2 is not None):
         duration_s = WATCHED_S  # (time to connect the Foxglove app or RViz2: until Ctrl-C)
@@ -170,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
         foxglove_port=args.foxglove,
         ros2_domain=args.ros2,
         ros2_edits=args.ros2_edits,
+        ros2_rmw=args.ros2_rmw or "zenoh",
         changed_scenario=_has_edge_flags(args) or args.seed is not None,
     )
     return main(up, scenario)

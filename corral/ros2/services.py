@@ -74,6 +74,10 @@ class ServiceCounts:
     busy: int = 0  # answered refused because QUEUE_DEPTH were waiting
     last_malformed: str = ""
 
+    def line(self) -> str:
+        """What the bridge prints on stderr at exit."""
+        return f"corral ros2: services: {self.requests} requests, {self.malformed} malformed, {self.busy} busy"
+
 
 class _Service:
     def __init__(self, name: str, srvtype: str, type_hash: str, key: str, token: str, names: tuple[str, str]) -> None:

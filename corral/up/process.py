@@ -98,6 +98,7 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     foxglove_port: Optional[int] = None  # --foxglove: the bridge's port
     ros2_domain: Optional[int] = None  # --ros2: the ROS 2 bridge's domain
     ros2_edits: bool = False  # --ros2-edits: a secure run's bridge may send edits on (always, insecure)
+    ros2_rmw: str = "zenoh"  # --ros2-rmw: zenoh (rmw_zenoh's wire) or dds (an rclpy node)
     changed_scenario: bool = False  # the command line changed the scenario: every process flies the run dir's copy
 
 
@@ -288,7 +289,7 @@ class Supervisor:
             net += self.secure_args("ros2", 0)
             if self.secure and not self.options.ros2_edits:  # (its user may not query config/edit)
                 net.append("--no-edits")
-            start_ros2(self._start, net, scen, self.options.ros2_domain, self.router)
+            start_ros2(self._start, net, scen, self.options.ros2_domain, self.router, self.options.ros2_rmw)
         for u in self.scenario.uav:
             counts = str(self.run_dir / f"agent-{u.id}.json")
             own = self.secure_args("agent", u.id)
