@@ -438,13 +438,26 @@ def _values(message):
     """A message's fields as plain values, rclpy's class or rosbags' alike."""
     if hasattr(message, "get_fields_and_field_types"):
         names = list(message.get_fields_and_field_types())
-    elif hasattr(message, "__dataclass_fields__"):
-        names = [n for n in message.__dataclass_fields__ if n != "__msgtype__"]
+    elif hasattr(message, "__dataclass_fields__"):  # (rosbags: its fields, not its constants)
+        names = [n for n in message.__dataclass_fields__ if not n.startswith("__") and not n.isupper()]
     else:
         if isinstance(message, (list, tuple)) or type(message).__name__ in ("ndarray", "array"):
             return [_values(v) for v in message]
         return message
     return {n: _values(getattr(message, n)) for n in names}
+
+
+def _difference(a, b, path=""):
+    """Where two plain values first differ (for the message of a failed assertion)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in a:
+            if a[k] != b.get(k):
+                return _difference(a[k], b.get(k), f"{path}.{k}")
+    elif isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for k, (x, y) in enumerate(zip(a, b)):
+            if x != y:
+                return _difference(x, y, f"{path}[{k}]")
+    return f"{path}: {a!r} ({type(a).__name__}) != {b!r} ({type(b).__name__})"
 
 
 def _client(router: str) -> zenoh.Session:
@@ -588,7 +601,7 @@ def test_corral_up_ros2_speaks_rmw_zenohs_wire(tmp_path, monkeypatch):
             native, differing = round_trip(payload, msgtype)  # ROS 2's own serializer both ways
             assert differing == set(), (topic, sorted(differing)[:8])
             m = STORE.deserialize_cdr(payload, msgtype)
-            assert _values(native) == _values(m), topic  # ROS 2 reads what rosbags reads
+            assert _values(native) == _values(m), (topic, _difference(_values(native), _values(m)))
             if msgtype == "geometry_msgs/msg/PoseStamped":
                 i = int(topic.split("/")[2].removeprefix("uav_"))
                 p = m.pose.position

@@ -272,3 +272,82 @@ def test_ros2_rmw_needs_ros2(tmp_path):
         timeout=TIMEOUT_S,
     )
     assert done.returncode == 2 and "argument --ros2-rmw: needs --ros2" in done.stderr, done.stderr
+
+
+EDIT_CLIENT = ROOT / "tests" / "ros2_edit_client.py"
+
+
+@pytest.mark.process
+def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
+    """A stock rclpy client in its own process (``tests/ros2_edit_client.py``, what ``ros2
+    service call`` does) calls the DDS node's ``/corral/edit``: adding edge 1 -> 4 is accepted
+    (version 1), removing 1 -> 2 too (version 2); removing 3 -> 4 then would leave no spanning
+    tree: it is refused with the supervisor's own reason; a field the edit lacks is refused by the node;
+    ``/corral/pause`` and ``/corral/resume`` (std_srvs/Trigger) answer success. The run's
+    recorded configurations and its summary hold the versions answered."""
+    from corral.config import Refused, apply_edit, initial_config
+    from corral.messages import AddEdge, RemoveEdge
+    from corral.recording import mcap_file
+    from corral.scenario import load
+
+    domain, env = 45, loopback_env(tmp_path / "dds", 45)
+    run_dir, rec, summary_path = tmp_path / "run", tmp_path / "run.mcap", tmp_path / "summary.json"
+    argv = [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--clock", "realtime"]
+    argv += ["--duration", str(RUN_S), "--ros2", str(domain), "--ros2-rmw", "dds"]
+    argv += ["--run-dir", str(run_dir), "--record", str(rec), "--summary", str(summary_path)]
+    up = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    edits = [AddEdge(1, 4), RemoveEdge(1, 2), RemoveEdge(3, 4)]
+    texts = [json.dumps({"type": "add_edge", "from_id": 1, "to_id": 4, "weight": 1.0})]
+    texts += [json.dumps({"type": "remove_edge", "from_id": 1, "to_id": 2})]
+    texts += [json.dumps({"type": "remove_edge", "from_id": 3, "to_id": 4})]
+    texts += ['{"type": "add_edge", "from": 1, "to": 4}']
+    try:
+        _line_starting(_lines(up.stderr), "ros2: ")
+        node = node_name(json.loads((run_dir / "run.json").read_text())["swarm"])
+        client = subprocess.run(
+            [sys.executable, str(EDIT_CLIENT), "--node", node, *texts],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+        )
+        assert client.returncode == 0, client.stderr
+        assert up.wait(RUN_S + TIMEOUT_S) == 0
+    finally:
+        if up.poll() is None:
+            up.kill()
+            up.wait(TIMEOUT_S)
+    report = json.loads(client.stdout)
+    assert report["types"] == {
+        "/corral/edit": ["corral_msgs/srv/Edit"],
+        "/corral/pause": ["std_srvs/srv/Trigger"],
+        "/corral/resume": ["std_srvs/srv/Trigger"],
+    }
+    scenario = load(PAPER)
+    config = apply_edit(initial_config(scenario), edits[0], scenario=scenario, positions_m={}, t_s=0.0)
+    config = apply_edit(config, edits[1], scenario=scenario, positions_m={}, t_s=0.0)
+    with pytest.raises(Refused) as refused:
+        apply_edit(config, edits[2], scenario=scenario, positions_m={}, t_s=0.0)
+    assert "spanning tree" in str(refused.value)
+    assert report["edits"] == [
+        {"accepted": True, "reason": "version 1", "config_version": 1},
+        {"accepted": True, "reason": "version 2", "config_version": 2},
+        {"accepted": False, "reason": str(refused.value), "config_version": 2},
+        {
+            "accepted": False,
+            "reason": "add_edge has no field 'from' (its fields: from_id, to_id, weight, force)",
+            "config_version": 2,
+        },
+    ]
+    assert report["triggers"] == {
+        "/corral/pause": {"success": True, "message": "paused"},
+        "/corral/resume": {"success": True, "message": "resumed"},
+    }
+    configs = [r.message for r in mcap_file.read(rec) if r.kind == "config"]
+    assert sorted({c.version for c in configs}) == [1, 2]
+    edges = {c.version: {(e.from_id, e.to_id) for e in c.edges} for c in configs}
+    assert edges[1] == {(1, 2), (2, 3), (3, 4), (4, 1), (1, 4)} and edges[2] == edges[1] - {(1, 2)}
+    assert json.loads(summary_path.read_text())["config_version"] == 2
+    log = (run_dir / "ros2-0.log").read_text()
+    assert "corral ros2: services: 6 requests, 1 malformed, 0 busy" in log, log
