@@ -351,3 +351,49 @@ def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
     assert json.loads(summary_path.read_text())["config_version"] == 2
     log = (run_dir / "ros2-0.log").read_text()
     assert "corral ros2: services: 6 requests, 1 malformed, 0 busy" in log, log
+
+
+@pytest.mark.process
+def test_without_the_grant_the_dds_services_refuse_and_name_the_flag(tmp_path, monkeypatch):
+    """``corral ros2 --rmw dds --no-edits`` (a --secure run without --ros2-edits): on a real
+    rclpy node in this process (DDS on loopback, domain 46), the four services are in the
+    graph, and every request is answered refused with the reason naming --ros2-edits, the
+    supervisor never asked; a malformed edit is refused for what it is, and counted."""
+    import zenoh
+    from corral_msgs.srv import Edit
+    from std_srvs.srv import Trigger
+
+    from corral.ros2 import edits as ros_edits
+    from corral.ros2.dds import open_node
+    from corral.ros2.dds_services import DdsServices
+    from corral.ros2.poll import Poller
+    from corral.scenario import load
+
+    for key, value in loopback_env(tmp_path / "dds", 46).items():
+        monkeypatch.setenv(key, value)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(conf) as session:
+        dds = open_node(session, Poller(session, "dds-no-grant", load(PAPER)), 46)
+        try:
+            services = DdsServices(dds, edits=False)
+            assert services.missing == []
+            wait_for(
+                lambda: {name for name, _ in dds.node.get_service_names_and_types()} >= set(ros_edits.SERVICES),
+                TIMEOUT_S,
+                "the services in the graph",
+            )
+            add = Edit.Request(edit='{"type": "add_edge", "from_id": 1, "to_id": 4}')
+            assert services.handle("/corral/edit", ros_edits.EDIT_TYPE, add) == (False, ros_edits.NO_GRANT, 0)
+            pause = Trigger.Request()
+            assert services.handle("/corral/pause", ros_edits.TRIGGER_TYPE, pause) == (False, ros_edits.NO_GRANT, 0)
+            bad = Edit.Request(edit="[1, 2]")
+            accepted, reason, _ = services.handle("/corral/edit", ros_edits.EDIT_TYPE, bad)
+            assert not accepted and reason.startswith("the edit is not a JSON object")
+            assert (services.counts.requests, services.counts.malformed) == (3, 1)
+            assert "--ros2-edits" in ros_edits.NO_GRANT
+            services.close()
+        finally:
+            dds.close()

@@ -17,17 +17,18 @@ the subcommand being parsed is imported (``corral --help`` imports none).
     corral up SCENARIO [--headless] [--duration S] [--clock lockstep|realtime] [--summary PATH]
               [--record PATH] [--run-dir DIR] [--router ENDPOINT]
               [--dashboard-host 127.0.0.1] [--dashboard-port 8080] [--dashboard-token T | --no-dashboard-token]
-              [--secure [--tls]]
+              [--secure [--tls]] [--ros2 [DOMAIN] [--ros2-rmw zenoh|dds] [--ros2-edits]]
               [--link-delay-ms|--link-jitter-ms|--link-loss|--link-stall TARGET=V ...]
     corral compose SCENARIO [--out FILE] [--swarm ID] [--clock realtime|lockstep] [--duration S] [--links ...]
     corral link RUN-DIR TARGET [--delay-ms MS] [--jitter-ms MS] [--loss P] [--stall-s S] [--clear] [--json]
     corral proxy --upstream EP [--listen EP] [--swarm ID --target T] [--delay-ms MS] ...   (started by up)
     corral certs --out DIR [--host H ...]
-    corral credentials SCENARIO --swarm ID --out DIR
+    corral credentials SCENARIO --swarm ID --out DIR [--ros2 D [--ros2-edits]]
     corral dashboard SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8080] [--token T | --no-token]
               [--plant-silence-s 10]
     corral foxglove SCENARIO --swarm ID [ZENOH] [--host 127.0.0.1] [--port 8765] [--rate-hz 30] [--plant-silence-s 10]
-    corral ros2 SCENARIO --swarm ID [ZENOH] [--domain 0] [--rate-hz 10] [--plant-silence-s 10]
+    corral ros2 SCENARIO --swarm ID [ZENOH] [--rmw zenoh|dds] [--domain 0] [--rate-hz 10] [--no-edits]
+              [--plant-silence-s 10]
     corral ros2-interfaces [--prefix P] [--force]   (tf2_msgs and corral_msgs for rclpy; make setup runs it)
     corral edit --run-dir DIR [--force] add-edge|remove-edge|set-weight|offset|pause|resume|reset|fault ...
     corral fault RUN-DIR kill|stop|cont|restart TARGET [--for S]   (TARGET: agent/3, plant, router, ...)
