@@ -14,11 +14,14 @@ Each message is :class:`corral.ros2.model.Ros2Model`'s CDR, the bytes the rmw_ze
 sends, handed to ``Publisher.publish`` as serialized bytes (rclpy publishes them as they
 are). "Watched" is the publisher's matched subscription count (``get_subscription_count()``
 > 0). Without ``tf2_msgs`` (not on PyPI; ``corral ros2-interfaces`` builds it) ``/tf`` is
-left out, and the first line says so.
+left out, and the first line says so. Its services, the rmw_zenoh bridge's four
+(``/corral/edit``, ``/corral/pause``, ``/corral/resume``, ``/corral/reset``), are
+:mod:`corral.ros2.dds_services`' (:func:`main` attaches them first).
 
 DDS discovery is the RMW's own: by default Fast DDS finds its peers by multicast on every
 interface, like any ROS 2 node; ``ROS_AUTOMATIC_DISCOVERY_RANGE``, ``ROS_STATIC_PEERS`` and a
-Fast DDS profile (``FASTDDS_DEFAULT_PROFILES_FILE``) confine it as they do any node. The
+Fast DDS profile (``FASTRTPS_DEFAULT_PROFILES_FILE``: Jazzy's Fast DDS 2.14 reads that name)
+confine it as they do any node. The
 first line on stdout is ``ros2: node /corral_<swarm>, domain N, K topics, <rmw>``.
 
 **The hook.** An rclpy executor spins the node in a thread of its own from the start, so
