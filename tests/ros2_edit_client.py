@@ -3,10 +3,11 @@
 ``ros2_env.loopback_env``): what ``ros2 service call`` does on a ROS 2 machine.
 
 It waits until node ``--node`` offers ``/corral/edit`` (``corral_msgs/srv/Edit``) and
-``/corral/pause`` and ``/corral/resume`` (``std_srvs/srv/Trigger``), calls ``/corral/edit``
-once per EDIT_JSON argument in order, then ``/corral/pause`` and ``/corral/resume``, and
+``/corral/pause``, ``/corral/resume`` and ``/corral/reset`` (``std_srvs/srv/Trigger``), calls
+``/corral/edit`` once per EDIT_JSON argument in order, then the three Triggers in that order, and
 prints one JSON line: the services' types as the graph reports them, and each answer
-(``accepted``, ``reason``, ``config_version``; ``success``, ``message``). Exit 1 if a service
+(``accepted``, ``reason``, ``config_version``; ``success``, ``message``) and its own UDP
+sockets (``ros2_env.udp_sockets``: the test checks they are on loopback). Exit 1 if a service
 did not appear or a call was not answered within ``--timeout-s``.
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -22,7 +24,9 @@ from corral_msgs.srv import Edit
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-SERVICES = {"/corral/edit": Edit, "/corral/pause": Trigger, "/corral/resume": Trigger}
+from ros2_env import udp_sockets  # (this script's folder is on sys.path)
+
+SERVICES = {"/corral/edit": Edit, "/corral/pause": Trigger, "/corral/resume": Trigger, "/corral/reset": Trigger}
 
 
 def call(node: Node, client, request, timeout_s: float):
@@ -58,10 +62,11 @@ def main() -> int:
             r = call(node, clients["/corral/edit"], Edit.Request(edit=text), args.timeout_s)
             answers.append({"accepted": r.accepted, "reason": r.reason, "config_version": r.config_version})
         triggers = {}
-        for name in ("/corral/pause", "/corral/resume"):
+        for name in ("/corral/pause", "/corral/resume", "/corral/reset"):
             r = call(node, clients[name], Trigger.Request(), args.timeout_s)
             triggers[name] = {"success": r.success, "message": r.message}
-        print(json.dumps({"types": types, "edits": answers, "triggers": triggers}), flush=True)
+        sockets = udp_sockets(os.getpid())  # (its DDS participant's, for the test to check)
+        print(json.dumps({"types": types, "edits": answers, "triggers": triggers, "sockets": sockets}), flush=True)
         return 0
     finally:
         node.destroy_node()

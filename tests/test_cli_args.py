@@ -349,7 +349,8 @@ BAD = [  # (how, argv, the argument's name the error line must carry)
     (SUB, "ros2 {sc} --swarm x --domain zero", "--domain"),
     (IN, "up {sc} --ros2 300", "--ros2"),
     (IN, "up {sc} --secure --ros2-edits", "--ros2-edits"),  # (no bridge to grant; --secure --ros2 flies)
-    (IN, "up {sc} --ros2 --ros2-edits", "--ros2-edits"),  # (without --secure the bridge edits already)
+    (IN, "up {sc} --ros2 --ros2-edits", "--ros2-edits"),  # (rmw_zenoh without --secure: it edits already)
+    (IN, "up {sc} --ros2 --ros2-rmw zenoh --ros2-edits", "--ros2-edits"),
     (IN, "credentials {sc} --swarm x --out {tmp}/c --ros2-edits", "--ros2-edits"),
     # corral new: how many, the kinds, where it goes (never over a file without --force)
     (IN, "new 0", "N"),

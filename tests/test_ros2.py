@@ -1,7 +1,10 @@
 """ROS 2: ``corral up --ros2`` (rmw_zenoh's wire, live) and ``corral export RUN.mcap --ros2 OUT``.
 
-No ROS 2 installation runs here, so nothing below is checked against ``ros2`` itself; every
-part of the format is checked against an implementation that is not corral's:
+rmw_zenoh itself does not install here (no wheel), so every part of its format is checked
+against an implementation that is not corral's, and every payload against ROS 2's own
+serializer (rclpy from PyPI, ``tests/ros2_native.py``: each deserializes into its generated
+class and serializes back to the same bytes but for CDR padding; every type hash is the
+installed package's):
 
 - the keys and tokens against rmw_zenoh's own examples (ros2/rmw_zenoh ``docs/design.md``),
   the QoS strings against zenoh-ros2-sdk's encoder, the attachment against zenoh-ext's

@@ -17,19 +17,22 @@ Only 127.0.0.1; no sleeps (every wait is on a line, a queue or a process, with a
 from __future__ import annotations
 
 import json
+import os
 import queue
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
+from corral.recording import mcap_file
 from corral.ros2.keys import node_name
 from corral.ros2.model import topics
 
 from conftest import PAPER, ROOT
 from procs import wait_for
-from ros2_env import dds_sockets, domain_ports, loopback_env
+from ros2_env import assert_loopback_only, dds_sockets, domain_ports, loopback_env
 
 IDS = (1, 2, 3, 4)
 TIMEOUT_S = 60.0
@@ -39,6 +42,7 @@ EXTRA = "pip install 'corral[ros2]'"
 
 
 def _tf2_msgs() -> bool:
+    """tf2_msgs imports: make setup builds it (corral ros2-interfaces); the tests need it."""
     try:
         import tf2_msgs.msg  # noqa: F401
     except ImportError:
@@ -83,6 +87,7 @@ class DdsRun:
             self.out = _lines(self.listener.stdout)
             assert self.out.get(timeout=TIMEOUT_S).strip() == "matched"  # before the run ends
             self.sockets = dds_sockets(self.ros2_pid, domain)  # (the node is up: its sockets are bound)
+            assert_loopback_only([self.ros2_pid, self.listener.pid])  # every UDP socket of both
         except BaseException:
             self.kill()
             raise
@@ -107,14 +112,16 @@ class DdsRun:
 def _confined(run: DdsRun) -> None:
     """The node's sockets in its domain's ports are on loopback: the Fast DDS profile took."""
     assert run.sockets, f"no socket of pid {run.ros2_pid} in {domain_ports(run.domain)}"
-    assert {address for address, _ in run.sockets} <= {"127.0.0.1", "239.255.0.1"}, run.sockets
+    assert {address for address, _ in run.sockets} == {"127.0.0.1"}, run.sockets
 
 
 @pytest.mark.process
 def test_corral_up_ros2_dds_is_a_ros2_node_a_stock_subscriber_receives(tmp_path):
+    t0_s = time.time()
     run = DdsRun(tmp_path, 41, RUN_S, [])
     report, summary = run.finish()
     tf = _tf2_msgs()
+    assert tf, "tf2_msgs is not installed: corral ros2-interfaces builds it (make setup runs it)"
     n_topics = len(topics(IDS)) - (0 if tf else 1)
     expected = f"ros2: node /{run.node}, domain 41, {n_topics} topics, rmw_fastrtps_cpp"
     assert run.line == (
@@ -142,6 +149,7 @@ def test_corral_up_ros2_dds_is_a_ros2_node_a_stock_subscriber_receives(tmp_path)
     for i in IDS:
         pose = last[f"/corral/uav_{i}/pose"]
         assert pose["frame_id"] == "world"
+        assert t0_s - 1 <= pose["stamp_s"] <= time.time()  # stamped with the wall clock, live
         assert max(abs(a - b) for a, b in zip(pose["position"], finals[i])) <= 0.01, (i, pose, finals[i])
     odom = last["/corral/uav_1/odom"]
     assert (odom["frame_id"], odom["child_frame_id"]) == ("world", "uav_1")
@@ -155,12 +163,11 @@ def test_corral_up_ros2_dds_is_a_ros2_node_a_stock_subscriber_receives(tmp_path)
         "mean_beta_m",
         "margin_m",
     }
-    if tf:  # (the lead's CI installs tf2_msgs: corral ros2-interfaces)
-        assert counts["/tf"] >= 10
-        assert last["/tf"]["parents"] == ["world"] * 4 and last["/tf"]["children"] == [f"uav_{i}" for i in IDS]
-        for i in IDS:
-            got = last["/tf"]["positions"][f"uav_{i}"]
-            assert max(abs(a - b) for a, b in zip(got, finals[i])) <= 0.01
+    assert counts["/tf"] >= 10
+    assert last["/tf"]["parents"] == ["world"] * 4 and last["/tf"]["children"] == [f"uav_{i}" for i in IDS]
+    for i in IDS:
+        got = last["/tf"]["positions"][f"uav_{i}"]
+        assert max(abs(a - b) for a, b in zip(got, finals[i])) <= 0.01
     # each message the answer to one plant/states query, asked only while watched
     assert summary["processes"]["plant"]["states_queries"] >= counts["/corral/uav_1/pose"]
     log = (run.run_dir / "ros2-0.log").read_text()
@@ -222,6 +229,7 @@ def test_the_node_offers_its_hook_and_the_documented_qos(tmp_path, monkeypatch):
                 TIMEOUT_S,
                 "the attached service in the graph",
             )
+            assert_loopback_only([os.getpid()])  # (this process's DDS participant)
         finally:
             dds.close()
     assert closed == ["corral_dds_hook_test"]
@@ -277,35 +285,22 @@ def test_ros2_rmw_needs_ros2(tmp_path):
 EDIT_CLIENT = ROOT / "tests" / "ros2_edit_client.py"
 
 
-@pytest.mark.process
-def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
-    """A stock rclpy client in its own process (``tests/ros2_edit_client.py``, what ``ros2
-    service call`` does) calls the DDS node's ``/corral/edit``: adding edge 1 -> 4 is accepted
-    (version 1), removing 1 -> 2 too (version 2); removing 3 -> 4 then would leave no spanning
-    tree: it is refused with the supervisor's own reason; a field the edit lacks is refused by the node;
-    ``/corral/pause`` and ``/corral/resume`` (std_srvs/Trigger) answer success. The run's
-    recorded configurations and its summary hold the versions answered."""
-    from corral.config import Refused, apply_edit, initial_config
-    from corral.messages import AddEdge, RemoveEdge
-    from corral.recording import mcap_file
-    from corral.scenario import load
-
-    domain, env = 45, loopback_env(tmp_path / "dds", 45)
+def _edit_run(tmp_path, domain: int, flags: list[str], texts: list[str]):
+    """A realtime ``corral up --ros2 DOMAIN --ros2-rmw dds`` of paper-sim with ``flags``, and
+    ``tests/ros2_edit_client.py`` calling ``/corral/edit`` with each of ``texts`` then the
+    three Triggers; (the client's report, the recording, the summary, the node's log)."""
+    env = loopback_env(tmp_path / "dds", domain)
     run_dir, rec, summary_path = tmp_path / "run", tmp_path / "run.mcap", tmp_path / "summary.json"
     argv = [sys.executable, "-m", "corral", "up", str(PAPER), "--headless", "--clock", "realtime"]
-    argv += ["--duration", str(RUN_S), "--ros2", str(domain), "--ros2-rmw", "dds"]
+    argv += ["--duration", str(RUN_S), "--ros2", str(domain), "--ros2-rmw", "dds", *flags]
     argv += ["--run-dir", str(run_dir), "--record", str(rec), "--summary", str(summary_path)]
     up = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
-    edits = [AddEdge(1, 4), RemoveEdge(1, 2), RemoveEdge(3, 4)]
-    texts = [json.dumps({"type": "add_edge", "from_id": 1, "to_id": 4, "weight": 1.0})]
-    texts += [json.dumps({"type": "remove_edge", "from_id": 1, "to_id": 2})]
-    texts += [json.dumps({"type": "remove_edge", "from_id": 3, "to_id": 4})]
-    texts += ['{"type": "add_edge", "from": 1, "to": 4}']
     try:
         _line_starting(_lines(up.stderr), "ros2: ")
-        node = node_name(json.loads((run_dir / "run.json").read_text())["swarm"])
+        run = json.loads((run_dir / "run.json").read_text())
+        assert_loopback_only([next(p["pid"] for p in run["processes"] if p["role"] == "ros2")])
         client = subprocess.run(
-            [sys.executable, str(EDIT_CLIENT), "--node", node, *texts],
+            [sys.executable, str(EDIT_CLIENT), "--node", node_name(run["swarm"]), *texts],
             cwd=ROOT,
             env=env,
             capture_output=True,
@@ -321,9 +316,34 @@ def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
     report = json.loads(client.stdout)
     assert report["types"] == {
         "/corral/edit": ["corral_msgs/srv/Edit"],
-        "/corral/pause": ["std_srvs/srv/Trigger"],
-        "/corral/resume": ["std_srvs/srv/Trigger"],
+        **{name: ["std_srvs/srv/Trigger"] for name in ("/corral/pause", "/corral/resume", "/corral/reset")},
     }
+    # the client's own DDS sockets were on loopback too (it lists them as it ends)
+    assert report["sockets"] and {address for address, _ in report["sockets"]} == {"127.0.0.1"}, report["sockets"]
+    configs = [r.message for r in mcap_file.read(rec) if r.kind == "config"]
+    return report, configs, json.loads(summary_path.read_text()), (run_dir / "ros2-0.log").read_text()
+
+
+@pytest.mark.process
+def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
+    """With ``--ros2-edits``, a stock rclpy client in its own process
+    (``tests/ros2_edit_client.py``, what ``ros2 service call`` does) calls the DDS node's
+    ``/corral/edit``: adding edge 1 -> 4 is accepted (version 1), removing 1 -> 2 too (version
+    2); removing 3 -> 4 then would leave no spanning tree: it is refused with the supervisor's
+    own reason; a field the edit lacks is refused by the node. ``/corral/pause``,
+    ``/corral/resume`` and ``/corral/reset`` (std_srvs/Trigger) answer success, the reset
+    with the scenario's graph as version 3. The run's recorded configurations and its summary
+    hold the versions answered."""
+    from corral.config import Refused, apply_edit, initial_config
+    from corral.messages import AddEdge, RemoveEdge
+    from corral.scenario import load
+
+    edits = [AddEdge(1, 4), RemoveEdge(1, 2), RemoveEdge(3, 4)]
+    texts = [json.dumps({"type": "add_edge", "from_id": 1, "to_id": 4, "weight": 1.0})]
+    texts += [json.dumps({"type": "remove_edge", "from_id": 1, "to_id": 2})]
+    texts += [json.dumps({"type": "remove_edge", "from_id": 3, "to_id": 4})]
+    texts += ['{"type": "add_edge", "from": 1, "to": 4}']
+    report, configs, summary, log = _edit_run(tmp_path, 45, ["--ros2-edits"], texts)
     scenario = load(PAPER)
     config = apply_edit(initial_config(scenario), edits[0], scenario=scenario, positions_m={}, t_s=0.0)
     config = apply_edit(config, edits[1], scenario=scenario, positions_m={}, t_s=0.0)
@@ -343,14 +363,35 @@ def test_a_ros2_service_call_edits_the_swarm_through_the_supervisor(tmp_path):
     assert report["triggers"] == {
         "/corral/pause": {"success": True, "message": "paused"},
         "/corral/resume": {"success": True, "message": "resumed"},
+        "/corral/reset": {"success": True, "message": "version 3"},
     }
-    configs = [r.message for r in mcap_file.read(rec) if r.kind == "config"]
-    assert sorted({c.version for c in configs}) == [1, 2]
+    assert sorted({c.version for c in configs}) == [1, 2, 3]
     edges = {c.version: {(e.from_id, e.to_id) for e in c.edges} for c in configs}
     assert edges[1] == {(1, 2), (2, 3), (3, 4), (4, 1), (1, 4)} and edges[2] == edges[1] - {(1, 2)}
-    assert json.loads(summary_path.read_text())["config_version"] == 2
-    log = (run_dir / "ros2-0.log").read_text()
-    assert "corral ros2: services: 6 requests, 1 malformed, 0 busy" in log, log
+    assert edges[3] == {(e.from_id, e.to_id) for e in initial_config(scenario).edges}  # the scenario's again
+    assert summary["config_version"] == 3
+    assert "corral ros2: services: 7 requests, 1 malformed, 0 busy" in log, log
+
+
+@pytest.mark.process
+def test_a_secure_run_without_the_grant_refuses_every_ros2_request_naming_the_flag(tmp_path):
+    """``corral up --secure --ros2 D --ros2-rmw dds`` without ``--ros2-edits``: the node logs
+    in to the router as ros2-0 and publishes as ever, and the same rclpy client's every
+    request, the Triggers too, is answered refused with the reason naming --ros2-edits; the
+    supervisor is never asked, and the run flies the scenario's graph (version 0)."""
+    from corral.ros2 import edits as ros_edits
+
+    texts = [json.dumps({"type": "add_edge", "from_id": 1, "to_id": 4, "weight": 1.0})]
+    report, configs, summary, log = _edit_run(tmp_path, 47, ["--secure"], texts)
+    refused = {"accepted": False, "reason": ros_edits.NO_GRANT, "config_version": 0}
+    assert report["edits"] == [refused]
+    assert report["triggers"] == {
+        name: {"success": False, "message": ros_edits.NO_GRANT}
+        for name in ("/corral/pause", "/corral/resume", "/corral/reset")
+    }
+    assert "--ros2-edits" in ros_edits.NO_GRANT
+    assert configs == [] and summary["config_version"] == 0
+    assert "corral ros2: services: 4 requests, 0 malformed, 0 busy" in log, log
 
 
 @pytest.mark.process

@@ -156,9 +156,14 @@ def test_a_request_decodes_to_the_edit_corral_edit_sends(text, edit):
         ('{"type": "add_edge", "from_id": "1", "to_id": 4}', "bad add_edge: Expected `int`, got `str`"),
         ('{"type": "remove_edge", "from_id": 1}', "bad remove_edge: Object missing required field `to_id`"),
         ("x" * (ros_edits.MAX_EDIT_CHARS + 1), f"the edit is {ros_edits.MAX_EDIT_CHARS + 1} characters, at most"),
+        ('{"type": []}', "unknown type []: one of add_edge,"),
+        ('{"type": {"a": 1}}', 'unknown type {"a":1}: one of add_edge,'),
+        ('{"type": 3}', "unknown type 3: one of add_edge,"),
+        ("[" * 1000, "the edit nests too deep"),
+        ('{"type": "set_edges", "edges": ' + "[" * 1000, "the edit nests too deep"),
     ],
     ids=["not-json", "array", "no-type", "unknown-type", "unknown-field", "misspelt-field", "wrong-type", "missing",
-         "too-long"],
+         "too-long", "type-array", "type-object", "type-number", "deep", "deep-edges"],
 )  # fmt: skip
 def test_a_bad_request_is_refused_in_one_line_naming_what_is_wrong(text, says):
     got = ros_edits.decode_edit(text)

@@ -16,7 +16,15 @@ from corral.flags.args import BadInput
 
 RMWS = ("zenoh", "dds")
 EXTRA = "pip install 'corral[ros2]'"
-DDS_PACKAGES = ("rclpy", "geometry_msgs", "nav_msgs", "std_msgs", "visualization_msgs", "builtin_interfaces")
+DDS_PACKAGES = (
+    "rclpy",
+    "builtin_interfaces",
+    "geometry_msgs",
+    "nav_msgs",
+    "std_msgs",
+    "std_srvs",
+    "visualization_msgs",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-edits",
         action="store_true",
         help="answer every request of its services (/corral/edit, /corral/pause, /corral/resume, /corral/reset) "
-        "refused, sending nothing to the supervisor (corral up --secure --ros2 gives it without --ros2-edits)",
+        "refused, sending nothing to the supervisor (corral up gives it in a --secure run or with --ros2-rmw dds, "
+        "unless --ros2-edits)",
     )
     options.add_plant_silence(parser)
 

@@ -102,8 +102,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--ros2-edits",
         action="store_true",
-        help="with --secure --ros2: grant the ROS 2 bridge edits (its services send them on to the supervisor; "
-        "without this flag they answer refused)",
+        help="with --ros2 and --secure or --ros2-rmw dds: grant the ROS 2 bridge edits (its services send them "
+        "on to the supervisor; without this flag they answer refused: DDS has no access control of its own)",
     )
     p.add_argument(
         "--ros2-rmw",
@@ -141,11 +141,11 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput("--plant-shards", "is not built for --secure (the shards have no users in the ACL)")
     if args.foxglove is not None and args.secure:
         raise BadInput("--foxglove", "is not built for --secure (the Foxglove bridge has no user in its ACL)")
-    if args.ros2_edits and (args.ros2 is None or not args.secure):
+    if args.ros2_edits and (args.ros2 is None or not (args.secure or args.ros2_rmw == "dds")):
         raise BadInput(
             "--ros2-edits",
-            "grants a --secure run's ROS 2 bridge edits: give it with --secure --ros2 (without --secure "
-            "the bridge's services edit already, as any client of the router may)",
+            "grants the ROS 2 bridge edits where they are off: give it with --ros2 and --secure or --ros2-rmw dds "
+            "(otherwise the bridge's services edit already, as any client of the run's router may)",
         )
     if args.ros2_rmw is not None and args.ros2 is None:
         raise BadInput("--ros2-rmw", "needs --ros2")

@@ -54,7 +54,7 @@ from corral.ros2.model import TF, TF_TYPE, topics
 from corral.ros2.poll import Poller, serve
 
 TF_DEPTH, TOPIC_DEPTH = 100, 10  # keep last: tf2_ros's TransformBroadcaster's on /tf, rclpy's usual 10 elsewhere
-SHUTDOWN_S = 5.0  # longest wait for the executor's thread to end
+SHUTDOWN_S = 2.0  # longest wait for the executor (twice: its shutdown, its thread), within corral up's 5 s grace
 
 
 def qos(depth: int) -> QoSProfile:

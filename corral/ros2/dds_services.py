@@ -6,11 +6,13 @@ ros2-interfaces`` builds it) and ``/corral/pause``, ``/corral/resume``, ``/corra
 says and sent on to the supervisor's ``config/edit`` as ``corral edit`` sends it
 (:func:`corral.net.edits.request_edit`, on the node's Zenoh session).
 
-Bounded as the other bridge's: the node's executor runs one callback at a time (one
-request, waiting at most :data:`corral.ros2.services.EDIT_TIMEOUT_S` for the supervisor),
-and a service's requests wait in its QoS queue (ROS 2's service default, keep last 10). A
-request whose edit does not decode is counted and answered refused; without ``edits``
-every request is answered refused with :data:`corral.ros2.edits.NO_GRANT`.
+Bounded: the node's executor runs one callback at a time (one request, waiting at most
+:data:`corral.ros2.services.EDIT_TIMEOUT_S` for the supervisor), and a service's requests
+wait in its QoS queue (ROS 2's service default, keep last 10: past that DDS drops the oldest
+unanswered, where the rmw_zenoh bridge answers ``busy``). A request whose edit does not
+decode is counted and answered refused, and nothing a client sends ends the executor's
+thread; without ``edits`` every request is answered refused with
+:data:`corral.ros2.edits.NO_GRANT`.
 """
 
 from __future__ import annotations
@@ -55,7 +57,12 @@ class DdsServices:
 
     def _callback(self, name: str, srvtype: str) -> Callable[[Any, Any], Any]:
         def answer(request: Any, response: Any) -> Any:
-            accepted, reason, version = self.handle(name, srvtype, request)
+            try:
+                accepted, reason, version = self.handle(name, srvtype, request)
+            except Exception as exc:  # (an exception out of a callback would end the executor's thread)
+                self.counts.malformed += 1
+                reason = f"the request could not be handled ({type(exc).__name__})"
+                accepted, reason, version = ros_edits.refused(reason, self.dds.poller.config_version())
             if srvtype == ros_edits.TRIGGER_TYPE:
                 response.success, response.message = accepted, reason
             else:
@@ -95,9 +102,9 @@ def attach(edits: bool) -> Callable[[Any], Callable[[], None]]:
 
     def add(dds: Any) -> Callable[[], None]:
         services = DdsServices(dds, edits=edits)
-        if ros_edits.EDIT_SERVICE in services.missing:
-            missing = f"no {ros_edits.EDIT_SERVICE}: corral_msgs is not installed"
-            dds.line += f" ({missing}; corral ros2-interfaces builds it)"
+        if services.missing:  # (corral_msgs: corral ros2-interfaces; std_srvs: the ros2 extra)
+            packages = sorted({ros_edits.SERVICES[name][0].split("/")[0] for name in services.missing})
+            dds.line += f" (no {', '.join(services.missing)}: {' and '.join(packages)} not installed)"
         return services.close
 
     return add

@@ -49,8 +49,8 @@ MAX_EDIT_CHARS = 65536  # a longer request is refused undecoded (the largest edi
 UINT32_MAX = (1 << 32) - 1
 GRANT_FLAG = "--ros2-edits"
 NO_GRANT = (
-    "this ROS 2 bridge holds no edit credentials (a --secure run grants them with "
-    f"corral up --secure --ros2 {GRANT_FLAG})"
+    "this ROS 2 bridge holds no edit credentials (corral up grants them with "
+    f"{GRANT_FLAG}, in a --secure run or with --ros2-rmw dds)"
 )
 
 _DECODE = json_decoder(Edit)
@@ -60,18 +60,22 @@ _TAGS = ", ".join(_BY_TAG)
 
 def decode_edit(text: str) -> Union[Edit, Rejected]:
     """One request's ``edit`` string as a corral edit, or why not (one line): not JSON, not
-    an object, no or an unknown ``type``, a field it does not have, a field of the wrong type."""
+    an object, no or an unknown ``type``, a field it does not have, a field of the wrong type.
+    Never raises, whatever the string."""
     if len(text) > MAX_EDIT_CHARS:
         return Rejected(f"the edit is {len(text)} characters, at most {MAX_EDIT_CHARS}")
     try:
         raw = msgspec.json.decode(text)
     except msgspec.DecodeError as exc:
         return Rejected(f"the edit is not JSON ({exc})")
+    except RecursionError:  # (msgspec's own, for arrays or objects nested past its limit)
+        return Rejected("the edit nests too deep to be one of corral's edits")
     if not isinstance(raw, dict):
         return Rejected(f"the edit is not a JSON object (got {type(raw).__name__}), e.g. {_EXAMPLE}")
     tag = raw.get("type")
-    if tag not in _BY_TAG:
-        said = 'no "type"' if tag is None else f"unknown type {tag!r}"
+    if not isinstance(tag, str) or tag not in _BY_TAG:
+        named = repr(tag) if isinstance(tag, str) else msgspec.json.encode(tag).decode()[:40]
+        said = 'no "type"' if tag is None else f"unknown type {named}"
         return Rejected(f"{said}: one of {_TAGS}")
     fields = _BY_TAG[tag].__struct_fields__
     unknown = [k for k in raw if k != "type" and k not in fields]

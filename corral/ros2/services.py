@@ -108,6 +108,7 @@ class Services:
         self.session, self.swarm, self.store = session, swarm, store
         self.edits, self.version, self.timeout_s = edits, version, timeout_s
         self.counts = ServiceCounts()
+        self.lock = threading.Lock()  # the counts
         names = register_types(store)
         self.services: list[_Service] = []
         for entity_id, (name, (srvtype, type_hash)) in enumerate(ros_edits.SERVICES.items(), start=first_entity_id):
@@ -128,18 +129,26 @@ class Services:
             self.tokens.append(liveliness.declare_token(s.token))
 
     def _on_query(self, service: _Service, query: zenoh.Query) -> None:
-        self.counts.requests += 1
+        with self.lock:  # (Zenoh's callbacks may run on several threads)
+            self.counts.requests += 1
         try:
             self.queue.put_nowait((service, query))
         except queue.Full:
-            self.counts.busy += 1
+            with self.lock:
+                self.counts.busy += 1
             self._reply(service, query, (False, f"busy: {QUEUE_DEPTH} requests are waiting", self.version()))
 
     def _work(self) -> None:
         while (item := self.queue.get()) is not _STOP:
             service, query = item
             try:
-                self._reply(service, query, self.handle(service, query))
+                answer = self.handle(service, query)
+            except Exception as exc:  # (nothing a client sends may end the thread or leave it unanswered)
+                with self.lock:
+                    self.counts.malformed += 1
+                answer = ros_edits.refused(f"the request could not be handled ({type(exc).__name__})", self.version())
+            try:
+                self._reply(service, query, answer)
             except Exception as exc:  # (a broken link must not end the thread)
                 print(f"corral ros2: could not answer {service.name}: {exc}", file=sys.stderr, flush=True)
 
@@ -147,8 +156,9 @@ class Services:
         """(accepted, reason, config_version) for one request."""
         request = self._request(service, query)
         if isinstance(request, str):
-            self.counts.malformed += 1
-            self.counts.last_malformed = request
+            with self.lock:
+                self.counts.malformed += 1
+                self.counts.last_malformed = request
             return ros_edits.refused(request, self.version())
         if not self.edits:
             return ros_edits.refused(ros_edits.NO_GRANT, self.version())

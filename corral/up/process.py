@@ -287,7 +287,8 @@ class Supervisor:
 
             net = ["--connect", self.router, "--swarm", self.swarm]
             net += self.secure_args("ros2", 0)
-            if self.secure and not self.options.ros2_edits:  # (its user may not query config/edit)
+            # its user may not query config/edit (--secure), or anyone on the DDS network could (dds)
+            if (self.secure or self.options.ros2_rmw == "dds") and not self.options.ros2_edits:
                 net.append("--no-edits")
             start_ros2(self._start, net, scen, self.options.ros2_domain, self.router, self.options.ros2_rmw)
         for u in self.scenario.uav:
