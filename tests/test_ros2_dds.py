@@ -399,7 +399,8 @@ def test_without_the_grant_the_dds_services_refuse_and_name_the_flag(tmp_path, m
     """``corral ros2 --rmw dds --no-edits`` (a --secure run without --ros2-edits): on a real
     rclpy node in this process (DDS on loopback, domain 46), the four services are in the
     graph, and every request is answered refused with the reason naming --ros2-edits, the
-    supervisor never asked; a malformed edit is refused for what it is, and counted."""
+    supervisor never asked; a malformed edit is refused for what it is, and counted, and so
+    is a request the handler raises on."""
     import zenoh
     from corral_msgs.srv import Edit
     from std_srvs.srv import Trigger
@@ -434,6 +435,10 @@ def test_without_the_grant_the_dds_services_refuse_and_name_the_flag(tmp_path, m
             accepted, reason, _ = services.handle("/corral/edit", ros_edits.EDIT_TYPE, bad)
             assert not accepted and reason.startswith("the edit is not a JSON object")
             assert (services.counts.requests, services.counts.malformed) == (3, 1)
+            # whatever a request makes the handler raise is answered refused, never out of the callback
+            answered = services._callback("/corral/edit", ros_edits.EDIT_TYPE)(object(), Edit.Response())
+            assert not answered.accepted and answered.reason == "the request could not be handled (AttributeError)"
+            assert services.counts.malformed == 2
             assert "--ros2-edits" in ros_edits.NO_GRANT
             services.close()
         finally:
